@@ -1,0 +1,27 @@
+# ddm: a remote segmentation service built on Delaunay Deformable Models.
+cmake_minimum_required(VERSION 3.25)
+# C is enabled because ITK's CMake config runs C try_compiles (HDF5).
+project(ddm VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(DDM_BUILD_TESTS "Build the tests" ON)
+option(DDM_BUILD_BENCHMARKS "Build the benchmarks" ON)
+
+find_package(absl CONFIG REQUIRED)
+# CGAL is header-only; keep its includes inside engine/src (a compile firewall).
+find_package(CGAL CONFIG REQUIRED)
+
+add_subdirectory(engine)
+
+if(DDM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest CONFIG REQUIRED)
+  add_subdirectory(tests)
+endif()

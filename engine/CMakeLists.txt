@@ -1,0 +1,22 @@
+# ddm::engine: the Delaunay deformable model. CGAL is used only inside src/ (compile firewall);
+# the public headers in include/ are plain value types.
+add_library(ddm_engine
+  src/deformable_model.cc
+  src/label_grid.cc
+  src/moved_domain.cc
+  src/resampler.cc
+  src/seeding.cc
+  src/velocity_fields.cc
+  src/vtk_writer.cc
+)
+add_library(ddm::engine ALIAS ddm_engine)
+target_include_directories(ddm_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                                      PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(ddm_engine
+  PUBLIC absl::status absl::statusor absl::strings
+  PRIVATE CGAL::CGAL)
+target_compile_options(ddm_engine PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# The engine demo: evolves a sample under an analytic field and writes a ParaView series.
+add_executable(ddm_engine_demo tools/engine_demo.cc)
+target_link_libraries(ddm_engine_demo PRIVATE ddm::engine absl::flags absl::flags_parse)

@@ -1,0 +1,75 @@
+// DeformableModel: the Delaunay deformable model (Pons & Boissonnat 2007) for any number of
+// materials. A labelled 3D Delaunay triangulation whose interface is re-derived every iteration
+// as the restricted Delaunay triangulation of the moved objects. CGAL stays behind the pimpl.
+#ifndef DDM_ENGINE_DEFORMABLE_MODEL_H_
+#define DDM_ENGINE_DEFORMABLE_MODEL_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "ddm/engine/geometry.h"
+#include "ddm/engine/model_options.h"
+#include "ddm/engine/seeds.h"
+#include "ddm/engine/snapshot.h"
+#include "ddm/engine/velocity.h"
+
+namespace ddm::engine {
+
+class DeformableModel {
+ public:
+  // A model whose materials are the given balls. InvalidArgument names the bad parameter.
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromSpheres(
+      const ModelOptions& options, const std::vector<SphereSeed>& seeds);
+  // A model whose materials are the labelled regions of `image` (its label boundaries are
+  // sampled at the target edge length, cells are labelled by the voxel at their circumcentre).
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelGrid(
+      const ModelOptions& options, const LabelGrid& image);
+  // A model from explicit points (interface samples) labelled by `label_at` at each cell's
+  // circumcentre; points must lie inside the domain. For tests of degenerate inputs.
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromPoints(
+      const ModelOptions& options, const std::vector<Vec3>& points,
+      const std::function<int32_t(const Vec3&)>& label_at);
+
+  ~DeformableModel();
+  DeformableModel(const DeformableModel&) = delete;
+  DeformableModel& operator=(const DeformableModel&) = delete;
+
+  // One iteration over [time(), time() + dt]: velocity, advection, resampling, moved domain,
+  // restricted Delaunay triangulation, removal of useless vertices.
+  absl::Status Step(const VelocityModel& velocity, double dt);
+
+  // The current interface (cheap: kept up to date by every iteration).
+  const InterfaceMesh& mesh() const;
+  // A full snapshot: interface, per-label volume/area/components/Euler characteristic, counts,
+  // the last iteration's timings and counters.
+  Snapshot TakeSnapshot() const;
+
+  int64_t iteration() const;
+  double time() const;
+  const ModelOptions& options() const;
+
+  // Label of the cell containing `p` (0 for background or outside the domain).
+  int32_t LabelAt(const Vec3& p) const;
+  // The triangulation's own validity check plus label consistency (infinite cells background,
+  // labels >= 0, every non-frame vertex on the interface).
+  bool IsValid() const;
+
+  // Per-vertex tracked attributes, options().attribute_dim floats per vertex, parallel to
+  // mesh().ids.
+  const std::vector<float>& attributes() const;
+  // Sets every vertex's attributes from its position.
+  void SetAttributes(const std::function<void(const Vec3&, float*)>& f);
+
+ private:
+  struct Impl;
+  explicit DeformableModel(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_DEFORMABLE_MODEL_H_

@@ -1,0 +1,69 @@
+// A snapshot of a deformable model after an iteration: the interface mesh, per-label
+// measurements (volume, components, Euler characteristic), counts and per-step timings.
+#ifndef DDM_ENGINE_SNAPSHOT_H_
+#define DDM_ENGINE_SNAPSHOT_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "ddm/engine/interface_mesh.h"
+
+namespace ddm::engine {
+
+// Measurements of one material (label > 0).
+struct LabelStats {
+  int32_t label = 0;
+  double volume = 0.0;           // Sum of the volumes of the label's cells, mm³.
+  double area = 0.0;             // Area of the label's boundary surface, mm².
+  int components = 0;            // Connected components of the region (cells joined by facets).
+  int euler_characteristic = 0;  // V − E + F of the label's boundary surface.
+  int64_t boundary_facets = 0;   // Interface facets with this label on one side.
+};
+
+// Wall time of each step of the last iteration, seconds.
+struct StepTimings {
+  double velocity = 0;   // Velocity model.
+  double advect = 0;     // Moving the vertices, clamping to the domain.
+  double resample = 0;   // Merges and splits of interface edges.
+  double omega = 0;      // Orientation of the moved cells and the index of inverted ones.
+  double delaunay = 0;   // Delaunay triangulation of the new point set.
+  double labelling = 0;  // Circumcentre location in the moved cells.
+  double cleanup = 0;    // Removal of useless vertices.
+  double interface = 0;  // Extraction of the new interface mesh.
+  double total = 0;      // The whole iteration.
+};
+
+// What one iteration did, beyond the timings.
+struct StepCounters {
+  int64_t merges = 0;                // Interface edges collapsed to one point.
+  int64_t splits = 0;                // Points added on long interface edges.
+  int64_t removed_vertices = 0;      // Useless vertices removed (all incident cells alike).
+  int64_t inverted_cells = 0;        // Moved cells with non-positive orientation (dropped).
+  int64_t ambiguous_queries = 0;     // Circumcentres inside inverted moved cells (overlaps).
+  int64_t walk_fallbacks = 0;        // Walks that did not settle and used the grid instead.
+  int64_t collisions = 0;            // Circumcentres covered by two different labels.
+};
+
+struct Snapshot {
+  int64_t iteration = 0;  // Iterations done so far.
+  double time = 0.0;      // Model time after them (sum of the steps' dt).
+  InterfaceMesh mesh;     // The interface.
+  std::vector<LabelStats> labels;  // One entry per label > 0 present, sorted by label.
+  int64_t num_vertices = 0;        // Non-frame vertices of the triangulation.
+  int64_t num_cells = 0;           // Finite cells.
+  int64_t num_interface_facets = 0;
+  StepTimings timings;
+  StepCounters counters;
+
+  // The entry of `label`, or nullptr.
+  const LabelStats* Find(int32_t label) const {
+    for (const LabelStats& s : labels) {
+      if (s.label == label) return &s;
+    }
+    return nullptr;
+  }
+};
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_SNAPSHOT_H_

@@ -1,0 +1,547 @@
+// The Delaunay deformable model: initialisation, one iteration (paper §3.2, Fig. 4 a–f),
+// snapshots and validity checks.
+#include "ddm/engine/deformable_model.h"
+
+#include <CGAL/Triangulation_utils_3.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <iterator>
+#include <numeric>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "cgal_types.h"
+#include "ddm/engine/status_macros.h"
+#include "moved_domain.h"
+#include "resampler.h"
+#include "seeding.h"
+
+namespace ddm::engine {
+
+using internal::CellHandle;
+using internal::Delaunay;
+using internal::kNoSlot;
+using internal::kNumFrame;
+using internal::Point;
+using internal::ToPoint;
+using internal::ToVec;
+using internal::VertexHandle;
+using internal::VertexInfo;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+absl::Status ValidateOptions(const ModelOptions& o) {
+  const Box3& d = o.domain;
+  if (!IsFinite(d.lo) || !IsFinite(d.hi)) {
+    return absl::InvalidArgumentError("options.domain: coordinates must be finite");
+  }
+  if (!(d.lo.x < d.hi.x && d.lo.y < d.hi.y && d.lo.z < d.hi.z)) {
+    return absl::InvalidArgumentError("options.domain: lo must be < hi on every axis");
+  }
+  if (o.sizing == nullptr) {
+    if (!std::isfinite(o.edge_length) || o.edge_length <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("options.edge_length must be > 0 (got ", o.edge_length, ")"));
+    }
+    if (o.edge_length > d.Diagonal()) {
+      return absl::InvalidArgumentError(absl::StrCat("options.edge_length (", o.edge_length,
+                                                     ") is larger than the domain's diagonal (",
+                                                     d.Diagonal(), ")"));
+    }
+  } else {
+    const double h = o.sizing->MinEdgeLength();
+    if (!std::isfinite(h) || h <= 0) {
+      return absl::InvalidArgumentError("options.sizing: MinEdgeLength() must be > 0");
+    }
+  }
+  if (!std::isfinite(o.min_edge_ratio) || o.min_edge_ratio <= 0) {
+    return absl::InvalidArgumentError("options.min_edge_ratio must be > 0");
+  }
+  if (!std::isfinite(o.max_edge_ratio) || o.max_edge_ratio <= 2 * o.min_edge_ratio) {
+    return absl::InvalidArgumentError(
+        "options.max_edge_ratio must be > 2 * options.min_edge_ratio");
+  }
+  if (!std::isfinite(o.frame_margin) || o.frame_margin <= 0) {
+    return absl::InvalidArgumentError("options.frame_margin must be > 0");
+  }
+  if (o.attribute_dim < 0 || o.attribute_dim > 64) {
+    return absl::InvalidArgumentError("options.attribute_dim must be in [0, 64]");
+  }
+  if (!std::isfinite(o.seed_jitter) || o.seed_jitter < 0 || o.seed_jitter > 0.5) {
+    return absl::InvalidArgumentError("options.seed_jitter must be in [0, 0.5]");
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+struct DeformableModel::Impl {
+  ModelOptions options;
+  std::shared_ptr<const SizingField> sizing;
+  std::array<Point, kNumFrame> frame;
+
+  Delaunay tr;
+  std::vector<VertexHandle> verts;  // By slot: frame first, then mesh order.
+  std::vector<float> attributes;    // By mesh index.
+  InterfaceMesh mesh;               // The interface of `tr`.
+  uint64_t next_id = kNumFrame;
+  int64_t iteration = 0;
+  double time = 0.0;
+  StepTimings timings;
+  StepCounters counters;
+
+  // Scratch, reused by every iteration.
+  std::vector<Vec3> displacement;
+  std::vector<Vec3> moved_mesh;  // Moved positions by mesh index.
+  std::vector<Point> moved;      // Moved positions by slot of `tr`.
+  internal::PointSample sample;
+  internal::Resampler resampler;
+  internal::MovedDomain omega;
+  std::vector<std::pair<Point, VertexInfo>> insert_buffer;
+  std::vector<CellHandle> cells;
+  std::vector<VertexHandle> useless;
+
+  explicit Impl(const ModelOptions& o) : options(o) {
+    sizing = o.sizing ? o.sizing : std::make_shared<UniformSizing>(o.edge_length);
+    const Box3& d = o.domain;
+    const double m = o.frame_margin * d.Diagonal();
+    for (uint32_t c = 0; c < kNumFrame; ++c) {
+      frame[c] = Point((c & 1) ? d.hi.x + m : d.lo.x - m, (c & 2) ? d.hi.y + m : d.lo.y - m,
+                       (c & 4) ? d.hi.z + m : d.lo.z - m);
+    }
+  }
+
+  // The Delaunay triangulation of the frame and `s` into `out`; vertex slots index the sample
+  // (kNumFrame + i), origins are slots of the current triangulation.
+  void Triangulate(const internal::PointSample& s, Delaunay* out) {
+    insert_buffer.clear();
+    for (uint32_t c = 0; c < kNumFrame; ++c) insert_buffer.push_back({frame[c], {c, c, c}});
+    for (size_t i = 0; i < s.positions.size(); ++i) {
+      insert_buffer.push_back({ToPoint(s.positions[i]),
+                               {s.ids[i], static_cast<uint32_t>(kNumFrame + i),
+                                s.origins[i] == kNoSlot ? kNoSlot : kNumFrame + s.origins[i]}});
+    }
+    out->insert(insert_buffer.begin(), insert_buffer.end());
+  }
+
+  // Cells with a frame vertex, or whose circumcentre is outside the domain, are background;
+  // the others get `label_at(circumcentre, cell)`.
+  template <typename LabelFn>
+  void LabelCells(Delaunay* t, LabelFn&& label_at) {
+    for (auto c = t->finite_cells_begin(); c != t->finite_cells_end(); ++c) {
+      int32_t label = 0;
+      bool frame_cell = false;
+      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < kNumFrame;
+      if (!frame_cell) {
+        const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
+                                            c->vertex(2)->point(), c->vertex(3)->point());
+        if (options.domain.Contains(ToVec(cc))) label = label_at(cc, c);
+      }
+      c->info().label = label;
+    }
+  }
+
+  // Removes every non-frame vertex whose incident cells all carry one label; the cells that
+  // fill its hole take that label, so the interface is unchanged.
+  void RemoveUselessVertices() {
+    useless.clear();
+    for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
+      if (v->info().slot < kNumFrame) continue;
+      cells.clear();
+      tr.incident_cells(v, std::back_inserter(cells));
+      const int32_t l = cells.front()->info().label;
+      bool same = true;
+      for (const CellHandle& c : cells) same &= c->info().label == l;
+      if (same) useless.push_back(v);
+    }
+    for (const VertexHandle& v : useless) {
+      const int32_t l = v->cell()->info().label;
+      cells.clear();
+      tr.remove_and_give_new_cells(v, std::back_inserter(cells));
+      for (const CellHandle& c : cells) c->info().label = l;
+    }
+    counters.removed_vertices += static_cast<int64_t>(useless.size());
+  }
+
+  // Renumbers slots (frame, then non-frame vertices by id), permutes the attributes (given by
+  // the old slot of each vertex) and extracts the interface mesh.
+  void Reindex(const std::vector<float>& attributes_by_slot) {
+    const int dim = options.attribute_dim;
+    verts.assign(kNumFrame, VertexHandle());
+    std::vector<VertexHandle> others;
+    others.reserve(tr.number_of_vertices());
+    for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
+      if (v->info().slot < kNumFrame) {
+        verts[v->info().id] = v;
+      } else {
+        others.push_back(v);
+      }
+    }
+    std::sort(others.begin(), others.end(), [](const VertexHandle& a, const VertexHandle& b) {
+      return a->info().id < b->info().id;
+    });
+    attributes.resize(others.size() * dim);
+    mesh.ids.resize(others.size());
+    mesh.positions.resize(others.size());
+    for (size_t i = 0; i < others.size(); ++i) {
+      const VertexHandle v = others[i];
+      const uint32_t old = v->info().slot - kNumFrame;
+      for (int k = 0; k < dim; ++k) attributes[i * dim + k] = attributes_by_slot[old * dim + k];
+      v->info().slot = static_cast<uint32_t>(kNumFrame + i);
+      mesh.ids[i] = v->info().id;
+      mesh.positions[i] = ToVec(v->point());
+      verts.push_back(v);
+    }
+    mesh.triangles.clear();
+    mesh.triangle_labels.clear();
+    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+      const int32_t lc = c->info().label;
+      if (lc == 0) continue;
+      for (int i = 0; i < 4; ++i) {
+        const int32_t ln = c->neighbor(i)->info().label;
+        if (ln >= lc) continue;
+        // vertex_triple_index orders the facet with its normal into c; reversed, the normal
+        // points into the neighbour, the front (lower) label.
+        auto slot = [&](int k) {
+          return c->vertex(CGAL::Triangulation_utils_3::vertex_triple_index(i, k))->info().slot -
+                 kNumFrame;
+        };
+        mesh.triangles.push_back({slot(0), slot(2), slot(1)});
+        mesh.triangle_labels.push_back({ln, lc});
+      }
+    }
+  }
+
+  absl::Status Initialize(const std::vector<Vec3>& points,
+                          const std::function<int32_t(const Vec3&)>& label_at) {
+    const auto t0 = Clock::now();
+    sample.Clear();
+    for (const Vec3& p : points) {
+      sample.positions.push_back(p);
+      sample.ids.push_back(next_id++);
+      sample.origins.push_back(kNoSlot);
+      for (int k = 0; k < options.attribute_dim; ++k) sample.attributes.push_back(0.0f);
+    }
+    try {
+      Triangulate(sample, &tr);
+      LabelCells(&tr, [&](const Point& cc, CellHandle) { return label_at(ToVec(cc)); });
+      RemoveUselessVertices();
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("triangulation failed: ", e.what()));
+    }
+    Reindex(sample.attributes);
+    timings = StepTimings{};
+    timings.total = Seconds(t0, Clock::now());
+    return absl::OkStatus();
+  }
+
+  absl::Status Step(const VelocityModel& velocity, double dt) {
+    if (!std::isfinite(dt) || dt < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("dt must be finite and >= 0 (got ", dt, ")"));
+    }
+    timings = StepTimings{};
+    counters = StepCounters{};
+    const auto t0 = Clock::now();
+    // (1) Velocity.
+    DDM_RETURN_IF_ERROR(velocity.Displacements(mesh, time, dt, &displacement));
+    if (displacement.size() != mesh.num_vertices()) {
+      return absl::InternalError(absl::StrCat("velocity model returned ", displacement.size(),
+                                              " displacements for ", mesh.num_vertices(),
+                                              " vertices"));
+    }
+    const auto t1 = Clock::now();
+    // (2) Advect; a vertex pushed out of the domain is projected back onto its boundary.
+    moved_mesh.resize(mesh.num_vertices());
+    moved.resize(kNumFrame + mesh.num_vertices());
+    for (uint32_t c = 0; c < kNumFrame; ++c) moved[c] = frame[c];
+    for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+      if (!IsFinite(displacement[i])) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("velocity model returned a non-finite displacement at vertex id ",
+                         mesh.ids[i]));
+      }
+      moved_mesh[i] = options.domain.Clamp(mesh.positions[i] + displacement[i]);
+      moved[kNumFrame + i] = ToPoint(moved_mesh[i]);
+    }
+    const auto t2 = Clock::now();
+    // (3) Resample interface edges.
+    resampler.Run(mesh, moved_mesh, attributes, *sizing, options, &next_id, &sample, &counters);
+    const auto t3 = Clock::now();
+    try {
+      // (4) Ω_{n+1}: the moved cells, without the inverted ones.
+      omega.Build(tr, moved, &counters);
+      const auto t4 = Clock::now();
+      // (5) The Delaunay triangulation of E_{n+1}, labelled by Ω_{n+1} at circumcentres.
+      Delaunay next;
+      Triangulate(sample, &next);
+      const auto t5 = Clock::now();
+      LabelCells(&next, [&](const Point& cc, CellHandle c) {
+        // Walk from an old cell around the vertex that one of c's vertices came from.
+        uint32_t origin = kNoSlot;
+        for (int i = 0; i < 4 && origin == kNoSlot; ++i) origin = c->vertex(i)->info().origin;
+        CellHandle start = verts[origin]->cell();
+        if (tr.is_infinite(start)) start = start->neighbor(start->index(tr.infinite_vertex()));
+        return omega.LabelAt(cc, start, &counters);
+      });
+      const auto t6 = Clock::now();
+      // (6) Remove useless vertices.
+      tr.swap(next);
+      next.clear();
+      verts.clear();
+      RemoveUselessVertices();
+      const auto t7 = Clock::now();
+      Reindex(sample.attributes);
+      const auto t8 = Clock::now();
+      timings.omega = Seconds(t3, t4);
+      timings.delaunay = Seconds(t4, t5);
+      timings.labelling = Seconds(t5, t6);
+      timings.cleanup = Seconds(t6, t7);
+      timings.interface = Seconds(t7, t8);
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("iteration ", iteration + 1, ": ", e.what()));
+    }
+    timings.velocity = Seconds(t0, t1);
+    timings.advect = Seconds(t1, t2);
+    timings.resample = Seconds(t2, t3);
+    timings.total = Seconds(t0, Clock::now());
+    ++iteration;
+    time += dt;
+    return absl::OkStatus();
+  }
+};
+
+DeformableModel::DeformableModel(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DeformableModel::~DeformableModel() = default;
+
+absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromSpheres(
+    const ModelOptions& options, const std::vector<SphereSeed>& seeds) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options));
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    const SphereSeed& s = seeds[i];
+    if (!IsFinite(s.center)) {
+      return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].center must be finite"));
+    }
+    if (!std::isfinite(s.radius) || s.radius <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("seeds[", i, "].radius must be > 0 (got ", s.radius, ")"));
+    }
+    if (s.label <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("seeds[", i, "].label must be > 0 (got ", s.label, "; 0 is background)"));
+    }
+  }
+  auto impl = std::make_unique<Impl>(options);
+  const std::vector<Vec3> points =
+      internal::SampleSpheres(seeds, *impl->sizing, options.domain, options.seed_jitter);
+  DDM_RETURN_IF_ERROR(impl->Initialize(
+      points, [&seeds](const Vec3& p) { return internal::SeedLabelAt(seeds, p); }));
+  return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelGrid(
+    const ModelOptions& options, const LabelGrid& image) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options));
+  for (int a = 0; a < 3; ++a) {
+    if (image.size[a] <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat("image.size[", a, "] must be > 0"));
+    }
+  }
+  const size_t voxels = static_cast<size_t>(image.size[0]) * image.size[1] * image.size[2];
+  if (image.labels.size() != voxels) {
+    return absl::InvalidArgumentError(absl::StrCat("image.labels has ", image.labels.size(),
+                                                   " values for ", voxels, " voxels"));
+  }
+  if (!(image.spacing.x > 0 && image.spacing.y > 0 && image.spacing.z > 0) ||
+      !IsFinite(image.spacing)) {
+    return absl::InvalidArgumentError("image.spacing must be > 0 and finite");
+  }
+  if (!IsFinite(image.origin)) return absl::InvalidArgumentError("image.origin must be finite");
+  const auto& d = image.direction;
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) {
+      const double dot = d[a] * d[b] + d[3 + a] * d[3 + b] + d[6 + a] * d[6 + b];
+      if (!(std::fabs(dot - (a == b ? 1.0 : 0.0)) < 1e-6)) {
+        return absl::InvalidArgumentError("image.direction must be orthonormal");
+      }
+    }
+  }
+  for (const int32_t l : image.labels) {
+    if (l < 0) return absl::InvalidArgumentError("image.labels must be >= 0");
+  }
+  auto impl = std::make_unique<Impl>(options);
+  const std::vector<Vec3> points =
+      internal::SampleLabelBoundaries(image, *impl->sizing, options.domain);
+  DDM_RETURN_IF_ERROR(impl->Initialize(
+      points, [&image](const Vec3& p) { return image.LabelAtPhysical(p); }));
+  return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromPoints(
+    const ModelOptions& options, const std::vector<Vec3>& points,
+    const std::function<int32_t(const Vec3&)>& label_at) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options));
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (!IsFinite(points[i])) {
+      return absl::InvalidArgumentError(absl::StrCat("points[", i, "] must be finite"));
+    }
+    if (!options.domain.Contains(points[i])) {
+      return absl::InvalidArgumentError(absl::StrCat("points[", i, "] is outside the domain"));
+    }
+  }
+  auto impl = std::make_unique<Impl>(options);
+  DDM_RETURN_IF_ERROR(impl->Initialize(points, [&label_at](const Vec3& p) {
+    const int32_t l = label_at(p);
+    return l < 0 ? 0 : l;
+  }));
+  return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
+}
+
+absl::Status DeformableModel::Step(const VelocityModel& velocity, double dt) {
+  return impl_->Step(velocity, dt);
+}
+
+const InterfaceMesh& DeformableModel::mesh() const { return impl_->mesh; }
+int64_t DeformableModel::iteration() const { return impl_->iteration; }
+double DeformableModel::time() const { return impl_->time; }
+const ModelOptions& DeformableModel::options() const { return impl_->options; }
+const std::vector<float>& DeformableModel::attributes() const { return impl_->attributes; }
+
+void DeformableModel::SetAttributes(const std::function<void(const Vec3&, float*)>& f) {
+  const int dim = impl_->options.attribute_dim;
+  for (size_t i = 0; i < impl_->mesh.num_vertices(); ++i) {
+    f(impl_->mesh.positions[i], impl_->attributes.data() + i * dim);
+  }
+}
+
+int32_t DeformableModel::LabelAt(const Vec3& p) const {
+  if (!IsFinite(p) || !impl_->options.domain.Contains(p)) return 0;
+  const CellHandle c = impl_->tr.locate(ToPoint(p));
+  return impl_->tr.is_infinite(c) ? 0 : c->info().label;
+}
+
+bool DeformableModel::IsValid() const {
+  const Delaunay& tr = impl_->tr;
+  if (!tr.is_valid() || tr.dimension() != 3) return false;
+  for (auto c = tr.all_cells_begin(); c != tr.all_cells_end(); ++c) {
+    const int32_t l = c->info().label;
+    if (l < 0) return false;
+    if (l != 0 && tr.is_infinite(c)) return false;
+    for (int i = 0; i < 4 && l != 0; ++i) {
+      if (c->vertex(i)->info().slot < kNumFrame) return false;  // Frame cells are background.
+    }
+  }
+  std::vector<CellHandle> around;
+  for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
+    if (v->info().slot < kNumFrame) continue;
+    around.clear();
+    tr.incident_cells(v, std::back_inserter(around));
+    bool two = false;
+    for (const CellHandle& c : around) two |= c->info().label != around.front()->info().label;
+    if (!two) return false;  // A useless vertex survived.
+  }
+  const InterfaceMesh& m = impl_->mesh;
+  if (m.num_vertices() + kNumFrame != tr.number_of_vertices()) return false;
+  for (const auto& t : m.triangles) {
+    for (const uint32_t v : t) {
+      if (v >= m.num_vertices()) return false;
+    }
+  }
+  return true;
+}
+
+Snapshot DeformableModel::TakeSnapshot() const {
+  const Impl& im = *impl_;
+  const Delaunay& tr = im.tr;
+  Snapshot s;
+  s.iteration = im.iteration;
+  s.time = im.time;
+  s.mesh = im.mesh;
+  s.num_vertices = static_cast<int64_t>(im.mesh.num_vertices());
+  s.num_cells = static_cast<int64_t>(tr.number_of_finite_cells());
+  s.num_interface_facets = static_cast<int64_t>(im.mesh.num_triangles());
+  s.timings = im.timings;
+  s.counters = im.counters;
+
+  // Region volumes and components (union-find over cells joined through same-label facets).
+  std::vector<CellHandle> cells;
+  cells.reserve(tr.number_of_finite_cells());
+  int32_t max_label = 0;
+  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+    c->info().index = static_cast<uint32_t>(cells.size());
+    cells.push_back(c);
+    max_label = std::max(max_label, c->info().label);
+  }
+  std::vector<uint32_t> parent(cells.size());
+  std::iota(parent.begin(), parent.end(), 0u);
+  auto find = [&parent](uint32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  std::vector<double> volume(max_label + 1, 0.0);
+  for (const CellHandle& c : cells) {
+    const int32_t l = c->info().label;
+    if (l == 0) continue;
+    volume[l] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(),
+                              c->vertex(2)->point(), c->vertex(3)->point());
+    for (int i = 0; i < 4; ++i) {
+      const CellHandle n = c->neighbor(i);
+      if (tr.is_infinite(n) || n->info().label != l) continue;
+      const uint32_t a = find(c->info().index), b = find(n->info().index);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    }
+  }
+  std::vector<int> components(max_label + 1, 0);
+  for (const CellHandle& c : cells) {
+    const int32_t l = c->info().label;
+    if (l != 0 && find(c->info().index) == c->info().index) ++components[l];
+  }
+  // Boundary surfaces: area, facets and V − E + F per label.
+  const InterfaceMesh& m = im.mesh;
+  std::vector<double> area(max_label + 1, 0.0);
+  std::vector<int64_t> facets(max_label + 1, 0);
+  std::vector<std::vector<uint64_t>> edges(max_label + 1), vertices(max_label + 1);
+  for (size_t t = 0; t < m.triangles.size(); ++t) {
+    const auto& tri = m.triangles[t];
+    const double a = 0.5 * Norm(Cross(m.positions[tri[1]] - m.positions[tri[0]],
+                                      m.positions[tri[2]] - m.positions[tri[0]]));
+    for (const int32_t l : m.triangle_labels[t]) {
+      if (l == 0) continue;
+      area[l] += a;
+      ++facets[l];
+      for (int k = 0; k < 3; ++k) {
+        uint64_t u = tri[k], v = tri[(k + 1) % 3];
+        if (u > v) std::swap(u, v);
+        edges[l].push_back((u << 32) | v);
+        vertices[l].push_back(tri[k]);
+      }
+    }
+  }
+  for (int32_t l = 1; l <= max_label; ++l) {
+    if (components[l] == 0 && facets[l] == 0) continue;
+    auto count_unique = [](std::vector<uint64_t>& v) {
+      std::sort(v.begin(), v.end());
+      return static_cast<int64_t>(std::unique(v.begin(), v.end()) - v.begin());
+    };
+    LabelStats ls;
+    ls.label = l;
+    ls.volume = volume[l];
+    ls.area = area[l];
+    ls.components = components[l];
+    ls.boundary_facets = facets[l];
+    ls.euler_characteristic =
+        static_cast<int>(count_unique(vertices[l]) - count_unique(edges[l]) + facets[l]);
+    s.labels.push_back(ls);
+  }
+  return s;
+}
+
+}  // namespace ddm::engine

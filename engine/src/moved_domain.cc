@@ -1,0 +1,169 @@
+// Ω_{n+1}: moved-cell orientations, the inverted-cell index and the perturbed point walk.
+#include "moved_domain.h"
+
+#include <CGAL/Triangulation_utils_3.h>
+
+#include <algorithm>
+#include <map>
+
+#include "predicates.h"
+
+namespace ddm::engine::internal {
+namespace {
+
+constexpr int kMaxWalkSteps = 4096;
+
+Box3 CellBox(const Point& a, const Point& b, const Point& c, const Point& d) {
+  Box3 box{ToVec(a), ToVec(a)};
+  for (const Point* p : {&b, &c, &d}) {
+    box.lo.x = std::min(box.lo.x, p->x());
+    box.lo.y = std::min(box.lo.y, p->y());
+    box.lo.z = std::min(box.lo.z, p->z());
+    box.hi.x = std::max(box.hi.x, p->x());
+    box.hi.y = std::max(box.hi.y, p->y());
+    box.hi.z = std::max(box.hi.z, p->z());
+  }
+  return box;
+}
+
+}  // namespace
+
+void MovedDomain::Build(const Delaunay& tr, const std::vector<Point>& moved,
+                        StepCounters* counters) {
+  tr_ = &tr;
+  moved_ = &moved;
+  inverted_.clear();
+  overlap_.clear();
+  labelled_.clear();
+  Box3 inverted_box{{1e300, 1e300, 1e300}, {-1e300, -1e300, -1e300}};
+  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+    const CGAL::Orientation o = CGAL::orientation(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
+    c->info().moved = o == CGAL::POSITIVE ? 1 : (o == CGAL::NEGATIVE ? -1 : 0);
+    if (o == CGAL::NEGATIVE) {
+      inverted_.push_back(c);
+      const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
+      inverted_box.lo = {std::min(inverted_box.lo.x, b.lo.x), std::min(inverted_box.lo.y, b.lo.y),
+                         std::min(inverted_box.lo.z, b.lo.z)};
+      inverted_box.hi = {std::max(inverted_box.hi.x, b.hi.x), std::max(inverted_box.hi.y, b.hi.y),
+                         std::max(inverted_box.hi.z, b.hi.z)};
+    }
+    if (o != CGAL::POSITIVE) ++counters->inverted_cells;
+  }
+  inverted_grid_.Reset(inverted_box, 0);
+  overlap_grid_.Reset(inverted_box, 0);
+  if (inverted_.empty()) return;
+
+  inverted_grid_.Reset(inverted_box, 8 * inverted_.size() + 64);
+  for (uint32_t i = 0; i < inverted_.size(); ++i) {
+    const CellHandle c = inverted_[i];
+    inverted_grid_.Add(CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3)), i);
+  }
+  inverted_grid_.Finish();
+  // Positive labelled cells that may overlap an inverted one.
+  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+    if (c->info().label == 0 || c->info().moved <= 0) continue;
+    const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
+    if (inverted_grid_.Overlaps(b)) overlap_.push_back(c);
+  }
+  overlap_grid_.Reset(inverted_box, 2 * overlap_.size() + 64);
+  for (uint32_t i = 0; i < overlap_.size(); ++i) {
+    const CellHandle c = overlap_[i];
+    overlap_grid_.Add(CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3)), i);
+  }
+  overlap_grid_.Finish();
+}
+
+int MovedDomain::Separating(CellHandle c, const Point& x, unsigned first) const {
+  for (unsigned k = 0; k < 4; ++k) {
+    const int i = static_cast<int>((first + k) & 3);
+    // The facet opposite i, ordered so that its normal points into the cell.
+    const Point& a = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 0));
+    const Point& b = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 1));
+    const Point& d = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 2));
+    if (OrientPerturbed(a, b, d, x) < 0) return i;
+  }
+  return -1;
+}
+
+bool MovedDomain::Contains(CellHandle c, const Point& x) const {
+  // For a positive cell: x on the inner side of all four facets; for an inverted one, of none.
+  int inside = 0;
+  for (int i = 0; i < 4; ++i) {
+    const Point& a = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 0));
+    const Point& b = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 1));
+    const Point& d = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 2));
+    inside += OrientPerturbed(a, b, d, x);
+  }
+  return c->info().moved > 0 ? inside == 4 : inside == -4;
+}
+
+int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
+                                       StepCounters* counters) const {
+  // Count the positive labelled cells containing x, per label.
+  int32_t best = 0;
+  int best_count = 0;
+  int distinct = 0;
+  int32_t labels[8];
+  int counts[8];
+  int n = 0;
+  for (const CellHandle c : candidates) {
+    if (c->info().label == 0 || c->info().moved <= 0 || !Contains(c, x)) continue;
+    const int32_t l = c->info().label;
+    int k = 0;
+    while (k < n && labels[k] != l) ++k;
+    if (k == n) {
+      if (n == 8) continue;  // More than eight labels over one point: keep the first eight.
+      labels[n] = l;
+      counts[n++] = 0;
+      ++distinct;
+    }
+    ++counts[k];
+  }
+  for (int k = 0; k < n; ++k) {
+    if (counts[k] > best_count || (counts[k] == best_count && labels[k] < best)) {
+      best = labels[k];
+      best_count = counts[k];
+    }
+  }
+  if (distinct > 1) ++counters->collisions;
+  return best;
+}
+
+int32_t MovedDomain::LabelAt(const Point& x, CellHandle start, StepCounters* counters) {
+  // Inside an inverted cell: several positive cells overlap here.
+  if (!inverted_grid_.empty()) {
+    const Vec3 xv = ToVec(x);
+    auto [begin, end] = inverted_grid_.At(xv);
+    for (const uint32_t* it = begin; it != end; ++it) {
+      if (!Contains(inverted_[*it], x)) continue;
+      ++counters->ambiguous_queries;
+      auto [ob, oe] = overlap_grid_.At(xv);
+      scratch_.clear();
+      for (const uint32_t* o = ob; o != oe; ++o) scratch_.push_back(overlap_[*o]);
+      return LabelFromOverlaps(x, scratch_, counters);
+    }
+  }
+  // Elsewhere exactly one positive moved cell contains x: walk to it. The facet tried first is
+  // chosen pseudo-randomly (deterministic sequence) so that the walk cannot cycle for ever.
+  CellHandle c = start;
+  for (int step = 0; step < kMaxWalkSteps; ++step) {
+    if (tr_->is_infinite(c)) break;
+    rng_ = rng_ * 6364136223846793005ull + 1442695040888963407ull;
+    const int i = Separating(c, x, static_cast<unsigned>(rng_ >> 62));
+    if (i < 0) {
+      if (c->info().moved > 0) return c->info().label;
+      break;  // Cannot happen for non-positive cells (their four signs cannot all agree).
+    }
+    c = c->neighbor(i);
+  }
+  // The walk did not settle (tangled neighbourhood): answer from all labelled cells.
+  ++counters->walk_fallbacks;
+  if (labelled_.empty()) {
+    for (auto it = tr_->finite_cells_begin(); it != tr_->finite_cells_end(); ++it) {
+      if (it->info().label != 0 && it->info().moved > 0) labelled_.push_back(it);
+    }
+  }
+  return LabelFromOverlaps(x, labelled_, counters);
+}
+
+}  // namespace ddm::engine::internal

@@ -1,0 +1,52 @@
+// Ω_{n+1} (paper Eq. 3): the union of the previous triangulation's labelled cells after their
+// vertices moved, without the inverted ones, and the query "which label covers point x".
+#ifndef DDM_ENGINE_SRC_MOVED_DOMAIN_H_
+#define DDM_ENGINE_SRC_MOVED_DOMAIN_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "box_grid.h"
+#include "cgal_types.h"
+#include "ddm/engine/snapshot.h"
+
+namespace ddm::engine::internal {
+
+// How a point is answered. The moved triangulation covers its fixed convex hull (the frame)
+// with degree one, so a point inside no inverted cell lies in exactly one positively oriented
+// moved cell: a walk through the moved cells finds it. Points inside inverted cells lie in
+// 1 + m positive cells (overlaps, e.g. two objects pushed into each other); they are answered
+// from a grid of the positive labelled cells near inverted ones, with the rule: the label
+// covering x most often, ties to the smaller label. Points on facets are decided by a symbolic
+// perturbation (predicates.h), so every answer is exact and deterministic.
+class MovedDomain {
+ public:
+  // Computes the moved orientation of every finite cell of `tr` (stored in the cells' info) and
+  // indexes the inverted ones. `moved[slot]` is the moved position of the vertex in `slot`.
+  void Build(const Delaunay& tr, const std::vector<Point>& moved, StepCounters* counters);
+
+  // Label of Ω_{n+1} at `x`, walking from the old cell `start`.
+  int32_t LabelAt(const Point& x, CellHandle start, StepCounters* counters);
+
+ private:
+  // +1 when x lies in the moved cell c (perturbed), else the index of a facet that separates.
+  int Separating(CellHandle c, const Point& x, unsigned first) const;
+  bool Contains(CellHandle c, const Point& x) const;
+  int32_t LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
+                            StepCounters* counters) const;
+  const Point& P(CellHandle c, int i) const { return (*moved_)[c->vertex(i)->info().slot]; }
+
+  const Delaunay* tr_ = nullptr;
+  const std::vector<Point>* moved_ = nullptr;
+  std::vector<CellHandle> inverted_;  // Inverted moved cells.
+  BoxGrid inverted_grid_;             // Over inverted_.
+  std::vector<CellHandle> overlap_;   // Positive labelled cells overlapping inverted buckets.
+  BoxGrid overlap_grid_;              // Over overlap_.
+  std::vector<CellHandle> labelled_;  // All positive labelled cells (for walk fallbacks).
+  std::vector<CellHandle> scratch_;
+  uint64_t rng_ = 0x9E3779B97F4A7C15ull;
+};
+
+}  // namespace ddm::engine::internal
+
+#endif  // DDM_ENGINE_SRC_MOVED_DOMAIN_H_

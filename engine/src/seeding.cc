@@ -1,0 +1,124 @@
+// Sphere and label-image boundary sampling.
+#include "seeding.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+namespace ddm::engine::internal {
+namespace {
+
+uint64_t SplitMix(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+double DistanceToSphere(const SphereSeed& s, const Vec3& p) {
+  return Norm(p - s.center) - s.radius;
+}
+
+// A hash grid that rejects points closer than `radius` to an accepted one.
+class PoissonFilter {
+ public:
+  explicit PoissonFilter(double radius) : r_(radius), inv_(1.0 / radius) {}
+  bool Accept(const Vec3& p) {
+    const int64_t cx = Cell(p.x), cy = Cell(p.y), cz = Cell(p.z);
+    for (int64_t dz = -1; dz <= 1; ++dz) {
+      for (int64_t dy = -1; dy <= 1; ++dy) {
+        for (int64_t dx = -1; dx <= 1; ++dx) {
+          auto it = cells_.find(Key(cx + dx, cy + dy, cz + dz));
+          if (it == cells_.end()) continue;
+          for (const Vec3& q : it->second) {
+            if (Norm(q - p) < r_) return false;
+          }
+        }
+      }
+    }
+    cells_[Key(cx, cy, cz)].push_back(p);
+    return true;
+  }
+
+ private:
+  int64_t Cell(double v) const { return static_cast<int64_t>(std::floor(v * inv_)); }
+  static uint64_t Key(int64_t x, int64_t y, int64_t z) {
+    return (static_cast<uint64_t>(x & 0x1fffff) << 42) | (static_cast<uint64_t>(y & 0x1fffff) << 21) |
+           static_cast<uint64_t>(z & 0x1fffff);
+  }
+  double r_, inv_;
+  std::unordered_map<uint64_t, std::vector<Vec3>> cells_;
+};
+
+}  // namespace
+
+double HashUnit(uint64_t key) { return (SplitMix(key) >> 11) * (1.0 / 9007199254740992.0); }
+
+int32_t SeedLabelAt(const std::vector<SphereSeed>& seeds, const Vec3& p) {
+  for (const SphereSeed& s : seeds) {
+    if (DistanceToSphere(s, p) < 0) return s.label;
+  }
+  return 0;
+}
+
+std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& seeds, const SizingField& sizing,
+                                const Box3& domain, double jitter) {
+  std::vector<Vec3> points;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (size_t s = 0; s < seeds.size(); ++s) {
+    const SphereSeed& seed = seeds[s];
+    // Spacing at the seed (a sphere small against the sizing field's gradient).
+    const double h = sizing.EdgeLength(seed.center);
+    // Hexagonal packing at spacing h covers (√3/2) h² per point.
+    const double area = 4 * M_PI * seed.radius * seed.radius;
+    const int64_t count = std::max<int64_t>(8, std::llround(area / (std::sqrt(3.0) / 2 * h * h)));
+    for (int64_t i = 0; i < count; ++i) {
+      const double z = 1.0 - (2.0 * i + 1.0) / count;
+      const double rho = std::sqrt(std::max(0.0, 1.0 - z * z));
+      const double phi = golden * i;
+      const uint64_t key = (static_cast<uint64_t>(s) << 40) ^ static_cast<uint64_t>(i);
+      const double r = seed.radius + jitter * h * (2 * HashUnit(key) - 1);
+      const Vec3 p = seed.center + Vec3{rho * std::cos(phi), rho * std::sin(phi), z} * r;
+      if (!domain.Contains(p)) continue;
+      bool boundary = true;
+      for (size_t o = 0; o < seeds.size() && boundary; ++o) {
+        if (o == s) continue;
+        const bool inside = DistanceToSphere(seeds[o], p) < 0;
+        if (inside && (o < s || seeds[o].label == seed.label)) boundary = false;
+      }
+      if (boundary) points.push_back(p);
+    }
+  }
+  return points;
+}
+
+std::vector<Vec3> SampleLabelBoundaries(const LabelGrid& image, const SizingField& sizing,
+                                        const Box3& domain) {
+  std::vector<Vec3> points;
+  PoissonFilter filter(0.6 * sizing.MinEdgeLength());
+  const int nx = image.size[0], ny = image.size[1], nz = image.size[2];
+  uint64_t key = 0;
+  for (int k = 0; k < nz; ++k) {
+    for (int j = 0; j < ny; ++j) {
+      for (int i = 0; i < nx; ++i) {
+        const int32_t l = image.At(i, j, k);
+        const int next[3][3] = {{i + 1, j, k}, {i, j + 1, k}, {i, j, k + 1}};
+        for (int axis = 0; axis < 3; ++axis) {
+          ++key;
+          const int* q = next[axis];
+          if (q[0] >= nx || q[1] >= ny || q[2] >= nz) continue;
+          if (image.At(q[0], q[1], q[2]) == l) continue;
+          // The boundary crosses the segment between the two voxel centres.
+          const double s = 0.3 + 0.4 * HashUnit(key);
+          const Vec3 p = image.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j),
+                                               k + s * (q[2] - k));
+          if (!domain.Contains(p)) continue;
+          if (filter.Accept(p)) points.push_back(p);
+        }
+      }
+    }
+  }
+  return points;
+}
+
+}  // namespace ddm::engine::internal

@@ -1,0 +1,127 @@
+// ddm_engine_demo: evolves a sample deformable model under an analytic field and writes the
+// interface of every k-th iteration as VTK XML PolyData with a ParaView .pvd time series.
+//
+//   ddm_engine_demo --scene=merge --out=demo_out      # two spheres driven into each other
+//   ddm_engine_demo --scene=enright --out=enright     # Enright's deformation test, T = 3
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+#include "ddm/engine/vtk_writer.h"
+
+ABSL_FLAG(std::string, scene, "merge", "merge (two spheres collide and merge) or enright");
+ABSL_FLAG(std::string, out, "ddm_demo", "output directory (created)");
+ABSL_FLAG(int, every, 5, "write every k-th iteration");
+ABSL_FLAG(double, edge_length, 0.0, "target edge length h in domain units (0: scene default)");
+ABSL_FLAG(int, steps, 0, "iterations (0: scene default)");
+
+namespace {
+
+using ddm::engine::Vec3;
+
+// Two rigid halves moving towards the plane x = 0.5 at `speed`.
+class ConvergingField final : public ddm::engine::AnalyticField {
+ public:
+  explicit ConvergingField(double speed) : speed_(speed) {}
+  Vec3 Velocity(const Vec3& p, double) const override {
+    return {p.x < 0.5 ? speed_ : -speed_, 0, 0};
+  }
+  Vec3 Flow(const Vec3& p, double t, double dt) const override {
+    return p + Velocity(p, t) * dt;
+  }
+
+ private:
+  double speed_;
+};
+
+int Run() {
+  const std::string scene = absl::GetFlag(FLAGS_scene);
+  const std::filesystem::path out = absl::GetFlag(FLAGS_out);
+  const int every = std::max(1, absl::GetFlag(FLAGS_every));
+  ddm::engine::ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  std::vector<ddm::engine::SphereSeed> seeds;
+  std::unique_ptr<ddm::engine::VelocityModel> field;
+  int steps = absl::GetFlag(FLAGS_steps);
+  double dt = 0;
+  if (scene == "merge") {
+    options.edge_length = 0.02;
+    seeds = {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 1}};
+    field = std::make_unique<ConvergingField>(0.1);
+    if (steps == 0) steps = 40;
+    dt = 0.1;  // 0.01 per step: the gap of 0.1 closes after 5 steps... and keeps closing.
+  } else if (scene == "enright") {
+    options.edge_length = 0.01;
+    seeds = {{{0.35, 0.35, 0.35}, 0.15, 1}};
+    field = std::make_unique<ddm::engine::EnrightField>(3.0);
+    if (steps == 0) steps = 300;
+    dt = 3.0 / steps;
+  } else {
+    std::fprintf(stderr, "ddm_engine_demo: unknown --scene=%s (merge or enright)\n",
+                 scene.c_str());
+    return 2;
+  }
+  if (absl::GetFlag(FLAGS_edge_length) > 0) options.edge_length = absl::GetFlag(FLAGS_edge_length);
+
+  std::error_code ec;
+  std::filesystem::create_directories(out / "mesh", ec);
+  if (ec) {
+    std::fprintf(stderr, "ddm_engine_demo: cannot create %s: %s\n", out.c_str(),
+                 ec.message().c_str());
+    return 1;
+  }
+  auto model = ddm::engine::DeformableModel::FromSpheres(options, seeds);
+  if (!model.ok()) {
+    std::fprintf(stderr, "ddm_engine_demo: %s\n", model.status().ToString().c_str());
+    return 1;
+  }
+  std::vector<ddm::engine::PvdEntry> series;
+  auto write = [&](const ddm::engine::DeformableModel& m) -> bool {
+    const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", m.iteration());
+    const absl::Status st = ddm::engine::WriteVtp((out / name).string(), m.mesh());
+    if (!st.ok()) {
+      std::fprintf(stderr, "ddm_engine_demo: %s\n", st.ToString().c_str());
+      return false;
+    }
+    series.push_back({m.time(), name});
+    return ddm::engine::WritePvd((out / "evolution.pvd").string(), series).ok();
+  };
+  if (!write(**model)) return 1;
+  for (int i = 1; i <= steps; ++i) {
+    const absl::Status st = (*model)->Step(*field, dt);
+    if (!st.ok()) {
+      std::fprintf(stderr, "ddm_engine_demo: %s\n", st.ToString().c_str());
+      return 1;
+    }
+    const ddm::engine::Snapshot s = (*model)->TakeSnapshot();
+    double volume = 0;
+    int components = 0;
+    for (const auto& l : s.labels) {
+      volume += l.volume;
+      components += l.components;
+    }
+    std::printf("iter %4d  t=%.3f  vertices %6lld  components %d  volume %.6f  %.3f s\n", i,
+                s.time, static_cast<long long>(s.num_vertices), components, volume,
+                s.timings.total);
+    std::fflush(stdout);
+    if ((i % every == 0 || i == steps) && !write(**model)) return 1;
+  }
+  std::printf("wrote %zu meshes and %s (open it in ParaView)\n", series.size(),
+              (out / "evolution.pvd").c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  return Run();
+}

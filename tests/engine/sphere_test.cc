@@ -1,0 +1,80 @@
+// A sphere seed: topology, volume, orientation and edge lengths of the initial interface and
+// after resampling.
+#include <cmath>
+
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+#include "gtest/gtest.h"
+#include "mesh_checks.h"
+
+namespace ddm::engine {
+namespace {
+
+using testing::BoundaryOf;
+using testing::EdgeLengths;
+using testing::EnclosedVolume;
+using testing::NonManifoldEdges;
+using testing::UnmatchedEdges;
+
+// h = r/10; l_min = 0.5 h, l_max = 1.6 h (ModelOptions defaults; l_max > 2 l_min).
+constexpr double kRadius = 0.3;
+constexpr double kH = kRadius / 10;
+
+std::unique_ptr<DeformableModel> MakeSphere() {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = kH;
+  auto model = DeformableModel::FromSpheres(options, {{{0.5, 0.5, 0.5}, kRadius, 1}});
+  EXPECT_TRUE(model.ok()) << model.status();
+  return std::move(model).value();
+}
+
+void ExpectClosedSphere(const DeformableModel& model) {
+  const Snapshot s = model.TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  const LabelStats& l = s.labels[0];
+  EXPECT_EQ(l.label, 1);
+  EXPECT_EQ(l.components, 1);
+  EXPECT_EQ(l.euler_characteristic, 2);
+  const double exact = 4.0 / 3.0 * M_PI * std::pow(kRadius, 3);
+  EXPECT_NEAR(l.volume / exact, 1.0, 0.01);
+  // A closed, oriented 2-manifold whose enclosed volume is the region's volume.
+  const auto tris = BoundaryOf(s.mesh, 1);
+  EXPECT_EQ(UnmatchedEdges(tris), 0);
+  EXPECT_EQ(NonManifoldEdges(tris), 0);
+  EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9);
+  EXPECT_TRUE(model.IsValid());
+}
+
+TEST(SphereTest, InitialInterfaceIsAClosedSphere) {
+  auto model = MakeSphere();
+  ExpectClosedSphere(*model);
+  // Every vertex lies on the sphere (up to the seed jitter of 5% of h).
+  for (const Vec3& p : model->mesh().positions) {
+    EXPECT_NEAR(Norm(p - Vec3{0.5, 0.5, 0.5}), kRadius, 0.05 * kH + 1e-12);
+  }
+}
+
+TEST(SphereTest, ResampledEdgesStayWithinBounds) {
+  auto model = MakeSphere();
+  const TranslationField still({0, 0, 0});
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(model->Step(still, 0.0).ok());
+    ExpectClosedSphere(*model);
+    const std::vector<double> lengths = EdgeLengths(model->mesh());
+    ASSERT_FALSE(lengths.empty());
+    const double l_min = model->options().min_edge_ratio * kH;
+    const double l_max = model->options().max_edge_ratio * kH;
+    int inside = 0;
+    double longest = 0;
+    for (const double l : lengths) {
+      inside += l >= l_min && l <= l_max;
+      longest = std::max(longest, l);
+    }
+    EXPECT_GE(static_cast<double>(inside) / lengths.size(), 0.99) << "iteration " << i + 1;
+    EXPECT_LE(longest, 2 * l_max);
+  }
+}
+
+}  // namespace
+}  // namespace ddm::engine
