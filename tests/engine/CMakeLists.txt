@@ -8,3 +8,5 @@ function(ddm_engine_test name)
 endfunction()
 
 ddm_engine_test(sphere_test)
+ddm_engine_test(rigid_motion_test)
+ddm_engine_test(topology_test)

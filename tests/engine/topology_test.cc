@@ -1,0 +1,144 @@
+// Topology changes: merges, splits, genus and triple junctions.
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+#include "gtest/gtest.h"
+#include "mesh_checks.h"
+#include "test_fields.h"
+
+namespace ddm::engine {
+namespace {
+
+using testing::BoundaryOf;
+using testing::EnclosedVolume;
+using testing::UnmatchedEdges;
+
+ModelOptions UnitCube(double h) {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = h;
+  return options;
+}
+
+// Every label's boundary is closed and consistently oriented and encloses the label's volume.
+void ExpectWatertight(const Snapshot& s) {
+  for (const LabelStats& l : s.labels) {
+    const auto tris = BoundaryOf(s.mesh, l.label);
+    EXPECT_EQ(UnmatchedEdges(tris), 0) << "label " << l.label;
+    EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9) << "label " << l.label;
+  }
+}
+
+TEST(TopologyTest, TwoSpheresDrivenIntoEachOtherMerge) {
+  auto model = DeformableModel::FromSpheres(
+      UnitCube(0.02), {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 1}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  ASSERT_EQ((*model)->TakeSnapshot().Find(1)->components, 2);
+  // The gap of 0.1 closes after five steps; the small background pockets trapped at first
+  // contact (cavities: the Euler characteristic goes up) collapse within a few more.
+  const testing::ConvergingField field(0.5, 1.0);
+  for (int i = 0; i < 12; ++i) ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+  const Snapshot s = (*model)->TakeSnapshot();
+  const LabelStats* l = s.Find(1);
+  ASSERT_NE(l, nullptr);
+  EXPECT_EQ(l->components, 1);
+  EXPECT_EQ(l->euler_characteristic, 2);  // One sphere-like surface.
+  EXPECT_GT(s.counters.removed_vertices + s.counters.merges, 0);
+  ExpectWatertight(s);
+  EXPECT_TRUE((*model)->IsValid());
+}
+
+TEST(TopologyTest, PinchedDumbbellSplits) {
+  std::vector<SphereSeed> seeds = {{{0.3, 0.5, 0.5}, 0.14, 1}, {{0.7, 0.5, 0.5}, 0.14, 1}};
+  for (double x = 0.3; x <= 0.7 + 1e-9; x += 0.02) seeds.push_back({{x, 0.5, 0.5}, 0.07, 1});
+  auto model = DeformableModel::FromSpheres(UnitCube(0.02), seeds);
+  ASSERT_TRUE(model.ok()) << model.status();
+  Snapshot s = (*model)->TakeSnapshot();
+  ASSERT_EQ(s.Find(1)->components, 1);
+  ASSERT_EQ(s.Find(1)->euler_characteristic, 2);
+  const testing::PinchField field(0.5, 0.5, 0.06, 1.0);
+  int steps = 0;
+  for (; steps < 30 && s.Find(1)->components == 1; ++steps) {
+    ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+    s = (*model)->TakeSnapshot();
+  }
+  const LabelStats* l = s.Find(1);
+  EXPECT_EQ(l->components, 2) << "after " << steps << " steps";
+  EXPECT_EQ(l->euler_characteristic, 4);  // Two spheres.
+  ExpectWatertight(s);
+  EXPECT_TRUE((*model)->IsValid());
+}
+
+TEST(TopologyTest, TorusKeepsEulerCharacteristicZero) {
+  // A torus (ring radius R, tube radius r) sampled on a jittered parametric lattice.
+  const double R = 0.25, r = 0.1, h = 0.02;
+  const Vec3 c{0.5, 0.5, 0.5};
+  std::vector<Vec3> points;
+  const int nu = static_cast<int>(2 * M_PI * (R + r) / h), nv = static_cast<int>(2 * M_PI * r / h);
+  for (int i = 0; i < nu; ++i) {
+    for (int j = 0; j < nv; ++j) {
+      const double u = 2 * M_PI * (i + 0.5 * (j % 2)) / nu, v = 2 * M_PI * j / nv;
+      const double rr = r * (1 + 0.01 * std::sin(7.0 * i + 3.0 * j));
+      points.push_back(c + Vec3{(R + rr * std::cos(v)) * std::cos(u),
+                                (R + rr * std::cos(v)) * std::sin(u), rr * std::sin(v)});
+    }
+  }
+  auto inside = [&](const Vec3& p) {
+    const Vec3 q = p - c;
+    const double d = std::hypot(q.x, q.y) - R;
+    return d * d + q.z * q.z < r * r ? 1 : 0;
+  };
+  auto model = DeformableModel::FromPoints(UnitCube(h), points, inside);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const RotationField field(c, {1, 1, 0}, 1.0);
+  for (int i = 0; i <= 20; ++i) {
+    const Snapshot s = (*model)->TakeSnapshot();
+    const LabelStats* l = s.Find(1);
+    ASSERT_NE(l, nullptr);
+    EXPECT_EQ(l->components, 1) << "iteration " << i;
+    EXPECT_EQ(l->euler_characteristic, 0) << "iteration " << i;
+    if (i < 20) ASSERT_TRUE((*model)->Step(field, 0.02).ok());
+  }
+  ExpectWatertight((*model)->TakeSnapshot());
+  EXPECT_TRUE((*model)->IsValid());
+}
+
+// Edges around which at least three different labels meet.
+int TripleJunctionEdges(const InterfaceMesh& m) {
+  std::map<std::pair<uint32_t, uint32_t>, std::set<int32_t>> labels;
+  for (size_t t = 0; t < m.num_triangles(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = m.triangles[t][k], b = m.triangles[t][(k + 1) % 3];
+      if (a > b) std::swap(a, b);
+      labels[{a, b}].insert(m.triangle_labels[t][0]);
+      labels[{a, b}].insert(m.triangle_labels[t][1]);
+    }
+  }
+  int n = 0;
+  for (const auto& [e, s] : labels) n += s.size() >= 3;
+  return n;
+}
+
+TEST(TopologyTest, ThreeLabelsInContactHaveTripleJunctions) {
+  // Three overlapping balls (the first listed wins where they overlap), then rotated.
+  auto model = DeformableModel::FromSpheres(UnitCube(0.02), {{{0.37, 0.42, 0.5}, 0.17, 1},
+                                                             {{0.63, 0.42, 0.5}, 0.17, 2},
+                                                             {{0.5, 0.645, 0.5}, 0.17, 3}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const RotationField field({0.5, 0.5, 0.5}, {0.3, 0.2, 1.0}, 2.0);
+  for (int i = 0; i <= 10; ++i) {
+    const Snapshot s = (*model)->TakeSnapshot();
+    ASSERT_EQ(s.labels.size(), 3u) << "iteration " << i;
+    for (const LabelStats& l : s.labels) EXPECT_EQ(l.components, 1) << "label " << l.label;
+    EXPECT_GT(TripleJunctionEdges(s.mesh), 10) << "iteration " << i;
+    ExpectWatertight(s);
+    if (i < 10) ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+  }
+  EXPECT_TRUE((*model)->IsValid());
+}
+
+}  // namespace
+}  // namespace ddm::engine
