@@ -133,8 +133,9 @@ struct DeformableModel::Impl {
     out->insert(insert_buffer.begin(), insert_buffer.end());
   }
 
-  // Cells with a frame vertex, or whose circumcentre is outside the domain, are background;
-  // the others get `label_at(circumcentre, cell)`.
+  // Cells with a frame vertex are background; the others get `label_at(x, cell)` where x is
+  // their circumcentre projected onto the domain (cells near the box's faces have theirs
+  // outside it, and the box's faces cut the objects that touch them).
   template <typename LabelFn>
   void LabelCells(Delaunay* t, LabelFn&& label_at) {
     for (auto c = t->finite_cells_begin(); c != t->finite_cells_end(); ++c) {
@@ -144,7 +145,7 @@ struct DeformableModel::Impl {
       if (!frame_cell) {
         const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
                                             c->vertex(2)->point(), c->vertex(3)->point());
-        if (options.domain.Contains(ToVec(cc))) label = label_at(cc, c);
+        label = label_at(ToPoint(options.domain.Clamp(ToVec(cc))), c);
       }
       c->info().label = label;
     }
@@ -275,6 +276,7 @@ struct DeformableModel::Impl {
     const auto t2 = Clock::now();
     // (3) Resample interface edges.
     resampler.Run(mesh, moved_mesh, attributes, *sizing, options, &next_id, &sample, &counters);
+    for (Vec3& p : sample.positions) p = options.domain.Clamp(p);  // Curved splits may bulge.
     const auto t3 = Clock::now();
     try {
       // (4) Ω_{n+1}: the moved cells, without the inverted ones.

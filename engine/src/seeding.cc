@@ -61,9 +61,19 @@ int32_t SeedLabelAt(const std::vector<SphereSeed>& seeds, const Vec3& p) {
   return 0;
 }
 
-std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& seeds, const SizingField& sizing,
-                                const Box3& domain, double jitter) {
+std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds,
+                                const SizingField& sizing, const Box3& domain, double jitter) {
+  // Exact duplicates add nothing (and would hide each other's samples).
+  std::vector<SphereSeed> seeds;
+  for (const SphereSeed& s : all_seeds) {
+    bool duplicate = false;
+    for (const SphereSeed& t : seeds) {
+      duplicate |= t.center == s.center && t.radius == s.radius && t.label == s.label;
+    }
+    if (!duplicate) seeds.push_back(s);
+  }
   std::vector<Vec3> points;
+  PoissonFilter filter(0.5 * sizing.MinEdgeLength());
   const double golden = M_PI * (3.0 - std::sqrt(5.0));
   for (size_t s = 0; s < seeds.size(); ++s) {
     const SphereSeed& seed = seeds[s];
@@ -79,14 +89,15 @@ std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& seeds, const Sizi
       const uint64_t key = (static_cast<uint64_t>(s) << 40) ^ static_cast<uint64_t>(i);
       const double r = seed.radius + jitter * h * (2 * HashUnit(key) - 1);
       const Vec3 p = seed.center + Vec3{rho * std::cos(phi), rho * std::sin(phi), z} * r;
-      if (!domain.Contains(p)) continue;
       bool boundary = true;
       for (size_t o = 0; o < seeds.size() && boundary; ++o) {
         if (o == s) continue;
         const bool inside = DistanceToSphere(seeds[o], p) < 0;
         if (inside && (o < s || seeds[o].label == seed.label)) boundary = false;
       }
-      if (boundary) points.push_back(p);
+      // Samples outside the domain are projected onto its boundary (where they sample the
+      // ball's cut by the box), then thinned so that no two are closer than h/2.
+      if (boundary && filter.Accept(domain.Clamp(p))) points.push_back(domain.Clamp(p));
     }
   }
   return points;

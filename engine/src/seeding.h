@@ -19,8 +19,9 @@ double HashUnit(uint64_t key);
 int32_t SeedLabelAt(const std::vector<SphereSeed>& seeds, const Vec3& p);
 
 // Samples of every seed's sphere at spacing h (a Fibonacci lattice with a radial jitter of
-// `jitter`*h). Samples outside `domain` are dropped, and so are those that are not on the
-// boundary of the seeds' union: inside an earlier seed, or inside a later seed of the same label.
+// `jitter`*h), without those that are not on the boundary of the seeds' union (inside an
+// earlier seed, or inside a later seed of the same label). Samples outside `domain` are
+// projected onto its boundary; samples closer than h/2 to an earlier one are dropped.
 std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& seeds, const SizingField& sizing,
                                 const Box3& domain, double jitter);
 

@@ -48,7 +48,8 @@ class EnrightField final : public AnalyticField {
 // Mean-curvature flow, v = Δx: the cotangent Laplace–Beltrami operator of the position over the
 // interface facets around each vertex, i.e. minus the gradient of the total interface area
 // divided by the vertex's barycentric area. Valid at triple-junction (non-manifold) vertices.
-// A sphere of radius r0 follows r(t) = sqrt(r0² − 4t). Explicit Euler: stable for dt ≲ 0.1 h².
+// A sphere of radius r0 follows r(t) = sqrt(r0² − 4t). Explicit Euler: accurate and stable
+// for dt ≲ 0.05 h² with the default l_min = 0.5 h (at 0.1 h² a sphere lags by ~2% at r = 3h).
 class MeanCurvatureFlow final : public VelocityModel {
  public:
   // `weight` scales the velocity (dimensionless).

@@ -1,0 +1,142 @@
+// Degenerate inputs: co-spherical grid points, duplicates, seeds touching the domain box, an
+// object pushed out of the box. The triangulation stays valid and labels stay consistent.
+#include <cmath>
+
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+#include "gtest/gtest.h"
+#include "mesh_checks.h"
+
+namespace ddm::engine {
+namespace {
+
+using testing::BoundaryOf;
+using testing::EnclosedVolume;
+using testing::UnmatchedEdges;
+
+ModelOptions UnitCube(double h) {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = h;
+  return options;
+}
+
+void ExpectConsistent(const DeformableModel& model) {
+  EXPECT_TRUE(model.IsValid());
+  const Snapshot s = model.TakeSnapshot();
+  for (const LabelStats& l : s.labels) {
+    const auto tris = BoundaryOf(s.mesh, l.label);
+    EXPECT_EQ(UnmatchedEdges(tris), 0) << "label " << l.label;
+    EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9) << "label " << l.label;
+  }
+}
+
+// The boundary of a cube of side 0.4 sampled on a regular lattice: every 8 neighbours are
+// co-spherical and circumcentres land exactly on facets.
+std::vector<Vec3> CubeLattice(double spacing) {
+  std::vector<Vec3> points;
+  const int n = static_cast<int>(std::lround(0.4 / spacing));
+  for (int i = 0; i <= n; ++i) {
+    for (int j = 0; j <= n; ++j) {
+      for (int k = 0; k <= n; ++k) {
+        if (i != 0 && j != 0 && k != 0 && i != n && j != n && k != n) continue;
+        points.push_back({0.3 + i * spacing, 0.3 + j * spacing, 0.3 + k * spacing});
+      }
+    }
+  }
+  return points;
+}
+
+int32_t InCube(const Vec3& p) {
+  return p.x > 0.3 && p.x < 0.7 && p.y > 0.3 && p.y < 0.7 && p.z > 0.3 && p.z < 0.7 ? 1 : 0;
+}
+
+TEST(DegenerateInputTest, CoSphericalGridPoints) {
+  auto model = DeformableModel::FromPoints(UnitCube(0.04), CubeLattice(0.04), InCube);
+  ASSERT_TRUE(model.ok()) << model.status();
+  Snapshot s = (*model)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  EXPECT_NEAR(s.labels[0].volume, 0.064, 1e-12);  // Exactly the cube.
+  EXPECT_EQ(s.labels[0].euler_characteristic, 2);
+  ExpectConsistent(**model);
+  // Translate by whole lattice steps: the points stay on a (moved) lattice.
+  const TranslationField field({1, 0, 0});
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE((*model)->Step(field, 0.02).ok());
+    ExpectConsistent(**model);
+  }
+  s = (*model)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  EXPECT_NEAR(s.labels[0].volume, 0.064, 0.064 * 0.01);
+  EXPECT_EQ(s.labels[0].components, 1);
+}
+
+TEST(DegenerateInputTest, DuplicatePointsAndSeeds) {
+  std::vector<Vec3> points = CubeLattice(0.05);
+  const size_t n = points.size();
+  for (size_t i = 0; i < n; ++i) points.push_back(points[i]);
+  auto model = DeformableModel::FromPoints(UnitCube(0.05), points, InCube);
+  ASSERT_TRUE(model.ok()) << model.status();
+  EXPECT_EQ((*model)->mesh().num_vertices(), n);
+  ExpectConsistent(**model);
+
+  const SphereSeed seed{{0.5, 0.5, 0.5}, 0.2, 1};
+  auto twice = DeformableModel::FromSpheres(UnitCube(0.03), {seed, seed});
+  auto once = DeformableModel::FromSpheres(UnitCube(0.03), {seed});
+  ASSERT_TRUE(twice.ok() && once.ok());
+  EXPECT_EQ((*twice)->mesh().num_vertices(), (*once)->mesh().num_vertices());
+  EXPECT_DOUBLE_EQ((*twice)->TakeSnapshot().labels[0].volume,
+                   (*once)->TakeSnapshot().labels[0].volume);
+  ExpectConsistent(**twice);
+}
+
+TEST(DegenerateInputTest, SeedTouchingTheDomainBox) {
+  // A ball centred on the face x = 0 and one sticking out of a corner.
+  auto model = DeformableModel::FromSpheres(
+      UnitCube(0.03), {{{0.0, 0.5, 0.5}, 0.25, 1}, {{0.95, 0.95, 0.95}, 0.2, 2}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  ExpectConsistent(**model);
+  const Snapshot s = (*model)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 2u);
+  // The parts inside the box: half a ball, and a ball cut by three faces (mostly inside).
+  const double half = 0.5 * 4.0 / 3.0 * M_PI * std::pow(0.25, 3);
+  EXPECT_GT(s.labels[0].volume, 0.9 * half);
+  EXPECT_LT(s.labels[0].volume, 1.0 * half);
+  EXPECT_EQ(s.labels[0].components, 1);
+  EXPECT_EQ(s.labels[1].components, 1);
+  for (const Vec3& p : s.mesh.positions) EXPECT_TRUE(UnitCube(0.03).domain.Contains(p));
+}
+
+TEST(DegenerateInputTest, ObjectPushedOutOfTheBox) {
+  auto model = DeformableModel::FromSpheres(UnitCube(0.03), {{{0.7, 0.5, 0.5}, 0.2, 1}});
+  ASSERT_TRUE(model.ok());
+  const double v0 = (*model)->TakeSnapshot().labels[0].volume;
+  const TranslationField field({1, 0, 0});
+  double previous = v0;
+  for (int i = 0; i < 40; ++i) {
+    ASSERT_TRUE((*model)->Step(field, 0.02).ok()) << "iteration " << i + 1;
+    ExpectConsistent(**model);
+    for (const Vec3& p : (*model)->mesh().positions) {
+      ASSERT_TRUE(UnitCube(0.03).domain.Contains(p));
+    }
+    const Snapshot s = (*model)->TakeSnapshot();
+    const double v = s.labels.empty() ? 0.0 : s.labels[0].volume;
+    EXPECT_LE(v, previous * 1.01 + 1e-12) << "iteration " << i + 1;  // Squashed, never grown.
+    previous = v;
+  }
+  // Pushed 0.8 to the right: everything was flattened against the face x = 1.
+  EXPECT_LT(previous, 0.05 * v0);
+}
+
+TEST(DegenerateInputTest, EmptyModel) {
+  auto model = DeformableModel::FromSpheres(UnitCube(0.05), {});
+  ASSERT_TRUE(model.ok());
+  EXPECT_EQ((*model)->mesh().num_vertices(), 0u);
+  EXPECT_TRUE((*model)->TakeSnapshot().labels.empty());
+  ASSERT_TRUE((*model)->Step(TranslationField({1, 0, 0}), 0.1).ok());
+  EXPECT_TRUE((*model)->IsValid());
+  EXPECT_EQ((*model)->LabelAt({0.5, 0.5, 0.5}), 0);
+}
+
+}  // namespace
+}  // namespace ddm::engine

@@ -1,0 +1,75 @@
+// The same input gives the same output, bit for bit, and label images initialise models.
+#include <cmath>
+
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+#include "gtest/gtest.h"
+#include "test_fields.h"
+
+namespace ddm::engine {
+namespace {
+
+Snapshot RunScenario() {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = 0.025;
+  auto model = DeformableModel::FromSpheres(
+      options, {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 2}});
+  EXPECT_TRUE(model.ok());
+  const testing::ConvergingField field(0.5, 1.0);
+  for (int i = 0; i < 10; ++i) EXPECT_TRUE((*model)->Step(field, 0.01).ok());
+  return (*model)->TakeSnapshot();
+}
+
+TEST(DeterminismTest, SameInputSameOutput) {
+  const Snapshot a = RunScenario();
+  const Snapshot b = RunScenario();
+  EXPECT_GT(a.counters.merges + a.counters.removed_vertices + a.counters.inverted_cells, 0);
+  ASSERT_EQ(a.mesh.ids, b.mesh.ids);
+  ASSERT_EQ(a.mesh.num_vertices(), b.mesh.num_vertices());
+  for (size_t i = 0; i < a.mesh.num_vertices(); ++i) {
+    EXPECT_TRUE(a.mesh.positions[i] == b.mesh.positions[i]) << "vertex " << i;
+  }
+  EXPECT_EQ(a.mesh.triangles, b.mesh.triangles);
+  EXPECT_EQ(a.mesh.triangle_labels, b.mesh.triangle_labels);
+  ASSERT_EQ(a.labels.size(), b.labels.size());
+  for (size_t l = 0; l < a.labels.size(); ++l) {
+    EXPECT_EQ(a.labels[l].volume, b.labels[l].volume);
+  }
+}
+
+TEST(LabelGridTest, BallImageInitialisesABall) {
+  // A 40³ image with 1 mm voxels, an oblique frame, a ball of radius 12 mm labelled 3.
+  LabelGrid grid;
+  grid.size = {40, 40, 40};
+  grid.origin = {-10, 5, 20};
+  grid.spacing = {1, 1, 1};
+  const double c = std::cos(0.3), s = std::sin(0.3);
+  grid.direction = {c, -s, 0, s, c, 0, 0, 0, 1};
+  const Vec3 center = grid.IndexToPhysical(19.5, 19.5, 19.5);
+  grid.labels.resize(40 * 40 * 40);
+  for (int k = 0; k < 40; ++k) {
+    for (int j = 0; j < 40; ++j) {
+      for (int i = 0; i < 40; ++i) {
+        const bool in = Norm(grid.IndexToPhysical(i, j, k) - center) < 12;
+        grid.labels[(k * 40 + j) * 40 + i] = in ? 3 : 0;
+      }
+    }
+  }
+  ModelOptions options;
+  options.domain = grid.PhysicalBounds();
+  options.edge_length = 1.5;
+  auto model = DeformableModel::FromLabelGrid(options, grid);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const Snapshot snap = (*model)->TakeSnapshot();
+  ASSERT_EQ(snap.labels.size(), 1u);
+  EXPECT_EQ(snap.labels[0].label, 3);
+  EXPECT_EQ(snap.labels[0].components, 1);
+  EXPECT_EQ(snap.labels[0].euler_characteristic, 2);
+  EXPECT_NEAR(snap.labels[0].volume / (4.0 / 3.0 * M_PI * 12 * 12 * 12), 1.0, 0.05);
+  EXPECT_EQ((*model)->LabelAt(center), 3);
+  EXPECT_TRUE((*model)->IsValid());
+}
+
+}  // namespace
+}  // namespace ddm::engine
