@@ -19,7 +19,7 @@
 
 ABSL_FLAG(std::string, scene, "merge", "merge (two spheres collide and merge) or enright");
 ABSL_FLAG(std::string, out, "ddm_demo", "output directory (created)");
-ABSL_FLAG(int, every, 5, "write every k-th iteration");
+ABSL_FLAG(int, every, 2, "write every k-th iteration");
 ABSL_FLAG(double, edge_length, 0.0, "target edge length h in domain units (0: scene default)");
 ABSL_FLAG(int, steps, 0, "iterations (0: scene default)");
 
@@ -56,8 +56,8 @@ int Run() {
     options.edge_length = 0.02;
     seeds = {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 1}};
     field = std::make_unique<ConvergingField>(0.1);
-    if (steps == 0) steps = 40;
-    dt = 0.1;  // 0.01 per step: the gap of 0.1 closes after 5 steps... and keeps closing.
+    if (steps == 0) steps = 16;
+    dt = 0.1;  // 0.01 per step: the gap of 0.1 closes at step 5, the contact grows after.
   } else if (scene == "enright") {
     options.edge_length = 0.01;
     seeds = {{{0.35, 0.35, 0.35}, 0.15, 1}};
@@ -92,6 +92,8 @@ int Run() {
       return false;
     }
     series.push_back({m.time(), name});
+    std::printf("wrote %s: %zu points, %zu triangles\n", name.c_str(), m.mesh().num_vertices(),
+                m.mesh().num_triangles());
     return ddm::engine::WritePvd((out / "evolution.pvd").string(), series).ok();
   };
   if (!write(**model)) return 1;

@@ -15,3 +15,9 @@ ddm_engine_test(degenerate_input_test)
 ddm_engine_test(validation_test)
 ddm_engine_test(determinism_test)
 target_link_libraries(validation_test PRIVATE GTest::gmock)
+
+# The demo's output parses back with a real VTK reader (Debian's python3-vtk9).
+add_test(NAME engine_demo_vtp_readback
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/demo_vtp_readback_test.py
+                 $<TARGET_FILE:ddm_engine_demo> ${CMAKE_CURRENT_BINARY_DIR}/demo_readback_out)
+set_tests_properties(engine_demo_vtp_readback PROPERTIES TIMEOUT 300)
