@@ -2,7 +2,10 @@
 // snapshots and validity checks.
 #include "ddm/engine/deformable_model.h"
 
+#include <CGAL/Spatial_sort_traits_adapter_3.h>
 #include <CGAL/Triangulation_utils_3.h>
+#include <CGAL/hilbert_sort.h>
+#include <CGAL/property_map.h>
 
 #include <algorithm>
 #include <array>
@@ -109,6 +112,8 @@ struct DeformableModel::Impl {
   std::vector<std::pair<Point, VertexInfo>> insert_buffer;
   std::vector<CellHandle> cells;
   std::vector<VertexHandle> useless;
+  std::vector<std::pair<Point, CellHandle>> queries;
+  std::vector<uint8_t> on_interface;  // By slot.
 
   explicit Impl(const ModelOptions& o) : options(o) {
     sizing = o.sizing ? o.sizing : std::make_shared<UniformSizing>(o.edge_length);
@@ -151,18 +156,53 @@ struct DeformableModel::Impl {
     }
   }
 
+  // Labels the cells of `next` by Ω_{n+1} at their circumcentres (projected onto the domain).
+  // Circumcentres are visited in Hilbert order, each walk starting where the previous one
+  // ended, so that walks stay short (interior cells' circumcentres are far from their vertices).
+  void LabelByMovedDomain(Delaunay* next) {
+    queries.clear();
+    for (auto c = next->finite_cells_begin(); c != next->finite_cells_end(); ++c) {
+      c->info().label = 0;
+      bool frame_cell = false;
+      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < kNumFrame;
+      if (frame_cell) continue;
+      const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
+                                          c->vertex(2)->point(), c->vertex(3)->point());
+      queries.push_back({ToPoint(options.domain.Clamp(ToVec(cc))), c});
+    }
+    using Map = CGAL::First_of_pair_property_map<std::pair<Point, CellHandle>>;
+    CGAL::hilbert_sort(queries.begin(), queries.end(),
+                       CGAL::Spatial_sort_traits_adapter_3<internal::Kernel, Map>());
+    CellHandle hint;
+    for (auto& [x, c] : queries) {
+      if (hint == CellHandle()) {
+        // Start from an old cell around the vertex that one of c's vertices came from.
+        hint = verts[c->vertex(0)->info().origin]->cell();
+        if (tr.is_infinite(hint)) hint = hint->neighbor(hint->index(tr.infinite_vertex()));
+      }
+      c->info().label = omega.LabelAt(x, &hint, &counters);
+    }
+  }
+
   // Removes every non-frame vertex whose incident cells all carry one label; the cells that
   // fill its hole take that label, so the interface is unchanged.
   void RemoveUselessVertices() {
+    // A vertex is useful iff it is on an interface facet: mark those in one pass over cells.
+    // Slots index the point sample here (every vertex has its own).
+    on_interface.assign(kNumFrame + sample.positions.size(), 0);
+    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+      const int32_t lc = c->info().label;
+      for (int i = 0; i < 4; ++i) {
+        const CellHandle n = c->neighbor(i);
+        if (n->info().label == lc) continue;
+        for (int k = 0; k < 4; ++k) {
+          if (k != i) on_interface[c->vertex(k)->info().slot] = 1;
+        }
+      }
+    }
     useless.clear();
     for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
-      if (v->info().slot < kNumFrame) continue;
-      cells.clear();
-      tr.incident_cells(v, std::back_inserter(cells));
-      const int32_t l = cells.front()->info().label;
-      bool same = true;
-      for (const CellHandle& c : cells) same &= c->info().label == l;
-      if (same) useless.push_back(v);
+      if (v->info().slot >= kNumFrame && !on_interface[v->info().slot]) useless.push_back(v);
     }
     for (const VertexHandle& v : useless) {
       const int32_t l = v->cell()->info().label;
@@ -279,21 +319,18 @@ struct DeformableModel::Impl {
     for (Vec3& p : sample.positions) p = options.domain.Clamp(p);  // Curved splits may bulge.
     const auto t3 = Clock::now();
     try {
-      // (4) Ω_{n+1}: the moved cells, without the inverted ones.
-      omega.Build(tr, moved, &counters);
+      // (4) Ω_{n+1}: the moved cells, without the inverted ones. The old triangulation is
+      // discarded after this iteration, so its vertices simply take their moved positions.
+      for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+        verts[kNumFrame + i]->set_point(moved[kNumFrame + i]);
+      }
+      omega.Build(tr, &counters);
       const auto t4 = Clock::now();
       // (5) The Delaunay triangulation of E_{n+1}, labelled by Ω_{n+1} at circumcentres.
       Delaunay next;
       Triangulate(sample, &next);
       const auto t5 = Clock::now();
-      LabelCells(&next, [&](const Point& cc, CellHandle c) {
-        // Walk from an old cell around the vertex that one of c's vertices came from.
-        uint32_t origin = kNoSlot;
-        for (int i = 0; i < 4 && origin == kNoSlot; ++i) origin = c->vertex(i)->info().origin;
-        CellHandle start = verts[origin]->cell();
-        if (tr.is_infinite(start)) start = start->neighbor(start->index(tr.infinite_vertex()));
-        return omega.LabelAt(cc, start, &counters);
-      });
+      LabelByMovedDomain(&next);
       const auto t6 = Clock::now();
       // (6) Remove useless vertices.
       tr.swap(next);
@@ -309,6 +346,11 @@ struct DeformableModel::Impl {
       timings.cleanup = Seconds(t6, t7);
       timings.interface = Seconds(t7, t8);
     } catch (const std::exception& e) {
+      if (!verts.empty()) {  // Still the old triangulation: put its points back.
+        for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+          verts[kNumFrame + i]->set_point(ToPoint(mesh.positions[i]));
+        }
+      }
       return absl::InternalError(absl::StrCat("iteration ", iteration + 1, ": ", e.what()));
     }
     timings.velocity = Seconds(t0, t1);

@@ -28,10 +28,8 @@ Box3 CellBox(const Point& a, const Point& b, const Point& c, const Point& d) {
 
 }  // namespace
 
-void MovedDomain::Build(const Delaunay& tr, const std::vector<Point>& moved,
-                        StepCounters* counters) {
+void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   tr_ = &tr;
-  moved_ = &moved;
   inverted_.clear();
   overlap_.clear();
   labelled_.clear();
@@ -129,7 +127,7 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
   return best;
 }
 
-int32_t MovedDomain::LabelAt(const Point& x, CellHandle start, StepCounters* counters) {
+int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* counters) {
   // Inside an inverted cell: several positive cells overlap here.
   if (!inverted_grid_.empty()) {
     const Vec3 xv = ToVec(x);
@@ -145,16 +143,18 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle start, StepCounters* cou
   }
   // Elsewhere exactly one positive moved cell contains x: walk to it. The facet tried first is
   // chosen pseudo-randomly (deterministic sequence) so that the walk cannot cycle for ever.
-  CellHandle c = start;
+  CellHandle c = *hint;
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     if (tr_->is_infinite(c)) break;
     rng_ = rng_ * 6364136223846793005ull + 1442695040888963407ull;
     const int i = Separating(c, x, static_cast<unsigned>(rng_ >> 62));
     if (i < 0) {
-      if (c->info().moved > 0) return c->info().label;
-      break;  // Cannot happen for non-positive cells (their four signs cannot all agree).
+      if (c->info().moved <= 0) break;  // Not for non-positive cells: their signs disagree.
+      *hint = c;
+      return c->info().label;
     }
     c = c->neighbor(i);
+    ++counters->walk_steps;
   }
   // The walk did not settle (tangled neighbourhood): answer from all labelled cells.
   ++counters->walk_fallbacks;

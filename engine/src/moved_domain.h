@@ -21,12 +21,14 @@ namespace ddm::engine::internal {
 // perturbation (predicates.h), so every answer is exact and deterministic.
 class MovedDomain {
  public:
-  // Computes the moved orientation of every finite cell of `tr` (stored in the cells' info) and
-  // indexes the inverted ones. `moved[slot]` is the moved position of the vertex in `slot`.
-  void Build(const Delaunay& tr, const std::vector<Point>& moved, StepCounters* counters);
+  // Computes the orientation of every finite cell of `tr`, whose vertices already carry their
+  // moved positions (so it is no longer a valid Delaunay triangulation), stores it in the
+  // cells' info and indexes the inverted cells.
+  void Build(const Delaunay& tr, StepCounters* counters);
 
-  // Label of Ω_{n+1} at `x`, walking from the old cell `start`.
-  int32_t LabelAt(const Point& x, CellHandle start, StepCounters* counters);
+  // Label of Ω_{n+1} at `x`, walking from the old cell `*hint`; on return `*hint` is the moved
+  // cell that contains x when the walk found one (a good start for a nearby query).
+  int32_t LabelAt(const Point& x, CellHandle* hint, StepCounters* counters);
 
  private:
   // +1 when x lies in the moved cell c (perturbed), else the index of a facet that separates.
@@ -34,10 +36,9 @@ class MovedDomain {
   bool Contains(CellHandle c, const Point& x) const;
   int32_t LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
                             StepCounters* counters) const;
-  const Point& P(CellHandle c, int i) const { return (*moved_)[c->vertex(i)->info().slot]; }
+  static const Point& P(CellHandle c, int i) { return c->vertex(i)->point(); }
 
   const Delaunay* tr_ = nullptr;
-  const std::vector<Point>* moved_ = nullptr;
   std::vector<CellHandle> inverted_;  // Inverted moved cells.
   BoxGrid inverted_grid_;             // Over inverted_.
   std::vector<CellHandle> overlap_;   // Positive labelled cells overlapping inverted buckets.

@@ -40,6 +40,7 @@ struct StepCounters {
   int64_t removed_vertices = 0;      // Useless vertices removed (all incident cells alike).
   int64_t inverted_cells = 0;        // Moved cells with non-positive orientation (dropped).
   int64_t ambiguous_queries = 0;     // Circumcentres inside inverted moved cells (overlaps).
+  int64_t walk_steps = 0;            // Cells visited by the circumcentre walks in all.
   int64_t walk_fallbacks = 0;        // Walks that did not settle and used the grid instead.
   int64_t collisions = 0;            // Circumcentres covered by two different labels.
 };

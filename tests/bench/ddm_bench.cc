@@ -1,0 +1,222 @@
+// ddm_bench: the engine's benchmarks, printed as tables (and as JSON with --json=FILE).
+//
+//   ddm_bench iteration   one iteration vs interface vertex count, per step, and its ratio to a
+//                         bare CGAL Delaunay build of the same points measured in the same run
+//   ddm_bench enright     Enright's deformation test: volume change at T/2 and T per edge length
+#include <CGAL/Delaunay_triangulation_3.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/velocity_fields.h"
+
+ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
+ABSL_FLAG(int, repeats, 7, "iteration: iterations measured per size (median reported)");
+ABSL_FLAG(std::string, vertices, "5000,20000,80000", "iteration: target interface vertex counts");
+ABSL_FLAG(std::string, edge_lengths, "0.02,0.01,0.005", "enright: edge lengths (unit cube)");
+ABSL_FLAG(double, period, 3.0, "enright: period T of the field");
+ABSL_FLAG(double, cfl, 0.25, "enright: largest displacement per step, in units of h");
+
+namespace {
+
+using ddm::engine::DeformableModel;
+using ddm::engine::ModelOptions;
+using ddm::engine::Snapshot;
+using ddm::engine::Vec3;
+using Clock = std::chrono::steady_clock;
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using BareDelaunay = CGAL::Delaunay_triangulation_3<Kernel>;
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+std::vector<double> ParseList(const std::string& s) {
+  std::vector<double> out;
+  for (absl::string_view part : absl::StrSplit(s, ',', absl::SkipEmpty())) {
+    double v;
+    if (absl::SimpleAtod(part, &v)) out.push_back(v);
+  }
+  return out;
+}
+
+// Seconds to build the Delaunay triangulation of the model's points and its frame, plain CGAL.
+double BareBuild(const std::vector<Vec3>& positions, const ModelOptions& options) {
+  std::vector<Kernel::Point_3> points;
+  points.reserve(positions.size() + 8);
+  const auto& d = options.domain;
+  const double m = options.frame_margin * d.Diagonal();
+  for (int c = 0; c < 8; ++c) {
+    points.emplace_back((c & 1) ? d.hi.x + m : d.lo.x - m, (c & 2) ? d.hi.y + m : d.lo.y - m,
+                        (c & 4) ? d.hi.z + m : d.lo.z - m);
+  }
+  for (const Vec3& p : positions) points.emplace_back(p.x, p.y, p.z);
+  const auto t0 = Clock::now();
+  BareDelaunay dt(points.begin(), points.end());
+  const double s = Since(t0);
+  if (dt.number_of_vertices() < positions.size()) std::fprintf(stderr, "duplicates?\n");
+  return s;
+}
+
+std::string RunIteration() {
+  std::string json = "\"iteration\": [";
+  std::printf("## One iteration vs interface vertex count (rotation, median of %d)\n\n",
+              absl::GetFlag(FLAGS_repeats));
+  std::printf("| vertices | cells | velocity | advect | resample | omega | delaunay | labelling "
+              "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  bool first = true;
+  for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
+    // Four balls of radius 0.15: area 4·4π r², (√3/2) h² per vertex.
+    const double area = 4 * 4 * M_PI * 0.15 * 0.15;
+    ModelOptions options;
+    options.domain = {{0, 0, 0}, {1, 1, 1}};
+    options.edge_length = std::sqrt(area / (target * std::sqrt(3.0) / 2));
+    auto model = DeformableModel::FromSpheres(
+        options, {{{0.3, 0.3, 0.5}, 0.15, 1}, {{0.7, 0.3, 0.5}, 0.15, 2},
+                  {{0.3, 0.7, 0.5}, 0.15, 3}, {{0.7, 0.7, 0.5}, 0.15, 1}});
+    if (!model.ok()) {
+      std::fprintf(stderr, "%s\n", model.status().ToString().c_str());
+      continue;
+    }
+    // A rotation about the domain's centre moving the vertices by about h/4 per iteration.
+    const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
+    const double dt = 0.25 * options.edge_length / 0.3;
+    std::vector<double> steps[9], bare, ratio, walk;
+    Snapshot s;
+    for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
+      if (!(*model)->Step(field, dt).ok()) break;
+      s = (*model)->TakeSnapshot();
+      const auto& t = s.timings;
+      const double values[9] = {t.velocity, t.advect,  t.resample,  t.omega, t.delaunay,
+                                t.labelling, t.cleanup, t.interface, t.total};
+      for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
+      const double b = BareBuild(s.mesh.positions, options);
+      bare.push_back(b);
+      ratio.push_back(t.total / b);
+      walk.push_back(static_cast<double>(s.counters.walk_steps) / s.num_cells);
+    }
+    std::printf("| %lld | %lld |", static_cast<long long>(s.num_vertices),
+                static_cast<long long>(s.num_cells));
+    for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
+    std::printf(" %.4f | %.4f | %.2f | %.2f |\n", Median(steps[8]), Median(bare), Median(ratio),
+                Median(walk));
+    std::fflush(stdout);
+    absl::StrAppend(&json, first ? "" : ",",
+                    absl::StrFormat("{\"vertices\": %d, \"cells\": %d, \"total_s\": %.6f, "
+                                    "\"delaunay_s\": %.6f, \"labelling_s\": %.6f, "
+                                    "\"bare_build_s\": %.6f, \"ratio\": %.4f}",
+                                    s.num_vertices, s.num_cells, Median(steps[8]),
+                                    Median(steps[4]), Median(steps[5]), Median(bare),
+                                    Median(ratio)));
+    first = false;
+  }
+  std::printf("\n");
+  return json + "]";
+}
+
+std::string RunEnright() {
+  const double period = absl::GetFlag(FLAGS_period);
+  const double cfl = absl::GetFlag(FLAGS_cfl);
+  std::string json = absl::StrFormat("\"enright\": {\"period\": %g, \"runs\": [", period);
+  std::printf("## Enright deformation test (T = %g, sphere r = 0.15 at (0.35, 0.35, 0.35))\n\n",
+              period);
+  std::printf("| h | steps | vertices t=0 | vertices t=T/2 (max) | volume change t=T/2 | "
+              "volume change t=T | max dist to sphere t=T | wall (s) | s/step |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  bool first = true;
+  for (const double h : ParseList(absl::GetFlag(FLAGS_edge_lengths))) {
+    ModelOptions options;
+    options.domain = {{0, 0, 0}, {1, 1, 1}};
+    options.edge_length = h;
+    const Vec3 c{0.35, 0.35, 0.35};
+    auto model = DeformableModel::FromSpheres(options, {{c, 0.15, 1}});
+    if (!model.ok()) continue;
+    const ddm::engine::EnrightField field(period);
+    // |v| <= 2 (at most √(4+1+1) ≈ 2.45): at most cfl·h per step.
+    const int steps = 2 * static_cast<int>(std::ceil(period * 2.45 / (cfl * h) / 2));
+    const double dt = period / steps;
+    const double v0 = (*model)->TakeSnapshot().labels[0].volume;
+    const int64_t n0 = (*model)->TakeSnapshot().num_vertices;
+    double v_half = 0, v_end = 0;
+    int64_t n_max = 0;
+    const auto t0 = Clock::now();
+    bool ok = true;
+    for (int i = 1; i <= steps && ok; ++i) {
+      ok = (*model)->Step(field, dt).ok();
+      const Snapshot s = (*model)->TakeSnapshot();
+      const double v = s.labels.empty() ? 0.0 : s.labels[0].volume;
+      n_max = std::max(n_max, s.num_vertices);
+      if (i == steps / 2) v_half = v;
+      if (i == steps) v_end = v;
+      if (i % 100 == 0) {
+        std::fprintf(stderr, "  h=%g step %d/%d t=%.3f vertices %lld volume %.3f%%\n", h, i,
+                     steps, s.time, static_cast<long long>(s.num_vertices), 100 * v / v0);
+      }
+    }
+    const double wall = Since(t0);
+    double max_dist = 0;
+    for (const Vec3& p : (*model)->mesh().positions) {
+      max_dist = std::max(max_dist, std::fabs(Norm(p - c) - 0.15));
+    }
+    std::printf("| 1/%.0f | %d | %lld | %lld | %+.3f%% | %+.3f%% | %.4f (%.2f h) | %.1f | %.3f |\n",
+                1 / h, steps, static_cast<long long>(n0), static_cast<long long>(n_max),
+                100 * (v_half / v0 - 1), 100 * (v_end / v0 - 1), max_dist, max_dist / h, wall,
+                wall / steps);
+    std::fflush(stdout);
+    absl::StrAppend(&json, first ? "" : ",",
+                    absl::StrFormat("{\"h\": %g, \"steps\": %d, \"vertices_start\": %d, "
+                                    "\"vertices_max\": %d, \"volume_change_half\": %.6f, "
+                                    "\"volume_change_end\": %.6f, \"max_distance\": %.6f, "
+                                    "\"wall_s\": %.3f}",
+                                    h, steps, n0, n_max, v_half / v0 - 1, v_end / v0 - 1, max_dist,
+                                    wall));
+    first = false;
+  }
+  std::printf("\n");
+  return json + "]}";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<char*> args = absl::ParseCommandLine(argc, argv);
+  std::vector<std::string> what(args.begin() + 1, args.end());
+  if (what.empty()) what = {"iteration", "enright"};
+  std::string json = "{";
+  for (size_t i = 0; i < what.size(); ++i) {
+    if (i > 0) json += ", ";
+    if (what[i] == "iteration") {
+      json += RunIteration();
+    } else if (what[i] == "enright") {
+      json += RunEnright();
+    } else {
+      std::fprintf(stderr, "ddm_bench: unknown benchmark %s (iteration, enright)\n",
+                   what[i].c_str());
+      return 2;
+    }
+  }
+  json += "}\n";
+  if (!absl::GetFlag(FLAGS_json).empty()) {
+    std::ofstream(absl::GetFlag(FLAGS_json)) << json;
+  }
+  return 0;
+}
