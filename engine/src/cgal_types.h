@@ -23,8 +23,8 @@ inline constexpr uint32_t kNoSlot = std::numeric_limits<uint32_t>::max();
 inline constexpr uint32_t kNumFrame = 8;
 
 struct VertexInfo {
-  uint64_t id = 0;          // Stable id (frame points: ids 0..7, never exposed).
-  uint32_t slot = kNoSlot;  // Index into the model's per-vertex arrays.
+  uint64_t id = 0;            // Stable id (frame points: ids 0..7, never exposed).
+  uint32_t slot = kNoSlot;    // Index into the model's per-vertex arrays.
   uint32_t origin = kNoSlot;  // Slot, in the previous triangulation, of the vertex it came from.
 };
 
@@ -35,8 +35,9 @@ struct CellInfo {
 };
 
 using Vb = CGAL::Triangulation_vertex_base_with_info_3<VertexInfo, Kernel>;
-using Cb = CGAL::Triangulation_cell_base_with_info_3<CellInfo, Kernel,
-                                                      CGAL::Delaunay_triangulation_cell_base_3<Kernel>>;
+using Cb =
+    CGAL::Triangulation_cell_base_with_info_3<CellInfo, Kernel,
+                                              CGAL::Delaunay_triangulation_cell_base_3<Kernel>>;
 using Tds = CGAL::Triangulation_data_structure_3<Vb, Cb>;
 using Delaunay = CGAL::Delaunay_triangulation_3<Kernel, Tds>;
 using VertexHandle = Delaunay::Vertex_handle;

@@ -306,9 +306,8 @@ struct DeformableModel::Impl {
     for (uint32_t c = 0; c < kNumFrame; ++c) moved[c] = frame[c];
     for (size_t i = 0; i < mesh.num_vertices(); ++i) {
       if (!IsFinite(displacement[i])) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("velocity model returned a non-finite displacement at vertex id ",
-                         mesh.ids[i]));
+        return absl::InvalidArgumentError(absl::StrCat(
+            "velocity model returned a non-finite displacement at vertex id ", mesh.ids[i]));
       }
       moved_mesh[i] = options.domain.Clamp(mesh.positions[i] + displacement[i]);
       moved[kNumFrame + i] = ToPoint(moved_mesh[i]);
@@ -401,8 +400,8 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelGrid(
   }
   const size_t voxels = static_cast<size_t>(image.size[0]) * image.size[1] * image.size[2];
   if (image.labels.size() != voxels) {
-    return absl::InvalidArgumentError(absl::StrCat("image.labels has ", image.labels.size(),
-                                                   " values for ", voxels, " voxels"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("image.labels has ", image.labels.size(), " values for ", voxels, " voxels"));
   }
   if (!(image.spacing.x > 0 && image.spacing.y > 0 && image.spacing.z > 0) ||
       !IsFinite(image.spacing)) {
@@ -424,8 +423,8 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelGrid(
   auto impl = std::make_unique<Impl>(options);
   const std::vector<Vec3> points =
       internal::SampleLabelBoundaries(image, *impl->sizing, options.domain);
-  DDM_RETURN_IF_ERROR(impl->Initialize(
-      points, [&image](const Vec3& p) { return image.LabelAtPhysical(p); }));
+  DDM_RETURN_IF_ERROR(
+      impl->Initialize(points, [&image](const Vec3& p) { return image.LabelAtPhysical(p); }));
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
 }
 
@@ -534,8 +533,8 @@ Snapshot DeformableModel::TakeSnapshot() const {
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
     if (l == 0) continue;
-    volume[l] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(),
-                              c->vertex(2)->point(), c->vertex(3)->point());
+    volume[l] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(), c->vertex(2)->point(),
+                              c->vertex(3)->point());
     for (int i = 0; i < 4; ++i) {
       const CellHandle n = c->neighbor(i);
       if (tr.is_infinite(n) || n->info().label != l) continue;

@@ -43,8 +43,8 @@ class PoissonFilter {
  private:
   int64_t Cell(double v) const { return static_cast<int64_t>(std::floor(v * inv_)); }
   static uint64_t Key(int64_t x, int64_t y, int64_t z) {
-    return (static_cast<uint64_t>(x & 0x1fffff) << 42) | (static_cast<uint64_t>(y & 0x1fffff) << 21) |
-           static_cast<uint64_t>(z & 0x1fffff);
+    return (static_cast<uint64_t>(x & 0x1fffff) << 42) |
+           (static_cast<uint64_t>(y & 0x1fffff) << 21) | static_cast<uint64_t>(z & 0x1fffff);
   }
   double r_, inv_;
   std::unordered_map<uint64_t, std::vector<Vec3>> cells_;
@@ -61,8 +61,8 @@ int32_t SeedLabelAt(const std::vector<SphereSeed>& seeds, const Vec3& p) {
   return 0;
 }
 
-std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds,
-                                const SizingField& sizing, const Box3& domain, double jitter) {
+std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds, const SizingField& sizing,
+                                const Box3& domain, double jitter) {
   // Exact duplicates add nothing (and would hide each other's samples).
   std::vector<SphereSeed> seeds;
   for (const SphereSeed& s : all_seeds) {
@@ -121,8 +121,8 @@ std::vector<Vec3> SampleLabelBoundaries(const LabelGrid& image, const SizingFiel
           if (image.At(q[0], q[1], q[2]) == l) continue;
           // The boundary crosses the segment between the two voxel centres.
           const double s = 0.3 + 0.4 * HashUnit(key);
-          const Vec3 p = image.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j),
-                                               k + s * (q[2] - k));
+          const Vec3 p =
+              image.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j), k + s * (q[2] - k));
           if (!domain.Contains(p)) continue;
           if (filter.Accept(p)) points.push_back(p);
         }

@@ -34,9 +34,7 @@ class ConvergingField final : public ddm::engine::AnalyticField {
   Vec3 Velocity(const Vec3& p, double) const override {
     return {p.x < 0.5 ? speed_ : -speed_, 0, 0};
   }
-  Vec3 Flow(const Vec3& p, double t, double dt) const override {
-    return p + Velocity(p, t) * dt;
-  }
+  Vec3 Flow(const Vec3& p, double t, double dt) const override { return p + Velocity(p, t) * dt; }
 
  private:
   double speed_;
@@ -65,8 +63,7 @@ int Run() {
     if (steps == 0) steps = 300;
     dt = 3.0 / steps;
   } else {
-    std::fprintf(stderr, "ddm_engine_demo: unknown --scene=%s (merge or enright)\n",
-                 scene.c_str());
+    std::fprintf(stderr, "ddm_engine_demo: unknown --scene=%s (merge or enright)\n", scene.c_str());
     return 2;
   }
   if (absl::GetFlag(FLAGS_edge_length) > 0) options.edge_length = absl::GetFlag(FLAGS_edge_length);
@@ -110,9 +107,8 @@ int Run() {
       volume += l.volume;
       components += l.components;
     }
-    std::printf("iter %4d  t=%.3f  vertices %6lld  components %d  volume %.6f  %.3f s\n", i,
-                s.time, static_cast<long long>(s.num_vertices), components, volume,
-                s.timings.total);
+    std::printf("iter %4d  t=%.3f  vertices %6lld  components %d  volume %.6f  %.3f s\n", i, s.time,
+                static_cast<long long>(s.num_vertices), components, volume, s.timings.total);
     std::fflush(stdout);
     if ((i % every == 0 || i == steps) && !write(**model)) return 1;
   }

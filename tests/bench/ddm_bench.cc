@@ -80,8 +80,9 @@ std::string RunIteration() {
   std::string json = "\"iteration\": [";
   std::printf("## One iteration vs interface vertex count (rotation, median of %d)\n\n",
               absl::GetFlag(FLAGS_repeats));
-  std::printf("| vertices | cells | velocity | advect | resample | omega | delaunay | labelling "
-              "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell |\n");
+  std::printf(
+      "| vertices | cells | velocity | advect | resample | omega | delaunay | labelling "
+      "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell |\n");
   std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
@@ -90,9 +91,10 @@ std::string RunIteration() {
     ModelOptions options;
     options.domain = {{0, 0, 0}, {1, 1, 1}};
     options.edge_length = std::sqrt(area / (target * std::sqrt(3.0) / 2));
-    auto model = DeformableModel::FromSpheres(
-        options, {{{0.3, 0.3, 0.5}, 0.15, 1}, {{0.7, 0.3, 0.5}, 0.15, 2},
-                  {{0.3, 0.7, 0.5}, 0.15, 3}, {{0.7, 0.7, 0.5}, 0.15, 1}});
+    auto model = DeformableModel::FromSpheres(options, {{{0.3, 0.3, 0.5}, 0.15, 1},
+                                                        {{0.7, 0.3, 0.5}, 0.15, 2},
+                                                        {{0.3, 0.7, 0.5}, 0.15, 3},
+                                                        {{0.7, 0.7, 0.5}, 0.15, 1}});
     if (!model.ok()) {
       std::fprintf(stderr, "%s\n", model.status().ToString().c_str());
       continue;
@@ -106,7 +108,7 @@ std::string RunIteration() {
       if (!(*model)->Step(field, dt).ok()) break;
       s = (*model)->TakeSnapshot();
       const auto& t = s.timings;
-      const double values[9] = {t.velocity, t.advect,  t.resample,  t.omega, t.delaunay,
+      const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
                                 t.labelling, t.cleanup, t.interface, t.total};
       for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
       const double b = BareBuild(s.mesh.positions, options);
@@ -124,9 +126,8 @@ std::string RunIteration() {
                     absl::StrFormat("{\"vertices\": %d, \"cells\": %d, \"total_s\": %.6f, "
                                     "\"delaunay_s\": %.6f, \"labelling_s\": %.6f, "
                                     "\"bare_build_s\": %.6f, \"ratio\": %.4f}",
-                                    s.num_vertices, s.num_cells, Median(steps[8]),
-                                    Median(steps[4]), Median(steps[5]), Median(bare),
-                                    Median(ratio)));
+                                    s.num_vertices, s.num_cells, Median(steps[8]), Median(steps[4]),
+                                    Median(steps[5]), Median(bare), Median(ratio)));
     first = false;
   }
   std::printf("\n");
@@ -139,8 +140,9 @@ std::string RunEnright() {
   std::string json = absl::StrFormat("\"enright\": {\"period\": %g, \"runs\": [", period);
   std::printf("## Enright deformation test (T = %g, sphere r = 0.15 at (0.35, 0.35, 0.35))\n\n",
               period);
-  std::printf("| h | steps | vertices t=0 | vertices t=T/2 (max) | volume change t=T/2 | "
-              "volume change t=T | max dist to sphere t=T | wall (s) | s/step |\n");
+  std::printf(
+      "| h | steps | vertices t=0 | max vertices | volume change t=T/2 | "
+      "volume change t=T | max dist to sphere t=T | wall (s) | s/step |\n");
   std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double h : ParseList(absl::GetFlag(FLAGS_edge_lengths))) {
@@ -168,8 +170,8 @@ std::string RunEnright() {
       if (i == steps / 2) v_half = v;
       if (i == steps) v_end = v;
       if (i % 100 == 0) {
-        std::fprintf(stderr, "  h=%g step %d/%d t=%.3f vertices %lld volume %.3f%%\n", h, i,
-                     steps, s.time, static_cast<long long>(s.num_vertices), 100 * v / v0);
+        std::fprintf(stderr, "  h=%g step %d/%d t=%.3f vertices %lld volume %.3f%%\n", h, i, steps,
+                     s.time, static_cast<long long>(s.num_vertices), 100 * v / v0);
       }
     }
     const double wall = Since(t0);
@@ -182,13 +184,13 @@ std::string RunEnright() {
                 100 * (v_half / v0 - 1), 100 * (v_end / v0 - 1), max_dist, max_dist / h, wall,
                 wall / steps);
     std::fflush(stdout);
-    absl::StrAppend(&json, first ? "" : ",",
-                    absl::StrFormat("{\"h\": %g, \"steps\": %d, \"vertices_start\": %d, "
-                                    "\"vertices_max\": %d, \"volume_change_half\": %.6f, "
-                                    "\"volume_change_end\": %.6f, \"max_distance\": %.6f, "
-                                    "\"wall_s\": %.3f}",
-                                    h, steps, n0, n_max, v_half / v0 - 1, v_end / v0 - 1, max_dist,
-                                    wall));
+    absl::StrAppend(
+        &json, first ? "" : ",",
+        absl::StrFormat("{\"h\": %g, \"steps\": %d, \"vertices_start\": %d, "
+                        "\"vertices_max\": %d, \"volume_change_half\": %.6f, "
+                        "\"volume_change_end\": %.6f, \"max_distance\": %.6f, "
+                        "\"wall_s\": %.3f}",
+                        h, steps, n0, n_max, v_half / v0 - 1, v_end / v0 - 1, max_dist, wall));
     first = false;
   }
   std::printf("\n");

@@ -21,3 +21,4 @@ add_test(NAME engine_demo_vtp_readback
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/tools/demo_vtp_readback_test.py
                  $<TARGET_FILE:ddm_engine_demo> ${CMAKE_CURRENT_BINARY_DIR}/demo_readback_out)
 set_tests_properties(engine_demo_vtp_readback PROPERTIES TIMEOUT 300)
+ddm_engine_test(enright_test)

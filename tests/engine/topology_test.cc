@@ -124,9 +124,9 @@ int TripleJunctionEdges(const InterfaceMesh& m) {
 
 TEST(TopologyTest, ThreeLabelsInContactHaveTripleJunctions) {
   // Three overlapping balls (the first listed wins where they overlap), then rotated.
-  auto model = DeformableModel::FromSpheres(UnitCube(0.02), {{{0.37, 0.42, 0.5}, 0.17, 1},
-                                                             {{0.63, 0.42, 0.5}, 0.17, 2},
-                                                             {{0.5, 0.645, 0.5}, 0.17, 3}});
+  auto model = DeformableModel::FromSpheres(
+      UnitCube(0.02),
+      {{{0.37, 0.42, 0.5}, 0.17, 1}, {{0.63, 0.42, 0.5}, 0.17, 2}, {{0.5, 0.645, 0.5}, 0.17, 3}});
   ASSERT_TRUE(model.ok()) << model.status();
   const RotationField field({0.5, 0.5, 0.5}, {0.3, 0.2, 1.0}, 2.0);
   for (int i = 0; i <= 10; ++i) {

@@ -29,10 +29,10 @@ void ExpectInvalid(const absl::Status& status, const std::string& field) {
 TEST(ValidationTest, Seeds) {
   ExpectInvalid(DeformableModel::FromSpheres(Good(), {{{0.5, 0.5, 0.5}, 0.0, 1}}).status(),
                 "seeds[0].radius");
-  ExpectInvalid(DeformableModel::FromSpheres(
-                    Good(), {{{0.5, 0.5, 0.5}, 0.1, 1}, {{0.5, 0.5, 0.5}, -1, 1}})
-                    .status(),
-                "seeds[1].radius");
+  ExpectInvalid(
+      DeformableModel::FromSpheres(Good(), {{{0.5, 0.5, 0.5}, 0.1, 1}, {{0.5, 0.5, 0.5}, -1, 1}})
+          .status(),
+      "seeds[1].radius");
   ExpectInvalid(DeformableModel::FromSpheres(Good(), {{{kNaN, 0.5, 0.5}, 0.1, 1}}).status(),
                 "seeds[0].center");
   ExpectInvalid(DeformableModel::FromSpheres(Good(), {{{0.5, 0.5, 0.5}, 0.1, -2}}).status(),
@@ -64,9 +64,9 @@ TEST(ValidationTest, PointsAndImages) {
   auto none = [](const Vec3&) { return 0; };
   ExpectInvalid(DeformableModel::FromPoints(Good(), {{0.5, kNaN, 0.5}}, none).status(),
                 "points[0]");
-  ExpectInvalid(DeformableModel::FromPoints(Good(), {{0.5, 0.5, 0.5}, {2, 0.5, 0.5}}, none)
-                    .status(),
-                "points[1]");
+  ExpectInvalid(
+      DeformableModel::FromPoints(Good(), {{0.5, 0.5, 0.5}, {2, 0.5, 0.5}}, none).status(),
+      "points[1]");
   LabelGrid grid;
   grid.size = {2, 2, 2};
   grid.labels = {0, 0, 0, 0, 0, 0, 0};

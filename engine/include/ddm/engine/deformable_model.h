@@ -26,8 +26,8 @@ class DeformableModel {
       const ModelOptions& options, const std::vector<SphereSeed>& seeds);
   // A model whose materials are the labelled regions of `image` (its label boundaries are
   // sampled at the target edge length, cells are labelled by the voxel at their circumcentre).
-  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelGrid(
-      const ModelOptions& options, const LabelGrid& image);
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelGrid(const ModelOptions& options,
+                                                                        const LabelGrid& image);
   // A model from explicit points (interface samples) labelled by `label_at` at each cell's
   // circumcentre; points must lie inside the domain. For tests of degenerate inputs.
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromPoints(

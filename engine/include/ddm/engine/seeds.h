@@ -21,13 +21,13 @@ struct SphereSeed {
 // A label image on a regular grid with a physical frame (the ITK convention):
 // physical(i, j, k) = origin + direction * diag(spacing) * (i, j, k).
 struct LabelGrid {
-  std::array<int, 3> size = {0, 0, 0};            // Voxels along i, j, k.
-  Vec3 origin;                                    // Centre of voxel (0,0,0), mm.
-  Vec3 spacing = {1.0, 1.0, 1.0};                 // Voxel size along i, j, k, mm; > 0.
-  std::array<double, 9> direction = {1, 0, 0,     // Row-major 3x3 direction cosines
-                                     0, 1, 0,     // (columns are the i, j, k axes);
-                                     0, 0, 1};    // must be orthonormal.
-  std::vector<int32_t> labels;                    // size[0]*size[1]*size[2], i fastest; >= 0.
+  std::array<int, 3> size = {0, 0, 0};          // Voxels along i, j, k.
+  Vec3 origin;                                  // Centre of voxel (0,0,0), mm.
+  Vec3 spacing = {1.0, 1.0, 1.0};               // Voxel size along i, j, k, mm; > 0.
+  std::array<double, 9> direction = {1, 0, 0,   // Row-major 3x3 direction cosines
+                                     0, 1, 0,   // (columns are the i, j, k axes);
+                                     0, 0, 1};  // must be orthonormal.
+  std::vector<int32_t> labels;                  // size[0]*size[1]*size[2], i fastest; >= 0.
 
   int32_t At(int i, int j, int k) const {
     return labels[(static_cast<size_t>(k) * size[1] + j) * size[0] + i];

@@ -35,20 +35,20 @@ struct StepTimings {
 
 // What one iteration did, beyond the timings.
 struct StepCounters {
-  int64_t merges = 0;                // Interface edges collapsed to one point.
-  int64_t splits = 0;                // Points added on long interface edges.
-  int64_t removed_vertices = 0;      // Useless vertices removed (all incident cells alike).
-  int64_t inverted_cells = 0;        // Moved cells with non-positive orientation (dropped).
-  int64_t ambiguous_queries = 0;     // Circumcentres inside inverted moved cells (overlaps).
-  int64_t walk_steps = 0;            // Cells visited by the circumcentre walks in all.
-  int64_t walk_fallbacks = 0;        // Walks that did not settle and used the grid instead.
-  int64_t collisions = 0;            // Circumcentres covered by two different labels.
+  int64_t merges = 0;             // Interface edges collapsed to one point.
+  int64_t splits = 0;             // Points added on long interface edges.
+  int64_t removed_vertices = 0;   // Useless vertices removed (all incident cells alike).
+  int64_t inverted_cells = 0;     // Moved cells with non-positive orientation (dropped).
+  int64_t ambiguous_queries = 0;  // Circumcentres inside inverted moved cells (overlaps).
+  int64_t walk_steps = 0;         // Cells visited by the circumcentre walks in all.
+  int64_t walk_fallbacks = 0;     // Walks that did not settle and used the grid instead.
+  int64_t collisions = 0;         // Circumcentres covered by two different labels.
 };
 
 struct Snapshot {
-  int64_t iteration = 0;  // Iterations done so far.
-  double time = 0.0;      // Model time after them (sum of the steps' dt).
-  InterfaceMesh mesh;     // The interface.
+  int64_t iteration = 0;           // Iterations done so far.
+  double time = 0.0;               // Model time after them (sum of the steps' dt).
+  InterfaceMesh mesh;              // The interface.
   std::vector<LabelStats> labels;  // One entry per label > 0 present, sorted by label.
   int64_t num_vertices = 0;        // Non-frame vertices of the triangulation.
   int64_t num_cells = 0;           // Finite cells.

@@ -10,10 +10,10 @@
 #define DDM_STATUS_CONCAT_(a, b) DDM_STATUS_CONCAT_INNER_(a, b)
 
 // Returns from the current function with the status of `expr` when it is not OK.
-#define DDM_RETURN_IF_ERROR(expr)                                  \
-  do {                                                             \
-    ::absl::Status ddm_status_ = (expr);                           \
-    if (!ddm_status_.ok()) return ddm_status_;                     \
+#define DDM_RETURN_IF_ERROR(expr)              \
+  do {                                         \
+    ::absl::Status ddm_status_ = (expr);       \
+    if (!ddm_status_.ok()) return ddm_status_; \
   } while (false)
 
 // `DDM_ASSIGN_OR_RETURN(auto x, F());` assigns the value of a StatusOr or returns its error.
