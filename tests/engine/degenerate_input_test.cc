@@ -10,25 +10,12 @@
 namespace ddm::engine {
 namespace {
 
-using testing::BoundaryOf;
-using testing::EnclosedVolume;
-using testing::UnmatchedEdges;
-
-ModelOptions UnitCube(double h) {
-  ModelOptions options;
-  options.domain = {{0, 0, 0}, {1, 1, 1}};
-  options.edge_length = h;
-  return options;
-}
+using testing::ExpectWatertight;
+using testing::UnitCube;
 
 void ExpectConsistent(const DeformableModel& model) {
   EXPECT_TRUE(model.IsValid());
-  const Snapshot s = model.TakeSnapshot();
-  for (const LabelStats& l : s.labels) {
-    const auto tris = BoundaryOf(s.mesh, l.label);
-    EXPECT_EQ(UnmatchedEdges(tris), 0) << "label " << l.label;
-    EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9) << "label " << l.label;
-  }
+  ExpectWatertight(model.TakeSnapshot());
 }
 
 // The boundary of a cube of side 0.4 sampled on a regular lattice: every 8 neighbours are

@@ -9,6 +9,9 @@
 #include <vector>
 
 #include "ddm/engine/interface_mesh.h"
+#include "ddm/engine/model_options.h"
+#include "ddm/engine/snapshot.h"
+#include "gtest/gtest.h"
 
 namespace ddm::engine::testing {
 
@@ -83,6 +86,23 @@ inline std::vector<double> EdgeLengths(const InterfaceMesh& mesh) {
   std::vector<double> lengths;
   for (const auto& [a, b] : edges) lengths.push_back(Norm(mesh.positions[a] - mesh.positions[b]));
   return lengths;
+}
+
+// Options on the unit cube with target edge length h.
+inline ModelOptions UnitCube(double h) {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = h;
+  return options;
+}
+
+// Every label's boundary is closed and consistently oriented and encloses the label's volume.
+inline void ExpectWatertight(const Snapshot& s) {
+  for (const LabelStats& l : s.labels) {
+    const auto tris = BoundaryOf(s.mesh, l.label);
+    EXPECT_EQ(UnmatchedEdges(tris), 0) << "label " << l.label;
+    EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9) << "label " << l.label;
+  }
 }
 
 }  // namespace ddm::engine::testing

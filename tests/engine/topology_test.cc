@@ -12,25 +12,8 @@
 namespace ddm::engine {
 namespace {
 
-using testing::BoundaryOf;
-using testing::EnclosedVolume;
-using testing::UnmatchedEdges;
-
-ModelOptions UnitCube(double h) {
-  ModelOptions options;
-  options.domain = {{0, 0, 0}, {1, 1, 1}};
-  options.edge_length = h;
-  return options;
-}
-
-// Every label's boundary is closed and consistently oriented and encloses the label's volume.
-void ExpectWatertight(const Snapshot& s) {
-  for (const LabelStats& l : s.labels) {
-    const auto tris = BoundaryOf(s.mesh, l.label);
-    EXPECT_EQ(UnmatchedEdges(tris), 0) << "label " << l.label;
-    EXPECT_NEAR(EnclosedVolume(s.mesh, tris), l.volume, 1e-9) << "label " << l.label;
-  }
-}
+using testing::ExpectWatertight;
+using testing::UnitCube;
 
 TEST(TopologyTest, TwoSpheresDrivenIntoEachOtherMerge) {
   auto model = DeformableModel::FromSpheres(
