@@ -65,5 +65,30 @@ TEST(RigidMotionTest, RotationKeepsVolumeAreaAndIds) {
   RunRigid(model.get(), field, 120, 1.0 / 120);
 }
 
+TEST(RigidMotionTest, AttributesTravelWithTheirVertices) {
+  // Each vertex tracks its initial position as three float attributes; after a full turn the
+  // vertices are back where they started, attributes and all.
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = kH;
+  options.attribute_dim = 3;
+  auto model = DeformableModel::FromSpheres(options, {{{0.65, 0.5, 0.5}, 0.2, 1}});
+  ASSERT_TRUE(model.ok());
+  (*model)->SetAttributes([](const Vec3& p, float* a) {
+    a[0] = static_cast<float>(p.x);
+    a[1] = static_cast<float>(p.y);
+    a[2] = static_cast<float>(p.z);
+  });
+  const RotationField field({0.5, 0.5, 0.5}, {0.2, 0.3, 1.0}, 2 * M_PI);
+  for (int i = 0; i < 60; ++i) ASSERT_TRUE((*model)->Step(field, 1.0 / 60).ok());
+  const InterfaceMesh& m = (*model)->mesh();
+  const std::vector<float>& a = (*model)->attributes();
+  ASSERT_EQ(a.size(), 3 * m.num_vertices());
+  for (size_t i = 0; i < m.num_vertices(); ++i) {
+    const Vec3 initial{a[3 * i], a[3 * i + 1], a[3 * i + 2]};
+    EXPECT_LT(Norm(initial - m.positions[i]), 1e-6) << "vertex id " << m.ids[i];
+  }
+}
+
 }  // namespace
 }  // namespace ddm::engine

@@ -6,6 +6,7 @@
 #include "ddm/engine/velocity_fields.h"
 #include "gtest/gtest.h"
 #include "mesh_checks.h"
+#include "test_fields.h"
 
 namespace ddm::engine {
 namespace {
@@ -73,6 +74,42 @@ TEST(SphereTest, ResampledEdgesStayWithinBounds) {
     }
     EXPECT_GE(static_cast<double>(inside) / lengths.size(), 0.99) << "iteration " << i + 1;
     EXPECT_LE(longest, 2 * l_max);
+  }
+}
+
+TEST(SphereTest, GrowingSphereSplitsAndInterpolatesAttributes) {
+  // A ball of radius 0.1 doubling in radius: splits keep the edges bounded, and new vertices
+  // interpolate the tracked attribute (here the direction from the centre, which radial growth
+  // leaves unchanged at every particle).
+  const Vec3 c{0.5, 0.5, 0.5};
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = 0.02;
+  options.attribute_dim = 3;
+  auto model = DeformableModel::FromSpheres(options, {{c, 0.1, 1}});
+  ASSERT_TRUE(model.ok());
+  const size_t n0 = (*model)->mesh().num_vertices();
+  (*model)->SetAttributes([&c](const Vec3& p, float* a) {
+    const Vec3 d = (p - c) * (1.0 / Norm(p - c));
+    a[0] = static_cast<float>(d.x);
+    a[1] = static_cast<float>(d.y);
+    a[2] = static_cast<float>(d.z);
+  });
+  const testing::ExpansionField field(c, std::log(2.0));
+  int64_t splits = 0;
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_TRUE((*model)->Step(field, 0.05).ok());
+    splits += (*model)->TakeSnapshot().counters.splits;
+  }
+  const Snapshot s = (*model)->TakeSnapshot();
+  EXPECT_GT(splits, 0);
+  EXPECT_GT(s.mesh.num_vertices(), 3 * n0);  // Area × 4, vertex count × ~4.
+  EXPECT_EQ(s.labels[0].euler_characteristic, 2);
+  EXPECT_NEAR(s.labels[0].volume / (4.0 / 3.0 * M_PI * 0.008), 1.0, 0.01);
+  const std::vector<float>& a = (*model)->attributes();
+  for (size_t i = 0; i < s.mesh.num_vertices(); ++i) {
+    const Vec3 d = (s.mesh.positions[i] - c) * (1.0 / Norm(s.mesh.positions[i] - c));
+    EXPECT_LT(Norm(Vec3{a[3 * i], a[3 * i + 1], a[3 * i + 2]} - d), 0.05) << "vertex " << i;
   }
 }
 

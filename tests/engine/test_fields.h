@@ -42,6 +42,20 @@ class PinchField final : public AnalyticField {
   double x0_, c_, width_, speed_;
 };
 
+// Uniform expansion about `center`: v = rate (p − center) (exact flow map).
+class ExpansionField final : public AnalyticField {
+ public:
+  ExpansionField(const Vec3& center, double rate) : center_(center), rate_(rate) {}
+  Vec3 Velocity(const Vec3& p, double) const override { return (p - center_) * rate_; }
+  Vec3 Flow(const Vec3& p, double, double dt) const override {
+    return center_ + (p - center_) * std::exp(rate_ * dt);
+  }
+
+ private:
+  Vec3 center_;
+  double rate_;
+};
+
 }  // namespace ddm::engine::testing
 
 #endif  // DDM_TESTS_ENGINE_TEST_FIELDS_H_
