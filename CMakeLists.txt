@@ -17,6 +17,9 @@ option(DDM_BUILD_BENCHMARKS "Build the benchmarks" ON)
 find_package(absl CONFIG REQUIRED)
 # CGAL is header-only; keep its includes inside engine/src (a compile firewall).
 find_package(CGAL CONFIG REQUIRED)
+# ITK for images (readers, writers, filters); its config needs the C language enabled.
+find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
+                                         ITKIOGDCM ITKSmoothing ITKImageGradient ITKLevelSets)
 
 add_subdirectory(engine)
 

@@ -1,5 +1,6 @@
 # ddm::engine: the Delaunay deformable model. CGAL is used only inside src/ (compile firewall);
-# the public headers in include/ are plain value types.
+# the public headers in include/ are plain value types. ddm::volume (volume/) is the ITK side.
+add_subdirectory(volume)
 add_library(ddm_engine
   src/deformable_model.cc
   src/label_grid.cc

@@ -22,3 +22,4 @@ add_test(NAME engine_demo_vtp_readback
                  $<TARGET_FILE:ddm_engine_demo> ${CMAKE_CURRENT_BINARY_DIR}/demo_readback_out)
 set_tests_properties(engine_demo_vtp_readback PROPERTIES TIMEOUT 300)
 ddm_engine_test(enright_test)
+add_subdirectory(volume)

@@ -1,0 +1,27 @@
+// Reading and writing images through ITK: NIfTI (.nii, .nii.gz), NRRD (.nrrd, .nhdr),
+// MetaImage (.mha, .mhd) and DICOM series (a directory), with their full physical frame.
+#ifndef DDM_VOLUME_VOLUME_IO_H_
+#define DDM_VOLUME_VOLUME_IO_H_
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "ddm/volume/image.h"
+
+namespace ddm::volume {
+
+// Reads a 3D scalar image of any pixel type as float. `path` is a file or a directory holding
+// one DICOM series. Errors name the file and the reason: NotFound (no such file),
+// InvalidArgument (unreadable or unsupported format, vector pixels, not 3-D).
+absl::StatusOr<Volume> ReadVolume(const std::string& path);
+
+// Reads a 3D scalar image as integer labels (values must be integers >= 0).
+absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path);
+
+// Writes in the format given by the file name's extension (.nii, .nii.gz, .nrrd, .mha, ...).
+absl::Status WriteVolume(const std::string& path, const Volume& volume);
+absl::Status WriteLabelImage(const std::string& path, const LabelImage& labels);
+
+}  // namespace ddm::volume
+
+#endif  // DDM_VOLUME_VOLUME_IO_H_

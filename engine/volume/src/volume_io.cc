@@ -1,0 +1,194 @@
+// ITK-based image IO. ITK stays inside this file (and filters.cc).
+#include "ddm/volume/volume_io.h"
+
+#include <itkGDCMImageIO.h>
+#include <itkGDCMImageIOFactory.h>
+#include <itkGDCMSeriesFileNames.h>
+#include <itkImage.h>
+#include <itkImageFileReader.h>
+#include <itkImageFileWriter.h>
+#include <itkImageIOFactory.h>
+#include <itkImageSeriesReader.h>
+#include <itkMetaImageIOFactory.h>
+#include <itkNiftiImageIOFactory.h>
+#include <itkNrrdImageIOFactory.h>
+
+#include <cmath>
+#include <filesystem>
+#include <mutex>
+
+#include "absl/strings/str_cat.h"
+
+namespace ddm::volume {
+namespace {
+
+void RegisterFactories() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    itk::NiftiImageIOFactory::RegisterOneFactory();
+    itk::NrrdImageIOFactory::RegisterOneFactory();
+    itk::MetaImageIOFactory::RegisterOneFactory();
+    itk::GDCMImageIOFactory::RegisterOneFactory();
+  });
+}
+
+template <typename T>
+using ItkImage = itk::Image<T, 3>;
+
+template <typename T>
+Image<T> FromItk(const ItkImage<T>* image) {
+  Image<T> out;
+  const auto region = image->GetLargestPossibleRegion();
+  for (int a = 0; a < 3; ++a) {
+    out.frame.size[a] = static_cast<int>(region.GetSize()[a]);
+    out.frame.spacing[a] = image->GetSpacing()[a];
+  }
+  // The frame's index 0 is the region's first index.
+  const auto first = region.GetIndex();
+  typename ItkImage<T>::PointType origin;
+  image->TransformIndexToPhysicalPoint(first, origin);
+  for (int a = 0; a < 3; ++a) out.frame.origin[a] = origin[a];
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) out.frame.direction[3 * r + c] = image->GetDirection()[r][c];
+  }
+  const T* buffer = image->GetBufferPointer();
+  out.voxels.assign(buffer, buffer + out.frame.num_voxels());
+  return out;
+}
+
+template <typename T>
+typename ItkImage<T>::Pointer ToItk(const Image<T>& in) {
+  auto image = ItkImage<T>::New();
+  typename ItkImage<T>::RegionType region;
+  typename ItkImage<T>::SpacingType spacing;
+  typename ItkImage<T>::PointType origin;
+  typename ItkImage<T>::DirectionType direction;
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, in.frame.size[a]);
+    spacing[a] = in.frame.spacing[a];
+    origin[a] = in.frame.origin[a];
+  }
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) direction[r][c] = in.frame.direction[3 * r + c];
+  }
+  image->SetRegions(region);
+  image->SetSpacing(spacing);
+  image->SetOrigin(origin);
+  image->SetDirection(direction);
+  image->Allocate();
+  std::copy(in.voxels.begin(), in.voxels.end(), image->GetBufferPointer());
+  return image;
+}
+
+// Checks that `path` holds a 3-D scalar image ITK can read.
+absl::Status Inspect(const std::string& path) {
+  itk::ImageIOBase::Pointer io = itk::ImageIOFactory::CreateImageIO(
+      path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
+  if (!io) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path,
+                     ": not a readable image (supported: .nii, .nii.gz, .nrrd, .nhdr, "
+                     ".mha, .mhd, or a directory with one DICOM series)"));
+  }
+  io->SetFileName(path);
+  io->ReadImageInformation();
+  if (io->GetNumberOfComponents() != 1) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": has ", io->GetNumberOfComponents(),
+                                                   " components per voxel; a scalar image is "
+                                                   "needed (vector and RGB images are not)"));
+  }
+  const unsigned dims = io->GetNumberOfDimensions();
+  if (dims != 3 && !(dims == 4 && io->GetDimensions(3) == 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": is ", dims, "-D; a 3-D image is needed"));
+  }
+  return absl::OkStatus();
+}
+
+template <typename T>
+absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
+  RegisterFactories();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
+  }
+  try {
+    if (std::filesystem::is_directory(path, ec)) {
+      auto names = itk::GDCMSeriesFileNames::New();
+      names->SetUseSeriesDetails(true);
+      names->SetDirectory(path);
+      const auto& series = names->GetSeriesUIDs();
+      if (series.empty()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": no DICOM series in directory"));
+      }
+      if (series.size() > 1) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": holds ", series.size(),
+                                                       " DICOM series; give a directory with one"));
+      }
+      auto reader = itk::ImageSeriesReader<ItkImage<T>>::New();
+      reader->SetImageIO(itk::GDCMImageIO::New());
+      reader->SetFileNames(names->GetFileNames(series.front()));
+      reader->Update();
+      return FromItk<T>(reader->GetOutput());
+    }
+    if (absl::Status s = Inspect(path); !s.ok()) return s;
+    auto reader = itk::ImageFileReader<ItkImage<T>>::New();
+    reader->SetFileName(path);
+    reader->Update();
+    return FromItk<T>(reader->GetOutput());
+  } catch (const itk::ExceptionObject& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
+  }
+}
+
+template <typename T>
+absl::Status WriteAs(const std::string& path, const Image<T>& image) {
+  RegisterFactories();
+  if (absl::Status s = image.frame.Validate("image"); !s.ok()) return s;
+  if (image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "image has ", image.voxels.size(), " voxels for a grid of ", image.frame.num_voxels()));
+  }
+  try {
+    auto writer = itk::ImageFileWriter<ItkImage<T>>::New();
+    writer->SetFileName(path);
+    writer->SetInput(ToItk(image));
+    writer->UseCompressionOn();
+    writer->Update();
+  } catch (const itk::ExceptionObject& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot write: ", e.GetDescription()));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<Volume> ReadVolume(const std::string& path) { return ReadAs<float>(path); }
+
+absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path) {
+  // Read as float to check that every value is a non-negative integer.
+  absl::StatusOr<Volume> v = ReadAs<float>(path);
+  if (!v.ok()) return v.status();
+  LabelImage out;
+  out.frame = v->frame;
+  out.voxels.resize(v->voxels.size());
+  for (size_t i = 0; i < v->voxels.size(); ++i) {
+    const float x = v->voxels[i];
+    if (!(x >= 0) || x != std::floor(x) || x > 2147483647.0f) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": voxel ", i, " holds ", x, "; labels are integers >= 0"));
+    }
+    out.voxels[i] = static_cast<int32_t>(x);
+  }
+  return out;
+}
+
+absl::Status WriteVolume(const std::string& path, const Volume& volume) {
+  return WriteAs(path, volume);
+}
+
+absl::Status WriteLabelImage(const std::string& path, const LabelImage& labels) {
+  return WriteAs(path, labels);
+}
+
+}  // namespace ddm::volume

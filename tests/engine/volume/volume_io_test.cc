@@ -1,0 +1,225 @@
+// Real ITK readers and writers: round trips through NIfTI, NRRD, MetaImage and a DICOM series
+// keep voxels and the physical frame; bad files get errors naming the file and the reason.
+#include "ddm/volume/volume_io.h"
+
+#include <itkGDCMImageIO.h>
+#include <itkImage.h>
+#include <itkImageFileWriter.h>
+#include <itkMetaDataObject.h>
+#include <itkVectorImage.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace ddm::volume {
+namespace {
+
+using ::testing::HasSubstr;
+
+std::string TempPath(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / "ddm_volume_io_test";
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
+
+Volume Oblique() {
+  Volume v;
+  v.frame.size = {7, 5, 4};
+  v.frame.origin = {-12.5, 30.25, 7};
+  v.frame.spacing = {0.8, 1.1, 2.5};
+  const double c = std::cos(0.4), s = std::sin(0.4);
+  v.frame.direction = {c, 0, s, 0, 1, 0, -s, 0, c};
+  v.voxels.resize(v.frame.num_voxels());
+  for (size_t i = 0; i < v.voxels.size(); ++i) v.voxels[i] = static_cast<float>(i % 17) - 3.5f;
+  return v;
+}
+
+void ExpectSameFrame(const ImageFrame& a, const ImageFrame& b) {
+  EXPECT_EQ(a.size, b.size);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(a.origin[i], b.origin[i], 1e-4);
+    EXPECT_NEAR(a.spacing[i], b.spacing[i], 1e-5);
+  }
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(a.direction[i], b.direction[i], 1e-5);
+}
+
+class RoundTripTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(RoundTripTest, KeepsVoxelsAndFrame) {
+  const Volume v = Oblique();
+  const std::string path = TempPath("oblique" + GetParam());
+  ASSERT_TRUE(WriteVolume(path, v).ok());
+  absl::StatusOr<Volume> r = ReadVolume(path);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ExpectSameFrame(r->frame, v.frame);
+  EXPECT_EQ(r->voxels, v.voxels);
+  // Physical positions agree voxel for voxel.
+  const Point3 a = v.frame.IndexToPhysical(6, 4, 3), b = r->frame.IndexToPhysical(6, 4, 3);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], b[i], 1e-4);
+}
+
+INSTANTIATE_TEST_SUITE_P(Formats, RoundTripTest,
+                         ::testing::Values(".nii", ".nii.gz", ".nrrd", ".mha", ".mhd"));
+
+TEST(VolumeIoTest, LabelImagesRoundTripThroughNifti) {
+  LabelImage labels;
+  labels.frame = Oblique().frame;
+  labels.voxels.resize(labels.frame.num_voxels());
+  for (size_t i = 0; i < labels.voxels.size(); ++i) labels.voxels[i] = static_cast<int>(i % 4);
+  const std::string path = TempPath("labels.nii.gz");
+  ASSERT_TRUE(WriteLabelImage(path, labels).ok());
+  absl::StatusOr<LabelImage> r = ReadLabelImage(path);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->voxels, labels.voxels);
+  ExpectSameFrame(r->frame, labels.frame);
+  // Intensities are not labels.
+  ASSERT_TRUE(WriteVolume(TempPath("float.nii"), Oblique()).ok());
+  absl::StatusOr<LabelImage> bad = ReadLabelImage(TempPath("float.nii"));
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("float.nii"));
+}
+
+TEST(VolumeIoTest, AnyScalarPixelTypeBecomesFloat) {
+  using Short = itk::Image<int16_t, 3>;
+  auto image = Short::New();
+  Short::RegionType region;
+  region.SetSize({3, 2, 2});
+  image->SetRegions(region);
+  image->Allocate();
+  for (int i = 0; i < 12; ++i) image->GetBufferPointer()[i] = static_cast<int16_t>(-1000 + 300 * i);
+  const std::string path = TempPath("short.nrrd");
+  auto writer = itk::ImageFileWriter<Short>::New();
+  writer->SetFileName(path);
+  writer->SetInput(image);
+  writer->Update();
+  absl::StatusOr<Volume> r = ReadVolume(path);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->voxels.size(), 12u);
+  EXPECT_EQ(r->voxels[11], 2300.0f);
+  EXPECT_EQ(r->At(1, 1, 1), -1000.0f + 300 * 10);
+}
+
+TEST(VolumeIoTest, DicomSeriesDirectory) {
+  // Three CT slices of one series written with ITK's GDCM IO, read back as a directory.
+  using Slice = itk::Image<int16_t, 2>;
+  const std::string dir = TempPath("dicom_series");
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  for (int k = 0; k < 3; ++k) {
+    auto slice = Slice::New();
+    Slice::RegionType region;
+    region.SetSize({6, 5});
+    slice->SetRegions(region);
+    Slice::SpacingType spacing;
+    spacing.Fill(0.7);
+    slice->SetSpacing(spacing);
+    Slice::PointType origin;
+    origin[0] = -10;
+    origin[1] = 20;
+    slice->SetOrigin(origin);
+    slice->Allocate();
+    for (int i = 0; i < 30; ++i) slice->GetBufferPointer()[i] = static_cast<int16_t>(100 * k + i);
+    auto io = itk::GDCMImageIO::New();
+    itk::MetaDataDictionary dict;
+    itk::EncapsulateMetaData<std::string>(dict, "0008|0060", "CT");
+    itk::EncapsulateMetaData<std::string>(dict, "0020|000d", "1.2.826.0.1.3680043.2.1125.1");
+    itk::EncapsulateMetaData<std::string>(dict, "0020|000e", "1.2.826.0.1.3680043.2.1125.2");
+    itk::EncapsulateMetaData<std::string>(dict, "0008|0018",
+                                          "1.2.826.0.1.3680043.2.1125.3." + std::to_string(k));
+    itk::EncapsulateMetaData<std::string>(dict, "0020|0013", std::to_string(k + 1));
+    itk::EncapsulateMetaData<std::string>(dict, "0020|0032",
+                                          "-10\\20\\" + std::to_string(5 + 2 * k));
+    itk::EncapsulateMetaData<std::string>(dict, "0020|0037", "1\\0\\0\\0\\1\\0");
+    itk::EncapsulateMetaData<std::string>(dict, "0028|0030", "0.7\\0.7");
+    itk::EncapsulateMetaData<std::string>(dict, "0018|0050", "2");
+    io->SetMetaDataDictionary(dict);
+    io->KeepOriginalUIDOn();
+    auto writer = itk::ImageFileWriter<Slice>::New();
+    writer->SetFileName(dir + "/slice" + std::to_string(k) + ".dcm");
+    writer->SetInput(slice);
+    writer->SetImageIO(io);
+    writer->UseInputMetaDataDictionaryOff();
+    writer->Update();
+  }
+  absl::StatusOr<Volume> r = ReadVolume(dir);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->frame.size, (std::array<int, 3>{6, 5, 3}));
+  EXPECT_NEAR(r->frame.spacing[0], 0.7, 1e-3);
+  EXPECT_NEAR(r->frame.spacing[2], 2.0, 1e-3);
+  EXPECT_NEAR(r->frame.origin[0], -10.0, 1e-3);
+  EXPECT_NEAR(r->frame.origin[2], 5.0, 1e-3);
+  EXPECT_EQ(r->At(4, 3, 2), 100.0f * 2 + 3 * 6 + 4);
+}
+
+TEST(VolumeIoTest, ErrorsNameTheFileAndTheReason) {
+  absl::StatusOr<Volume> missing = ReadVolume(TempPath("nope.nii.gz"));
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(std::string(missing.status().message()), HasSubstr("nope.nii.gz"));
+
+  const std::string garbage = TempPath("garbage.nii");
+  std::ofstream(garbage) << "this is not an image";
+  absl::StatusOr<Volume> bad = ReadVolume(garbage);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("garbage.nii"));
+
+  const std::string text = TempPath("notes.txt");
+  std::ofstream(text) << "hello";
+  EXPECT_THAT(std::string(ReadVolume(text).status().message()), HasSubstr("not a readable image"));
+
+  using Vector = itk::VectorImage<float, 3>;
+  auto vec = Vector::New();
+  Vector::RegionType region;
+  region.SetSize({2, 2, 2});
+  vec->SetRegions(region);
+  vec->SetVectorLength(3);
+  vec->Allocate();
+  const std::string vpath = TempPath("vector.nrrd");
+  auto vw = itk::ImageFileWriter<Vector>::New();
+  vw->SetFileName(vpath);
+  vw->SetInput(vec);
+  vw->Update();
+  absl::StatusOr<Volume> v = ReadVolume(vpath);
+  EXPECT_EQ(v.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(v.status().message()), HasSubstr("3 components"));
+
+  using Four = itk::Image<float, 4>;
+  auto four = Four::New();
+  Four::RegionType r4;
+  r4.SetSize({2, 2, 2, 3});
+  four->SetRegions(r4);
+  four->Allocate();
+  const std::string fpath = TempPath("four.nii");
+  auto fw = itk::ImageFileWriter<Four>::New();
+  fw->SetFileName(fpath);
+  fw->SetInput(four);
+  fw->Update();
+  absl::StatusOr<Volume> f = ReadVolume(fpath);
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()), HasSubstr("4-D"));
+}
+
+TEST(ImageTest, TrilinearSamplingInPhysicalSpace) {
+  Volume v;
+  v.frame = Oblique().frame;
+  v.voxels.resize(v.frame.num_voxels());
+  // A linear function of the index: trilinear interpolation reproduces it exactly.
+  for (int k = 0; k < 4; ++k) {
+    for (int j = 0; j < 5; ++j) {
+      for (int i = 0; i < 7; ++i) v.At(i, j, k) = static_cast<float>(i + 2 * j - 3 * k);
+    }
+  }
+  const Point3 p = v.frame.IndexToPhysical(2.25, 3.5, 1.75);
+  EXPECT_NEAR(SampleTrilinear(v, p), 2.25 + 7 - 5.25, 1e-4);
+  EXPECT_EQ(SampleTrilinear(v, v.frame.IndexToPhysical(-1, 0, 0), -7.0f), -7.0f);
+  const Point3 back = v.frame.PhysicalToIndex(p);
+  EXPECT_NEAR(back[0], 2.25, 1e-12);
+  EXPECT_NEAR(back[2], 1.75, 1e-12);
+}
+
+}  // namespace
+}  // namespace ddm::volume
