@@ -3,7 +3,6 @@
 add_subdirectory(volume)
 add_library(ddm_engine
   src/deformable_model.cc
-  src/label_grid.cc
   src/moved_domain.cc
   src/resampler.cc
   src/seeding.cc
@@ -14,7 +13,7 @@ add_library(ddm::engine ALIAS ddm_engine)
 target_include_directories(ddm_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                       PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(ddm_engine
-  PUBLIC absl::status absl::statusor absl::strings
+  PUBLIC ddm::volume absl::status absl::statusor absl::strings
   PRIVATE CGAL::CGAL)
 target_compile_options(ddm_engine PRIVATE -Wall -Wextra -Wno-unused-parameter)
 

@@ -390,41 +390,23 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromSpheres(
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
 }
 
-absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelGrid(
-    const ModelOptions& options, const LabelGrid& image) {
+absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelImage(
+    const ModelOptions& options, const volume::LabelImage& image) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options));
-  for (int a = 0; a < 3; ++a) {
-    if (image.size[a] <= 0) {
-      return absl::InvalidArgumentError(absl::StrCat("image.size[", a, "] must be > 0"));
-    }
+  DDM_RETURN_IF_ERROR(image.frame.Validate("image"));
+  if (image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError(absl::StrCat("image.voxels has ", image.voxels.size(),
+                                                   " values for ", image.frame.num_voxels(),
+                                                   " voxels"));
   }
-  const size_t voxels = static_cast<size_t>(image.size[0]) * image.size[1] * image.size[2];
-  if (image.labels.size() != voxels) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("image.labels has ", image.labels.size(), " values for ", voxels, " voxels"));
-  }
-  if (!(image.spacing.x > 0 && image.spacing.y > 0 && image.spacing.z > 0) ||
-      !IsFinite(image.spacing)) {
-    return absl::InvalidArgumentError("image.spacing must be > 0 and finite");
-  }
-  if (!IsFinite(image.origin)) return absl::InvalidArgumentError("image.origin must be finite");
-  const auto& d = image.direction;
-  for (int a = 0; a < 3; ++a) {
-    for (int b = 0; b < 3; ++b) {
-      const double dot = d[a] * d[b] + d[3 + a] * d[3 + b] + d[6 + a] * d[6 + b];
-      if (!(std::fabs(dot - (a == b ? 1.0 : 0.0)) < 1e-6)) {
-        return absl::InvalidArgumentError("image.direction must be orthonormal");
-      }
-    }
-  }
-  for (const int32_t l : image.labels) {
-    if (l < 0) return absl::InvalidArgumentError("image.labels must be >= 0");
+  for (const int32_t l : image.voxels) {
+    if (l < 0) return absl::InvalidArgumentError("image.voxels: labels must be >= 0");
   }
   auto impl = std::make_unique<Impl>(options);
   const std::vector<Vec3> points =
       internal::SampleLabelBoundaries(image, *impl->sizing, options.domain);
-  DDM_RETURN_IF_ERROR(
-      impl->Initialize(points, [&image](const Vec3& p) { return image.LabelAtPhysical(p); }));
+  DDM_RETURN_IF_ERROR(impl->Initialize(
+      points, [&image](const Vec3& p) { return volume::NearestLabel(image, ToPoint3(p)); }));
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
 }
 

@@ -103,11 +103,11 @@ std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds, const 
   return points;
 }
 
-std::vector<Vec3> SampleLabelBoundaries(const LabelGrid& image, const SizingField& sizing,
+std::vector<Vec3> SampleLabelBoundaries(const volume::LabelImage& image, const SizingField& sizing,
                                         const Box3& domain) {
   std::vector<Vec3> points;
   PoissonFilter filter(0.6 * sizing.MinEdgeLength());
-  const int nx = image.size[0], ny = image.size[1], nz = image.size[2];
+  const int nx = image.frame.size[0], ny = image.frame.size[1], nz = image.frame.size[2];
   uint64_t key = 0;
   for (int k = 0; k < nz; ++k) {
     for (int j = 0; j < ny; ++j) {
@@ -121,8 +121,8 @@ std::vector<Vec3> SampleLabelBoundaries(const LabelGrid& image, const SizingFiel
           if (image.At(q[0], q[1], q[2]) == l) continue;
           // The boundary crosses the segment between the two voxel centres.
           const double s = 0.3 + 0.4 * HashUnit(key);
-          const Vec3 p =
-              image.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j), k + s * (q[2] - k));
+          const Vec3 p = ToVec3(image.frame.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j),
+                                                            k + s * (q[2] - k)));
           if (!domain.Contains(p)) continue;
           if (filter.Accept(p)) points.push_back(p);
         }

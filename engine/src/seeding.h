@@ -28,7 +28,7 @@ std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& seeds, const Sizi
 // Samples of the boundaries between labels of `image`: points on the segments joining centres
 // of 6-adjacent voxels of different labels (jittered along the segment), thinned so that no two
 // kept samples are closer than 0.6 h.
-std::vector<Vec3> SampleLabelBoundaries(const LabelGrid& image, const SizingField& sizing,
+std::vector<Vec3> SampleLabelBoundaries(const volume::LabelImage& image, const SizingField& sizing,
                                         const Box3& domain);
 
 }  // namespace ddm::engine::internal

@@ -38,28 +38,28 @@ TEST(DeterminismTest, SameInputSameOutput) {
   }
 }
 
-TEST(LabelGridTest, BallImageInitialisesABall) {
+TEST(LabelImageTest, BallImageInitialisesABall) {
   // A 40³ image with 1 mm voxels, an oblique frame, a ball of radius 12 mm labelled 3.
-  LabelGrid grid;
-  grid.size = {40, 40, 40};
-  grid.origin = {-10, 5, 20};
-  grid.spacing = {1, 1, 1};
+  volume::LabelImage grid;
+  grid.frame.size = {40, 40, 40};
+  grid.frame.origin = {-10, 5, 20};
+  grid.frame.spacing = {1, 1, 1};
   const double c = std::cos(0.3), s = std::sin(0.3);
-  grid.direction = {c, -s, 0, s, c, 0, 0, 0, 1};
-  const Vec3 center = grid.IndexToPhysical(19.5, 19.5, 19.5);
-  grid.labels.resize(40 * 40 * 40);
+  grid.frame.direction = {c, -s, 0, s, c, 0, 0, 0, 1};
+  const Vec3 center = ToVec3(grid.frame.IndexToPhysical(19.5, 19.5, 19.5));
+  grid.voxels.resize(40 * 40 * 40);
   for (int k = 0; k < 40; ++k) {
     for (int j = 0; j < 40; ++j) {
       for (int i = 0; i < 40; ++i) {
-        const bool in = Norm(grid.IndexToPhysical(i, j, k) - center) < 12;
-        grid.labels[(k * 40 + j) * 40 + i] = in ? 3 : 0;
+        const bool in = Norm(ToVec3(grid.frame.IndexToPhysical(i, j, k)) - center) < 12;
+        grid.At(i, j, k) = in ? 3 : 0;
       }
     }
   }
   ModelOptions options;
-  options.domain = grid.PhysicalBounds();
+  options.domain = BoundsOf(grid.frame);
   options.edge_length = 1.5;
-  auto model = DeformableModel::FromLabelGrid(options, grid);
+  auto model = DeformableModel::FromLabelImage(options, grid);
   ASSERT_TRUE(model.ok()) << model.status();
   const Snapshot snap = (*model)->TakeSnapshot();
   ASSERT_EQ(snap.labels.size(), 1u);

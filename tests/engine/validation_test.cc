@@ -67,15 +67,15 @@ TEST(ValidationTest, PointsAndImages) {
   ExpectInvalid(
       DeformableModel::FromPoints(Good(), {{0.5, 0.5, 0.5}, {2, 0.5, 0.5}}, none).status(),
       "points[1]");
-  LabelGrid grid;
-  grid.size = {2, 2, 2};
-  grid.labels = {0, 0, 0, 0, 0, 0, 0};
-  ExpectInvalid(DeformableModel::FromLabelGrid(Good(), grid).status(), "image.labels");
-  grid.labels.push_back(-1);
-  ExpectInvalid(DeformableModel::FromLabelGrid(Good(), grid).status(), "image.labels");
-  grid.labels.back() = 1;
-  grid.spacing.y = 0;
-  ExpectInvalid(DeformableModel::FromLabelGrid(Good(), grid).status(), "image.spacing");
+  volume::LabelImage grid;
+  grid.frame.size = {2, 2, 2};
+  grid.voxels = {0, 0, 0, 0, 0, 0, 0};
+  ExpectInvalid(DeformableModel::FromLabelImage(Good(), grid).status(), "image.voxels");
+  grid.voxels.push_back(-1);
+  ExpectInvalid(DeformableModel::FromLabelImage(Good(), grid).status(), "image.voxels");
+  grid.voxels.back() = 1;
+  grid.frame.spacing[1] = 0;
+  ExpectInvalid(DeformableModel::FromLabelImage(Good(), grid).status(), "image.spacing[1]");
 }
 
 TEST(ValidationTest, Step) {

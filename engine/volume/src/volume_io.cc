@@ -20,9 +20,9 @@
 #include "absl/strings/str_cat.h"
 
 namespace ddm::volume {
-namespace {
+namespace {}  // namespace
 
-void RegisterFactories() {
+void RegisterItkImageIo() {
   static std::once_flag once;
   std::call_once(once, [] {
     itk::NiftiImageIOFactory::RegisterOneFactory();
@@ -31,6 +31,8 @@ void RegisterFactories() {
     itk::GDCMImageIOFactory::RegisterOneFactory();
   });
 }
+
+namespace {
 
 template <typename T>
 using ItkImage = itk::Image<T, 3>;
@@ -107,7 +109,7 @@ absl::Status Inspect(const std::string& path) {
 
 template <typename T>
 absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
-  RegisterFactories();
+  RegisterItkImageIo();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
@@ -143,7 +145,7 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
 
 template <typename T>
 absl::Status WriteAs(const std::string& path, const Image<T>& image) {
-  RegisterFactories();
+  RegisterItkImageIo();
   if (absl::Status s = image.frame.Validate("image"); !s.ok()) return s;
   if (image.voxels.size() != image.frame.num_voxels()) {
     return absl::InvalidArgumentError(absl::StrCat(

@@ -21,6 +21,9 @@ namespace {
 
 using ::testing::HasSubstr;
 
+// The tests write some files with ITK directly.
+const bool kRegistered = (RegisterItkImageIo(), true);
+
 std::string TempPath(const std::string& name) {
   const auto dir = std::filesystem::temp_directory_path() / "ddm_volume_io_test";
   std::filesystem::create_directories(dir);

@@ -16,6 +16,7 @@
 #include "ddm/engine/seeds.h"
 #include "ddm/engine/snapshot.h"
 #include "ddm/engine/velocity.h"
+#include "ddm/volume/image.h"
 
 namespace ddm::engine {
 
@@ -26,8 +27,8 @@ class DeformableModel {
       const ModelOptions& options, const std::vector<SphereSeed>& seeds);
   // A model whose materials are the labelled regions of `image` (its label boundaries are
   // sampled at the target edge length, cells are labelled by the voxel at their circumcentre).
-  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelGrid(const ModelOptions& options,
-                                                                        const LabelGrid& image);
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelImage(
+      const ModelOptions& options, const volume::LabelImage& image);
   // A model from explicit points (interface samples) labelled by `label_at` at each cell's
   // circumcentre; points must lie inside the domain. For tests of degenerate inputs.
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromPoints(

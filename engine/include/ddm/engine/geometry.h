@@ -5,6 +5,8 @@
 
 #include <cmath>
 
+#include "ddm/volume/image.h"
+
 namespace ddm::engine {
 
 // A point or a vector in 3D.
@@ -64,6 +66,14 @@ struct Box3 {
   Vec3 Extent() const { return hi - lo; }
   double Diagonal() const { return Norm(hi - lo); }
 };
+
+inline volume::Point3 ToPoint3(const Vec3& v) { return {v.x, v.y, v.z}; }
+inline Vec3 ToVec3(const volume::Point3& p) { return {p[0], p[1], p[2]}; }
+// The bounding box of an image's voxel centres, mm.
+inline Box3 BoundsOf(const volume::ImageFrame& frame) {
+  const auto b = frame.PhysicalBounds();
+  return {ToVec3(b[0]), ToVec3(b[1])};
+}
 
 }  // namespace ddm::engine
 

@@ -10,6 +10,10 @@
 
 namespace ddm::volume {
 
+// Registers ITK's NIfTI, NRRD, MetaImage and GDCM IO factories (once per process). Every function
+// below does it; call it before using ITK's own readers or writers directly.
+void RegisterItkImageIo();
+
 // Reads a 3D scalar image of any pixel type as float. `path` is a file or a directory holding
 // one DICOM series. Errors name the file and the reason: NotFound (no such file),
 // InvalidArgument (unreadable or unsupported format, vector pixels, not 3-D).
