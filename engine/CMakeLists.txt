@@ -3,9 +3,12 @@
 add_subdirectory(volume)
 add_library(ddm_engine
   src/deformable_model.cc
+  src/image_forces.cc
+  src/metrics.cc
   src/moved_domain.cc
   src/resampler.cc
   src/seeding.cc
+  src/sizing_field.cc
   src/velocity_fields.cc
   src/vtk_writer.cc
 )

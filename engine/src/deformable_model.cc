@@ -19,6 +19,7 @@
 #include "cgal_types.h"
 #include "ddm/engine/status_macros.h"
 #include "moved_domain.h"
+#include "predicates.h"
 #include "resampler.h"
 #include "seeding.h"
 
@@ -446,6 +447,65 @@ void DeformableModel::SetAttributes(const std::function<void(const Vec3&, float*
     f(impl_->mesh.positions[i], impl_->attributes.data() + i * dim);
   }
 }
+
+volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) const {
+  volume::LabelImage out;
+  out.frame = frame;
+  out.voxels.assign(frame.num_voxels(), 0);
+  const Delaunay& tr = impl_->tr;
+  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+    const int32_t label = c->info().label;
+    if (label == 0) continue;
+    const Point* p[4];
+    for (int i = 0; i < 4; ++i) p[i] = &c->vertex(i)->point();
+    // The cell's box in continuous index space.
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int i = 0; i < 4; ++i) {
+      const volume::Point3 q = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], q[a]);
+        hi[a] = std::max(hi[a], q[a]);
+      }
+    }
+    int from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      from[a] = std::max(0, static_cast<int>(std::ceil(lo[a])));
+      to[a] = std::min(frame.size[a] - 1, static_cast<int>(std::floor(hi[a])));
+    }
+    for (int k = from[2]; k <= to[2]; ++k) {
+      for (int j = from[1]; j <= to[1]; ++j) {
+        for (int i = from[0]; i <= to[0]; ++i) {
+          const volume::Point3 x = frame.IndexToPhysical(i, j, k);
+          const Point xp(x[0], x[1], x[2]);
+          bool inside = true;
+          for (int f = 0; f < 4 && inside; ++f) {
+            inside = internal::OrientPerturbed(
+                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
+                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
+                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)], xp) > 0;
+          }
+          if (inside) out.voxels[frame.Offset(i, j, k)] = label;
+        }
+      }
+    }
+  }
+  return out;
+}
+
+absl::Status DeformableModel::SetSizing(std::shared_ptr<const SizingField> sizing) {
+  if (sizing == nullptr) {
+    impl_->sizing = std::make_shared<UniformSizing>(impl_->options.edge_length);
+    return absl::OkStatus();
+  }
+  const double h = sizing->MinEdgeLength();
+  if (!std::isfinite(h) || h <= 0) {
+    return absl::InvalidArgumentError("sizing: MinEdgeLength() must be > 0");
+  }
+  impl_->sizing = std::move(sizing);
+  return absl::OkStatus();
+}
+
+const SizingField& DeformableModel::sizing() const { return *impl_->sizing; }
 
 int32_t DeformableModel::LabelAt(const Vec3& p) const {
   if (!IsFinite(p) || !impl_->options.domain.Contains(p)) return 0;

@@ -53,6 +53,15 @@ class DeformableModel {
   double time() const;
   const ModelOptions& options() const;
 
+  // The labelled triangulation rasterised onto a grid: each voxel takes the label of the cell
+  // containing its centre (exactly, with the symbolic perturbation deciding ties).
+  volume::LabelImage Rasterize(const volume::ImageFrame& frame) const;
+
+  // Replaces the sizing field used by the next iterations' resampling (coarse-to-fine);
+  // null restores the uniform options().edge_length.
+  absl::Status SetSizing(std::shared_ptr<const SizingField> sizing);
+  const SizingField& sizing() const;
+
   // Label of the cell containing `p` (0 for background or outside the domain).
   int32_t LabelAt(const Vec3& p) const;
   // The triangulation's own validity check plus label consistency (infinite cells background,

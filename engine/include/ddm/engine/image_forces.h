@@ -1,0 +1,87 @@
+// Image-driven velocities for segmentation (paper §4.2): multi-label region competition with
+// Gaussian intensity models, geodesic-active-contour edge attraction, per-label balloon forces and
+// mean-curvature smoothing, combined with weights.
+#ifndef DDM_ENGINE_IMAGE_FORCES_H_
+#define DDM_ENGINE_IMAGE_FORCES_H_
+
+#include <cstdint>
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "ddm/engine/sizing_field.h"
+#include "ddm/engine/velocity.h"
+#include "ddm/volume/image.h"
+
+namespace ddm::engine {
+
+// Gaussian intensity model of one material.
+struct IntensityModel {
+  int32_t label = 0;   // Material; 0 is the background.
+  double mean = 0.0;   // Mean intensity, image units.
+  double sigma = 1.0;  // Standard deviation, image units; > 0.
+};
+
+struct ImageForceOptions {
+  // Weight of region competition (dimensionless). Across a facet between labels a (behind) and b
+  // (in front), the facet moves into the label that fits I(x) worse, at speed
+  // tanh((e_b − e_a)/2) with e_k = ½((I − μ_k)/σ_k)² + log σ_k. Two labels: Chan–Vese.
+  double region_weight = 1.0;
+  // Weight of mean-curvature smoothing, as h·Δx (dimensionless; stable at any weight: it is
+  // integrated in explicit substeps of at most 0.05 h²).
+  double curvature_weight = 0.2;
+  // Weight of the geodesic-active-contour edge attraction −h (∇g·n) n, g = 1/(1 + (|∇G_σ∗I|/K)²)
+  // (dimensionless). When > 0, balloon and curvature speeds are also multiplied by g.
+  double edge_weight = 0.0;
+  // σ of the Gaussian smoothing before the gradient, mm; > 0.
+  double edge_sigma = 1.0;
+  // Contrast K of the edge-stopping function, image units per mm; 0: the 90th percentile of
+  // |∇G_σ∗I| over the image.
+  double edge_contrast = 0.0;
+  // Per-label inflation speeds (label, speed), dimensionless: a label's region grows (speed > 0)
+  // or shrinks into its neighbours.
+  std::vector<std::pair<int32_t, double>> balloon;
+  // Given intensity models. Labels without one (the background included) are estimated from the
+  // current regions by EstimateModels().
+  std::vector<IntensityModel> intensity_models;
+};
+
+class ImageForces final : public VelocityModel {
+ public:
+  // InvalidArgument names the bad field (forces.<name>).
+  static absl::StatusOr<std::unique_ptr<ImageForces>> Create(const volume::Volume& image,
+                                                             const ImageForceOptions& options);
+
+  // `dt` is the step: the largest data-driven displacement is dt·h (h: the local target edge
+  // length from the sizing field). Curvature smoothing adds curvature_weight·dt·h²·Δx.
+  absl::Status Displacements(const InterfaceMesh& mesh, double t, double dt,
+                             std::vector<Vec3>* displacement) const override;
+
+  // The sizing field giving h (not owned; must outlive the calls). Default: h = 1 mm.
+  void set_sizing(const SizingField* sizing) { sizing_ = sizing; }
+  // Re-estimates the automatic intensity models (mean, σ) from the voxels of each label in
+  // `regions` (on the image's grid).
+  void EstimateModels(const volume::LabelImage& regions);
+  // The models in use, sorted by label.
+  const std::vector<IntensityModel>& models() const { return models_; }
+  // Largest displacement of the last Displacements() call, mm.
+  double last_max_displacement() const { return last_max_displacement_; }
+
+ private:
+  ImageForces(const volume::Volume& image, const ImageForceOptions& options);
+  double Energy(int32_t label, double intensity) const;
+  double Balloon(int32_t label) const;
+
+  const volume::Volume& image_;
+  ImageForceOptions options_;
+  volume::Volume g_;  // Edge-stopping function on the image grid (when edge terms are on).
+  std::vector<IntensityModel> models_;
+  std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
+  const SizingField* sizing_ = nullptr;
+  mutable double last_max_displacement_ = 0;
+};
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_IMAGE_FORCES_H_

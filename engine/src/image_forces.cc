@@ -1,0 +1,240 @@
+// Region competition, edge attraction, balloon and curvature velocities.
+#include "ddm/engine/image_forces.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "ddm/engine/velocity_fields.h"
+#include "ddm/volume/filters.h"
+
+namespace ddm::engine {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+bool Finite(double v) { return std::isfinite(v); }
+
+}  // namespace
+
+ImageForces::ImageForces(const volume::Volume& image, const ImageForceOptions& options)
+    : image_(image), options_(options) {}
+
+absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(
+    const volume::Volume& image, const ImageForceOptions& o) {
+  if (absl::Status s = image.frame.Validate("volume"); !s.ok()) return s;
+  if (image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError("volume: voxel count does not match its size");
+  }
+  auto check = [](double v, const char* name, bool positive) -> absl::Status {
+    if (!Finite(v) || v < 0 || (positive && v == 0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.", name, " must be finite and ", positive ? "> 0" : ">= 0",
+                       " (got ", v, ")"));
+    }
+    return absl::OkStatus();
+  };
+  for (const auto& [v, name, positive] :
+       {std::tuple<double, const char*, bool>{o.region_weight, "region_weight", false},
+        {o.curvature_weight, "curvature_weight", false},
+        {o.edge_weight, "edge_weight", false},
+        {o.edge_sigma, "edge_sigma", true},
+        {o.edge_contrast, "edge_contrast", false}}) {
+    if (absl::Status s = check(v, name, positive); !s.ok()) return s;
+  }
+  for (size_t i = 0; i < o.balloon.size(); ++i) {
+    if (o.balloon[i].first < 0 || !Finite(o.balloon[i].second)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.balloon[", i, "]: label must be >= 0 and speed finite"));
+    }
+  }
+  for (size_t i = 0; i < o.intensity_models.size(); ++i) {
+    const IntensityModel& m = o.intensity_models[i];
+    if (m.label < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.intensity_models[", i, "].label must be >= 0"));
+    }
+    if (!Finite(m.mean)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.intensity_models[", i, "].mean must be finite"));
+    }
+    if (!Finite(m.sigma) || m.sigma <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.intensity_models[", i, "].sigma must be > 0"));
+    }
+  }
+  std::unique_ptr<ImageForces> f(new ImageForces(image, o));
+  for (const IntensityModel& m : o.intensity_models) {
+    f->models_.push_back(m);
+    f->given_.push_back(1);
+  }
+  if (o.edge_weight > 0) {
+    absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma);
+    if (!grad.ok()) return grad.status();
+    double k = o.edge_contrast;
+    if (k == 0) {
+      std::vector<float> sorted = grad->voxels;
+      std::nth_element(sorted.begin(), sorted.begin() + sorted.size() * 9 / 10, sorted.end());
+      k = std::max(1e-12, static_cast<double>(sorted[sorted.size() * 9 / 10]));
+    }
+    f->g_ = std::move(*grad);
+    for (float& v : f->g_.voxels) v = static_cast<float>(1.0 / (1.0 + (v / k) * (v / k)));
+  }
+  return f;
+}
+
+double ImageForces::Energy(int32_t label, double intensity) const {
+  for (const IntensityModel& m : models_) {
+    if (m.label == label) {
+      const double z = (intensity - m.mean) / m.sigma;
+      return 0.5 * z * z + std::log(m.sigma);
+    }
+  }
+  return kInf;  // No model: fits nothing.
+}
+
+double ImageForces::Balloon(int32_t label) const {
+  for (const auto& [l, speed] : options_.balloon) {
+    if (l == label) return speed;
+  }
+  return 0.0;
+}
+
+void ImageForces::EstimateModels(const volume::LabelImage& regions) {
+  std::map<int32_t, std::pair<double, double>> sums;  // label -> (Σ I, Σ I²)
+  std::map<int32_t, int64_t> counts;
+  double lo = kInf, hi = -kInf;
+  for (size_t i = 0; i < regions.voxels.size() && i < image_.voxels.size(); ++i) {
+    const double v = image_.voxels[i];
+    auto& s = sums[regions.voxels[i]];
+    s.first += v;
+    s.second += v * v;
+    ++counts[regions.voxels[i]];
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+  }
+  const double floor = std::max(1e-6, 1e-3 * (hi - lo));
+  for (const auto& [label, s] : sums) {
+    const double n = static_cast<double>(counts[label]);
+    const double mean = s.first / n;
+    const double sigma = std::max(floor, std::sqrt(std::max(0.0, s.second / n - mean * mean)));
+    bool found = false;
+    for (size_t m = 0; m < models_.size(); ++m) {
+      if (models_[m].label != label) continue;
+      found = true;
+      if (!given_[m]) models_[m] = {label, mean, sigma};
+    }
+    if (!found) {
+      models_.push_back({label, mean, sigma});
+      given_.push_back(0);
+    }
+  }
+  // Keep models_ and given_ sorted by label together.
+  std::vector<size_t> order(models_.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(),
+            [this](size_t a, size_t b) { return models_[a].label < models_[b].label; });
+  std::vector<IntensityModel> m2;
+  std::vector<uint8_t> g2;
+  for (size_t i : order) {
+    m2.push_back(models_[i]);
+    g2.push_back(given_[i]);
+  }
+  models_ = std::move(m2);
+  given_ = std::move(g2);
+}
+
+absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, double dt,
+                                        std::vector<Vec3>* displacement) const {
+  const size_t n = mesh.num_vertices();
+  displacement->assign(n, Vec3{});
+  last_max_displacement_ = 0;
+  if (n == 0) return absl::OkStatus();
+  const bool edges = options_.edge_weight > 0;
+  std::vector<double> h(n), intensity(n), g(n, 1.0);
+  std::vector<Vec3> grad_g(n);
+  double h_min = kInf;
+  const double delta =
+      0.5 * std::min({image_.frame.spacing[0], image_.frame.spacing[1], image_.frame.spacing[2]});
+  for (size_t i = 0; i < n; ++i) {
+    const Vec3& p = mesh.positions[i];
+    h[i] = sizing_ ? sizing_->EdgeLength(p) : 1.0;
+    h_min = std::min(h_min, h[i]);
+    intensity[i] = volume::SampleTrilinear(image_, ToPoint3(p));
+    if (edges) {
+      g[i] = volume::SampleTrilinear(g_, ToPoint3(p), 1.0f);
+      auto at = [&](const Vec3& q) { return volume::SampleTrilinear(g_, ToPoint3(q), 1.0f); };
+      grad_g[i] = Vec3{at(p + Vec3{delta, 0, 0}) - at(p - Vec3{delta, 0, 0}),
+                       at(p + Vec3{0, delta, 0}) - at(p - Vec3{0, delta, 0}),
+                       at(p + Vec3{0, 0, delta}) - at(p - Vec3{0, 0, delta})} *
+                  (0.5 / delta);
+    }
+  }
+  // Data speed per vertex: the area-weighted sum of facet forces along the facet normals.
+  std::vector<Vec3> speed(n);
+  std::vector<double> area(n, 0.0);
+  std::vector<Vec3> normal(n);
+  for (size_t t = 0; t < mesh.num_triangles(); ++t) {
+    const auto& tri = mesh.triangles[t];
+    const int32_t front = mesh.triangle_labels[t][0], back = mesh.triangle_labels[t][1];
+    const Vec3 nrm = Cross(mesh.positions[tri[1]] - mesh.positions[tri[0]],
+                           mesh.positions[tri[2]] - mesh.positions[tri[0]]);  // Into front.
+    const double a = Norm(nrm);
+    if (!(a > 0)) continue;
+    const double balloon = Balloon(back) - Balloon(front);
+    for (const uint32_t v : tri) {
+      double f = 0;
+      if (options_.region_weight > 0) {
+        const double eb = Energy(back, intensity[v]), ef = Energy(front, intensity[v]);
+        double diff = ef - eb;  // > 0: the back label fits better, the facet moves to the front.
+        if (std::isnan(diff)) diff = 0;  // Neither label has a model.
+        f += options_.region_weight * std::tanh(std::clamp(diff, -40.0, 40.0) / 2);
+      }
+      f += balloon * g[v];
+      speed[v] += nrm * f;
+      normal[v] += nrm;
+      area[v] += a;
+    }
+  }
+  double max_speed = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (area[i] > 0) speed[i] *= 1.0 / area[i];
+    if (edges && area[i] > 0) {
+      const double len = Norm(normal[i]);
+      if (len > 0) {
+        const Vec3 u = normal[i] * (1.0 / len);
+        speed[i] -= u * (options_.edge_weight * h[i] * Dot(grad_g[i], u));
+      }
+    }
+    max_speed = std::max(max_speed, Norm(speed[i]));
+  }
+  // One step for the whole model: the fastest vertex moves dt·h (speeds are normalised by the
+  // largest one when it exceeds 1).
+  const double scale = dt / std::max(1.0, max_speed);
+  for (size_t i = 0; i < n; ++i) (*displacement)[i] = speed[i] * (scale * h[i]);
+  // Curvature smoothing in stable explicit substeps on the displaced mesh.
+  if (options_.curvature_weight > 0 && dt > 0) {
+    const double total = options_.curvature_weight * dt;  // In units of h².
+    const int substeps = std::max(1, static_cast<int>(std::ceil(total / 0.05)));
+    InterfaceMesh moved = mesh;
+    for (size_t i = 0; i < n; ++i) moved.positions[i] += (*displacement)[i];
+    std::vector<Vec3> lap;
+    for (int s = 0; s < substeps; ++s) {
+      MeanCurvatureFlow::Laplacian(moved, &lap);
+      for (size_t i = 0; i < n; ++i) {
+        const double w = (total / substeps) * h[i] * h[i] * (edges ? g[i] : 1.0);
+        moved.positions[i] += lap[i] * w;
+      }
+    }
+    for (size_t i = 0; i < n; ++i) (*displacement)[i] = moved.positions[i] - mesh.positions[i];
+  }
+  for (size_t i = 0; i < n; ++i) {
+    last_max_displacement_ = std::max(last_max_displacement_, Norm((*displacement)[i]));
+  }
+  (void)h_min;
+  return absl::OkStatus();
+}
+
+}  // namespace ddm::engine

@@ -1,0 +1,54 @@
+// ITK filters on ddm::volume images.
+#include "ddm/volume/filters.h"
+
+#include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
+#include <itkImage.h>
+#include <itkImportImageFilter.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace ddm::volume {
+
+absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm) {
+  if (!std::isfinite(sigma_mm) || sigma_mm <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("sigma must be > 0 mm (got ", sigma_mm, ")"));
+  }
+  if (absl::Status s = image.frame.Validate("image"); !s.ok()) return s;
+  using ItkImage = itk::Image<float, 3>;
+  auto import = itk::ImportImageFilter<float, 3>::New();
+  ItkImage::RegionType region;
+  double spacing[3], origin[3];
+  for (int a = 0; a < 3; ++a) {
+    region.SetSize(a, image.frame.size[a]);
+    spacing[a] = image.frame.spacing[a];
+    origin[a] = image.frame.origin[a];
+  }
+  ItkImage::DirectionType direction;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) direction[r][c] = image.frame.direction[3 * r + c];
+  }
+  import->SetRegion(region);
+  import->SetSpacing(spacing);
+  import->SetOrigin(origin);
+  import->SetDirection(direction);
+  import->SetImportPointer(const_cast<float*>(image.voxels.data()), image.voxels.size(), false);
+  auto filter = itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>::New();
+  filter->SetInput(import->GetOutput());
+  filter->SetSigma(sigma_mm);
+  filter->SetNumberOfWorkUnits(1);
+  try {
+    filter->Update();
+  } catch (const itk::ExceptionObject& e) {
+    return absl::InternalError(absl::StrCat("gradient magnitude: ", e.GetDescription()));
+  }
+  Volume out;
+  out.frame = image.frame;
+  const float* buffer = filter->GetOutput()->GetBufferPointer();
+  out.voxels.assign(buffer, buffer + image.voxels.size());
+  return out;
+}
+
+}  // namespace ddm::volume
