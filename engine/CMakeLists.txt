@@ -8,6 +8,7 @@ add_library(ddm_engine
   src/moved_domain.cc
   src/resampler.cc
   src/seeding.cc
+  src/segmentation.cc
   src/sizing_field.cc
   src/velocity_fields.cc
   src/vtk_writer.cc

@@ -22,17 +22,16 @@ bool Finite(double v) { return std::isfinite(v); }
 ImageForces::ImageForces(const volume::Volume& image, const ImageForceOptions& options)
     : image_(image), options_(options) {}
 
-absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(
-    const volume::Volume& image, const ImageForceOptions& o) {
+absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::Volume& image,
+                                                                 const ImageForceOptions& o) {
   if (absl::Status s = image.frame.Validate("volume"); !s.ok()) return s;
   if (image.voxels.size() != image.frame.num_voxels()) {
     return absl::InvalidArgumentError("volume: voxel count does not match its size");
   }
   auto check = [](double v, const char* name, bool positive) -> absl::Status {
     if (!Finite(v) || v < 0 || (positive && v == 0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("forces.", name, " must be finite and ", positive ? "> 0" : ">= 0",
-                       " (got ", v, ")"));
+      return absl::InvalidArgumentError(absl::StrCat("forces.", name, " must be finite and ",
+                                                     positive ? "> 0" : ">= 0", " (got ", v, ")"));
     }
     return absl::OkStatus();
   };
@@ -40,6 +39,8 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(
        {std::tuple<double, const char*, bool>{o.region_weight, "region_weight", false},
         {o.curvature_weight, "curvature_weight", false},
         {o.edge_weight, "edge_weight", false},
+        {o.region_sigma, "region_sigma", false},
+        {o.region_saturation, "region_saturation", true},
         {o.edge_sigma, "edge_sigma", true},
         {o.edge_contrast, "edge_contrast", false}}) {
     if (absl::Status s = check(v, name, positive); !s.ok()) return s;
@@ -69,6 +70,11 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(
   for (const IntensityModel& m : o.intensity_models) {
     f->models_.push_back(m);
     f->given_.push_back(1);
+  }
+  if (o.region_sigma > 0) {
+    absl::StatusOr<volume::Volume> smooth = volume::GaussianSmooth(image, o.region_sigma);
+    if (!smooth.ok()) return smooth.status();
+    f->smoothed_ = std::move(*smooth);
   }
   if (o.edge_weight > 0) {
     absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma);
@@ -103,31 +109,33 @@ double ImageForces::Balloon(int32_t label) const {
 }
 
 void ImageForces::EstimateModels(const volume::LabelImage& regions) {
-  std::map<int32_t, std::pair<double, double>> sums;  // label -> (Σ I, Σ I²)
-  std::map<int32_t, int64_t> counts;
-  double lo = kInf, hi = -kInf;
+  // Robust statistics (median, 1.4826·MAD): partial-volume voxels at the regions' edges and a
+  // region that overshoots its boundary a little do not drag the model towards the neighbour.
+  std::map<int32_t, std::vector<float>> values;
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   for (size_t i = 0; i < regions.voxels.size() && i < image_.voxels.size(); ++i) {
-    const double v = image_.voxels[i];
-    auto& s = sums[regions.voxels[i]];
-    s.first += v;
-    s.second += v * v;
-    ++counts[regions.voxels[i]];
-    lo = std::min(lo, v);
-    hi = std::max(hi, v);
+    values[regions.voxels[i]].push_back(image_.voxels[i]);
+    lo = std::min(lo, image_.voxels[i]);
+    hi = std::max(hi, image_.voxels[i]);
   }
-  const double floor = std::max(1e-6, 1e-3 * (hi - lo));
-  for (const auto& [label, s] : sums) {
-    const double n = static_cast<double>(counts[label]);
-    const double mean = s.first / n;
-    const double sigma = std::max(floor, std::sqrt(std::max(0.0, s.second / n - mean * mean)));
+  const double floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
+  auto median = [](std::vector<float>* v) {
+    auto mid = v->begin() + v->size() / 2;
+    std::nth_element(v->begin(), mid, v->end());
+    return static_cast<double>(*mid);
+  };
+  for (auto& [label, v] : values) {
+    const double med = median(&v);
+    for (float& x : v) x = std::fabs(x - static_cast<float>(med));
+    const double sigma = std::max(floor, 1.4826 * median(&v));
     bool found = false;
     for (size_t m = 0; m < models_.size(); ++m) {
       if (models_[m].label != label) continue;
       found = true;
-      if (!given_[m]) models_[m] = {label, mean, sigma};
+      if (!given_[m]) models_[m] = {label, med, sigma};
     }
     if (!found) {
-      models_.push_back({label, mean, sigma});
+      models_.push_back({label, med, sigma});
       given_.push_back(0);
     }
   }
@@ -155,14 +163,13 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
   const bool edges = options_.edge_weight > 0;
   std::vector<double> h(n), intensity(n), g(n, 1.0);
   std::vector<Vec3> grad_g(n);
-  double h_min = kInf;
   const double delta =
       0.5 * std::min({image_.frame.spacing[0], image_.frame.spacing[1], image_.frame.spacing[2]});
   for (size_t i = 0; i < n; ++i) {
     const Vec3& p = mesh.positions[i];
     h[i] = sizing_ ? sizing_->EdgeLength(p) : 1.0;
-    h_min = std::min(h_min, h[i]);
-    intensity[i] = volume::SampleTrilinear(image_, ToPoint3(p));
+    intensity[i] =
+        volume::SampleTrilinear(smoothed_.voxels.empty() ? image_ : smoothed_, ToPoint3(p));
     if (edges) {
       g[i] = volume::SampleTrilinear(g_, ToPoint3(p), 1.0f);
       auto at = [&](const Vec3& q) { return volume::SampleTrilinear(g_, ToPoint3(q), 1.0f); };
@@ -190,7 +197,8 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
         const double eb = Energy(back, intensity[v]), ef = Energy(front, intensity[v]);
         double diff = ef - eb;  // > 0: the back label fits better, the facet moves to the front.
         if (std::isnan(diff)) diff = 0;  // Neither label has a model.
-        f += options_.region_weight * std::tanh(std::clamp(diff, -40.0, 40.0) / 2);
+        f += options_.region_weight *
+             std::tanh(std::clamp(diff / options_.region_saturation, -20.0, 20.0));
       }
       f += balloon * g[v];
       speed[v] += nrm * f;
@@ -233,7 +241,6 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
   for (size_t i = 0; i < n; ++i) {
     last_max_displacement_ = std::max(last_max_displacement_, Norm((*displacement)[i]));
   }
-  (void)h_min;
   return absl::OkStatus();
 }
 

@@ -5,8 +5,8 @@
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
 #include <CGAL/AABB_triangle_primitive.h>
-#include <CGAL/Search_traits_3.h>
 #include <CGAL/Orthogonal_k_neighbor_search.h>
+#include <CGAL/Search_traits_3.h>
 
 #include <algorithm>
 #include <cmath>
@@ -31,8 +31,7 @@ using NeighborSearch = CGAL::Orthogonal_k_neighbor_search<SearchTraits>;
 
 absl::StatusOr<std::vector<LabelDice>> DiceScores(const volume::LabelImage& result,
                                                   const volume::LabelImage& reference) {
-  if (!result.frame.SameGrid(reference.frame) ||
-      result.voxels.size() != reference.voxels.size()) {
+  if (!result.frame.SameGrid(reference.frame) || result.voxels.size() != reference.voxels.size()) {
     return absl::InvalidArgumentError("result and reference are not on the same grid");
   }
   std::map<int32_t, LabelDice> by_label;

@@ -23,3 +23,5 @@ add_test(NAME engine_demo_vtp_readback
 set_tests_properties(engine_demo_vtp_readback PROPERTIES TIMEOUT 300)
 ddm_engine_test(enright_test)
 add_subdirectory(volume)
+ddm_engine_test(segmentation_test)
+target_link_libraries(segmentation_test PRIVATE GTest::gmock)

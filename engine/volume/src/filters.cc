@@ -4,6 +4,7 @@
 #include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
 #include <itkImage.h>
 #include <itkImportImageFilter.h>
+#include <itkSmoothingRecursiveGaussianImageFilter.h>
 
 #include <algorithm>
 #include <cmath>
@@ -12,12 +13,12 @@
 
 namespace ddm::volume {
 
-absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm) {
-  if (!std::isfinite(sigma_mm) || sigma_mm <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat("sigma must be > 0 mm (got ", sigma_mm, ")"));
-  }
-  if (absl::Status s = image.frame.Validate("image"); !s.ok()) return s;
-  using ItkImage = itk::Image<float, 3>;
+namespace {
+
+using ItkImage = itk::Image<float, 3>;
+
+// A zero-copy ITK view of `image`.
+itk::ImportImageFilter<float, 3>::Pointer Import(const Volume& image) {
   auto import = itk::ImportImageFilter<float, 3>::New();
   ItkImage::RegionType region;
   double spacing[3], origin[3];
@@ -35,20 +36,46 @@ absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm) {
   import->SetOrigin(origin);
   import->SetDirection(direction);
   import->SetImportPointer(const_cast<float*>(image.voxels.data()), image.voxels.size(), false);
-  auto filter = itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>::New();
+  return import;
+}
+
+template <typename Filter>
+absl::StatusOr<Volume> Apply(const Volume& image, double sigma_mm, const char* what) {
+  if (!std::isfinite(sigma_mm) || sigma_mm <= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, ": sigma must be > 0 mm (got ", sigma_mm, ")"));
+  }
+  if (absl::Status s = image.frame.Validate("image"); !s.ok()) return s;
+  if (image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": voxel count does not match size"));
+  }
+  auto import = Import(image);
+  auto filter = Filter::New();
   filter->SetInput(import->GetOutput());
   filter->SetSigma(sigma_mm);
   filter->SetNumberOfWorkUnits(1);
   try {
     filter->Update();
   } catch (const itk::ExceptionObject& e) {
-    return absl::InternalError(absl::StrCat("gradient magnitude: ", e.GetDescription()));
+    return absl::InternalError(absl::StrCat(what, ": ", e.GetDescription()));
   }
   Volume out;
   out.frame = image.frame;
   const float* buffer = filter->GetOutput()->GetBufferPointer();
   out.voxels.assign(buffer, buffer + image.voxels.size());
   return out;
+}
+
+}  // namespace
+
+absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm) {
+  return Apply<itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>>(
+      image, sigma_mm, "gradient magnitude");
+}
+
+absl::StatusOr<Volume> GaussianSmooth(const Volume& image, double sigma_mm) {
+  return Apply<itk::SmoothingRecursiveGaussianImageFilter<ItkImage, ItkImage>>(
+      image, sigma_mm, "gaussian smoothing");
 }
 
 }  // namespace ddm::volume

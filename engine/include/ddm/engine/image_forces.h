@@ -26,8 +26,16 @@ struct IntensityModel {
 struct ImageForceOptions {
   // Weight of region competition (dimensionless). Across a facet between labels a (behind) and b
   // (in front), the facet moves into the label that fits I(x) worse, at speed
-  // tanh((e_b − e_a)/2) with e_k = ½((I − μ_k)/σ_k)² + log σ_k. Two labels: Chan–Vese.
+  // tanh((e_b − e_a)/s) with e_k = ½((I − μ_k)/σ_k)² + log σ_k, s = region_saturation. Two
+  // labels: Chan–Vese.
   double region_weight = 1.0;
+  // Energy difference s at which the region speed reaches tanh(1) ≈ 0.76 of its maximum
+  // (dimensionless, > 0): larger values slow vertices near the boundary, where noise flips
+  // the sign of e_b − e_a, and so damp their jitter.
+  double region_saturation = 8.0;
+  // The region term reads I from the image smoothed by a Gaussian of this σ, mm (0: the raw
+  // image); it tames the noise that makes vertices jitter around the boundary.
+  double region_sigma = 1.0;
   // Weight of mean-curvature smoothing, as h·Δx (dimensionless; stable at any weight: it is
   // integrated in explicit substeps of at most 0.05 h²).
   double curvature_weight = 0.2;
@@ -75,7 +83,8 @@ class ImageForces final : public VelocityModel {
 
   const volume::Volume& image_;
   ImageForceOptions options_;
-  volume::Volume g_;  // Edge-stopping function on the image grid (when edge terms are on).
+  volume::Volume smoothed_;  // G_σ ∗ I for the region term (empty: use image_).
+  volume::Volume g_;         // Edge-stopping function on the image grid (when edge terms are on).
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
   const SizingField* sizing_ = nullptr;

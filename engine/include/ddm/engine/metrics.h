@@ -14,8 +14,8 @@ namespace ddm::engine {
 
 struct LabelDice {
   int32_t label = 0;
-  double dice = 0.0;           // 2|A∩B| / (|A| + |B|), in [0, 1].
-  int64_t voxels_result = 0;   // |A|.
+  double dice = 0.0;             // 2|A∩B| / (|A| + |B|), in [0, 1].
+  int64_t voxels_result = 0;     // |A|.
   int64_t voxels_reference = 0;  // |B|.
 };
 

@@ -37,9 +37,9 @@ class UniformSizing final : public SizingField {
 struct SizingRegion {
   enum class Kind { kBox, kHalfSpace };
   Kind kind = Kind::kBox;
-  Box3 box;                 // kBox: the region, mm.
-  Vec3 normal = {0, 0, 1};  // kHalfSpace: unit normal pointing into the region.
-  double offset = 0.0;      // kHalfSpace: n·x >= offset inside, mm.
+  Box3 box;                  // kBox: the region, mm.
+  Vec3 normal = {0, 0, 1};   // kHalfSpace: unit normal pointing into the region.
+  double offset = 0.0;       // kHalfSpace: n·x >= offset inside, mm.
   double edge_length = 1.0;  // Target edge length inside, mm; > 0.
 };
 

@@ -10,6 +10,9 @@ namespace ddm::volume {
 // |∇(G_σ ∗ I)|: ITK's recursive Gaussian derivative filters, σ in mm (> 0), on the same grid.
 absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm);
 
+// G_σ ∗ I: ITK's recursive Gaussian smoothing, σ in mm (> 0), on the same grid.
+absl::StatusOr<Volume> GaussianSmooth(const Volume& image, double sigma_mm);
+
 }  // namespace ddm::volume
 
 #endif  // DDM_VOLUME_FILTERS_H_

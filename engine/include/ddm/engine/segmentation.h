@@ -1,0 +1,110 @@
+// Segmentation: a deformable model driven by an image (ImageForces) from seeds or an initial
+// label image, with re-estimated intensity models, a coarse-to-fine schedule, convergence tests
+// and the result as a label image on the input grid.
+#ifndef DDM_ENGINE_SEGMENTATION_H_
+#define DDM_ENGINE_SEGMENTATION_H_
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/image_forces.h"
+#include "ddm/engine/seeds.h"
+#include "ddm/engine/sizing_field.h"
+#include "ddm/volume/image.h"
+
+namespace ddm::engine {
+
+struct ConvergenceOptions {
+  // Iterations per convergence window (K).
+  int window = 6;
+  // Converged when, over a window, no vertex's summed velocity displacement (resampling moves
+  // and tangential sliding excluded; all of it on junction vertices) exceeds
+  // displacement_tolerance·h (dimensionless; above `step`, since a vertex that settled may
+  // still alternate by one step across its boundary) ...
+  double displacement_tolerance = 0.5;
+  // ... and no label's volume changed by more than this fraction (dimensionless).
+  double volume_tolerance = 0.002;
+  // Caps: iterations in all, interface vertices, wall time (s). Reaching one stops the run.
+  int max_iterations = 1000;
+  int64_t max_vertices = 5'000'000;
+  double max_seconds = 3600;
+};
+
+struct SegmentationOptions {
+  // The velocity model's terms and weights.
+  ImageForceOptions forces;
+  // Final target edge length h, mm; 0: twice the smallest voxel spacing.
+  double edge_length = 0.0;
+  // Coarse-to-fine: the edge lengths of the levels run before the final one, mm, coarsest
+  // first (each > edge_length). A level ends when it converges.
+  std::vector<double> coarse_levels;
+  // Regions with their own edge length (paper Fig. 5); scaled with the levels.
+  std::vector<SizingRegion> sizing_regions;
+  // Largest displacement per iteration, as a fraction of the local edge length (dimensionless;
+  // region and balloon terms allow large steps, inverted cells are simply dropped).
+  double step = 0.3;
+  // Iterations between re-estimations of the automatic intensity models (0: only at start).
+  int reestimate_every = 5;
+  ConvergenceOptions convergence;
+};
+
+enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMaxTime };
+const char* StopReasonName(StopReason reason);
+
+class Segmentation {
+ public:
+  // Seeds in physical mm; labels > 0. InvalidArgument names the bad field: seeds[i].center
+  // outside the volume, an empty seed list, an intensity model for a label no seed has, NaN
+  // parameters.
+  static absl::StatusOr<std::unique_ptr<Segmentation>> FromSeeds(
+      const volume::Volume& image, const std::vector<SphereSeed>& seeds,
+      const SegmentationOptions& options);
+  // From an initial label image on any grid (sampled in physical space).
+  static absl::StatusOr<std::unique_ptr<Segmentation>> FromLabels(
+      const volume::Volume& image, const volume::LabelImage& initial,
+      const SegmentationOptions& options);
+
+  // One iteration; returns the stop reason (kRunning while it goes on).
+  absl::StatusOr<StopReason> Step();
+  // Iterates until a stop; `on_iteration` (optional) sees every iteration's snapshot.
+  absl::StatusOr<StopReason> Run(const std::function<void(const Snapshot&)>& on_iteration = {});
+
+  const DeformableModel& model() const { return *model_; }
+  const ImageForces& forces() const { return *forces_; }
+  StopReason stop_reason() const { return stop_; }
+  // Coarse-to-fine level (0-based; the last is the final edge length) and its edge length, mm.
+  int level() const { return level_; }
+  double level_edge_length() const;
+  // The current regions rasterised on the input image's grid.
+  volume::LabelImage Labels() const { return model_->Rasterize(image_.frame); }
+
+ private:
+  Segmentation(const volume::Volume& image, const SegmentationOptions& options);
+  absl::Status Init(std::unique_ptr<DeformableModel> model, const std::vector<int32_t>& labels);
+  void ApplyLevel();
+  bool WindowConverged();
+
+  const volume::Volume& image_;
+  SegmentationOptions options_;
+  std::unique_ptr<DeformableModel> model_;
+  std::unique_ptr<ImageForces> forces_;
+  std::shared_ptr<const SizingField> sizing_;
+  std::vector<double> levels_;
+  int level_ = 0;
+  int in_window_ = 0;
+  std::unordered_map<uint64_t, Vec3> moved_;  // Summed velocity displacement per id.
+  std::vector<LabelStats> window_start_;
+  StopReason stop_ = StopReason::kRunning;
+  double seconds_ = 0;
+};
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_SEGMENTATION_H_

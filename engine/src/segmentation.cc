@@ -1,0 +1,288 @@
+// Segmentation driver: levels, re-estimation, convergence windows and caps.
+#include "ddm/engine/segmentation.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "ddm/engine/status_macros.h"
+
+namespace ddm::engine {
+namespace {
+
+// Passes the image forces through and sums each vertex's velocity displacement by id: its
+// normal component (tangential sliding does not change the shape), or all of it on junctions
+// where facets of several label pairs meet.
+class RecordingVelocity final : public VelocityModel {
+ public:
+  RecordingVelocity(const ImageForces& forces, std::unordered_map<uint64_t, Vec3>* moved)
+      : forces_(forces), moved_(moved) {}
+  absl::Status Displacements(const InterfaceMesh& mesh, double t, double dt,
+                             std::vector<Vec3>* displacement) const override {
+    DDM_RETURN_IF_ERROR(forces_.Displacements(mesh, t, dt, displacement));
+    const size_t n = mesh.num_vertices();
+    normals_.assign(n, Vec3{});
+    pairs_.assign(n, {-1, -1});
+    junction_.assign(n, 0);
+    for (size_t t = 0; t < mesh.num_triangles(); ++t) {
+      const auto& tri = mesh.triangles[t];
+      const Vec3 nrm = Cross(mesh.positions[tri[1]] - mesh.positions[tri[0]],
+                             mesh.positions[tri[2]] - mesh.positions[tri[0]]);
+      for (const uint32_t v : tri) {
+        normals_[v] += nrm;
+        if (pairs_[v][0] < 0) pairs_[v] = mesh.triangle_labels[t];
+        junction_[v] |= pairs_[v] != mesh.triangle_labels[t];
+      }
+    }
+    for (size_t i = 0; i < n; ++i) {
+      const Vec3& d = (*displacement)[i];
+      const double len = Norm(normals_[i]);
+      if (junction_[i] || !(len > 0)) {
+        (*moved_)[mesh.ids[i]] += d;
+      } else {
+        const Vec3 u = normals_[i] * (1.0 / len);
+        (*moved_)[mesh.ids[i]] += u * Dot(d, u);
+      }
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  const ImageForces& forces_;
+  std::unordered_map<uint64_t, Vec3>* moved_;
+  mutable std::vector<Vec3> normals_;
+  mutable std::vector<std::array<int32_t, 2>> pairs_;
+  mutable std::vector<uint8_t> junction_;
+};
+
+absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume& image) {
+  DDM_RETURN_IF_ERROR(image.frame.Validate("volume"));
+  if (image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError("volume: voxel count does not match its size");
+  }
+  if (!std::isfinite(o.edge_length) || o.edge_length < 0) {
+    return absl::InvalidArgumentError("edge_length must be finite and >= 0");
+  }
+  for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
+    if (!std::isfinite(o.coarse_levels[i]) || o.coarse_levels[i] <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat("coarse_levels[", i, "] must be > 0"));
+    }
+  }
+  for (size_t i = 0; i < o.sizing_regions.size(); ++i) {
+    const SizingRegion& r = o.sizing_regions[i];
+    if (!std::isfinite(r.edge_length) || r.edge_length <= 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("sizing_regions[", i, "].edge_length must be > 0"));
+    }
+    if (!IsFinite(r.box.lo) || !IsFinite(r.box.hi) || !IsFinite(r.normal) ||
+        !std::isfinite(r.offset)) {
+      return absl::InvalidArgumentError(absl::StrCat("sizing_regions[", i, "] must be finite"));
+    }
+  }
+  if (!std::isfinite(o.step) || o.step <= 0 || o.step > 2) {
+    return absl::InvalidArgumentError(absl::StrCat("step must be in (0, 2] (got ", o.step, ")"));
+  }
+  if (o.reestimate_every < 0) return absl::InvalidArgumentError("reestimate_every must be >= 0");
+  const ConvergenceOptions& c = o.convergence;
+  if (c.window < 1) return absl::InvalidArgumentError("convergence.window must be >= 1");
+  if (!std::isfinite(c.displacement_tolerance) || c.displacement_tolerance < 0) {
+    return absl::InvalidArgumentError("convergence.displacement_tolerance must be >= 0");
+  }
+  if (!std::isfinite(c.volume_tolerance) || c.volume_tolerance < 0) {
+    return absl::InvalidArgumentError("convergence.volume_tolerance must be >= 0");
+  }
+  if (c.max_iterations < 1) {
+    return absl::InvalidArgumentError("convergence.max_iterations must be >= 1");
+  }
+  if (c.max_vertices < 1)
+    return absl::InvalidArgumentError("convergence.max_vertices must be >= 1");
+  if (!(c.max_seconds > 0))
+    return absl::InvalidArgumentError("convergence.max_seconds must be > 0");
+  return absl::OkStatus();
+}
+
+absl::Status ValidateModelLabels(const SegmentationOptions& o, const std::set<int32_t>& labels) {
+  for (size_t i = 0; i < o.forces.intensity_models.size(); ++i) {
+    const int32_t l = o.forces.intensity_models[i].label;
+    if (l != 0 && labels.count(l) == 0) {
+      return absl::InvalidArgumentError(absl::StrCat("forces.intensity_models[", i, "].label ", l,
+                                                     " is not the label of any seed"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+ModelOptions ModelOptionsFor(const SegmentationOptions& o, const volume::Volume& image,
+                             std::vector<double>* levels) {
+  const auto& s = image.frame.spacing;
+  const double h = o.edge_length > 0 ? o.edge_length : 2 * std::min({s[0], s[1], s[2]});
+  *levels = o.coarse_levels;
+  levels->push_back(h);
+  ModelOptions m;
+  m.domain = BoundsOf(image.frame);
+  m.edge_length = std::min(levels->front(), 0.5 * m.domain.Diagonal());
+  return m;
+}
+
+}  // namespace
+
+const char* StopReasonName(StopReason reason) {
+  switch (reason) {
+    case StopReason::kRunning:
+      return "running";
+    case StopReason::kConverged:
+      return "converged";
+    case StopReason::kMaxIterations:
+      return "max_iterations";
+    case StopReason::kMaxVertices:
+      return "max_vertices";
+    case StopReason::kMaxTime:
+      return "max_time";
+  }
+  return "unknown";
+}
+
+Segmentation::Segmentation(const volume::Volume& image, const SegmentationOptions& options)
+    : image_(image), options_(options) {}
+
+absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
+    const volume::Volume& image, const std::vector<SphereSeed>& seeds,
+    const SegmentationOptions& options) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
+  if (seeds.empty()) return absl::InvalidArgumentError("seeds: at least one seed is needed");
+  const Box3 bounds = BoundsOf(image.frame);
+  std::set<int32_t> labels;
+  for (size_t i = 0; i < seeds.size(); ++i) {
+    if (!IsFinite(seeds[i].center)) {
+      return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].center must be finite"));
+    }
+    if (!bounds.Contains(seeds[i].center)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("seeds[", i, "].center (", seeds[i].center.x, ", ", seeds[i].center.y, ", ",
+                       seeds[i].center.z, ") mm is outside the volume"));
+    }
+    labels.insert(seeds[i].label);
+  }
+  DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
+  std::unique_ptr<Segmentation> s(new Segmentation(image, options));
+  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
+                       DeformableModel::FromSpheres(m, seeds));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), {labels.begin(), labels.end()}));
+  return s;
+}
+
+absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
+    const volume::Volume& image, const volume::LabelImage& initial,
+    const SegmentationOptions& options) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
+  std::set<int32_t> labels;
+  for (const int32_t l : initial.voxels) {
+    if (l > 0) labels.insert(l);
+  }
+  if (labels.empty()) {
+    return absl::InvalidArgumentError("initial_labels: no voxel has a label > 0");
+  }
+  DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
+  std::unique_ptr<Segmentation> s(new Segmentation(image, options));
+  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
+                       DeformableModel::FromLabelImage(m, initial));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), {labels.begin(), labels.end()}));
+  return s;
+}
+
+absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model,
+                                const std::vector<int32_t>&) {
+  model_ = std::move(model);
+  DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces));
+  ApplyLevel();
+  forces_->EstimateModels(Labels());
+  window_start_ = model_->TakeSnapshot().labels;
+  return absl::OkStatus();
+}
+
+double Segmentation::level_edge_length() const { return levels_[level_]; }
+
+void Segmentation::ApplyLevel() {
+  const double h = levels_[level_];
+  if (options_.sizing_regions.empty()) {
+    sizing_ = std::make_shared<UniformSizing>(h);
+  } else {
+    const RegionSizing final_sizing(levels_.back(), options_.sizing_regions);
+    sizing_ = std::make_shared<RegionSizing>(final_sizing.Scaled(h / levels_.back()));
+  }
+  model_->SetSizing(sizing_).IgnoreError();  // Positive by validation.
+  forces_->set_sizing(sizing_.get());
+}
+
+bool Segmentation::WindowConverged() {
+  // Each vertex against its own target edge length.
+  const InterfaceMesh& mesh = model_->mesh();
+  for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+    auto it = moved_.find(mesh.ids[i]);
+    if (it == moved_.end()) continue;
+    const double h = sizing_->EdgeLength(mesh.positions[i]);
+    if (Norm(it->second) > options_.convergence.displacement_tolerance * h) return false;
+  }
+  const std::vector<LabelStats> now = model_->TakeSnapshot().labels;
+  if (now.size() != window_start_.size()) return false;
+  for (size_t i = 0; i < now.size(); ++i) {
+    if (now[i].label != window_start_[i].label) return false;
+    const double change = std::fabs(now[i].volume - window_start_[i].volume);
+    if (change > options_.convergence.volume_tolerance * std::max(now[i].volume, 1e-300)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+absl::StatusOr<StopReason> Segmentation::Step() {
+  if (stop_ != StopReason::kRunning) return stop_;
+  const auto t0 = std::chrono::steady_clock::now();
+  const int64_t it = model_->iteration();
+  if (options_.reestimate_every > 0 && it > 0 && it % options_.reestimate_every == 0) {
+    forces_->EstimateModels(Labels());
+  }
+  RecordingVelocity velocity(*forces_, &moved_);
+  DDM_RETURN_IF_ERROR(model_->Step(velocity, options_.step));
+  seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const ConvergenceOptions& c = options_.convergence;
+  if (++in_window_ >= c.window) {
+    const bool converged = WindowConverged();
+    moved_.clear();
+    in_window_ = 0;
+    window_start_ = model_->TakeSnapshot().labels;
+    if (converged) {
+      if (level_ + 1 < static_cast<int>(levels_.size())) {
+        ++level_;
+        ApplyLevel();
+      } else {
+        stop_ = StopReason::kConverged;
+        return stop_;
+      }
+    }
+  }
+  if (model_->iteration() >= c.max_iterations) {
+    stop_ = StopReason::kMaxIterations;
+  } else if (static_cast<int64_t>(model_->mesh().num_vertices()) > c.max_vertices) {
+    stop_ = StopReason::kMaxVertices;
+  } else if (seconds_ > c.max_seconds) {
+    stop_ = StopReason::kMaxTime;
+  }
+  return stop_;
+}
+
+absl::StatusOr<StopReason> Segmentation::Run(
+    const std::function<void(const Snapshot&)>& on_iteration) {
+  while (true) {
+    DDM_ASSIGN_OR_RETURN(StopReason reason, Step());
+    if (on_iteration) on_iteration(model_->TakeSnapshot());
+    if (reason != StopReason::kRunning) return reason;
+  }
+}
+
+}  // namespace ddm::engine

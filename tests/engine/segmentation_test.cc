@@ -1,0 +1,224 @@
+// Segmentations with known answers: the sphere phantom from a small off-centre seed, in an
+// axis-aligned and in an anisotropic, oblique frame; bad input names the field.
+#include "ddm/engine/segmentation.h"
+
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <set>
+
+#include "ddm/engine/metrics.h"
+#include "ddm/volume/phantoms.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace ddm::engine {
+namespace {
+
+using ::testing::HasSubstr;
+
+volume::PhantomOptions Grid(int n, volume::Point3 spacing = {1, 1, 1}) {
+  volume::PhantomOptions o;
+  o.frame.size = {n, n, n};
+  o.frame.spacing = spacing;
+  return o;
+}
+
+double SegmentSphere(const volume::Phantom& ph, const Vec3& seed, double radius, StopReason* reason,
+                     int64_t* iterations) {
+  SegmentationOptions options;
+  auto seg = Segmentation::FromSeeds(ph.image, {{seed, radius, 1}}, options);
+  EXPECT_TRUE(seg.ok()) << seg.status();
+  if (!seg.ok()) return 0;
+  absl::StatusOr<StopReason> r = (*seg)->Run();
+  EXPECT_TRUE(r.ok()) << r.status();
+  *reason = r.ok() ? *r : StopReason::kRunning;
+  *iterations = (*seg)->model().iteration();
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  EXPECT_TRUE(dice.ok());
+  EXPECT_TRUE((*seg)->model().IsValid());
+  return dice.ok() && dice->size() == 1 ? (*dice)[0].dice : 0.0;
+}
+
+TEST(SegmentationTest, SpherePhantomFromSmallOffCentreSeed) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(64));
+  // Centre (31.5, 31.5, 31.5), radius 0.3·63 = 18.9 mm; the seed: radius 4 mm, 8 mm off.
+  StopReason reason;
+  int64_t iterations;
+  const double dice = SegmentSphere(ph, {36, 29, 34}, 4, &reason, &iterations);
+  std::printf("dice %.4f after %lld iterations (%s)\n", dice, static_cast<long long>(iterations),
+              StopReasonName(reason));
+  EXPECT_GE(dice, 0.97);
+  EXPECT_EQ(reason, StopReason::kConverged);
+}
+
+TEST(SegmentationTest, PhysicalFrameMatters) {
+  // The same sphere in an anisotropic (1 × 1 × 2.5 mm) grid with an oblique direction matrix and
+  // an origin far from 0: seeds in physical mm, meshes and label images in the volume's frame.
+  volume::PhantomOptions o;
+  o.frame.size = {64, 64, 26};
+  o.frame.spacing = {1, 1, 2.5};
+  o.frame.origin = {-120, 35, 410};
+  const double a = 0.5, b = 0.3;  // Rotations about z then x.
+  const double ca = std::cos(a), sa = std::sin(a), cb = std::cos(b), sb = std::sin(b);
+  o.frame.direction = {ca, -sa * cb, sa * sb, sa, ca * cb, -ca * sb, 0, sb, cb};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  // The sphere's centre in physical space, and a seed 6 mm from it.
+  const auto bounds = o.frame.PhysicalBounds();
+  const volume::Point3 center = {0.5 * (bounds[0][0] + bounds[1][0]),
+                                 0.5 * (bounds[0][1] + bounds[1][1]),
+                                 0.5 * (bounds[0][2] + bounds[1][2])};
+  StopReason reason;
+  int64_t iterations;
+  const double dice =
+      SegmentSphere(ph, {center[0] + 4, center[1] - 3, center[2] + 3}, 4, &reason, &iterations);
+  std::printf("oblique frame: dice %.4f after %lld iterations (%s)\n", dice,
+              static_cast<long long>(iterations), StopReasonName(reason));
+  EXPECT_GE(dice, 0.97);
+  EXPECT_EQ(reason, StopReason::kConverged);
+}
+
+TEST(SegmentationTest, LinkedToriFromOneSphereWithNonUniformResolution) {
+  // Paper Fig. 5: two linked tori segmented from one sphere that overlaps both, with a coarser
+  // sampling in the upper half (z above the centre).
+  const int n = 80;
+  const volume::Phantom ph = volume::LinkedToriPhantom(Grid(n));
+  const double c = 0.5 * (n - 1), ring = 0.25 * (n - 1);
+  SegmentationOptions options;
+  options.edge_length = 1.5;
+  SizingRegion upper;
+  upper.kind = SizingRegion::Kind::kHalfSpace;
+  upper.normal = {0, 0, 1};
+  upper.offset = c;
+  upper.edge_length = 1.5 * options.edge_length;
+  options.sizing_regions = {upper};
+  auto seg = Segmentation::FromSeeds(ph.image, {{{c, c, c}, 0.6 * ring, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  absl::StatusOr<StopReason> reason = (*seg)->Run();
+  ASSERT_TRUE(reason.ok()) << reason.status();
+  const Snapshot s = (*seg)->model().TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  std::printf("tori: dice %.4f components %d chi %d after %lld iterations (%s)\n", (*dice)[0].dice,
+              s.labels[0].components, s.labels[0].euler_characteristic,
+              static_cast<long long>(s.iteration), StopReasonName(*reason));
+  EXPECT_EQ(*reason, StopReason::kConverged);
+  EXPECT_EQ(s.labels[0].components, 2);
+  EXPECT_EQ(s.labels[0].euler_characteristic, 0);  // Two tori: 0 + 0.
+  EXPECT_GE((*dice)[0].dice, 0.95);
+  // Vertex density: mean edge length in each half follows the sizing field.
+  double sum[2] = {0, 0};
+  int count[2] = {0, 0};
+  for (const auto& t : s.mesh.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& p = s.mesh.positions[t[k]];
+      const Vec3& q = s.mesh.positions[t[(k + 1) % 3]];
+      const double zmid = 0.5 * (p.z + q.z);
+      if (std::fabs(zmid - c) < 6) continue;  // Skip the graded band.
+      const int half = zmid > c ? 1 : 0;
+      sum[half] += Norm(p - q);
+      ++count[half];
+    }
+  }
+  ASSERT_GT(count[0], 0);
+  ASSERT_GT(count[1], 0);
+  const double lower = sum[0] / count[0], upper_len = sum[1] / count[1];
+  std::printf("mean edge length: lower %.2f mm, upper %.2f mm\n", lower, upper_len);
+  EXPECT_NEAR(upper_len / lower, 1.5, 0.25);
+}
+
+TEST(SegmentationTest, MultiMaterialSeedsGrowMergeAndMeet) {
+  // Background + three materials of distinct intensities, adjacent and nested; four random seeds
+  // per material (inside it, by the ground truth). Same-label seeds grow and merge; different
+  // labels meet at triple junctions.
+  const int n = 64;
+  const volume::Phantom ph = volume::MultiMaterialPhantom(Grid(n));
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(2, n - 3);
+  std::vector<SphereSeed> seeds;
+  std::map<int32_t, int> per_label;
+  while (seeds.size() < 12) {
+    const Vec3 p{u(rng), u(rng), u(rng)};
+    const int32_t l = volume::NearestLabel(ph.truth, ToPoint3(p));
+    // Well inside its material: the 3×3×3 neighbourhood 3 mm apart has the same label.
+    bool inside = l > 0 && per_label[l] < 4;
+    for (int d = 0; d < 27 && inside; ++d) {
+      const Vec3 q = p + Vec3{3.0 * (d % 3 - 1), 3.0 * (d / 3 % 3 - 1), 3.0 * (d / 9 - 1)};
+      inside = volume::NearestLabel(ph.truth, ToPoint3(q)) == l;
+    }
+    if (!inside) continue;
+    seeds.push_back({p, 2.5, l});
+    ++per_label[l];
+  }
+  SegmentationOptions options;
+  options.edge_length = 2.0;
+  auto seg = Segmentation::FromSeeds(ph.image, seeds, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  absl::StatusOr<StopReason> reason = (*seg)->Run();
+  ASSERT_TRUE(reason.ok()) << reason.status();
+  const Snapshot s = (*seg)->model().TakeSnapshot();
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  ASSERT_EQ(dice->size(), 3u);
+  for (const LabelDice& d : *dice) {
+    std::printf("label %d dice %.4f\n", d.label, d.dice);
+    EXPECT_GE(d.dice, 0.9) << "label " << d.label;
+  }
+  std::printf("multi: %lld iterations (%s)\n", static_cast<long long>(s.iteration),
+              StopReasonName(*reason));
+  EXPECT_EQ(*reason, StopReason::kConverged);
+  // Triple junctions: edges around which three labels meet, among them 0/1/2 and 0/1/3.
+  std::map<std::pair<uint32_t, uint32_t>, std::set<int32_t>> around;
+  for (size_t t = 0; t < s.mesh.num_triangles(); ++t) {
+    for (int k = 0; k < 3; ++k) {
+      uint32_t a = s.mesh.triangles[t][k], b = s.mesh.triangles[t][(k + 1) % 3];
+      if (a > b) std::swap(a, b);
+      around[{a, b}].insert(s.mesh.triangle_labels[t][0]);
+      around[{a, b}].insert(s.mesh.triangle_labels[t][1]);
+    }
+  }
+  int j012 = 0, j013 = 0;
+  for (const auto& [e, labels] : around) {
+    j012 += labels == std::set<int32_t>{0, 1, 2};
+    j013 += labels == std::set<int32_t>{0, 1, 3};
+  }
+  std::printf("triple-junction edges: 0/1/2 %d, 0/1/3 %d\n", j012, j013);
+  EXPECT_GT(j012, 5);
+  EXPECT_GT(j013, 5);
+  EXPECT_TRUE((*seg)->model().IsValid());
+}
+
+TEST(SegmentationTest, BadInputNamesTheField) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(16));
+  SegmentationOptions options;
+  auto expect = [](const absl::Status& s, const std::string& field) {
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+    EXPECT_THAT(std::string(s.message()), HasSubstr(field));
+  };
+  expect(Segmentation::FromSeeds(ph.image, {}, options).status(), "seeds");
+  expect(
+      Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, 2, 1}, {{40, 7, 7}, 2, 1}}, options).status(),
+      "seeds[1].center");
+  expect(Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, -2, 1}}, options).status(),
+         "seeds[0].radius");
+  SegmentationOptions unknown = options;
+  unknown.forces.intensity_models = {{1, 180, 15}, {4, 100, 15}};
+  expect(Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, 2, 1}}, unknown).status(),
+         "forces.intensity_models[1].label");
+  SegmentationOptions nan = options;
+  nan.forces.curvature_weight = std::nan("");
+  expect(Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, 2, 1}}, nan).status(),
+         "forces.curvature_weight");
+  nan = options;
+  nan.step = std::nan("");
+  expect(Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, 2, 1}}, nan).status(), "step");
+  nan = options;
+  nan.forces.intensity_models = {{1, 180, 0}};
+  expect(Segmentation::FromSeeds(ph.image, {{{7, 7, 7}, 2, 1}}, nan).status(),
+         "forces.intensity_models[0].sigma");
+}
+
+}  // namespace
+}  // namespace ddm::engine
