@@ -19,8 +19,6 @@ using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point = Kernel::Point_3;
 
 inline constexpr uint32_t kNoSlot = std::numeric_limits<uint32_t>::max();
-// The eight frame points occupy slots 0..7 of every triangulation.
-inline constexpr uint32_t kNumFrame = 8;
 
 struct VertexInfo {
   uint64_t id = 0;            // Stable id (frame points: ids 0..7, never exposed).

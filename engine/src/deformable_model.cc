@@ -28,7 +28,6 @@ namespace ddm::engine {
 using internal::CellHandle;
 using internal::Delaunay;
 using internal::kNoSlot;
-using internal::kNumFrame;
 using internal::Point;
 using internal::ToPoint;
 using internal::ToVec;
@@ -91,13 +90,14 @@ absl::Status ValidateOptions(const ModelOptions& o) {
 struct DeformableModel::Impl {
   ModelOptions options;
   std::shared_ptr<const SizingField> sizing;
-  std::array<Point, kNumFrame> frame;
+  std::vector<Point> frame;  // Fixed frame points: slots 0..num_frame-1.
+  uint32_t num_frame = 0;
 
   Delaunay tr;
   std::vector<VertexHandle> verts;  // By slot: frame first, then mesh order.
   std::vector<float> attributes;    // By mesh index.
   InterfaceMesh mesh;               // The interface of `tr`.
-  uint64_t next_id = kNumFrame;
+  uint64_t next_id = 0;
   int64_t iteration = 0;
   double time = 0.0;
   StepTimings timings;
@@ -120,21 +120,57 @@ struct DeformableModel::Impl {
     sizing = o.sizing ? o.sizing : std::make_shared<UniformSizing>(o.edge_length);
     const Box3& d = o.domain;
     const double m = o.frame_margin * d.Diagonal();
-    for (uint32_t c = 0; c < kNumFrame; ++c) {
-      frame[c] = Point((c & 1) ? d.hi.x + m : d.lo.x - m, (c & 2) ? d.hi.y + m : d.lo.y - m,
-                       (c & 4) ? d.hi.z + m : d.lo.z - m);
+    // The hull: eight corners far outside the domain. Inside them, a jittered lattice of fixed
+    // points on a box just outside the domain keeps the cells between the objects and the
+    // frame small (cells reaching the far corners would be huge slivers, and an inverted one
+    // would cover much of the domain's index of overlaps).
+    for (uint32_t c = 0; c < 8; ++c) {
+      frame.emplace_back((c & 1) ? d.hi.x + m : d.lo.x - m, (c & 2) ? d.hi.y + m : d.lo.y - m,
+                         (c & 4) ? d.hi.z + m : d.lo.z - m);
     }
+    const Vec3 e = d.Extent();
+    const double h = sizing->MinEdgeLength();
+    const double gap = std::max(2 * h, 0.02 * d.Diagonal());
+    const double spacing = std::max(4 * h, std::max({e.x, e.y, e.z}) / 24);
+    const Box3 b{d.lo - Vec3{gap, gap, gap}, d.hi + Vec3{gap, gap, gap}};
+    const Vec3 be = b.Extent();
+    const int n[3] = {std::max(1, static_cast<int>(std::ceil(be.x / spacing))),
+                      std::max(1, static_cast<int>(std::ceil(be.y / spacing))),
+                      std::max(1, static_cast<int>(std::ceil(be.z / spacing)))};
+    uint64_t key = 0;
+    for (int k = 0; k <= n[2]; ++k) {
+      for (int j = 0; j <= n[1]; ++j) {
+        for (int i = 0; i <= n[0]; ++i) {
+          const bool face = i == 0 || j == 0 || k == 0 || i == n[0] || j == n[1] || k == n[2];
+          if (!face) continue;
+          // Jitter within the box's faces only (points stay outside the domain).
+          const double u[3] = {static_cast<double>(i) / n[0], static_cast<double>(j) / n[1],
+                               static_cast<double>(k) / n[2]};
+          double p[3];
+          const double lo[3] = {b.lo.x, b.lo.y, b.lo.z}, ext[3] = {be.x, be.y, be.z};
+          const int idx[3] = {i, j, k};
+          for (int a = 0; a < 3; ++a) {
+            const bool on_face = idx[a] == 0 || idx[a] == n[a];
+            const double jitter = on_face ? 0.0 : 0.2 * (internal::HashUnit(++key) - 0.5) / n[a];
+            p[a] = lo[a] + ext[a] * (u[a] + jitter);
+          }
+          frame.emplace_back(p[0], p[1], p[2]);
+        }
+      }
+    }
+    num_frame = static_cast<uint32_t>(frame.size());
+    next_id = num_frame;
   }
 
   // The Delaunay triangulation of the frame and `s` into `out`; vertex slots index the sample
-  // (kNumFrame + i), origins are slots of the current triangulation.
+  // (num_frame + i), origins are slots of the current triangulation.
   void Triangulate(const internal::PointSample& s, Delaunay* out) {
     insert_buffer.clear();
-    for (uint32_t c = 0; c < kNumFrame; ++c) insert_buffer.push_back({frame[c], {c, c, c}});
+    for (uint32_t c = 0; c < num_frame; ++c) insert_buffer.push_back({frame[c], {c, c, c}});
     for (size_t i = 0; i < s.positions.size(); ++i) {
       insert_buffer.push_back({ToPoint(s.positions[i]),
-                               {s.ids[i], static_cast<uint32_t>(kNumFrame + i),
-                                s.origins[i] == kNoSlot ? kNoSlot : kNumFrame + s.origins[i]}});
+                               {s.ids[i], static_cast<uint32_t>(num_frame + i),
+                                s.origins[i] == kNoSlot ? kNoSlot : num_frame + s.origins[i]}});
     }
     out->insert(insert_buffer.begin(), insert_buffer.end());
   }
@@ -147,7 +183,7 @@ struct DeformableModel::Impl {
     for (auto c = t->finite_cells_begin(); c != t->finite_cells_end(); ++c) {
       int32_t label = 0;
       bool frame_cell = false;
-      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < kNumFrame;
+      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < num_frame;
       if (!frame_cell) {
         const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
                                             c->vertex(2)->point(), c->vertex(3)->point());
@@ -165,7 +201,7 @@ struct DeformableModel::Impl {
     for (auto c = next->finite_cells_begin(); c != next->finite_cells_end(); ++c) {
       c->info().label = 0;
       bool frame_cell = false;
-      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < kNumFrame;
+      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < num_frame;
       if (frame_cell) continue;
       const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
                                           c->vertex(2)->point(), c->vertex(3)->point());
@@ -190,7 +226,7 @@ struct DeformableModel::Impl {
   void RemoveUselessVertices() {
     // A vertex is useful iff it is on an interface facet: mark those in one pass over cells.
     // Slots index the point sample here (every vertex has its own).
-    on_interface.assign(kNumFrame + sample.positions.size(), 0);
+    on_interface.assign(num_frame + sample.positions.size(), 0);
     for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
       const int32_t lc = c->info().label;
       for (int i = 0; i < 4; ++i) {
@@ -203,7 +239,7 @@ struct DeformableModel::Impl {
     }
     useless.clear();
     for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
-      if (v->info().slot >= kNumFrame && !on_interface[v->info().slot]) useless.push_back(v);
+      if (v->info().slot >= num_frame && !on_interface[v->info().slot]) useless.push_back(v);
     }
     for (const VertexHandle& v : useless) {
       const int32_t l = v->cell()->info().label;
@@ -218,11 +254,11 @@ struct DeformableModel::Impl {
   // the old slot of each vertex) and extracts the interface mesh.
   void Reindex(const std::vector<float>& attributes_by_slot) {
     const int dim = options.attribute_dim;
-    verts.assign(kNumFrame, VertexHandle());
+    verts.assign(num_frame, VertexHandle());
     std::vector<VertexHandle> others;
     others.reserve(tr.number_of_vertices());
     for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
-      if (v->info().slot < kNumFrame) {
+      if (v->info().slot < num_frame) {
         verts[v->info().id] = v;
       } else {
         others.push_back(v);
@@ -236,9 +272,9 @@ struct DeformableModel::Impl {
     mesh.positions.resize(others.size());
     for (size_t i = 0; i < others.size(); ++i) {
       const VertexHandle v = others[i];
-      const uint32_t old = v->info().slot - kNumFrame;
+      const uint32_t old = v->info().slot - num_frame;
       for (int k = 0; k < dim; ++k) attributes[i * dim + k] = attributes_by_slot[old * dim + k];
-      v->info().slot = static_cast<uint32_t>(kNumFrame + i);
+      v->info().slot = static_cast<uint32_t>(num_frame + i);
       mesh.ids[i] = v->info().id;
       mesh.positions[i] = ToVec(v->point());
       verts.push_back(v);
@@ -255,7 +291,7 @@ struct DeformableModel::Impl {
         // points into the neighbour, the front (lower) label.
         auto slot = [&](int k) {
           return c->vertex(CGAL::Triangulation_utils_3::vertex_triple_index(i, k))->info().slot -
-                 kNumFrame;
+                 num_frame;
         };
         mesh.triangles.push_back({slot(0), slot(2), slot(1)});
         mesh.triangle_labels.push_back({ln, lc});
@@ -303,15 +339,15 @@ struct DeformableModel::Impl {
     const auto t1 = Clock::now();
     // (2) Advect; a vertex pushed out of the domain is projected back onto its boundary.
     moved_mesh.resize(mesh.num_vertices());
-    moved.resize(kNumFrame + mesh.num_vertices());
-    for (uint32_t c = 0; c < kNumFrame; ++c) moved[c] = frame[c];
+    moved.resize(num_frame + mesh.num_vertices());
+    for (uint32_t c = 0; c < num_frame; ++c) moved[c] = frame[c];
     for (size_t i = 0; i < mesh.num_vertices(); ++i) {
       if (!IsFinite(displacement[i])) {
         return absl::InvalidArgumentError(absl::StrCat(
             "velocity model returned a non-finite displacement at vertex id ", mesh.ids[i]));
       }
       moved_mesh[i] = options.domain.Clamp(mesh.positions[i] + displacement[i]);
-      moved[kNumFrame + i] = ToPoint(moved_mesh[i]);
+      moved[num_frame + i] = ToPoint(moved_mesh[i]);
     }
     const auto t2 = Clock::now();
     // (3) Resample interface edges.
@@ -322,7 +358,7 @@ struct DeformableModel::Impl {
       // (4) Ω_{n+1}: the moved cells, without the inverted ones. The old triangulation is
       // discarded after this iteration, so its vertices simply take their moved positions.
       for (size_t i = 0; i < mesh.num_vertices(); ++i) {
-        verts[kNumFrame + i]->set_point(moved[kNumFrame + i]);
+        verts[num_frame + i]->set_point(moved[num_frame + i]);
       }
       omega.Build(tr, &counters);
       const auto t4 = Clock::now();
@@ -348,7 +384,7 @@ struct DeformableModel::Impl {
     } catch (const std::exception& e) {
       if (!verts.empty()) {  // Still the old triangulation: put its points back.
         for (size_t i = 0; i < mesh.num_vertices(); ++i) {
-          verts[kNumFrame + i]->set_point(ToPoint(mesh.positions[i]));
+          verts[num_frame + i]->set_point(ToPoint(mesh.positions[i]));
         }
       }
       return absl::InternalError(absl::StrCat("iteration ", iteration + 1, ": ", e.what()));
@@ -441,6 +477,12 @@ double DeformableModel::time() const { return impl_->time; }
 const ModelOptions& DeformableModel::options() const { return impl_->options; }
 const std::vector<float>& DeformableModel::attributes() const { return impl_->attributes; }
 
+std::vector<Vec3> DeformableModel::FramePoints() const {
+  std::vector<Vec3> out;
+  for (const Point& p : impl_->frame) out.push_back(ToVec(p));
+  return out;
+}
+
 void DeformableModel::SetAttributes(const std::function<void(const Vec3&, float*)>& f) {
   const int dim = impl_->options.attribute_dim;
   for (size_t i = 0; i < impl_->mesh.num_vertices(); ++i) {
@@ -515,18 +557,19 @@ int32_t DeformableModel::LabelAt(const Vec3& p) const {
 
 bool DeformableModel::IsValid() const {
   const Delaunay& tr = impl_->tr;
+  const uint32_t num_frame = impl_->num_frame;
   if (!tr.is_valid() || tr.dimension() != 3) return false;
   for (auto c = tr.all_cells_begin(); c != tr.all_cells_end(); ++c) {
     const int32_t l = c->info().label;
     if (l < 0) return false;
     if (l != 0 && tr.is_infinite(c)) return false;
     for (int i = 0; i < 4 && l != 0; ++i) {
-      if (c->vertex(i)->info().slot < kNumFrame) return false;  // Frame cells are background.
+      if (c->vertex(i)->info().slot < num_frame) return false;  // Frame cells are background.
     }
   }
   std::vector<CellHandle> around;
   for (auto v = tr.finite_vertices_begin(); v != tr.finite_vertices_end(); ++v) {
-    if (v->info().slot < kNumFrame) continue;
+    if (v->info().slot < num_frame) continue;
     around.clear();
     tr.incident_cells(v, std::back_inserter(around));
     bool two = false;
@@ -534,7 +577,7 @@ bool DeformableModel::IsValid() const {
     if (!two) return false;  // A useless vertex survived.
   }
   const InterfaceMesh& m = impl_->mesh;
-  if (m.num_vertices() + kNumFrame != tr.number_of_vertices()) return false;
+  if (m.num_vertices() + num_frame != tr.number_of_vertices()) return false;
   for (const auto& t : m.triangles) {
     for (const uint32_t v : t) {
       if (v >= m.num_vertices()) return false;

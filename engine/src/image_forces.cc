@@ -111,9 +111,12 @@ double ImageForces::Balloon(int32_t label) const {
 void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // Robust statistics (median, 1.4826·MAD): partial-volume voxels at the regions' edges and a
   // region that overshoots its boundary a little do not drag the model towards the neighbour.
+  // At most ~2^18 voxels on a regular stride: the statistics do not need them all.
+  const size_t count = std::min(regions.voxels.size(), image_.voxels.size());
+  const size_t stride = std::max<size_t>(1, count >> 18);
   std::map<int32_t, std::vector<float>> values;
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-  for (size_t i = 0; i < regions.voxels.size() && i < image_.voxels.size(); ++i) {
+  for (size_t i = 0; i < count; i += stride) {
     values[regions.voxels[i]].push_back(image_.voxels[i]);
     lo = std::min(lo, image_.voxels[i]);
     hi = std::max(hi, image_.voxels[i]);

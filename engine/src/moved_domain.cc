@@ -31,6 +31,7 @@ Box3 CellBox(const Point& a, const Point& b, const Point& c, const Point& d) {
 void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   tr_ = &tr;
   inverted_.clear();
+  inverted_boxes_.clear();
   overlap_.clear();
   labelled_.clear();
   Box3 inverted_box{{1e300, 1e300, 1e300}, {-1e300, -1e300, -1e300}};
@@ -40,6 +41,7 @@ void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
     if (o == CGAL::NEGATIVE) {
       inverted_.push_back(c);
       const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
+      inverted_boxes_.push_back(b);
       inverted_box.lo = {std::min(inverted_box.lo.x, b.lo.x), std::min(inverted_box.lo.y, b.lo.y),
                          std::min(inverted_box.lo.z, b.lo.z)};
       inverted_box.hi = {std::max(inverted_box.hi.x, b.hi.x), std::max(inverted_box.hi.y, b.hi.y),
@@ -52,10 +54,7 @@ void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   if (inverted_.empty()) return;
 
   inverted_grid_.Reset(inverted_box, 8 * inverted_.size() + 64);
-  for (uint32_t i = 0; i < inverted_.size(); ++i) {
-    const CellHandle c = inverted_[i];
-    inverted_grid_.Add(CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3)), i);
-  }
+  for (uint32_t i = 0; i < inverted_.size(); ++i) inverted_grid_.Add(inverted_boxes_[i], i);
   inverted_grid_.Finish();
   // Positive labelled cells that may overlap an inverted one.
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
@@ -133,7 +132,7 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* cou
     const Vec3 xv = ToVec(x);
     auto [begin, end] = inverted_grid_.At(xv);
     for (const uint32_t* it = begin; it != end; ++it) {
-      if (!Contains(inverted_[*it], x)) continue;
+      if (!inverted_boxes_[*it].Contains(xv) || !Contains(inverted_[*it], x)) continue;
       ++counters->ambiguous_queries;
       auto [ob, oe] = overlap_grid_.At(xv);
       scratch_.clear();

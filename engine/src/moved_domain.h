@@ -40,6 +40,7 @@ class MovedDomain {
 
   const Delaunay* tr_ = nullptr;
   std::vector<CellHandle> inverted_;  // Inverted moved cells.
+  std::vector<Box3> inverted_boxes_;  // Their bounding boxes (a cheap reject before Contains).
   BoxGrid inverted_grid_;             // Over inverted_.
   std::vector<CellHandle> overlap_;   // Positive labelled cells overlapping inverted buckets.
   BoxGrid overlap_grid_;              // Over overlap_.

@@ -85,6 +85,10 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (!std::isfinite(o.step) || o.step <= 0 || o.step > 2) {
     return absl::InvalidArgumentError(absl::StrCat("step must be in (0, 2] (got ", o.step, ")"));
   }
+  if (!std::isfinite(o.coarse_step) || o.coarse_step < 0 || o.coarse_step > 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("coarse_step must be in [0, 2] (got ", o.coarse_step, ")"));
+  }
   if (o.reestimate_every < 0) return absl::InvalidArgumentError("reestimate_every must be >= 0");
   const ConvergenceOptions& c = o.convergence;
   if (c.window < 1) return absl::InvalidArgumentError("convergence.window must be >= 1");
@@ -93,6 +97,12 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   }
   if (!std::isfinite(c.volume_tolerance) || c.volume_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.volume_tolerance must be >= 0");
+  }
+  if (!std::isfinite(c.coarse_displacement_tolerance) || c.coarse_displacement_tolerance < 0) {
+    return absl::InvalidArgumentError("convergence.coarse_displacement_tolerance must be >= 0");
+  }
+  if (!std::isfinite(c.coarse_volume_tolerance) || c.coarse_volume_tolerance < 0) {
+    return absl::InvalidArgumentError("convergence.coarse_volume_tolerance must be >= 0");
   }
   if (c.max_iterations < 1) {
     return absl::InvalidArgumentError("convergence.max_iterations must be >= 1");
@@ -207,6 +217,11 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model,
 
 double Segmentation::level_edge_length() const { return levels_[level_]; }
 
+double Segmentation::CurrentStep() const {
+  const bool coarse = level_ + 1 < static_cast<int>(levels_.size());
+  return coarse && options_.coarse_step > 0 ? options_.coarse_step : options_.step;
+}
+
 void Segmentation::ApplyLevel() {
   const double h = levels_[level_];
   if (options_.sizing_regions.empty()) {
@@ -220,20 +235,25 @@ void Segmentation::ApplyLevel() {
 }
 
 bool Segmentation::WindowConverged() {
+  const bool coarse = level_ + 1 < static_cast<int>(levels_.size());
+  const double volume_tolerance =
+      coarse ? options_.convergence.coarse_volume_tolerance : options_.convergence.volume_tolerance;
+  const double displacement_tolerance = coarse ? options_.convergence.coarse_displacement_tolerance
+                                               : options_.convergence.displacement_tolerance;
   // Each vertex against its own target edge length.
   const InterfaceMesh& mesh = model_->mesh();
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
     auto it = moved_.find(mesh.ids[i]);
     if (it == moved_.end()) continue;
     const double h = sizing_->EdgeLength(mesh.positions[i]);
-    if (Norm(it->second) > options_.convergence.displacement_tolerance * h) return false;
+    if (Norm(it->second) > displacement_tolerance * CurrentStep() * h) return false;
   }
   const std::vector<LabelStats> now = model_->TakeSnapshot().labels;
   if (now.size() != window_start_.size()) return false;
   for (size_t i = 0; i < now.size(); ++i) {
     if (now[i].label != window_start_[i].label) return false;
     const double change = std::fabs(now[i].volume - window_start_[i].volume);
-    if (change > options_.convergence.volume_tolerance * std::max(now[i].volume, 1e-300)) {
+    if (change > volume_tolerance * std::max(now[i].volume, 1e-300)) {
       return false;
     }
   }
@@ -248,7 +268,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     forces_->EstimateModels(Labels());
   }
   RecordingVelocity velocity(*forces_, &moved_);
-  DDM_RETURN_IF_ERROR(model_->Step(velocity, options_.step));
+  DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));
   seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const ConvergenceOptions& c = options_.convergence;
   if (++in_window_ >= c.window) {

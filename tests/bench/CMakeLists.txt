@@ -2,3 +2,10 @@
 add_executable(ddm_bench ddm_bench.cc)
 target_link_libraries(ddm_bench PRIVATE ddm::engine CGAL::CGAL absl::flags absl::flags_parse
                                         absl::strings absl::str_format)
+
+# ddm vs ITK's level sets on the linked-tori phantom (see tests/bench/README.md).
+add_executable(ddm_peer_bench peer_bench.cc)
+target_include_directories(ddm_peer_bench SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
+target_link_libraries(ddm_peer_bench PRIVATE ddm::engine ddm::volume ${ITK_LIBRARIES}
+                                             absl::flags absl::flags_parse absl::strings
+                                             absl::str_format)

@@ -59,15 +59,10 @@ std::vector<double> ParseList(const std::string& s) {
 }
 
 // Seconds to build the Delaunay triangulation of the model's points and its frame, plain CGAL.
-double BareBuild(const std::vector<Vec3>& positions, const ModelOptions& options) {
+double BareBuild(const std::vector<Vec3>& positions, const std::vector<Vec3>& frame) {
   std::vector<Kernel::Point_3> points;
-  points.reserve(positions.size() + 8);
-  const auto& d = options.domain;
-  const double m = options.frame_margin * d.Diagonal();
-  for (int c = 0; c < 8; ++c) {
-    points.emplace_back((c & 1) ? d.hi.x + m : d.lo.x - m, (c & 2) ? d.hi.y + m : d.lo.y - m,
-                        (c & 4) ? d.hi.z + m : d.lo.z - m);
-  }
+  points.reserve(positions.size() + frame.size());
+  for (const Vec3& p : frame) points.emplace_back(p.x, p.y, p.z);
   for (const Vec3& p : positions) points.emplace_back(p.x, p.y, p.z);
   const auto t0 = Clock::now();
   BareDelaunay dt(points.begin(), points.end());
@@ -111,7 +106,7 @@ std::string RunIteration() {
       const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
                                 t.labelling, t.cleanup, t.interface, t.total};
       for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
-      const double b = BareBuild(s.mesh.positions, options);
+      const double b = BareBuild(s.mesh.positions, (*model)->FramePoints());
       bare.push_back(b);
       ratio.push_back(t.total / b);
       walk.push_back(static_cast<double>(s.counters.walk_steps) / s.num_cells);

@@ -68,6 +68,10 @@ class DeformableModel {
   // labels >= 0, every non-frame vertex on the interface).
   bool IsValid() const;
 
+  // The fixed frame points (outside the domain; never moved), mm. For benchmarks that rebuild
+  // the same point set with plain CGAL.
+  std::vector<Vec3> FramePoints() const;
+
   // Per-vertex tracked attributes, options().attribute_dim floats per vertex, parallel to
   // mesh().ids.
   const std::vector<float>& attributes() const;

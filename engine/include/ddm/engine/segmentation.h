@@ -23,14 +23,19 @@ namespace ddm::engine {
 
 struct ConvergenceOptions {
   // Iterations per convergence window (K).
-  int window = 6;
+  int window = 8;
   // Converged when, over a window, no vertex's summed velocity displacement (resampling moves
   // and tangential sliding excluded; all of it on junction vertices) exceeds
-  // displacement_tolerance·h (dimensionless; above `step`, since a vertex that settled may
-  // still alternate by one step across its boundary) ...
-  double displacement_tolerance = 0.5;
+  // displacement_tolerance·step·h (dimensionless, in steps; above 1, since a vertex that
+  // settled may still alternate by one step across its boundary) ...
+  double displacement_tolerance = 2.5;
   // ... and no label's volume changed by more than this fraction (dimensionless).
   double volume_tolerance = 0.002;
+  // A coarse level ends with looser tolerances (dimensionless; displacement in steps, as above):
+  // it only has to find the shape and topology for the next level. A front still moving
+  // travels `window` steps per window.
+  double coarse_displacement_tolerance = 4.0;
+  double coarse_volume_tolerance = 0.01;
   // Caps: iterations in all, interface vertices, wall time (s). Reaching one stops the run.
   int max_iterations = 1000;
   int64_t max_vertices = 5'000'000;
@@ -50,6 +55,8 @@ struct SegmentationOptions {
   // Largest displacement per iteration, as a fraction of the local edge length (dimensionless;
   // region and balloon terms allow large steps, inverted cells are simply dropped).
   double step = 0.3;
+  // The step at the coarse levels (0: `step`); larger steps get there in fewer iterations.
+  double coarse_step = 0.0;
   // Iterations between re-estimations of the automatic intensity models (0: only at start).
   int reestimate_every = 5;
   ConvergenceOptions convergence;
@@ -89,6 +96,7 @@ class Segmentation {
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
   absl::Status Init(std::unique_ptr<DeformableModel> model, const std::vector<int32_t>& labels);
   void ApplyLevel();
+  double CurrentStep() const;
   bool WindowConverged();
 
   const volume::Volume& image_;

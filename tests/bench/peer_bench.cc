@@ -1,0 +1,341 @@
+// ddm_peer_bench: the linked-tori phantom (paper Fig. 5) segmented from the same sphere by ddm
+// and by ITK's own level sets (ThresholdSegmentationLevelSetImageFilter and
+// GeodesicActiveContourLevelSetImageFilter), each in its own child process (for its peak
+// memory), in the same run. Reports time to the first Dice >= --dice (Dice checks not timed),
+// iterations, final Dice, components and Euler characteristic (ddm), peak RSS.
+//
+//   ddm_peer_bench --sizes=128,256 [--dice=0.99] [--json=FILE]
+#include <itkBinaryThresholdImageFilter.h>
+#include <itkCommand.h>
+#include <itkGeodesicActiveContourLevelSetImageFilter.h>
+#include <itkGradientMagnitudeRecursiveGaussianImageFilter.h>
+#include <itkImage.h>
+#include <itkImportImageFilter.h>
+#include <itkSigmoidImageFilter.h>
+#include <itkThresholdSegmentationLevelSetImageFilter.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "ddm/engine/metrics.h"
+#include "ddm/engine/segmentation.h"
+#include "ddm/volume/phantoms.h"
+
+ABSL_FLAG(std::string, sizes, "128,256", "phantom sizes (voxels per side)");
+ABSL_FLAG(double, dice, 0.99, "Dice to reach");
+ABSL_FLAG(int, max_iterations, 2000, "iteration cap of every method");
+ABSL_FLAG(std::string, methods, "ddm,itk_threshold,itk_gac", "methods to run");
+ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using ddm::volume::LabelImage;
+using ddm::volume::Phantom;
+using ItkImage = itk::Image<float, 3>;
+
+struct Result {
+  double seconds_to_dice = -1;  // Time to the first Dice >= target; -1: never.
+  int iterations_to_dice = -1;
+  double seconds_total = 0;
+  int iterations = 0;
+  double final_dice = 0;
+  double best_dice = 0;
+  int components = -1;
+  int euler = 0;
+  int64_t vertices = 0;
+  double peak_mb = 0;
+};
+
+// Wall time that can be paused while Dice is measured.
+class Stopwatch {
+ public:
+  void Start() { t_ = Clock::now(); }
+  void Pause() { total_ += std::chrono::duration<double>(Clock::now() - t_).count(); }
+  double seconds() const { return total_; }
+
+ private:
+  Clock::time_point t_;
+  double total_ = 0;
+};
+
+double Dice(const LabelImage& result, const LabelImage& truth) {
+  auto d = ddm::engine::DiceScores(result, truth);
+  return d.ok() && !d->empty() ? (*d)[0].dice : 0.0;
+}
+
+struct Setup {
+  ddm::volume::Point3 center;
+  double radius;
+};
+
+Setup SphereFor(int n) {
+  const double c = 0.5 * (n - 1), ring = 0.25 * (n - 1);
+  return {{c, c, c}, 0.6 * ring};
+}
+
+Result RunDdm(const Phantom& ph, int n, double target) {
+  Result r;
+  const Setup s = SphereFor(n);
+  ddm::engine::SegmentationOptions options;
+  // The same surface sampling at every size: h = 1.5 voxels at 128³, after a coarse level at 2h.
+  const double h = 1.5 * n / 128.0;
+  options.edge_length = h;
+  options.coarse_levels = {2 * h};
+  options.coarse_step = 0.6;
+  options.step = 0.3;
+  options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
+  Stopwatch watch;
+  watch.Start();
+  auto seg = ddm::engine::Segmentation::FromSeeds(
+      ph.image, {{{s.center[0], s.center[1], s.center[2]}, s.radius, 1}}, options);
+  if (!seg.ok()) {
+    std::fprintf(stderr, "ddm: %s\n", seg.status().ToString().c_str());
+    return r;
+  }
+  while (true) {
+    absl::StatusOr<ddm::engine::StopReason> reason = (*seg)->Step();
+    watch.Pause();
+    if (!reason.ok()) break;
+    ++r.iterations;
+    // Dice only at the final level (the coarse one is not meant to be accurate).
+    if (r.seconds_to_dice < 0 && (*seg)->level() + 1 == 2) {
+      const double d = Dice((*seg)->Labels(), ph.truth);
+      r.best_dice = std::max(r.best_dice, d);
+      if (d >= target) {
+        r.seconds_to_dice = watch.seconds();
+        r.iterations_to_dice = r.iterations;
+        break;
+      }
+    }
+    if (*reason != ddm::engine::StopReason::kRunning) break;
+    watch.Start();
+  }
+  r.seconds_total = watch.seconds();
+  r.final_dice = Dice((*seg)->Labels(), ph.truth);
+  const ddm::engine::Snapshot snap = (*seg)->model().TakeSnapshot();
+  if (!snap.labels.empty()) {
+    r.components = snap.labels[0].components;
+    r.euler = snap.labels[0].euler_characteristic;
+  }
+  r.vertices = snap.num_vertices;
+  return r;
+}
+
+ItkImage::Pointer ToItk(const ddm::volume::Volume& v) {
+  auto image = ItkImage::New();
+  ItkImage::RegionType region;
+  for (int a = 0; a < 3; ++a) region.SetSize(a, v.frame.size[a]);
+  image->SetRegions(region);
+  ItkImage::SpacingType spacing;
+  ItkImage::PointType origin;
+  for (int a = 0; a < 3; ++a) {
+    spacing[a] = v.frame.spacing[a];
+    origin[a] = v.frame.origin[a];
+  }
+  image->SetSpacing(spacing);
+  image->SetOrigin(origin);
+  image->Allocate();
+  std::copy(v.voxels.begin(), v.voxels.end(), image->GetBufferPointer());
+  return image;
+}
+
+// Signed distance to the initial sphere (negative inside), ITK's level-set convention.
+ItkImage::Pointer InitialLevelSet(const Phantom& ph, int n) {
+  const Setup s = SphereFor(n);
+  ddm::volume::Volume phi;
+  phi.frame = ph.image.frame;
+  phi.voxels.resize(phi.frame.num_voxels());
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        const auto p = phi.frame.IndexToPhysical(i, j, k);
+        phi.At(i, j, k) =
+            static_cast<float>(std::sqrt((p[0] - s.center[0]) * (p[0] - s.center[0]) +
+                                         (p[1] - s.center[1]) * (p[1] - s.center[1]) +
+                                         (p[2] - s.center[2]) * (p[2] - s.center[2])) -
+                               s.radius);
+      }
+    }
+  }
+  return ToItk(phi);
+}
+
+LabelImage Inside(const ItkImage* phi, const ddm::volume::ImageFrame& frame) {
+  LabelImage out;
+  out.frame = frame;
+  out.voxels.resize(frame.num_voxels());
+  const float* p = phi->GetBufferPointer();
+  for (size_t i = 0; i < out.voxels.size(); ++i) out.voxels[i] = p[i] <= 0 ? 1 : 0;
+  return out;
+}
+
+// Runs a sparse-field level-set filter, measuring Dice every 10 iterations from an observer.
+template <typename Filter>
+Result RunLevelSet(typename Filter::Pointer filter, const Phantom& ph, double target,
+                   Stopwatch* watch) {
+  Result r;
+  auto observer = itk::CStyleCommand::New();
+  struct Context {
+    Filter* filter;
+    const Phantom* ph;
+    double target;
+    Stopwatch* watch;
+    Result* r;
+  } ctx{filter.GetPointer(), &ph, target, watch, &r};
+  observer->SetClientData(&ctx);
+  observer->SetCallback([](itk::Object*, const itk::EventObject&, void* data) {
+    auto* c = static_cast<Context*>(data);
+    c->watch->Pause();
+    c->r->iterations = static_cast<int>(c->filter->GetElapsedIterations());
+    if (c->r->seconds_to_dice < 0 && c->r->iterations % 10 == 0) {
+      const double d = Dice(Inside(c->filter->GetOutput(), c->ph->truth.frame), c->ph->truth);
+      c->r->best_dice = std::max(c->r->best_dice, d);
+      if (d >= c->target) {
+        c->r->seconds_to_dice = c->watch->seconds();
+        c->r->iterations_to_dice = c->r->iterations;
+        c->filter->SetNumberOfIterations(c->filter->GetElapsedIterations());  // Stop.
+      }
+    }
+    c->watch->Start();
+  });
+  filter->AddObserver(itk::IterationEvent(), observer);
+  filter->SetNumberOfIterations(absl::GetFlag(FLAGS_max_iterations));
+  filter->SetMaximumRMSError(0.002);
+  filter->SetNumberOfWorkUnits(1);
+  watch->Start();
+  filter->Update();
+  watch->Pause();
+  r.seconds_total = watch->seconds();
+  r.final_dice = Dice(Inside(filter->GetOutput(), ph.truth.frame), ph.truth);
+  return r;
+}
+
+Result RunItkThreshold(const Phantom& ph, int n, double target) {
+  Stopwatch watch;
+  watch.Start();
+  using Filter = itk::ThresholdSegmentationLevelSetImageFilter<ItkImage, ItkImage>;
+  auto filter = Filter::New();
+  filter->SetInput(InitialLevelSet(ph, n));
+  filter->SetFeatureImage(ToItk(ph.image));
+  // Inside 180, background 40: thresholds symmetric about the object's intensity.
+  filter->SetLowerThreshold(110);
+  filter->SetUpperThreshold(250);
+  filter->SetPropagationScaling(1.0);
+  filter->SetCurvatureScaling(1.0);
+  filter->SetIsoSurfaceValue(0.0);
+  watch.Pause();
+  return RunLevelSet<Filter>(filter, ph, target, &watch);
+}
+
+Result RunItkGac(const Phantom& ph, int n, double target) {
+  Stopwatch watch;
+  watch.Start();
+  auto gradient = itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>::New();
+  gradient->SetInput(ToItk(ph.image));
+  gradient->SetSigma(1.0);
+  auto sigmoid = itk::SigmoidImageFilter<ItkImage, ItkImage>::New();
+  sigmoid->SetInput(gradient->GetOutput());
+  sigmoid->SetOutputMinimum(0.0);
+  sigmoid->SetOutputMaximum(1.0);
+  sigmoid->SetAlpha(-8.0);  // Edges here have |∇I| ≈ 50–70, noise ≈ 10.
+  sigmoid->SetBeta(35.0);
+  sigmoid->Update();
+  using Filter = itk::GeodesicActiveContourLevelSetImageFilter<ItkImage, ItkImage>;
+  auto filter = Filter::New();
+  filter->SetInput(InitialLevelSet(ph, n));
+  filter->SetFeatureImage(sigmoid->GetOutput());
+  filter->SetPropagationScaling(1.0);
+  filter->SetCurvatureScaling(1.0);
+  filter->SetAdvectionScaling(1.0);
+  watch.Pause();
+  return RunLevelSet<Filter>(filter, ph, target, &watch);
+}
+
+// Runs `f` in a child process; the result comes back through a pipe, the peak RSS from wait4.
+Result InChild(const std::function<Result()>& f) {
+  int fds[2];
+  if (pipe(fds) != 0) return {};
+  const pid_t pid = fork();
+  if (pid == 0) {
+    close(fds[0]);
+    const Result r = f();
+    if (write(fds[1], &r, sizeof r) != static_cast<ssize_t>(sizeof r)) _exit(1);
+    _exit(0);
+  }
+  close(fds[1]);
+  Result r;
+  const bool got = read(fds[0], &r, sizeof r) == static_cast<ssize_t>(sizeof r);
+  close(fds[0]);
+  int status = 0;
+  struct rusage usage {};
+  wait4(pid, &status, 0, &usage);
+  if (!got) return {};
+  r.peak_mb = usage.ru_maxrss / 1024.0;
+  return r;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  const double target = absl::GetFlag(FLAGS_dice);
+  const std::vector<std::string> methods = absl::StrSplit(absl::GetFlag(FLAGS_methods), ',');
+  std::printf("## Linked tori from one sphere: ddm vs ITK level sets (time to Dice >= %.2f)\n\n",
+              target);
+  std::printf(
+      "| size | method | time to Dice (s) | iterations to Dice | total (s) | iterations | "
+      "best Dice | final Dice | components | χ | vertices | peak RSS (MB) |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::string json = "{\"peer\": [";
+  bool first = true;
+  for (absl::string_view size : absl::StrSplit(absl::GetFlag(FLAGS_sizes), ',')) {
+    int n = 0;
+    if (!absl::SimpleAtoi(size, &n) || n < 16) continue;
+    ddm::volume::PhantomOptions o;
+    o.frame.size = {n, n, n};
+    o.noise_sigma = 15;
+    // Each child builds its own copy of the phantom (the parent's is shared copy-on-write).
+    const Phantom ph = ddm::volume::LinkedToriPhantom(o);
+    for (const std::string& m : methods) {
+      std::function<Result()> run;
+      if (m == "ddm") run = [&] { return RunDdm(ph, n, target); };
+      if (m == "itk_threshold") run = [&] { return RunItkThreshold(ph, n, target); };
+      if (m == "itk_gac") run = [&] { return RunItkGac(ph, n, target); };
+      if (!run) continue;
+      const Result r = InChild(run);
+      std::printf(
+          "| %d³ | %s | %s | %s | %.2f | %d | %.4f | %.4f | %s | %s | %s | %.0f |\n", n, m.c_str(),
+          r.seconds_to_dice >= 0 ? absl::StrFormat("%.2f", r.seconds_to_dice).c_str() : "never",
+          r.iterations_to_dice >= 0 ? std::to_string(r.iterations_to_dice).c_str() : "—",
+          r.seconds_total, r.iterations, r.best_dice, r.final_dice,
+          r.components >= 0 ? std::to_string(r.components).c_str() : "—",
+          r.components >= 0 ? std::to_string(r.euler).c_str() : "—",
+          r.vertices > 0 ? std::to_string(r.vertices).c_str() : "—", r.peak_mb);
+      std::fflush(stdout);
+      json += absl::StrFormat(
+          "%s{\"size\": %d, \"method\": \"%s\", \"seconds_to_dice\": %.4f, "
+          "\"iterations_to_dice\": %d, \"seconds_total\": %.4f, \"iterations\": %d, "
+          "\"best_dice\": %.5f, \"final_dice\": %.5f, \"peak_mb\": %.1f}",
+          first ? "" : ", ", n, m, r.seconds_to_dice, r.iterations_to_dice, r.seconds_total,
+          r.iterations, r.best_dice, r.final_dice, r.peak_mb);
+      first = false;
+    }
+  }
+  json += "]}\n";
+  if (!absl::GetFlag(FLAGS_json).empty()) std::ofstream(absl::GetFlag(FLAGS_json)) << json;
+  return 0;
+}
