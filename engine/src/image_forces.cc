@@ -111,15 +111,36 @@ double ImageForces::Balloon(int32_t label) const {
 void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // Robust statistics (median, 1.4826·MAD): partial-volume voxels at the regions' edges and a
   // region that overshoots its boundary a little do not drag the model towards the neighbour.
-  // At most ~2^18 voxels on a regular stride: the statistics do not need them all.
-  const size_t count = std::min(regions.voxels.size(), image_.voxels.size());
-  const size_t stride = std::max<size_t>(1, count >> 18);
+  // `regions` is on the image's grid or on a sub-grid of it (the statistics do not need every
+  // voxel); each of its voxels reads the image voxel at its centre.
+  const volume::ImageFrame& f = regions.frame;
   std::map<int32_t, std::vector<float>> values;
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-  for (size_t i = 0; i < count; i += stride) {
-    values[regions.voxels[i]].push_back(image_.voxels[i]);
-    lo = std::min(lo, image_.voxels[i]);
-    hi = std::max(hi, image_.voxels[i]);
+  if (regions.voxels.size() != f.num_voxels()) return;
+  const bool same = f.SameGrid(image_.frame);
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const size_t o = f.Offset(i, j, k);
+        float v;
+        if (same) {
+          v = image_.voxels[o];
+        } else {
+          const volume::Point3 c = image_.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
+          const int a = static_cast<int>(std::lround(c[0])),
+                    b = static_cast<int>(std::lround(c[1])),
+                    d = static_cast<int>(std::lround(c[2]));
+          if (a < 0 || b < 0 || d < 0 || a >= image_.frame.size[0] || b >= image_.frame.size[1] ||
+              d >= image_.frame.size[2]) {
+            continue;
+          }
+          v = image_.At(a, b, d);
+        }
+        values[regions.voxels[o]].push_back(v);
+        lo = std::min(lo, v);
+        hi = std::max(hi, v);
+      }
+    }
   }
   const double floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
   auto median = [](std::vector<float>* v) {

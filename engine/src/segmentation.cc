@@ -210,7 +210,16 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model,
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces));
   ApplyLevel();
-  forces_->EstimateModels(Labels());
+  // Intensity statistics from about 2^18 voxels: a sub-grid with one stride along every axis.
+  const volume::ImageFrame& f = image_.frame;
+  const int stride = std::max(
+      1, static_cast<int>(std::ceil(std::cbrt(static_cast<double>(f.num_voxels()) / (1 << 18)))));
+  estimation_grid_ = f;
+  for (int a = 0; a < 3; ++a) {
+    estimation_grid_.size[a] = (f.size[a] + stride - 1) / stride;
+    estimation_grid_.spacing[a] = f.spacing[a] * stride;
+  }
+  forces_->EstimateModels(model_->Rasterize(estimation_grid_));
   window_start_ = model_->TakeSnapshot().labels;
   return absl::OkStatus();
 }
@@ -265,7 +274,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   const auto t0 = std::chrono::steady_clock::now();
   const int64_t it = model_->iteration();
   if (options_.reestimate_every > 0 && it > 0 && it % options_.reestimate_every == 0) {
-    forces_->EstimateModels(Labels());
+    forces_->EstimateModels(model_->Rasterize(estimation_grid_));
   }
   RecordingVelocity velocity(*forces_, &moved_);
   DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));

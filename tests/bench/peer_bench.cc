@@ -39,6 +39,13 @@ ABSL_FLAG(double, dice, 0.99, "Dice to reach");
 ABSL_FLAG(int, max_iterations, 2000, "iteration cap of every method");
 ABSL_FLAG(std::string, methods, "ddm,itk_threshold,itk_gac", "methods to run");
 ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
+ABSL_FLAG(
+    double, ddm_edge, 1.5,
+    "ddm's final edge length in voxels at 128³ (scaled with the size unless --ddm_fixed_edge)");
+ABSL_FLAG(bool, ddm_fixed_edge, false, "keep ddm's edge length in voxels at every size");
+ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
+ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
+ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
 
 namespace {
 
@@ -91,8 +98,10 @@ Result RunDdm(const Phantom& ph, int n, double target) {
   Result r;
   const Setup s = SphereFor(n);
   ddm::engine::SegmentationOptions options;
-  // The same surface sampling at every size: h = 1.5 voxels at 128³, after a coarse level at 2h.
-  const double h = 1.5 * n / 128.0;
+  // The same surface sampling at every size by default (h = 1.5 voxels at 128³, 3 at 256³),
+  // after a coarse level at 2h.
+  const double h =
+      absl::GetFlag(FLAGS_ddm_edge) * (absl::GetFlag(FLAGS_ddm_fixed_edge) ? 1.0 : n / 128.0);
   options.edge_length = h;
   options.coarse_levels = {2 * h};
   options.coarse_step = 0.6;
@@ -111,6 +120,12 @@ Result RunDdm(const Phantom& ph, int n, double target) {
     watch.Pause();
     if (!reason.ok()) break;
     ++r.iterations;
+    if (absl::GetFlag(FLAGS_verbose)) {
+      const ddm::engine::Snapshot snap = (*seg)->model().TakeSnapshot();
+      std::fprintf(stderr, "ddm it %d level %d vertices %lld volume %.0f step %.3f s\n",
+                   r.iterations, (*seg)->level(), static_cast<long long>(snap.num_vertices),
+                   snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total);
+    }
     // Dice only at the final level (the coarse one is not meant to be accurate).
     if (r.seconds_to_dice < 0 && (*seg)->level() + 1 == 2) {
       const double d = Dice((*seg)->Labels(), ph.truth);
@@ -234,8 +249,8 @@ Result RunItkThreshold(const Phantom& ph, int n, double target) {
   // Inside 180, background 40: thresholds symmetric about the object's intensity.
   filter->SetLowerThreshold(110);
   filter->SetUpperThreshold(250);
-  filter->SetPropagationScaling(1.0);
-  filter->SetCurvatureScaling(1.0);
+  filter->SetPropagationScaling(absl::GetFlag(FLAGS_itk_propagation));
+  filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
   filter->SetIsoSurfaceValue(0.0);
   watch.Pause();
   return RunLevelSet<Filter>(filter, ph, target, &watch);
@@ -258,8 +273,8 @@ Result RunItkGac(const Phantom& ph, int n, double target) {
   auto filter = Filter::New();
   filter->SetInput(InitialLevelSet(ph, n));
   filter->SetFeatureImage(sigmoid->GetOutput());
-  filter->SetPropagationScaling(1.0);
-  filter->SetCurvatureScaling(1.0);
+  filter->SetPropagationScaling(absl::GetFlag(FLAGS_itk_propagation));
+  filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
   filter->SetAdvectionScaling(1.0);
   watch.Pause();
   return RunLevelSet<Filter>(filter, ph, target, &watch);

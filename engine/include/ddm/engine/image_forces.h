@@ -68,8 +68,8 @@ class ImageForces final : public VelocityModel {
 
   // The sizing field giving h (not owned; must outlive the calls). Default: h = 1 mm.
   void set_sizing(const SizingField* sizing) { sizing_ = sizing; }
-  // Re-estimates the automatic intensity models (mean, σ) from the voxels of each label in
-  // `regions` (on the image's grid).
+  // Re-estimates the automatic intensity models (median and 1.4826·MAD, robust to partial
+  // volume) from the voxels of each label in `regions`, on the image's grid or a sub-grid of it.
   void EstimateModels(const volume::LabelImage& regions);
   // The models in use, sorted by label.
   const std::vector<IntensityModel>& models() const { return models_; }

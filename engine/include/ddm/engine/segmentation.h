@@ -105,6 +105,7 @@ class Segmentation {
   std::unique_ptr<ImageForces> forces_;
   std::shared_ptr<const SizingField> sizing_;
   std::vector<double> levels_;
+  volume::ImageFrame estimation_grid_;  // Sub-grid of the image for intensity statistics.
   int level_ = 0;
   int in_window_ = 0;
   std::unordered_map<uint64_t, Vec3> moved_;  // Summed velocity displacement per id.
