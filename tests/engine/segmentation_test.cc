@@ -10,6 +10,7 @@
 
 #include "ddm/engine/metrics.h"
 #include "ddm/volume/phantoms.h"
+#include "ddm/volume/volume_io.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -77,6 +78,95 @@ TEST(SegmentationTest, PhysicalFrameMatters) {
               static_cast<long long>(iterations), StopReasonName(reason));
   EXPECT_GE(dice, 0.97);
   EXPECT_EQ(reason, StopReason::kConverged);
+}
+
+TEST(SegmentationTest, ResultsLandInTheVolumesFrame) {
+  // The oblique sphere again, through NIfTI files: the label image written next to the volume
+  // reads back on the same grid, and the mesh lies on the phantom's sphere in physical mm.
+  volume::PhantomOptions o;
+  o.frame.size = {48, 48, 20};
+  o.frame.spacing = {1, 1, 2.5};
+  o.frame.origin = {-120, 35, 410};
+  const double a = 0.5, ca = std::cos(a), sa = std::sin(a);
+  o.frame.direction = {ca, -sa, 0, sa, ca, 0, 0, 0, 1};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  const std::string dir = ::testing::TempDir();
+  ASSERT_TRUE(volume::WriteVolume(dir + "/oblique.nii.gz", ph.image).ok());
+  absl::StatusOr<volume::Volume> image = volume::ReadVolume(dir + "/oblique.nii.gz");
+  ASSERT_TRUE(image.ok()) << image.status();
+  const Box3 box = BoundsOf(image->frame);
+  const Vec3 c = (box.lo + box.hi) * 0.5;
+  auto seg = Segmentation::FromSeeds(*image, {{c + Vec3{3, -2, 2}, 4, 1}}, SegmentationOptions{});
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  ASSERT_TRUE((*seg)->Run().ok());
+  ASSERT_TRUE(volume::WriteLabelImage(dir + "/labels.nii.gz", (*seg)->Labels()).ok());
+  absl::StatusOr<volume::LabelImage> labels = volume::ReadLabelImage(dir + "/labels.nii.gz");
+  ASSERT_TRUE(labels.ok()) << labels.status();
+  EXPECT_TRUE(labels->frame.SameGrid(ph.truth.frame));
+  auto dice = DiceScores(*labels, ph.truth);
+  ASSERT_TRUE(dice.ok()) << dice.status();
+  EXPECT_GE((*dice)[0].dice, 0.97);
+  // Hausdorff distance between the mesh and the true boundary: within two voxel diagonals.
+  absl::StatusOr<double> hd = HausdorffDistance((*seg)->model().mesh(), 1, ph.truth);
+  ASSERT_TRUE(hd.ok()) << hd.status();
+  std::printf("Hausdorff %.2f mm\n", *hd);
+  EXPECT_LT(*hd, 2 * std::sqrt(1 + 1 + 2.5 * 2.5));
+  // The mesh is in physical mm: its vertices are near the phantom's sphere.
+  const double r = 0.3 * std::min({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});
+  double worst = 0;
+  for (const Vec3& p : (*seg)->model().mesh().positions) {
+    worst = std::max(worst, std::fabs(Norm(p - c) - r));
+  }
+  EXPECT_LT(worst, 3.0);
+}
+
+TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(64));
+  SegmentationOptions options;
+  options.edge_length = 2;
+  options.coarse_levels = {6, 4};
+  options.coarse_step = 0.6;
+  auto seg = Segmentation::FromSeeds(ph.image, {{{36, 29, 34}, 4, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  absl::StatusOr<StopReason> reason = (*seg)->Run();
+  ASSERT_TRUE(reason.ok());
+  EXPECT_EQ(*reason, StopReason::kConverged);
+  EXPECT_EQ((*seg)->level(), 2);
+  EXPECT_EQ((*seg)->level_edge_length(), 2);
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  EXPECT_GE((*dice)[0].dice, 0.97);
+  // The final sampling follows the final edge length: mean edge within [l_min, l_max].
+  double sum = 0;
+  int n = 0;
+  for (const auto& t : (*seg)->model().mesh().triangles) {
+    for (int k = 0; k < 3; ++k) {
+      sum += Norm((*seg)->model().mesh().positions[t[k]] -
+                  (*seg)->model().mesh().positions[t[(k + 1) % 3]]);
+      ++n;
+    }
+  }
+  EXPECT_GT(sum / n, 0.5 * 2);
+  EXPECT_LT(sum / n, 1.6 * 2);
+}
+
+TEST(SegmentationTest, GeodesicActiveContourWithBalloon) {
+  // No region term: a balloon inflates the seed and the edge term stops it at the sphere.
+  const volume::Phantom ph = volume::SpherePhantom(Grid(64));
+  SegmentationOptions options;
+  options.forces.region_weight = 0;
+  options.forces.edge_weight = 1.0;
+  options.forces.edge_sigma = 1.0;
+  options.forces.balloon = {{1, 1.0}};
+  options.convergence.max_iterations = 300;
+  auto seg = Segmentation::FromSeeds(ph.image, {{{36, 29, 34}, 4, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  ASSERT_TRUE((*seg)->Run().ok());
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  std::printf("GAC: dice %.4f after %lld iterations\n", (*dice)[0].dice,
+              static_cast<long long>((*seg)->model().iteration()));
+  EXPECT_GE((*dice)[0].dice, 0.9);
 }
 
 TEST(SegmentationTest, LinkedToriFromOneSphereWithNonUniformResolution) {
