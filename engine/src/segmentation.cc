@@ -82,6 +82,16 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
       return absl::InvalidArgumentError(absl::StrCat("sizing_regions[", i, "] must be finite"));
     }
   }
+  if (o.adaptive.enabled) {
+    const auto& a = o.adaptive;
+    if (!std::isfinite(a.min_edge) || a.min_edge <= 0 || !std::isfinite(a.max_edge) ||
+        a.max_edge < a.min_edge) {
+      return absl::InvalidArgumentError("adaptive: need 0 < min_edge <= max_edge");
+    }
+    if (!std::isfinite(a.accuracy) || a.accuracy <= 0) {
+      return absl::InvalidArgumentError("adaptive.accuracy must be > 0");
+    }
+  }
   if (!std::isfinite(o.step) || o.step <= 0 || o.step > 2) {
     return absl::InvalidArgumentError(absl::StrCat("step must be in (0, 2] (got ", o.step, ")"));
   }
@@ -233,7 +243,13 @@ double Segmentation::CurrentStep() const {
 
 void Segmentation::ApplyLevel() {
   const double h = levels_[level_];
-  if (options_.sizing_regions.empty()) {
+  adaptive_.reset();
+  if (options_.adaptive.enabled && level_ + 1 == static_cast<int>(levels_.size())) {
+    const auto& a = options_.adaptive;
+    adaptive_ = std::make_shared<CurvatureSizing>(a.min_edge, a.max_edge, a.accuracy);
+    adaptive_->Update(model_->mesh());
+    sizing_ = adaptive_;
+  } else if (options_.sizing_regions.empty()) {
     sizing_ = std::make_shared<UniformSizing>(h);
   } else {
     const RegionSizing final_sizing(levels_.back(), options_.sizing_regions);
@@ -276,6 +292,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   if (options_.reestimate_every > 0 && it > 0 && it % options_.reestimate_every == 0) {
     forces_->EstimateModels(model_->Rasterize(estimation_grid_));
   }
+  if (adaptive_) adaptive_->Update(model_->mesh());
   RecordingVelocity velocity(*forces_, &moved_);
   DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));
   seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -2,6 +2,7 @@
 // axis-aligned and in an anisotropic, oblique frame; bad input names the field.
 #include "ddm/engine/segmentation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -148,6 +149,56 @@ TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
   }
   EXPECT_GT(sum / n, 0.5 * 2);
   EXPECT_LT(sum / n, 1.6 * 2);
+}
+
+TEST(SegmentationTest, CurvatureAdaptiveSizing) {
+  // A big ball (r = 18 mm) and a small one (r = 5 mm): finer edges where the curvature is high.
+  volume::PhantomOptions o = Grid(64);
+  o.noise_sigma = 10;
+  volume::Phantom ph = volume::SpherePhantom(o);
+  const Vec3 big{31.5, 31.5, 31.5}, small{52, 52, 52};
+  for (int k = 0; k < 64; ++k) {
+    for (int j = 0; j < 64; ++j) {
+      for (int i = 0; i < 64; ++i) {
+        const double d = Norm(Vec3{double(i), double(j), double(k)} - small) - 5;
+        if (d < 0.5) {
+          const double w = std::clamp(0.5 - d, 0.0, 1.0);
+          ph.image.At(i, j, k) = static_cast<float>(ph.image.At(i, j, k) * (1 - w) + 180 * w);
+        }
+        if (d < 0) ph.truth.At(i, j, k) = 1;
+      }
+    }
+  }
+  SegmentationOptions options;
+  options.edge_length = 2;
+  options.adaptive.enabled = true;
+  options.adaptive.min_edge = 1.0;
+  options.adaptive.max_edge = 4.0;
+  options.adaptive.accuracy = 0.3;
+  auto seg = Segmentation::FromSeeds(ph.image, {{big, 6, 1}, {small, 2.5, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  ASSERT_TRUE((*seg)->Run().ok());
+  const InterfaceMesh& m = (*seg)->model().mesh();
+  double sum[2] = {0, 0};
+  int count[2] = {0, 0};
+  for (const auto& t : m.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& p = m.positions[t[k]];
+      const int which = Norm(p - small) < Norm(p - big) ? 1 : 0;
+      sum[which] += Norm(p - m.positions[t[(k + 1) % 3]]);
+      ++count[which];
+    }
+  }
+  ASSERT_GT(count[0], 0);
+  ASSERT_GT(count[1], 0);
+  const double on_big = sum[0] / count[0], on_small = sum[1] / count[1];
+  std::printf("adaptive: mean edge %.2f mm on the big ball, %.2f mm on the small one\n", on_big,
+              on_small);
+  EXPECT_GT(on_big, 1.5 * on_small);
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  EXPECT_GE((*dice)[0].dice, 0.95);
+  EXPECT_EQ((*seg)->model().TakeSnapshot().labels[0].components, 2);
 }
 
 TEST(SegmentationTest, GeodesicActiveContourWithBalloon) {

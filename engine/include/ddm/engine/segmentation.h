@@ -52,6 +52,14 @@ struct SegmentationOptions {
   std::vector<double> coarse_levels;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
   std::vector<SizingRegion> sizing_regions;
+  // Curvature-adaptive sizing at the final level (overrides edge_length and sizing_regions
+  // there): h = clamp(accuracy / κ, min_edge, max_edge), updated every iteration.
+  struct AdaptiveSizing {
+    bool enabled = false;
+    double min_edge = 1.0;  // mm, > 0.
+    double max_edge = 4.0;  // mm, >= min_edge.
+    double accuracy = 0.5;  // Target h·κ (dimensionless, > 0).
+  } adaptive;
   // Largest displacement per iteration, as a fraction of the local edge length (dimensionless;
   // region and balloon terms allow large steps, inverted cells are simply dropped).
   double step = 0.3;
@@ -104,6 +112,7 @@ class Segmentation {
   std::unique_ptr<DeformableModel> model_;
   std::unique_ptr<ImageForces> forces_;
   std::shared_ptr<const SizingField> sizing_;
+  std::shared_ptr<CurvatureSizing> adaptive_;  // Set at the final level when enabled.
   std::vector<double> levels_;
   volume::ImageFrame estimation_grid_;  // Sub-grid of the image for intensity statistics.
   int level_ = 0;

@@ -3,10 +3,12 @@
 #ifndef DDM_ENGINE_SIZING_FIELD_H_
 #define DDM_ENGINE_SIZING_FIELD_H_
 
+#include <cstdint>
 #include <utility>
 #include <vector>
 
 #include "ddm/engine/geometry.h"
+#include "ddm/engine/interface_mesh.h"
 
 namespace ddm::engine {
 
@@ -59,6 +61,31 @@ class RegionSizing final : public SizingField {
   double base_;
   std::vector<SizingRegion> regions_;
   double grading_;
+};
+
+// Curvature-adaptive sizing: at each interface vertex h_v = clamp(accuracy / κ_v, h_min, h_max)
+// with κ_v its mean curvature (|Δx|/2, averaged with its neighbours), graded so that h rises by
+// at most `grading` mm per mm away from a vertex: h(x) = min(h_max, min_v h_v + grading·|x − p_v|).
+// Update() recomputes it from the current interface (the segmentation does, every iteration).
+class CurvatureSizing final : public SizingField {
+ public:
+  // accuracy: the target h·κ (dimensionless; the chord error is about h²κ/8).
+  CurvatureSizing(double h_min, double h_max, double accuracy = 0.5, double grading = 0.3);
+  void Update(const InterfaceMesh& mesh);
+  double EdgeLength(const Vec3& p) const override;
+  double MinEdgeLength() const override { return h_min_; }
+  // Every length multiplied by `factor` (coarse-to-fine levels), keeping the vertex data.
+  void SetScale(double factor) { scale_ = factor; }
+
+ private:
+  uint64_t Key(int64_t x, int64_t y, int64_t z) const;
+  double h_min_, h_max_, accuracy_, grading_;
+  double scale_ = 1.0;
+  double cell_ = 1.0;  // Hash-grid cell size, mm: the reach of a vertex's grading.
+  std::vector<Vec3> positions_;
+  std::vector<double> h_;
+  std::vector<uint64_t> keys_;   // Sorted cell keys of the vertices...
+  std::vector<uint32_t> order_;  // ... and the vertex indices in that order.
 };
 
 }  // namespace ddm::engine
