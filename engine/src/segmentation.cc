@@ -259,7 +259,7 @@ void Segmentation::ApplyLevel() {
   forces_->set_sizing(sizing_.get());
 }
 
-bool Segmentation::WindowConverged() {
+bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
   const bool coarse = level_ + 1 < static_cast<int>(levels_.size());
   const double volume_tolerance =
       coarse ? options_.convergence.coarse_volume_tolerance : options_.convergence.volume_tolerance;
@@ -273,7 +273,6 @@ bool Segmentation::WindowConverged() {
     const double h = sizing_->EdgeLength(mesh.positions[i]);
     if (Norm(it->second) > displacement_tolerance * CurrentStep() * h) return false;
   }
-  const std::vector<LabelStats> now = model_->TakeSnapshot().labels;
   if (now.size() != window_start_.size()) return false;
   for (size_t i = 0; i < now.size(); ++i) {
     if (now[i].label != window_start_[i].label) return false;
@@ -298,10 +297,11 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const ConvergenceOptions& c = options_.convergence;
   if (++in_window_ >= c.window) {
-    const bool converged = WindowConverged();
+    std::vector<LabelStats> now = model_->TakeSnapshot().labels;
+    const bool converged = WindowConverged(now);
     moved_.clear();
     in_window_ = 0;
-    window_start_ = model_->TakeSnapshot().labels;
+    window_start_ = std::move(now);
     if (converged) {
       if (level_ + 1 < static_cast<int>(levels_.size())) {
         ++level_;

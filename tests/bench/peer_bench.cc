@@ -43,6 +43,8 @@ ABSL_FLAG(
     double, ddm_edge, 1.5,
     "ddm's final edge length in voxels at 128³ (scaled with the size unless --ddm_fixed_edge)");
 ABSL_FLAG(bool, ddm_fixed_edge, false, "keep ddm's edge length in voxels at every size");
+ABSL_FLAG(std::string, ddm_levels, "3", "ddm's coarse levels as multiples of h, coarsest first");
+ABSL_FLAG(double, ddm_coarse_step, 0.8, "ddm's step at the coarse levels (fraction of h)");
 ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
 ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
 ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
@@ -103,8 +105,12 @@ Result RunDdm(const Phantom& ph, int n, double target) {
   const double h =
       absl::GetFlag(FLAGS_ddm_edge) * (absl::GetFlag(FLAGS_ddm_fixed_edge) ? 1.0 : n / 128.0);
   options.edge_length = h;
-  options.coarse_levels = {2 * h};
-  options.coarse_step = 0.6;
+  for (absl::string_view m :
+       absl::StrSplit(absl::GetFlag(FLAGS_ddm_levels), ',', absl::SkipEmpty())) {
+    double f;
+    if (absl::SimpleAtod(m, &f)) options.coarse_levels.push_back(f * h);
+  }
+  options.coarse_step = absl::GetFlag(FLAGS_ddm_coarse_step);
   options.step = 0.3;
   options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
   Stopwatch watch;
@@ -127,7 +133,8 @@ Result RunDdm(const Phantom& ph, int n, double target) {
                    snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total);
     }
     // Dice only at the final level (the coarse one is not meant to be accurate).
-    if (r.seconds_to_dice < 0 && (*seg)->level() + 1 == 2) {
+    if (r.seconds_to_dice < 0 &&
+        (*seg)->level() == static_cast<int>(options.coarse_levels.size())) {
       const double d = Dice((*seg)->Labels(), ph.truth);
       r.best_dice = std::max(r.best_dice, d);
       if (d >= target) {

@@ -105,7 +105,8 @@ class Segmentation {
   absl::Status Init(std::unique_ptr<DeformableModel> model, const std::vector<int32_t>& labels);
   void ApplyLevel();
   double CurrentStep() const;
-  bool WindowConverged();
+  // Whether the window that ends with per-label measurements `now` converged.
+  bool WindowConverged(const std::vector<LabelStats>& now);
 
   const volume::Volume& image_;
   SegmentationOptions options_;
