@@ -132,9 +132,8 @@ Result RunDdm(const Phantom& ph, int n, double target) {
                    r.iterations, (*seg)->level(), static_cast<long long>(snap.num_vertices),
                    snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total);
     }
-    // Dice only at the final level (the coarse one is not meant to be accurate).
-    if (r.seconds_to_dice < 0 &&
-        (*seg)->level() == static_cast<int>(options.coarse_levels.size())) {
+    // Dice at every level: the coarse ones count too when they reach the target.
+    if (r.seconds_to_dice < 0) {
       const double d = Dice((*seg)->Labels(), ph.truth);
       r.best_dice = std::max(r.best_dice, d);
       if (d >= target) {
