@@ -59,17 +59,15 @@ class BoxGrid {
     }
   }
 
-  // Builds the compressed rows.
+  // Builds the compressed rows (a counting sort: items keep their insertion order per bucket).
   void Finish() {
-    std::sort(pairs_.begin(), pairs_.end());
     const size_t n = static_cast<size_t>(dims_[0]) * dims_[1] * dims_[2];
     offsets_.assign(n + 1, 0);
-    items_.resize(pairs_.size());
-    for (size_t p = 0; p < pairs_.size(); ++p) {
-      ++offsets_[pairs_[p].first + 1];
-      items_[p] = pairs_[p].second;
-    }
+    for (const auto& p : pairs_) ++offsets_[p.first + 1];
     for (size_t b = 0; b < n; ++b) offsets_[b + 1] += offsets_[b];
+    items_.resize(pairs_.size());
+    cursor_.assign(offsets_.begin(), offsets_.end() - 1);
+    for (const auto& p : pairs_) items_[cursor_[p.first]++] = p.second;
     pairs_.clear();
   }
 
@@ -113,6 +111,7 @@ class BoxGrid {
   std::vector<std::pair<uint32_t, uint32_t>> pairs_;
   std::vector<uint32_t> offsets_;
   std::vector<uint32_t> items_;
+  std::vector<uint32_t> cursor_;
 };
 
 }  // namespace ddm::engine::internal
