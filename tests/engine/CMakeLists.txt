@@ -1,10 +1,17 @@
 include(GoogleTest)
 
+# Per-test time limit, s: Debug (+ASan) builds of CGAL code run an order of magnitude slower.
+if(CMAKE_BUILD_TYPE STREQUAL "Debug")
+  set(DDM_TEST_TIMEOUT 1800)
+else()
+  set(DDM_TEST_TIMEOUT 300)
+endif()
+
 # One executable per test file; every test links the engine and GoogleTest's main.
 function(ddm_engine_test name)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE ddm::engine GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
 endfunction()
 
 ddm_engine_test(sphere_test)

@@ -2,4 +2,4 @@ add_executable(volume_io_test volume_io_test.cc)
 target_include_directories(volume_io_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
 target_link_libraries(volume_io_test PRIVATE ddm::volume ${ITK_LIBRARIES} GTest::gmock
                                              GTest::gtest_main)
-gtest_discover_tests(volume_io_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(volume_io_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
