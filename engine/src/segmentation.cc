@@ -191,7 +191,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromSpheres(m, seeds));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model), {labels.begin(), labels.end()}));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model)));
   return s;
 }
 
@@ -211,12 +211,11 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromLabelImage(m, initial));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model), {labels.begin(), labels.end()}));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model)));
   return s;
 }
 
-absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model,
-                                const std::vector<int32_t>&) {
+absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model) {
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces));
   ApplyLevel();

@@ -123,35 +123,11 @@ int Run() {
   std::unique_ptr<ddm::engine::VelocityModel> field;
   int steps = absl::GetFlag(FLAGS_steps);
   double dt = 0;
-  if (scene == "tori") {
-    std::error_code ec;
-    std::filesystem::create_directories(out / "mesh", ec);
-    if (ec) {
-      std::fprintf(stderr, "ddm_engine_demo: cannot create %s: %s\n", out.c_str(),
-                   ec.message().c_str());
-      return 1;
-    }
-    return RunTori(out, every);
-  }
-  if (scene == "merge") {
-    options.edge_length = 0.02;
-    seeds = {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 1}};
-    field = std::make_unique<ConvergingField>(0.1);
-    if (steps == 0) steps = 16;
-    dt = 0.1;  // 0.01 per step: the gap of 0.1 closes at step 5, the contact grows after.
-  } else if (scene == "enright") {
-    options.edge_length = 0.01;
-    seeds = {{{0.35, 0.35, 0.35}, 0.15, 1}};
-    field = std::make_unique<ddm::engine::EnrightField>(3.0);
-    if (steps == 0) steps = 300;
-    dt = 3.0 / steps;
-  } else {
+  if (scene != "tori" && scene != "merge" && scene != "enright") {
     std::fprintf(stderr, "ddm_engine_demo: unknown --scene=%s (tori, merge or enright)\n",
                  scene.c_str());
     return 2;
   }
-  if (absl::GetFlag(FLAGS_edge_length) > 0) options.edge_length = absl::GetFlag(FLAGS_edge_length);
-
   std::error_code ec;
   std::filesystem::create_directories(out / "mesh", ec);
   if (ec) {
@@ -159,6 +135,22 @@ int Run() {
                  ec.message().c_str());
     return 1;
   }
+  if (scene == "tori") return RunTori(out, every);
+  if (scene == "merge") {
+    options.edge_length = 0.02;
+    seeds = {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 1}};
+    field = std::make_unique<ConvergingField>(0.1);
+    if (steps == 0) steps = 16;
+    dt = 0.1;  // 0.01 per step: the gap of 0.1 closes at step 5, the contact grows after.
+  } else {     // enright
+    options.edge_length = 0.01;
+    seeds = {{{0.35, 0.35, 0.35}, 0.15, 1}};
+    field = std::make_unique<ddm::engine::EnrightField>(3.0);
+    if (steps == 0) steps = 300;
+    dt = 3.0 / steps;
+  }
+  if (absl::GetFlag(FLAGS_edge_length) > 0) options.edge_length = absl::GetFlag(FLAGS_edge_length);
+
   auto model = ddm::engine::DeformableModel::FromSpheres(options, seeds);
   if (!model.ok()) {
     std::fprintf(stderr, "ddm_engine_demo: %s\n", model.status().ToString().c_str());

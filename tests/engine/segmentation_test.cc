@@ -66,7 +66,7 @@ TEST(SegmentationTest, PhysicalFrameMatters) {
   const double ca = std::cos(a), sa = std::sin(a), cb = std::cos(b), sb = std::sin(b);
   o.frame.direction = {ca, -sa * cb, sa * sb, sa, ca * cb, -ca * sb, 0, sb, cb};
   const volume::Phantom ph = volume::SpherePhantom(o);
-  // The sphere's centre in physical space, and a seed 6 mm from it.
+  // The sphere's centre in physical space, and a seed 5.8 mm from it.
   const auto bounds = o.frame.PhysicalBounds();
   const volume::Point3 center = {0.5 * (bounds[0][0] + bounds[1][0]),
                                  0.5 * (bounds[0][1] + bounds[1][1]),

@@ -102,7 +102,7 @@ class Segmentation {
 
  private:
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
-  absl::Status Init(std::unique_ptr<DeformableModel> model, const std::vector<int32_t>& labels);
+  absl::Status Init(std::unique_ptr<DeformableModel> model);
   void ApplyLevel();
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.
