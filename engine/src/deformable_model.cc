@@ -15,6 +15,7 @@
 #include <numeric>
 #include <utility>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "cgal_types.h"
 #include "ddm/engine/status_macros.h"
@@ -322,6 +323,65 @@ struct DeformableModel::Impl {
     return absl::OkStatus();
   }
 
+  // Rebuilds the triangulation of frame + state's points and labels its cells from the state.
+  absl::Status Restore(const ModelState& state) {
+    const size_t n = state.positions.size();
+    const int dim = options.attribute_dim;
+    if (state.ids.size() != n || state.attributes.size() != n * dim ||
+        state.cell_labels.size() != state.cells.size()) {
+      return absl::DataLossError("model state: array sizes do not match");
+    }
+    sample.Clear();
+    for (size_t i = 0; i < n; ++i) {
+      if (!IsFinite(state.positions[i]) || (i > 0 && state.ids[i] <= state.ids[i - 1]) ||
+          state.ids[i] < num_frame || state.ids[i] >= state.next_id) {
+        return absl::DataLossError(absl::StrCat("model state: bad vertex ", i));
+      }
+      sample.positions.push_back(state.positions[i]);
+      sample.ids.push_back(state.ids[i]);
+      sample.origins.push_back(kNoSlot);
+    }
+    sample.attributes = state.attributes;
+    // Cells by their sorted vertex slots.
+    absl::flat_hash_map<std::array<uint32_t, 4>, int32_t> labels;
+    labels.reserve(state.cells.size());
+    for (size_t c = 0; c < state.cells.size(); ++c) {
+      std::array<uint32_t, 4> key = state.cells[c];
+      for (uint32_t& v : key) {
+        if (v >= n) return absl::DataLossError("model state: cell vertex out of range");
+        v += num_frame;
+      }
+      std::sort(key.begin(), key.end());
+      labels[key] = state.cell_labels[c];
+    }
+    size_t found = 0;
+    try {
+      Triangulate(sample, &tr);
+      for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+        std::array<uint32_t, 4> key;
+        for (int i = 0; i < 4; ++i) key[i] = c->vertex(i)->info().slot;
+        std::sort(key.begin(), key.end());
+        auto it = labels.find(key);
+        c->info().label = it == labels.end() ? 0 : it->second;
+        found += it != labels.end();
+      }
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("triangulation failed: ", e.what()));
+    }
+    if (found != labels.size() || tr.number_of_vertices() != num_frame + n) {
+      return absl::DataLossError(absl::StrCat("model state: ", labels.size() - found, " of ",
+                                              labels.size(),
+                                              " labelled cells are not in the triangulation"));
+    }
+    Reindex(sample.attributes);
+    next_id = state.next_id;
+    iteration = state.iteration;
+    time = state.time;
+    timings = StepTimings{};
+    counters = StepCounters{};
+    return absl::OkStatus();
+  }
+
   absl::Status Step(const VelocityModel& velocity, double dt) {
     if (!std::isfinite(dt) || dt < 0) {
       return absl::InvalidArgumentError(absl::StrCat("dt must be finite and >= 0 (got ", dt, ")"));
@@ -465,6 +525,33 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromPoints(
     return l < 0 ? 0 : l;
   }));
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
+}
+
+absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromState(
+    const ModelOptions& options, const ModelState& state) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options));
+  auto impl = std::make_unique<Impl>(options);
+  DDM_RETURN_IF_ERROR(impl->Restore(state));
+  return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
+}
+
+ModelState DeformableModel::ExportState() const {
+  const Impl& im = *impl_;
+  ModelState s;
+  s.ids = im.mesh.ids;
+  s.positions = im.mesh.positions;
+  s.attributes = im.attributes;
+  for (auto c = im.tr.finite_cells_begin(); c != im.tr.finite_cells_end(); ++c) {
+    if (c->info().label == 0) continue;
+    std::array<uint32_t, 4> cell;
+    for (int i = 0; i < 4; ++i) cell[i] = c->vertex(i)->info().slot - im.num_frame;
+    s.cells.push_back(cell);
+    s.cell_labels.push_back(c->info().label);
+  }
+  s.next_id = im.next_id;
+  s.iteration = im.iteration;
+  s.time = im.time;
+  return s;
 }
 
 absl::Status DeformableModel::Step(const VelocityModel& velocity, double dt) {

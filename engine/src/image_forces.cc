@@ -163,6 +163,26 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       given_.push_back(0);
     }
   }
+  SortModels();
+}
+
+void ImageForces::RestoreModels(const std::vector<IntensityModel>& models) {
+  for (const IntensityModel& in : models) {
+    bool found = false;
+    for (size_t m = 0; m < models_.size(); ++m) {
+      if (models_[m].label != in.label) continue;
+      found = true;
+      if (!given_[m]) models_[m] = in;
+    }
+    if (!found) {
+      models_.push_back(in);
+      given_.push_back(0);
+    }
+  }
+  SortModels();
+}
+
+void ImageForces::SortModels() {
   // Keep models_ and given_ sorted by label together.
   std::vector<size_t> order(models_.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;

@@ -216,8 +216,16 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
 }
 
 absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model) {
+  DDM_RETURN_IF_ERROR(Attach(std::move(model), 0));
+  forces_->EstimateModels(model_->Rasterize(estimation_grid_));
+  window_start_ = model_->TakeSnapshot().labels;
+  return absl::OkStatus();
+}
+
+absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int level) {
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces));
+  level_ = level;
   ApplyLevel();
   // Intensity statistics from about 2^18 voxels: a sub-grid with one stride along every axis.
   const volume::ImageFrame& f = image_.frame;
@@ -228,9 +236,48 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model) {
     estimation_grid_.size[a] = (f.size[a] + stride - 1) / stride;
     estimation_grid_.spacing[a] = f.spacing[a] * stride;
   }
-  forces_->EstimateModels(model_->Rasterize(estimation_grid_));
-  window_start_ = model_->TakeSnapshot().labels;
   return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
+    const volume::Volume& image, const SegmentationOptions& options,
+    const SegmentationState& state) {
+  DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
+  std::unique_ptr<Segmentation> s(new Segmentation(image, options));
+  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  if (state.level < 0 || state.level >= static_cast<int>(s->levels_.size())) {
+    return absl::DataLossError(absl::StrCat("segmentation state: level ", state.level,
+                                            " but the options have ", s->levels_.size()));
+  }
+  if (state.in_window < 0 || state.in_window >= options.convergence.window) {
+    return absl::DataLossError("segmentation state: in_window out of range");
+  }
+  DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
+                       DeformableModel::FromState(m, state.model));
+  DDM_RETURN_IF_ERROR(s->Attach(std::move(model), state.level));
+  s->forces_->RestoreModels(state.models);
+  s->in_window_ = state.in_window;
+  s->moved_.clear();
+  for (const auto& [id, d] : state.moved) s->moved_[id] = d;
+  s->window_start_ = state.window_start;
+  s->stop_ = state.stop;
+  s->seconds_ = state.seconds;
+  return s;
+}
+
+SegmentationState Segmentation::ExportState() const {
+  SegmentationState s;
+  s.model = model_->ExportState();
+  s.level = level_;
+  s.in_window = in_window_;
+  s.moved.assign(moved_.begin(), moved_.end());
+  std::sort(s.moved.begin(), s.moved.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  s.window_start = window_start_;
+  s.models = forces_->models();
+  s.stop = stop_;
+  s.seconds = seconds_;
+  return s;
 }
 
 double Segmentation::level_edge_length() const { return levels_[level_]; }

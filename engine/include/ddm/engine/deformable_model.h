@@ -13,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "ddm/engine/geometry.h"
 #include "ddm/engine/model_options.h"
+#include "ddm/engine/model_state.h"
 #include "ddm/engine/seeds.h"
 #include "ddm/engine/snapshot.h"
 #include "ddm/engine/velocity.h"
@@ -34,6 +35,11 @@ class DeformableModel {
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromPoints(
       const ModelOptions& options, const std::vector<Vec3>& points,
       const std::function<int32_t(const Vec3&)>& label_at);
+
+  // The model saved by ExportState(), rebuilt exactly (same triangulation, labels, ids and
+  // counters) given the same options. DataLoss when the state does not fit them.
+  static absl::StatusOr<std::unique_ptr<DeformableModel>> FromState(const ModelOptions& options,
+                                                                    const ModelState& state);
 
   ~DeformableModel();
   DeformableModel(const DeformableModel&) = delete;
@@ -61,6 +67,9 @@ class DeformableModel {
   // null restores the uniform options().edge_length.
   absl::Status SetSizing(std::shared_ptr<const SizingField> sizing);
   const SizingField& sizing() const;
+
+  // Everything FromState() needs to rebuild this model.
+  ModelState ExportState() const;
 
   // Label of the cell containing `p` (0 for background or outside the domain).
   int32_t LabelAt(const Vec3& p) const;

@@ -71,6 +71,8 @@ class ImageForces final : public VelocityModel {
   // Re-estimates the automatic intensity models (median and 1.4826·MAD, robust to partial
   // volume) from the voxels of each label in `regions`, on the image's grid or a sub-grid of it.
   void EstimateModels(const volume::LabelImage& regions);
+  // Replaces the models in use (a checkpoint's); labels with a given model keep theirs.
+  void RestoreModels(const std::vector<IntensityModel>& models);
   // The models in use, sorted by label.
   const std::vector<IntensityModel>& models() const { return models_; }
   // Largest displacement of the last Displacements() call, mm.
@@ -80,6 +82,7 @@ class ImageForces final : public VelocityModel {
   ImageForces(const volume::Volume& image, const ImageForceOptions& options);
   double Energy(int32_t label, double intensity) const;
   double Balloon(int32_t label) const;
+  void SortModels();
 
   const volume::Volume& image_;
   ImageForceOptions options_;

@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "ddm/engine/deformable_model.h"
 #include "ddm/engine/image_forces.h"
+#include "ddm/engine/model_state.h"
 #include "ddm/engine/seeds.h"
 #include "ddm/engine/sizing_field.h"
 #include "ddm/volume/image.h"
@@ -70,7 +71,6 @@ struct SegmentationOptions {
   ConvergenceOptions convergence;
 };
 
-enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMaxTime };
 const char* StopReasonName(StopReason reason);
 
 class Segmentation {
@@ -85,6 +85,14 @@ class Segmentation {
   static absl::StatusOr<std::unique_ptr<Segmentation>> FromLabels(
       const volume::Volume& image, const volume::LabelImage& initial,
       const SegmentationOptions& options);
+
+  // A segmentation saved by ExportState(), rebuilt exactly: the same image and options give
+  // the same iterations from there on. DataLoss when the state does not fit them.
+  static absl::StatusOr<std::unique_ptr<Segmentation>> FromState(
+      const volume::Volume& image, const SegmentationOptions& options,
+      const SegmentationState& state);
+  // Everything FromState() needs (a checkpoint).
+  SegmentationState ExportState() const;
 
   // One iteration; returns the stop reason (kRunning while it goes on).
   absl::StatusOr<StopReason> Step();
@@ -103,6 +111,8 @@ class Segmentation {
  private:
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
   absl::Status Init(std::unique_ptr<DeformableModel> model);
+  // Takes the model, creates the forces and applies `level` (no model estimation).
+  absl::Status Attach(std::unique_ptr<DeformableModel> model, int level);
   void ApplyLevel();
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.

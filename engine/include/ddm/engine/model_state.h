@@ -1,0 +1,46 @@
+// The state that rebuilds a deformable model or a segmentation exactly (server checkpoints):
+// interface vertices with their ids, the labels of the cells between them, and the drivers'
+// counters. Plain values; the server serialises them.
+#ifndef DDM_ENGINE_MODEL_STATE_H_
+#define DDM_ENGINE_MODEL_STATE_H_
+
+#include <array>
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+#include "ddm/engine/geometry.h"
+#include "ddm/engine/image_forces.h"
+#include "ddm/engine/snapshot.h"
+
+namespace ddm::engine {
+
+struct ModelState {
+  std::vector<uint64_t> ids;     // Interface vertex ids, ascending.
+  std::vector<Vec3> positions;   // Their positions, mm; parallel to `ids`.
+  std::vector<float> attributes; // attribute_dim floats per vertex, parallel to `ids`.
+  // The labelled (label > 0) cells as four indices into `positions`, and their labels. Every
+  // other cell of the Delaunay triangulation of frame + positions is background.
+  std::vector<std::array<uint32_t, 4>> cells;
+  std::vector<int32_t> cell_labels;  // Parallel to `cells`.
+  uint64_t next_id = 0;              // The id the next split point will take.
+  int64_t iteration = 0;             // Iterations done.
+  double time = 0.0;                 // Model time (sum of the steps' dt).
+};
+
+enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMaxTime };
+
+struct SegmentationState {
+  ModelState model;
+  int level = 0;      // Coarse-to-fine level.
+  int in_window = 0;  // Iterations into the current convergence window.
+  std::vector<std::pair<uint64_t, Vec3>> moved;  // Summed displacement per id in the window, mm.
+  std::vector<LabelStats> window_start;          // Per-label measurements at the window's start.
+  std::vector<IntensityModel> models;            // Intensity models in use.
+  StopReason stop = StopReason::kRunning;
+  double seconds = 0.0;  // Wall time spent iterating so far, s.
+};
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_MODEL_STATE_H_

@@ -1,0 +1,137 @@
+// Checkpoints: a model or segmentation rebuilt from ExportState() continues bit for bit like the
+// original, and a state that does not fit is refused with DataLoss.
+#include <algorithm>
+#include <array>
+
+#include "ddm/engine/deformable_model.h"
+#include "ddm/engine/segmentation.h"
+#include "ddm/volume/phantoms.h"
+#include "gtest/gtest.h"
+#include "test_fields.h"
+
+namespace ddm::engine {
+namespace {
+
+// The interface as a sorted list of (vertex ids rotated to the smallest first, labels): the
+// same surface whatever the order the triangulation lists its cells in.
+std::vector<std::array<uint64_t, 5>> CanonicalTriangles(const InterfaceMesh& m) {
+  std::vector<std::array<uint64_t, 5>> out;
+  for (size_t t = 0; t < m.num_triangles(); ++t) {
+    std::array<uint64_t, 3> v;
+    for (int k = 0; k < 3; ++k) v[k] = m.ids[m.triangles[t][k]];
+    std::rotate(v.begin(), std::min_element(v.begin(), v.end()), v.end());
+    out.push_back({v[0], v[1], v[2], static_cast<uint64_t>(m.triangle_labels[t][0]),
+                   static_cast<uint64_t>(m.triangle_labels[t][1])});
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// The same vertices (ids, bit-identical positions) and the same oriented, labelled triangles;
+// volumes agree to rounding (they are summed in cell order).
+void ExpectSameSnapshot(const Snapshot& a, const Snapshot& b) {
+  EXPECT_EQ(a.iteration, b.iteration);
+  EXPECT_EQ(a.time, b.time);
+  ASSERT_EQ(a.mesh.ids, b.mesh.ids);
+  for (size_t i = 0; i < a.mesh.num_vertices(); ++i) {
+    ASSERT_TRUE(a.mesh.positions[i] == b.mesh.positions[i]) << "vertex " << i;
+  }
+  EXPECT_TRUE(CanonicalTriangles(a.mesh) == CanonicalTriangles(b.mesh));
+  EXPECT_EQ(a.num_cells, b.num_cells);
+  ASSERT_EQ(a.labels.size(), b.labels.size());
+  for (size_t l = 0; l < a.labels.size(); ++l) {
+    EXPECT_NEAR(a.labels[l].volume, b.labels[l].volume, 1e-12 * a.labels[l].volume);
+    EXPECT_EQ(a.labels[l].components, b.labels[l].components);
+    EXPECT_EQ(a.labels[l].euler_characteristic, b.labels[l].euler_characteristic);
+  }
+}
+
+ModelOptions TwoBallOptions() {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = 0.025;
+  options.attribute_dim = 1;
+  return options;
+}
+
+TEST(CheckpointTest, RestoredModelContinuesIdentically) {
+  auto model = DeformableModel::FromSpheres(
+      TwoBallOptions(), {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 2}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  (*model)->SetAttributes([](const Vec3& p, float* a) { a[0] = static_cast<float>(p.x); });
+  const testing::ConvergingField field(0.5, 1.0);
+  for (int i = 0; i < 6; ++i) ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+  const ModelState state = (*model)->ExportState();
+  EXPECT_EQ(state.iteration, 6);
+  EXPECT_GT(state.cells.size(), 0u);
+  auto copy = DeformableModel::FromState(TwoBallOptions(), state);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  EXPECT_TRUE((*copy)->IsValid());
+  ExpectSameSnapshot((*model)->TakeSnapshot(), (*copy)->TakeSnapshot());
+  // The balls meet during the next iterations: merges, inverted cells, removals.
+  for (int i = 0; i < 8; ++i) {
+    ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+    ASSERT_TRUE((*copy)->Step(field, 0.01).ok());
+  }
+  const Snapshot a = (*model)->TakeSnapshot(), b = (*copy)->TakeSnapshot();
+  EXPECT_GT(a.counters.merges + a.counters.removed_vertices, 0);
+  ExpectSameSnapshot(a, b);
+  EXPECT_EQ((*model)->attributes(), (*copy)->attributes());
+}
+
+TEST(CheckpointTest, CorruptStateIsDataLoss) {
+  auto model = DeformableModel::FromSpheres(TwoBallOptions(), {{{0.5, 0.5, 0.5}, 0.2, 1}});
+  ASSERT_TRUE(model.ok());
+  ModelState state = (*model)->ExportState();
+  ModelState bad_index = state;
+  bad_index.cells[0][2] = static_cast<uint32_t>(state.positions.size());
+  EXPECT_EQ(DeformableModel::FromState(TwoBallOptions(), bad_index).status().code(),
+            absl::StatusCode::kDataLoss);
+  // A moved point changes the triangulation: some labelled cells no longer exist.
+  ModelState moved = state;
+  moved.positions[0] = moved.positions[0] * 0.9 + Vec3{0.05, 0.05, 0.05};
+  EXPECT_EQ(DeformableModel::FromState(TwoBallOptions(), moved).status().code(),
+            absl::StatusCode::kDataLoss);
+  ModelState short_ids = state;
+  short_ids.ids.pop_back();
+  EXPECT_EQ(DeformableModel::FromState(TwoBallOptions(), short_ids).status().code(),
+            absl::StatusCode::kDataLoss);
+}
+
+TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
+  volume::PhantomOptions o;
+  o.frame.size = {48, 48, 48};
+  o.frame.spacing = {1, 1, 1};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  SegmentationOptions options;
+  options.coarse_levels = {5.0};
+  options.convergence.max_iterations = 200;
+  auto seg = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 4, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  // Stop mid-window (window 8), after a re-estimation of the intensity models.
+  for (int i = 0; i < 13; ++i) ASSERT_TRUE((*seg)->Step().ok());
+  const SegmentationState state = (*seg)->ExportState();
+  EXPECT_EQ(state.in_window, 13 % options.convergence.window);
+  EXPECT_FALSE(state.moved.empty());
+  auto copy = Segmentation::FromState(ph.image, options, state);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  auto a = (*seg)->Run();
+  auto b = (*copy)->Run();
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(*a, StopReason::kConverged);
+  EXPECT_EQ(*a, *b);
+  EXPECT_EQ((*seg)->level(), (*copy)->level());
+  ExpectSameSnapshot((*seg)->model().TakeSnapshot(), (*copy)->model().TakeSnapshot());
+  ASSERT_EQ((*seg)->forces().models().size(), (*copy)->forces().models().size());
+  for (size_t m = 0; m < (*seg)->forces().models().size(); ++m) {
+    EXPECT_EQ((*seg)->forces().models()[m].mean, (*copy)->forces().models()[m].mean);
+  }
+  // A state from other options is refused.
+  SegmentationState bad = state;
+  bad.level = 5;
+  EXPECT_EQ(Segmentation::FromState(ph.image, options, bad).status().code(),
+            absl::StatusCode::kDataLoss);
+}
+
+}  // namespace
+}  // namespace ddm::engine
