@@ -21,7 +21,15 @@ find_package(CGAL CONFIG REQUIRED)
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
                                          ITKIOGDCM ITKSmoothing ITKImageGradient ITKLevelSets)
 
+# gRPC and Protobuf for the wire (server/, client/); OpenSSL for SHA-256 of payloads.
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(Threads REQUIRED)
+
 add_subdirectory(engine)
+add_subdirectory(proto)
+add_subdirectory(server)
 
 if(DDM_BUILD_TESTS)
   enable_testing()

@@ -1,12 +1,3 @@
-include(GoogleTest)
-
-# Per-test time limit, s: Debug (+ASan) builds of CGAL code run an order of magnitude slower.
-if(CMAKE_BUILD_TYPE STREQUAL "Debug")
-  set(DDM_TEST_TIMEOUT 1800)
-else()
-  set(DDM_TEST_TIMEOUT 300)
-endif()
-
 # One executable per test file; every test links the engine and GoogleTest's main.
 function(ddm_engine_test name)
   add_executable(${name} ${name}.cc)

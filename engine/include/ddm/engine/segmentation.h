@@ -105,6 +105,8 @@ class Segmentation {
   // Coarse-to-fine level (0-based; the last is the final edge length) and its edge length, mm.
   int level() const { return level_; }
   double level_edge_length() const;
+  // Wall time spent in Step() so far, s.
+  double elapsed_seconds() const { return seconds_; }
   // The current regions rasterised on the input image's grid.
   volume::LabelImage Labels() const { return model_->Rasterize(image_.frame); }
 

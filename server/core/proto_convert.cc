@@ -1,0 +1,381 @@
+// Conversions between protos and engine types, with request validation.
+#include "proto_convert.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "decimate.h"
+
+namespace ddm::server {
+namespace {
+
+using absl::InvalidArgumentError;
+using absl::StrCat;
+
+engine::Vec3 FromProto(const ddm::v1::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+bool Finite(const ddm::v1::Vec3& v) {
+  return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
+}
+
+absl::Status CheckFinite(double v, const std::string& field) {
+  if (!std::isfinite(v)) return InvalidArgumentError(StrCat(field, " must be finite"));
+  return absl::OkStatus();
+}
+
+absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageForceOptions* o) {
+  const std::string f = "parameters.forces.";
+  if (p.has_region_weight()) o->region_weight = p.region_weight();
+  if (p.has_region_saturation()) o->region_saturation = p.region_saturation();
+  if (p.has_region_sigma()) o->region_sigma = p.region_sigma();
+  if (p.has_curvature_weight()) o->curvature_weight = p.curvature_weight();
+  if (p.has_edge_weight()) o->edge_weight = p.edge_weight();
+  if (p.has_edge_sigma()) o->edge_sigma = p.edge_sigma();
+  if (p.has_edge_contrast()) o->edge_contrast = p.edge_contrast();
+  const std::pair<double, const char*> values[] = {
+      {o->region_weight, "region_weight"}, {o->region_saturation, "region_saturation"},
+      {o->region_sigma, "region_sigma"},   {o->curvature_weight, "curvature_weight"},
+      {o->edge_weight, "edge_weight"},     {o->edge_sigma, "edge_sigma"},
+      {o->edge_contrast, "edge_contrast"}};
+  for (const auto& [v, name] : values) {
+    if (auto s = CheckFinite(v, f + name); !s.ok()) return s;
+  }
+  if (o->region_saturation <= 0) return InvalidArgumentError(f + "region_saturation must be > 0");
+  if (o->region_sigma < 0) return InvalidArgumentError(f + "region_sigma must be >= 0");
+  if (o->edge_sigma <= 0) return InvalidArgumentError(f + "edge_sigma must be > 0");
+  if (o->edge_contrast < 0) return InvalidArgumentError(f + "edge_contrast must be >= 0");
+  for (int i = 0; i < p.balloon_size(); ++i) {
+    const auto& b = p.balloon(i);
+    if (!std::isfinite(b.speed())) {
+      return InvalidArgumentError(StrCat(f, "balloon[", i, "].speed must be finite"));
+    }
+    o->balloon.push_back({b.label(), b.speed()});
+  }
+  for (int i = 0; i < p.intensity_models_size(); ++i) {
+    const auto& m = p.intensity_models(i);
+    if (m.label() < 0) {
+      return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].label must be >= 0"));
+    }
+    if (!std::isfinite(m.mean())) {
+      return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].mean must be finite"));
+    }
+    if (!std::isfinite(m.sigma()) || m.sigma() <= 0) {
+      return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].sigma must be > 0"));
+    }
+    o->intensity_models.push_back({m.label(), m.mean(), m.sigma()});
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ConvergenceFromProto(const ddm::v1::ConvergenceParameters& p,
+                                  const ServerLimits& limits, engine::ConvergenceOptions* c) {
+  const std::string f = "parameters.convergence.";
+  if (p.has_window()) c->window = p.window();
+  if (p.has_displacement_tolerance()) c->displacement_tolerance = p.displacement_tolerance();
+  if (p.has_volume_tolerance()) c->volume_tolerance = p.volume_tolerance();
+  if (p.has_coarse_displacement_tolerance()) {
+    c->coarse_displacement_tolerance = p.coarse_displacement_tolerance();
+  }
+  if (p.has_coarse_volume_tolerance()) c->coarse_volume_tolerance = p.coarse_volume_tolerance();
+  if (c->window < 1) return InvalidArgumentError(f + "window must be >= 1");
+  const std::pair<double, const char*> tolerances[] = {
+      {c->displacement_tolerance, "displacement_tolerance"},
+      {c->volume_tolerance, "volume_tolerance"},
+      {c->coarse_displacement_tolerance, "coarse_displacement_tolerance"},
+      {c->coarse_volume_tolerance, "coarse_volume_tolerance"}};
+  for (const auto& [v, name] : tolerances) {
+    if (!std::isfinite(v) || v < 0) return InvalidArgumentError(StrCat(f, name, " must be >= 0"));
+  }
+  // Caps: unset takes the smaller of the engine default and the server limit.
+  if (p.has_max_iterations()) {
+    if (p.max_iterations() < 1) return InvalidArgumentError(f + "max_iterations must be >= 1");
+    if (p.max_iterations() > limits.max_iterations) {
+      return absl::ResourceExhaustedError(StrCat(f, "max_iterations (", p.max_iterations(),
+                                                 ") exceeds the server's limit (",
+                                                 limits.max_iterations, ")"));
+    }
+    c->max_iterations = p.max_iterations();
+  } else {
+    c->max_iterations = std::min(c->max_iterations, limits.max_iterations);
+  }
+  if (p.has_max_vertices()) {
+    if (p.max_vertices() < 1) return InvalidArgumentError(f + "max_vertices must be >= 1");
+    if (p.max_vertices() > limits.max_vertices) {
+      return absl::ResourceExhaustedError(StrCat(f, "max_vertices (", p.max_vertices(),
+                                                 ") exceeds the server's limit (",
+                                                 limits.max_vertices, ")"));
+    }
+    c->max_vertices = p.max_vertices();
+  } else {
+    c->max_vertices = std::min(c->max_vertices, limits.max_vertices);
+  }
+  if (p.has_max_seconds()) {
+    if (!(p.max_seconds() > 0)) return InvalidArgumentError(f + "max_seconds must be > 0");
+    if (p.max_seconds() > limits.max_session_seconds) {
+      return absl::ResourceExhaustedError(StrCat(f, "max_seconds (", p.max_seconds(),
+                                                 ") exceeds the server's limit (",
+                                                 limits.max_session_seconds, ")"));
+    }
+    c->max_seconds = p.max_seconds();
+  } else {
+    c->max_seconds = std::min(c->max_seconds, limits.max_session_seconds);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest& request,
+                                            const ServerLimits& limits) {
+  SessionSpec spec;
+  spec.request = request;
+  spec.name = request.name();
+  spec.volume_id = request.volume_id();
+  spec.labels_volume_id = request.initial_labels_volume_id();
+  if (spec.volume_id.empty()) return InvalidArgumentError("volume_id is required");
+  if (request.seeds_size() == 0 && spec.labels_volume_id.empty()) {
+    return InvalidArgumentError("seeds: give at least one seed or initial_labels_volume_id");
+  }
+  for (int i = 0; i < request.seeds_size(); ++i) {
+    const auto& s = request.seeds(i);
+    if (!s.has_center() || !Finite(s.center())) {
+      return InvalidArgumentError(StrCat("seeds[", i, "].center must be set and finite"));
+    }
+    if (!std::isfinite(s.radius()) || s.radius() <= 0) {
+      return InvalidArgumentError(
+          StrCat("seeds[", i, "].radius must be > 0 mm (got ", s.radius(), ")"));
+    }
+    if (s.label() < 1) {
+      return InvalidArgumentError(
+          StrCat("seeds[", i, "].label must be >= 1 (got ", s.label(), "; 0 is background)"));
+    }
+    spec.seeds.push_back({FromProto(s.center()), s.radius(), s.label()});
+  }
+  const ddm::v1::SegmentationParameters& p = request.parameters();
+  engine::SegmentationOptions& o = spec.options;
+  if (auto s = ForcesFromProto(p.forces(), &o.forces); !s.ok()) return s;
+  if (p.has_edge_length()) o.edge_length = p.edge_length();
+  if (!std::isfinite(o.edge_length) || o.edge_length < 0) {
+    return InvalidArgumentError("parameters.edge_length must be >= 0 mm");
+  }
+  for (int i = 0; i < p.coarse_levels_size(); ++i) {
+    if (!std::isfinite(p.coarse_levels(i)) || p.coarse_levels(i) <= 0) {
+      return InvalidArgumentError(StrCat("parameters.coarse_levels[", i, "] must be > 0 mm"));
+    }
+    o.coarse_levels.push_back(p.coarse_levels(i));
+  }
+  for (int i = 0; i < p.sizing_regions_size(); ++i) {
+    const auto& r = p.sizing_regions(i);
+    const std::string f = StrCat("parameters.sizing_regions[", i, "]");
+    engine::SizingRegion region;
+    if (r.has_box()) {
+      region.kind = engine::SizingRegion::Kind::kBox;
+      if (!Finite(r.box().lo()) || !Finite(r.box().hi())) {
+        return InvalidArgumentError(f + ".box must be finite");
+      }
+      region.box = {FromProto(r.box().lo()), FromProto(r.box().hi())};
+    } else if (r.has_half_space()) {
+      region.kind = engine::SizingRegion::Kind::kHalfSpace;
+      const engine::Vec3 n = FromProto(r.half_space().normal());
+      const double len = engine::Norm(n);
+      if (!Finite(r.half_space().normal()) || !(len > 0)) {
+        return InvalidArgumentError(f + ".half_space.normal must be finite and non-zero");
+      }
+      region.normal = n * (1 / len);
+      region.offset = r.half_space().offset();
+      if (auto s = CheckFinite(region.offset, f + ".half_space.offset"); !s.ok()) return s;
+    } else {
+      return InvalidArgumentError(f + ": set box or half_space");
+    }
+    region.edge_length = r.edge_length();
+    if (!std::isfinite(region.edge_length) || region.edge_length <= 0) {
+      return InvalidArgumentError(f + ".edge_length must be > 0 mm");
+    }
+    o.sizing_regions.push_back(region);
+  }
+  if (p.has_adaptive()) {
+    const auto& a = p.adaptive();
+    o.adaptive.enabled = true;
+    o.adaptive.min_edge = a.min_edge();
+    o.adaptive.max_edge = a.max_edge();
+    if (a.accuracy() != 0) o.adaptive.accuracy = a.accuracy();
+    if (!(a.min_edge() > 0) || !(a.max_edge() >= a.min_edge()) || !std::isfinite(a.max_edge())) {
+      return InvalidArgumentError("parameters.adaptive: need 0 < min_edge <= max_edge (mm)");
+    }
+    if (!std::isfinite(o.adaptive.accuracy) || o.adaptive.accuracy <= 0) {
+      return InvalidArgumentError("parameters.adaptive.accuracy must be > 0");
+    }
+  }
+  if (p.has_step()) o.step = p.step();
+  if (!std::isfinite(o.step) || o.step <= 0 || o.step > 2) {
+    return InvalidArgumentError(StrCat("parameters.step must be in (0, 2] (got ", o.step, ")"));
+  }
+  if (p.has_coarse_step()) o.coarse_step = p.coarse_step();
+  if (!std::isfinite(o.coarse_step) || o.coarse_step < 0 || o.coarse_step > 2) {
+    return InvalidArgumentError("parameters.coarse_step must be in [0, 2]");
+  }
+  if (p.has_reestimate_every()) o.reestimate_every = p.reestimate_every();
+  if (o.reestimate_every < 0) {
+    return InvalidArgumentError("parameters.reestimate_every must be >= 0");
+  }
+  if (auto s = ConvergenceFromProto(p.convergence(), limits, &o.convergence); !s.ok()) return s;
+  return spec;
+}
+
+ddm::v1::StopReason StopReasonToProto(engine::StopReason r) {
+  switch (r) {
+    case engine::StopReason::kRunning: return ddm::v1::STOP_REASON_RUNNING;
+    case engine::StopReason::kConverged: return ddm::v1::STOP_REASON_CONVERGED;
+    case engine::StopReason::kMaxIterations: return ddm::v1::STOP_REASON_MAX_ITERATIONS;
+    case engine::StopReason::kMaxVertices: return ddm::v1::STOP_REASON_MAX_VERTICES;
+    case engine::StopReason::kMaxTime: return ddm::v1::STOP_REASON_MAX_TIME;
+  }
+  return ddm::v1::STOP_REASON_UNSPECIFIED;
+}
+
+engine::StopReason StopReasonFromProto(ddm::v1::StopReason r) {
+  switch (r) {
+    case ddm::v1::STOP_REASON_CONVERGED: return engine::StopReason::kConverged;
+    case ddm::v1::STOP_REASON_MAX_ITERATIONS: return engine::StopReason::kMaxIterations;
+    case ddm::v1::STOP_REASON_MAX_VERTICES: return engine::StopReason::kMaxVertices;
+    case ddm::v1::STOP_REASON_MAX_TIME: return engine::StopReason::kMaxTime;
+    default: return engine::StopReason::kRunning;
+  }
+}
+
+void LabelStatsToProto(const engine::LabelStats& s, ddm::v1::LabelStats* out) {
+  out->set_label(s.label);
+  out->set_volume(s.volume);
+  out->set_area(s.area);
+  out->set_components(s.components);
+  out->set_euler_characteristic(s.euler_characteristic);
+  out->set_boundary_facets(s.boundary_facets);
+}
+
+engine::LabelStats LabelStatsFromProto(const ddm::v1::LabelStats& s) {
+  engine::LabelStats out;
+  out.label = s.label();
+  out.volume = s.volume();
+  out.area = s.area();
+  out.components = s.components();
+  out.euler_characteristic = s.euler_characteristic();
+  out.boundary_facets = s.boundary_facets();
+  return out;
+}
+
+void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& options,
+                     ddm::v1::Snapshot* out) {
+  out->set_iteration(s.iteration);
+  out->set_time(s.time);
+  out->set_num_vertices(s.num_vertices);
+  out->set_num_cells(s.num_cells);
+  for (const engine::LabelStats& l : s.labels) LabelStatsToProto(l, out->add_labels());
+  ddm::v1::StepTimings* t = out->mutable_timings();
+  t->set_velocity(s.timings.velocity);
+  t->set_advect(s.timings.advect);
+  t->set_resample(s.timings.resample);
+  t->set_omega(s.timings.omega);
+  t->set_delaunay(s.timings.delaunay);
+  t->set_labelling(s.timings.labelling);
+  t->set_cleanup(s.timings.cleanup);
+  t->set_interface(s.timings.interface);
+  t->set_total(s.timings.total);
+  if (options.stats_only()) return;
+  engine::InterfaceMesh decimated;
+  const engine::InterfaceMesh* m = &s.mesh;
+  if (options.decimation_cell() > 0 && std::isfinite(options.decimation_cell())) {
+    decimated = DecimateByClustering(s.mesh, options.decimation_cell());
+    m = &decimated;
+    out->set_decimated(true);
+  }
+  ddm::v1::Mesh* mesh = out->mutable_mesh();
+  mesh->mutable_ids()->Reserve(static_cast<int>(m->num_vertices()));
+  mesh->mutable_positions()->Reserve(static_cast<int>(3 * m->num_vertices()));
+  for (size_t i = 0; i < m->num_vertices(); ++i) {
+    mesh->add_ids(m->ids[i]);
+    mesh->add_positions(static_cast<float>(m->positions[i].x));
+    mesh->add_positions(static_cast<float>(m->positions[i].y));
+    mesh->add_positions(static_cast<float>(m->positions[i].z));
+  }
+  mesh->mutable_triangles()->Reserve(static_cast<int>(3 * m->num_triangles()));
+  mesh->mutable_triangle_labels()->Reserve(static_cast<int>(2 * m->num_triangles()));
+  for (size_t i = 0; i < m->num_triangles(); ++i) {
+    for (const uint32_t v : m->triangles[i]) mesh->add_triangles(v);
+    mesh->add_triangle_labels(m->triangle_labels[i][0]);
+    mesh->add_triangle_labels(m->triangle_labels[i][1]);
+  }
+}
+
+void SegmentationStateToProto(const engine::SegmentationState& s,
+                              ddm::storage::v1::SegmentationState* out) {
+  const engine::ModelState& m = s.model;
+  out->mutable_ids()->Add(m.ids.begin(), m.ids.end());
+  out->mutable_positions()->Reserve(static_cast<int>(3 * m.positions.size()));
+  for (const engine::Vec3& p : m.positions) {
+    out->add_positions(p.x);
+    out->add_positions(p.y);
+    out->add_positions(p.z);
+  }
+  out->mutable_attributes()->Add(m.attributes.begin(), m.attributes.end());
+  out->mutable_cells()->Reserve(static_cast<int>(4 * m.cells.size()));
+  for (const auto& c : m.cells) {
+    for (const uint32_t v : c) out->add_cells(v);
+  }
+  out->mutable_cell_labels()->Add(m.cell_labels.begin(), m.cell_labels.end());
+  out->set_next_id(m.next_id);
+  out->set_iteration(m.iteration);
+  out->set_time(m.time);
+  out->set_level(s.level);
+  out->set_in_window(s.in_window);
+  for (const auto& [id, d] : s.moved) {
+    out->add_moved_ids(id);
+    out->add_moved(d.x);
+    out->add_moved(d.y);
+    out->add_moved(d.z);
+  }
+  for (const engine::LabelStats& l : s.window_start) LabelStatsToProto(l, out->add_window_start());
+  for (const engine::IntensityModel& im : s.models) {
+    ddm::v1::IntensityModel* p = out->add_models();
+    p->set_label(im.label);
+    p->set_mean(im.mean);
+    p->set_sigma(im.sigma);
+  }
+  out->set_stop(StopReasonToProto(s.stop));
+  out->set_seconds(s.seconds);
+}
+
+absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
+    const ddm::storage::v1::SegmentationState& p) {
+  engine::SegmentationState s;
+  engine::ModelState& m = s.model;
+  if (p.positions_size() != 3 * p.ids_size() || p.cells_size() != 4 * p.cell_labels_size() ||
+      p.moved_size() != 3 * p.moved_ids_size()) {
+    return absl::DataLossError("checkpoint: array sizes do not match");
+  }
+  m.ids.assign(p.ids().begin(), p.ids().end());
+  m.positions.resize(p.ids_size());
+  for (int i = 0; i < p.ids_size(); ++i) {
+    m.positions[i] = {p.positions(3 * i), p.positions(3 * i + 1), p.positions(3 * i + 2)};
+  }
+  m.attributes.assign(p.attributes().begin(), p.attributes().end());
+  m.cells.resize(p.cell_labels_size());
+  for (int c = 0; c < p.cell_labels_size(); ++c) {
+    for (int k = 0; k < 4; ++k) m.cells[c][k] = p.cells(4 * c + k);
+  }
+  m.cell_labels.assign(p.cell_labels().begin(), p.cell_labels().end());
+  m.next_id = p.next_id();
+  m.iteration = p.iteration();
+  m.time = p.time();
+  s.level = p.level();
+  s.in_window = p.in_window();
+  for (int i = 0; i < p.moved_ids_size(); ++i) {
+    s.moved.push_back({p.moved_ids(i), {p.moved(3 * i), p.moved(3 * i + 1), p.moved(3 * i + 2)}});
+  }
+  for (const auto& l : p.window_start()) s.window_start.push_back(LabelStatsFromProto(l));
+  for (const auto& im : p.models()) s.models.push_back({im.label(), im.mean(), im.sigma()});
+  s.stop = StopReasonFromProto(p.stop());
+  s.seconds = p.seconds();
+  return s;
+}
+
+}  // namespace ddm::server

@@ -1,0 +1,29 @@
+// The server's resource limits (all flags of ddm-server). Requests beyond them are refused with
+// RESOURCE_EXHAUSTED; per-session caps bound a runaway model.
+#ifndef DDM_SERVER_CORE_SERVER_LIMITS_H_
+#define DDM_SERVER_CORE_SERVER_LIMITS_H_
+
+#include <cstdint>
+
+namespace ddm::server {
+
+struct ServerLimits {
+  // Largest upload payload, bytes.
+  int64_t max_volume_bytes = int64_t{2} << 30;
+  // Largest volume size along one axis, voxels.
+  int max_volume_dim = 2048;
+  // Largest number of voxels of one volume.
+  int64_t max_volume_voxels = int64_t{512} * 512 * 512;
+  // All stored volumes together (decoded to float32: 4 bytes per voxel), bytes.
+  int64_t max_storage_bytes = int64_t{16} << 30;
+  // Sessions held by the replica, in any state.
+  int max_sessions = 64;
+  // Per-session caps: iterations, interface vertices, evolution wall time (s).
+  int max_iterations = 20000;
+  int64_t max_vertices = 2'000'000;
+  double max_session_seconds = 4 * 3600;
+};
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_CORE_SERVER_LIMITS_H_

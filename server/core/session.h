@@ -1,0 +1,69 @@
+// Session: one segmentation on the server — its spec, its engine (one per session, run by one
+// worker at a time), its state and its snapshot buffer. The SessionManager drives it.
+#ifndef DDM_SERVER_CORE_SESSION_H_
+#define DDM_SERVER_CORE_SESSION_H_
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "ddm/engine/segmentation.h"
+#include "ddm/v1/segmentation.pb.h"
+#include "ddm/volume/image.h"
+#include "session_spec.h"
+#include "snapshot_buffer.h"
+
+namespace ddm::server {
+
+class Session {
+ public:
+  Session(std::string id, std::string owner, SessionSpec spec, int64_t created_unix_ms,
+          std::string replica_id, std::shared_ptr<const volume::Volume> volume);
+
+  const std::string& id() const { return id_; }
+  const std::string& owner() const { return owner_; }
+  const SessionSpec& spec() const { return spec_; }
+  SnapshotBuffer& buffer() { return buffer_; }
+
+  // The session as GetSession shows it.
+  ddm::v1::Session Info() const;
+  ddm::v1::SessionState state() const;
+  bool ended() const;
+  // Marks the session as used now (idle eviction counts from the last use).
+  void Touch();
+  absl::Time last_used() const;
+
+ private:
+  friend class SessionManager;
+
+  // Publishes the engine's current snapshot with the session's fields (engine_mu_ held).
+  void PublishLocked(bool final) ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
+  void SetState(ddm::v1::SessionState state, std::string error = "");
+
+  const std::string id_, owner_;
+  const SessionSpec spec_;
+  const int64_t created_unix_ms_;
+  const std::string replica_id_;
+  const std::shared_ptr<const volume::Volume> volume_;  // The segmentation refers to it.
+  SnapshotBuffer buffer_;
+  std::atomic<bool> cancel_{false};
+  std::atomic<bool> deleted_{false};
+
+  mutable absl::Mutex mu_;
+  ddm::v1::SessionState state_ ABSL_GUARDED_BY(mu_) = ddm::v1::SESSION_STATE_CREATED;
+  std::string error_ ABSL_GUARDED_BY(mu_);
+  int64_t checkpoint_iteration_ ABSL_GUARDED_BY(mu_) = -1;
+  absl::Time last_used_ ABSL_GUARDED_BY(mu_);
+
+  // Held by the worker during an iteration, and by readers of the model (results).
+  mutable absl::Mutex engine_mu_ ABSL_ACQUIRED_AFTER(mu_);
+  std::unique_ptr<engine::Segmentation> segmentation_ ABSL_GUARDED_BY(engine_mu_);
+};
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_CORE_SESSION_H_

@@ -1,0 +1,528 @@
+// SessionManager: creation, the worker pool, checkpoints and recovery.
+#include "session_manager.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "ddm/storage/v1/storage.pb.h"
+#include "files.h"
+#include "proto_convert.h"
+
+namespace ddm::server {
+namespace fs = std::filesystem;
+
+namespace {
+
+int64_t NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+bool IsActive(ddm::v1::SessionState s) {
+  return s == ddm::v1::SESSION_STATE_QUEUED || s == ddm::v1::SESSION_STATE_RUNNING;
+}
+
+// An uploaded volume as an initial label image: every voxel a non-negative integer.
+absl::StatusOr<volume::LabelImage> ToLabels(const volume::Volume& v) {
+  volume::LabelImage out;
+  out.frame = v.frame;
+  out.voxels.resize(v.voxels.size());
+  for (size_t i = 0; i < v.voxels.size(); ++i) {
+    const float x = v.voxels[i];
+    if (!(x >= 0) || x != std::floor(x) || x > 1e9f) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "initial_labels_volume_id: voxel ", i, " is ", x, ", not an integer label >= 0"));
+    }
+    out.voxels[i] = static_cast<int32_t>(x);
+  }
+  return out;
+}
+
+// Seeds painted over a label image (the first listed seed wins where seeds overlap).
+void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage* labels) {
+  const volume::ImageFrame& f = labels->frame;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const engine::Vec3 p = engine::ToVec3(f.IndexToPhysical(i, j, k));
+        for (const engine::SphereSeed& s : seeds) {
+          if (engine::Norm(p - s.center) < s.radius) {
+            labels->voxels[f.Offset(i, j, k)] = s.label;
+            break;
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+SessionManager::SessionManager(const ManagerOptions& options)
+    : options_(options), volumes_(options.data_dir, options.replica_id, options.limits) {}
+
+absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
+    const ManagerOptions& options) {
+  if (options.data_dir.empty()) return absl::InvalidArgumentError("data_dir is required");
+  if (options.workers < 1) return absl::InvalidArgumentError("workers must be >= 1");
+  if (options.checkpoint_every < 1) {
+    return absl::InvalidArgumentError("checkpoint_every must be >= 1");
+  }
+  if (options.replica_id.empty() ||
+      options.replica_id.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789") !=
+          std::string::npos) {
+    return absl::InvalidArgumentError("replica_id must be lower-case letters and digits");
+  }
+  if (auto s = MakeDirs(options.data_dir + "/sessions"); !s.ok()) return s;
+  std::unique_ptr<SessionManager> m(new SessionManager(options));
+  if (auto s = m->volumes_.Open(); !s.ok()) return s;
+  if (auto s = m->Recover(); !s.ok()) return s;
+  for (int i = 0; i < options.workers; ++i) m->workers_.emplace_back([p = m.get()] { p->WorkerLoop(); });
+  m->janitor_ = std::thread([p = m.get()] { p->JanitorLoop(); });
+  return m;
+}
+
+SessionManager::~SessionManager() { Shutdown(); }
+
+std::string SessionManager::SessionDir(const std::string& id) const {
+  return absl::StrCat(options_.data_dir, "/sessions/", id);
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string& id,
+                                                               const std::string& owner,
+                                                               SessionSpec spec,
+                                                               int64_t created_unix_ms) {
+  auto image = volumes_.Load(owner, spec.volume_id);
+  if (!image.ok()) {
+    return absl::Status(image.status().code(), absl::StrCat("volume_id: ", image.status().message()));
+  }
+  std::unique_ptr<engine::Segmentation> seg;
+  if (!spec.labels_volume_id.empty()) {
+    auto lv = volumes_.Load(owner, spec.labels_volume_id);
+    if (!lv.ok()) {
+      return absl::Status(lv.status().code(),
+                          absl::StrCat("initial_labels_volume_id: ", lv.status().message()));
+    }
+    auto labels = ToLabels(**lv);
+    if (!labels.ok()) return labels.status();
+    PaintSeeds(spec.seeds, &*labels);
+    auto s = engine::Segmentation::FromLabels(**image, *labels, spec.options);
+    if (!s.ok()) return s.status();
+    seg = *std::move(s);
+  } else {
+    auto s = engine::Segmentation::FromSeeds(**image, spec.seeds, spec.options);
+    if (!s.ok()) return s.status();
+    seg = *std::move(s);
+  }
+  auto session = std::make_shared<Session>(id, owner, std::move(spec), created_unix_ms,
+                                           options_.replica_id, *image);
+  absl::MutexLock lock(&session->engine_mu_);
+  session->segmentation_ = std::move(seg);
+  session->PublishLocked(false);
+  return session;
+}
+
+absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner,
+                                                        SessionSpec spec) {
+  auto full = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) -> absl::Status {
+    if (shut_down_ || stopping_) return absl::UnavailableError("the server is shutting down");
+    if (static_cast<int>(sessions_.size()) >= options_.limits.max_sessions) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the server holds its maximum of ", options_.limits.max_sessions,
+          " sessions (max_sessions); delete finished sessions first"));
+    }
+    return absl::OkStatus();
+  };
+  {
+    absl::MutexLock lock(&mu_);
+    if (auto s = full(); !s.ok()) return s;
+  }
+  const std::string id = absl::StrCat(options_.replica_id, "-s-", RandomHex(8));
+  ddm::storage::v1::StoredSession stored;
+  stored.set_session_id(id);
+  stored.set_owner(owner);
+  *stored.mutable_request() = spec.request;
+  stored.set_created_unix_ms(NowMs());
+  auto session = Build(id, owner, std::move(spec), stored.created_unix_ms());
+  if (!session.ok()) return session.status();
+  absl::MutexLock lock(&mu_);
+  if (auto s = full(); !s.ok()) return s;
+  if (auto s = MakeDirs(SessionDir(id)); !s.ok()) return s;
+  if (auto s = AtomicWriteFile(SessionDir(id) + "/session.pb", stored.SerializeAsString());
+      !s.ok()) {
+    RemoveAll(SessionDir(id)).IgnoreError();
+    return s;
+  }
+  sessions_[id] = *session;
+  return (*session)->Info();
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const std::string& owner,
+                                                              const std::string& id) {
+  absl::MutexLock lock(&mu_);
+  auto it = sessions_.find(id);
+  if (it == sessions_.end() || it->second->owner() != owner) {
+    return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
+  }
+  it->second->Touch();
+  return it->second;
+}
+
+absl::Status SessionManager::Checkpoint(Session& s) {
+  ddm::storage::v1::Checkpoint cp;
+  int64_t iteration = 0;
+  {
+    absl::MutexLock lock(&s.engine_mu_);
+    if (s.segmentation_ == nullptr) return absl::OkStatus();
+    SegmentationStateToProto(s.segmentation_->ExportState(), cp.mutable_segmentation());
+    iteration = s.segmentation_->model().iteration();
+  }
+  {
+    absl::MutexLock lock(&s.mu_);
+    cp.set_state(s.state_);
+    cp.set_error(s.error_);
+  }
+  if (s.deleted_) return absl::OkStatus();
+  if (auto st = AtomicWriteFile(SessionDir(s.id()) + "/checkpoint.pb", cp.SerializeAsString());
+      !st.ok()) {
+    return st;
+  }
+  absl::MutexLock lock(&s.mu_);
+  s.checkpoint_iteration_ = iteration;
+  return absl::OkStatus();
+}
+
+void SessionManager::Enqueue(std::shared_ptr<Session> s) {
+  absl::MutexLock lock(&mu_);
+  queue_.push_back(std::move(s));
+}
+
+absl::StatusOr<ddm::v1::Session> SessionManager::Start(const std::string& owner,
+                                                       const std::string& id) {
+  auto s = Find(owner, id);
+  if (!s.ok()) return s.status();
+  {
+    absl::MutexLock lock(&(*s)->mu_);
+    if ((*s)->state_ != ddm::v1::SESSION_STATE_CREATED) return (*s)->Info();
+    (*s)->state_ = ddm::v1::SESSION_STATE_QUEUED;
+  }
+  // Checkpointed as queued: a restart resumes it even before its first iteration.
+  if (auto st = Checkpoint(**s); !st.ok()) return st;
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_) return absl::UnavailableError("the server is shutting down");
+  }
+  Enqueue(*s);
+  return (*s)->Info();
+}
+
+absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner,
+                                                        const std::string& id) {
+  auto s = Find(owner, id);
+  if (!s.ok()) return s.status();
+  if ((*s)->ended()) return (*s)->Info();
+  (*s)->cancel_ = true;
+  bool was_waiting = false;
+  {
+    absl::MutexLock lock(&mu_);
+    for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+      if (it->get() == s->get()) {
+        queue_.erase(it);
+        was_waiting = true;
+        break;
+      }
+    }
+  }
+  const auto state = (*s)->state();
+  if (was_waiting || state == ddm::v1::SESSION_STATE_CREATED) {
+    // Not on a worker: end it here.
+    (*s)->SetState(ddm::v1::SESSION_STATE_CANCELLED);
+    {
+      absl::MutexLock lock(&(*s)->engine_mu_);
+      if ((*s)->segmentation_) (*s)->PublishLocked(true);
+    }
+    Checkpoint(**s).IgnoreError();
+    return (*s)->Info();
+  }
+  // On a worker: it stops after the current iteration.
+  {
+    absl::MutexLock lock(&(*s)->mu_);
+    auto done = [&]() ABSL_SHARED_LOCKS_REQUIRED((*s)->mu_) { return !IsActive((*s)->state_); };
+    (*s)->mu_.AwaitWithTimeout(absl::Condition(&done), absl::Seconds(60));
+  }
+  (*s)->buffer().WaitFor(std::numeric_limits<int64_t>::max(), absl::Seconds(10));  // Final one.
+  return (*s)->Info();
+}
+
+absl::Status SessionManager::Delete(const std::string& owner, const std::string& id) {
+  std::shared_ptr<Session> s;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = sessions_.find(id);
+    if (it == sessions_.end() || it->second->owner() != owner) {
+      return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
+    }
+    s = it->second;
+    sessions_.erase(it);
+    for (auto q = queue_.begin(); q != queue_.end(); ++q) {
+      if (q->get() == s.get()) {
+        queue_.erase(q);
+        break;
+      }
+    }
+  }
+  s->deleted_ = true;
+  s->cancel_ = true;
+  s->buffer().Close();
+  // Rename first: a worker's late checkpoint write then fails instead of recreating files.
+  const std::string doomed = absl::StrCat(options_.data_dir, "/tmp/deleted-", id);
+  if (auto st = AtomicRename(SessionDir(id), doomed); !st.ok()) return st;
+  return RemoveAll(doomed);
+}
+
+std::vector<ddm::v1::Session> SessionManager::List(const std::string& owner) {
+  std::vector<std::shared_ptr<Session>> mine;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [id, s] : sessions_) {
+      if (s->owner() == owner) mine.push_back(s);
+    }
+  }
+  std::vector<ddm::v1::Session> out;
+  for (const auto& s : mine) out.push_back(s->Info());
+  std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    return a.created_unix_ms() < b.created_unix_ms();
+  });
+  return out;
+}
+
+absl::StatusOr<SessionResult> SessionManager::Result(const std::string& owner,
+                                                     const std::string& id, bool labels) {
+  auto s = Find(owner, id);
+  if (!s.ok()) return s.status();
+  SessionResult r;
+  absl::MutexLock lock(&(*s)->engine_mu_);
+  if ((*s)->segmentation_ == nullptr) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("session ", id, " has no model: ", (*s)->Info().error()));
+  }
+  r.snapshot = (*s)->buffer().Latest();
+  if (labels) r.labels = (*s)->segmentation_->Labels();
+  return r;
+}
+
+absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::string& id) {
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [sid, s] : sessions_) {
+      if (s->owner() == owner &&
+          (s->spec().volume_id == id || s->spec().labels_volume_id == id)) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("volume ", id, " is used by session ", sid, "; delete it first"));
+      }
+    }
+  }
+  return volumes_.Delete(owner, id);
+}
+
+int SessionManager::active_sessions() {
+  absl::MutexLock lock(&mu_);
+  return static_cast<int>(queue_.size()) + running_;
+}
+
+void SessionManager::WorkerLoop() {
+  while (true) {
+    std::shared_ptr<Session> s;
+    {
+      absl::MutexLock lock(&mu_);
+      auto ready = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
+        return stopping_ || !queue_.empty();
+      };
+      mu_.Await(absl::Condition(&ready));
+      if (stopping_) return;
+      s = std::move(queue_.front());
+      queue_.pop_front();
+      ++running_;
+    }
+    RunSlice(s);
+    absl::MutexLock lock(&mu_);
+    --running_;
+  }
+}
+
+void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
+  {
+    absl::MutexLock lock(&s->engine_mu_);
+    if (s->segmentation_ == nullptr) return;
+  }
+  s->SetState(ddm::v1::SESSION_STATE_RUNNING);
+  const absl::Time start = absl::Now();
+  while (true) {
+    if (s->deleted_) return;
+    bool stopping, others_wait;
+    {
+      absl::MutexLock lock(&mu_);
+      stopping = stopping_;
+      others_wait = !queue_.empty();
+    }
+    if (stopping) {
+      Checkpoint(*s).IgnoreError();  // Still RUNNING on disk: resumed after the restart.
+      return;
+    }
+    if (s->cancel_) {
+      s->SetState(ddm::v1::SESSION_STATE_CANCELLED);
+      {
+        absl::MutexLock lock(&s->engine_mu_);
+        s->PublishLocked(true);
+      }
+      Checkpoint(*s).IgnoreError();
+      return;
+    }
+    if (others_wait && absl::Now() - start > absl::Seconds(options_.slice_seconds)) {
+      s->SetState(ddm::v1::SESSION_STATE_QUEUED);
+      Checkpoint(*s).IgnoreError();
+      Enqueue(s);
+      return;
+    }
+    bool ended = false;
+    int64_t iteration = 0;
+    {
+      absl::MutexLock lock(&s->engine_mu_);
+      absl::StatusOr<engine::StopReason> r = s->segmentation_->Step();
+      if (!r.ok()) {
+        s->SetState(ddm::v1::SESSION_STATE_FAILED, std::string(r.status().ToString()));
+        ended = true;
+      } else if (*r != engine::StopReason::kRunning) {
+        s->SetState(ddm::v1::SESSION_STATE_FINISHED);
+        ended = true;
+      }
+      s->PublishLocked(ended);
+      iteration = s->segmentation_->model().iteration();
+    }
+    if (ended || iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
+    if (ended) return;
+  }
+}
+
+void SessionManager::JanitorLoop() {
+  const absl::Duration period =
+      absl::Seconds(std::clamp(options_.idle_ttl_seconds / 4, 0.05, 30.0));
+  while (true) {
+    {
+      absl::MutexLock lock(&mu_);
+      auto stop = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) { return stopping_; };
+      if (mu_.AwaitWithTimeout(absl::Condition(&stop), period)) return;
+    }
+    EvictIdle();
+  }
+}
+
+int SessionManager::EvictIdle() {
+  std::vector<std::shared_ptr<Session>> idle;
+  const absl::Time cutoff = absl::Now() - absl::Seconds(options_.idle_ttl_seconds);
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [id, s] : sessions_) {
+      if (!IsActive(s->state()) && s->buffer().num_subscribers() == 0 &&
+          s->last_used() < cutoff) {
+        idle.push_back(s);
+      }
+    }
+  }
+  int n = 0;
+  for (const auto& s : idle) n += Delete(s->owner(), s->id()).ok();
+  return n;
+}
+
+void SessionManager::Shutdown() {
+  {
+    absl::MutexLock lock(&mu_);
+    if (shut_down_) return;
+    shut_down_ = true;
+    stopping_ = true;
+  }
+  for (std::thread& t : workers_) t.join();
+  if (janitor_.joinable()) janitor_.join();
+  std::vector<std::shared_ptr<Session>> all;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [id, s] : sessions_) all.push_back(s);
+  }
+  for (const auto& s : all) {
+    if (IsActive(s->state())) Checkpoint(*s).IgnoreError();
+    s->buffer().Close();
+  }
+}
+
+absl::Status SessionManager::Recover() {
+  for (const auto& entry : fs::directory_iterator(options_.data_dir + "/sessions")) {
+    if (!entry.is_directory()) continue;
+    const std::string dir = entry.path().string();
+    auto bytes = ReadFile(dir + "/session.pb");
+    ddm::storage::v1::StoredSession stored;
+    if (!bytes.ok() || !stored.ParseFromString(*bytes) ||
+        stored.session_id() != entry.path().filename().string()) {
+      RemoveAll(dir).IgnoreError();  // An interrupted creation.
+      continue;
+    }
+    const std::string& id = stored.session_id();
+    ddm::storage::v1::Checkpoint cp;
+    bool have_cp = false;
+    if (auto c = ReadFile(dir + "/checkpoint.pb"); c.ok()) have_cp = cp.ParseFromString(*c);
+    auto spec = SpecFromRequest(stored.request(), options_.limits);
+    absl::StatusOr<std::shared_ptr<Session>> session = absl::UnknownError("");
+    if (!spec.ok()) {
+      session = spec.status();
+    } else if (!have_cp) {
+      session = Build(id, stored.owner(), *spec, stored.created_unix_ms());
+    } else {
+      auto image = volumes_.Load(stored.owner(), spec->volume_id);
+      auto state = SegmentationStateFromProto(cp.segmentation());
+      if (!image.ok()) {
+        session = image.status();
+      } else if (!state.ok()) {
+        session = state.status();
+      } else {
+        auto seg = engine::Segmentation::FromState(**image, spec->options, *state);
+        if (!seg.ok()) {
+          session = seg.status();
+        } else {
+          auto s = std::make_shared<Session>(id, stored.owner(), *spec, stored.created_unix_ms(),
+                                             options_.replica_id, *image);
+          const bool ended = !IsActive(cp.state()) && cp.state() != ddm::v1::SESSION_STATE_CREATED;
+          s->SetState(IsActive(cp.state()) ? ddm::v1::SESSION_STATE_QUEUED : cp.state(),
+                      cp.error());
+          {
+            absl::MutexLock lock(&s->mu_);
+            s->checkpoint_iteration_ = state->model.iteration;
+          }
+          absl::MutexLock lock(&s->engine_mu_);
+          s->segmentation_ = *std::move(seg);
+          s->PublishLocked(ended);
+          session = s;
+        }
+      }
+    }
+    if (!session.ok()) {
+      // Listed as FAILED (its files are kept for inspection until it is deleted).
+      SessionSpec failed;
+      if (spec.ok()) failed = *spec;
+      failed.request = stored.request();
+      auto s = std::make_shared<Session>(id, stored.owner(), failed, stored.created_unix_ms(),
+                                         options_.replica_id, nullptr);
+      s->SetState(ddm::v1::SESSION_STATE_FAILED,
+                  absl::StrCat("recovery after restart failed: ", session.status().ToString()));
+      session = s;
+    }
+    absl::MutexLock lock(&mu_);
+    sessions_[id] = *session;
+    if ((*session)->state() == ddm::v1::SESSION_STATE_QUEUED) queue_.push_back(*session);
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace ddm::server

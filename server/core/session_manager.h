@@ -1,0 +1,111 @@
+// SessionManager: the replica's volumes and sessions (plain C++, no gRPC). A bounded pool of
+// workers runs the evolutions (sessions beyond the workers wait their turn and share them in time
+// slices); every session checkpoints under <data_dir>/sessions and is resumed after a restart.
+#ifndef DDM_SERVER_CORE_SESSION_MANAGER_H_
+#define DDM_SERVER_CORE_SESSION_MANAGER_H_
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "ddm/volume/image.h"
+#include "server_limits.h"
+#include "session.h"
+#include "session_spec.h"
+#include "volume_store.h"
+
+namespace ddm::server {
+
+struct ManagerOptions {
+  // Directory of volumes, sessions and checkpoints; created if missing.
+  std::string data_dir;
+  // This replica's id: the prefix of every volume and session id it creates.
+  std::string replica_id = "r0";
+  // Worker threads running evolutions (one session per worker at a time).
+  int workers = 2;
+  ServerLimits limits;
+  // Iterations between checkpoints of a running session (also at its end and on shutdown).
+  int checkpoint_every = 10;
+  // A worker moves on to a waiting session after this much wall time on one, s.
+  double slice_seconds = 1.0;
+  // Sessions that are not running and were not used for this long are deleted, s.
+  double idle_ttl_seconds = 7 * 24 * 3600;
+};
+
+// A session's result: its latest (final, after it ended) snapshot and label image.
+struct SessionResult {
+  std::shared_ptr<const SnapshotEntry> snapshot;
+  volume::LabelImage labels;  // On the volume's grid (empty when not asked for).
+};
+
+class SessionManager {
+ public:
+  // Opens the data directory, recovers stored volumes and sessions (queued and running ones are
+  // queued again from their last checkpoint) and starts the workers.
+  static absl::StatusOr<std::unique_ptr<SessionManager>> Open(const ManagerOptions& options);
+  ~SessionManager();
+
+  VolumeStore& volumes() { return volumes_; }
+  const ManagerOptions& options() const { return options_; }
+
+  // Builds the session's model at iteration 0 (slow: call it off RPC threads). NOT_FOUND for an
+  // unknown volume; RESOURCE_EXHAUSTED at max_sessions; InvalidArgument from the engine.
+  absl::StatusOr<ddm::v1::Session> Create(const std::string& owner, SessionSpec spec);
+  // NOT_FOUND when unknown or owned by another token.
+  absl::StatusOr<std::shared_ptr<Session>> Find(const std::string& owner, const std::string& id);
+  // Queues a CREATED session for evolution; other states are left as they are.
+  absl::StatusOr<ddm::v1::Session> Start(const std::string& owner, const std::string& id);
+  absl::StatusOr<ddm::v1::Session> Cancel(const std::string& owner, const std::string& id);
+  absl::Status Delete(const std::string& owner, const std::string& id);
+  std::vector<ddm::v1::Session> List(const std::string& owner);
+  // The latest snapshot and (if `labels`) the label image rasterised on the volume's grid.
+  absl::StatusOr<SessionResult> Result(const std::string& owner, const std::string& id,
+                                       bool labels);
+  // FAILED_PRECONDITION while a session uses the volume.
+  absl::Status DeleteVolume(const std::string& owner, const std::string& id);
+
+  // Deletes sessions idle for longer than the TTL (the janitor calls it periodically).
+  int EvictIdle();
+  // Stops the workers after their current iteration, checkpoints every session (running ones
+  // resume on the next start) and closes the snapshot buffers. Idempotent.
+  void Shutdown();
+  // Sessions waiting for or running on a worker.
+  int active_sessions();
+
+ private:
+  explicit SessionManager(const ManagerOptions& options);
+  absl::Status Recover();
+  absl::StatusOr<std::shared_ptr<Session>> Build(const std::string& id, const std::string& owner,
+                                                 SessionSpec spec, int64_t created_unix_ms);
+  absl::Status Checkpoint(Session& s);
+  void Enqueue(std::shared_ptr<Session> s);
+  void WorkerLoop();
+  void JanitorLoop();
+  // Runs `s` until it ends, is cancelled, the manager stops, or its slice ends with others
+  // waiting (then it is queued again).
+  void RunSlice(const std::shared_ptr<Session>& s);
+  std::string SessionDir(const std::string& id) const;
+
+  const ManagerOptions options_;
+  VolumeStore volumes_;
+
+  absl::Mutex mu_;
+  std::map<std::string, std::shared_ptr<Session>> sessions_ ABSL_GUARDED_BY(mu_);
+  std::deque<std::shared_ptr<Session>> queue_ ABSL_GUARDED_BY(mu_);
+  int running_ ABSL_GUARDED_BY(mu_) = 0;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
+  bool shut_down_ ABSL_GUARDED_BY(mu_) = false;
+  std::vector<std::thread> workers_;
+  std::thread janitor_;
+};
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_CORE_SESSION_MANAGER_H_

@@ -1,0 +1,465 @@
+// VolumeStore: upload validation, decoding and atomic storage of volumes.
+#include "volume_store.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "ddm/volume/volume_io.h"
+#include "files.h"
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW payloads are read in place");
+
+namespace ddm::server {
+namespace fs = std::filesystem;
+using ddm::v1::PixelType;
+
+namespace {
+
+int64_t NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+size_t PixelBytes(PixelType t) {
+  switch (t) {
+    case ddm::v1::PIXEL_TYPE_UINT8:
+    case ddm::v1::PIXEL_TYPE_INT8:
+      return 1;
+    case ddm::v1::PIXEL_TYPE_UINT16:
+    case ddm::v1::PIXEL_TYPE_INT16:
+      return 2;
+    case ddm::v1::PIXEL_TYPE_UINT32:
+    case ddm::v1::PIXEL_TYPE_INT32:
+    case ddm::v1::PIXEL_TYPE_FLOAT32:
+      return 4;
+    case ddm::v1::PIXEL_TYPE_FLOAT64:
+      return 8;
+    default:
+      return 0;
+  }
+}
+
+template <typename T>
+void Convert(const char* data, size_t n, std::vector<float>* out) {
+  out->resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    T v;
+    std::memcpy(&v, data + i * sizeof(T), sizeof(T));
+    (*out)[i] = static_cast<float>(v);
+  }
+}
+
+absl::Status DecodeRaw(PixelType t, const std::string& bytes, size_t n, std::vector<float>* out) {
+  switch (t) {
+    case ddm::v1::PIXEL_TYPE_UINT8: Convert<uint8_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_INT8: Convert<int8_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_UINT16: Convert<uint16_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_INT16: Convert<int16_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_UINT32: Convert<uint32_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_INT32: Convert<int32_t>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_FLOAT32: Convert<float>(bytes.data(), n, out); break;
+    case ddm::v1::PIXEL_TYPE_FLOAT64: Convert<double>(bytes.data(), n, out); break;
+    default: return absl::InvalidArgumentError("header.pixel_type is not a known pixel type");
+  }
+  for (size_t i = 0; i < n; ++i) {
+    if (!std::isfinite((*out)[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("chunk: voxel ", i, " is not finite (NaN or out of float range)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckDims(const volume::ImageFrame& f, const ServerLimits& limits,
+                       const std::string& field) {
+  for (int a = 0; a < 3; ++a) {
+    if (f.size[a] > limits.max_volume_dim) {
+      return absl::ResourceExhaustedError(absl::StrCat(field, ".size[", a, "] = ", f.size[a],
+                                                       " exceeds the server's max_volume_dim (",
+                                                       limits.max_volume_dim, ")"));
+    }
+  }
+  if (static_cast<int64_t>(f.num_voxels()) > limits.max_volume_voxels) {
+    return absl::ResourceExhaustedError(absl::StrCat(field, ": ", f.num_voxels(),
+                                                     " voxels exceed the server's "
+                                                     "max_volume_voxels (",
+                                                     limits.max_volume_voxels, ")"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+
+Upload::Upload(VolumeStore* store, std::string owner, ddm::v1::UploadHeader header,
+               std::string path, int fd)
+    : store_(store), owner_(std::move(owner)), header_(std::move(header)),
+      path_(std::move(path)), fd_(fd) {}
+
+Upload::~Upload() {
+  if (fd_ >= 0) ::close(fd_);
+  if (!path_.empty()) ::unlink(path_.c_str());
+}
+
+absl::Status Upload::Append(absl::string_view chunk) {
+  if (chunk.size() > VolumeStore::kMaxChunkBytes) {
+    return absl::InvalidArgumentError(absl::StrCat("chunk: ", chunk.size(),
+                                                   " bytes exceed the 1 MiB chunk limit"));
+  }
+  if (bytes_ + chunk.size() > header_.total_bytes()) {
+    return absl::InvalidArgumentError(absl::StrCat("chunk: the payload exceeds header.total_bytes (",
+                                                   header_.total_bytes(), ")"));
+  }
+  size_t done = 0;
+  while (done < chunk.size()) {
+    const ssize_t n = ::write(fd_, chunk.data() + done, chunk.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return absl::InternalError(absl::StrCat("writing the upload: ", std::strerror(errno)));
+    }
+    done += static_cast<size_t>(n);
+  }
+  hash_.Update(chunk);
+  bytes_ += chunk.size();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
+  if (bytes_ != header_.total_bytes()) {
+    return absl::InvalidArgumentError(absl::StrCat("header.total_bytes: received ", bytes_,
+                                                   " bytes, the header announced ",
+                                                   header_.total_bytes()));
+  }
+  const std::string digest = hash_.Finish();
+  if (digest != header_.sha256()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("header.sha256: the payload's SHA-256 is ", ToHex(digest),
+                     ", the header says ", ToHex(header_.sha256())));
+  }
+  ::close(fd_);
+  fd_ = -1;
+  return store_->Store(owner_, header_, path_, bytes_, digest);
+}
+
+// ---------------------------------------------------------------------------------------------
+
+VolumeStore::VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits)
+    : data_dir_(std::move(data_dir)), replica_id_(std::move(replica_id)), limits_(limits) {}
+
+std::string VolumeStore::VolumeDir(const std::string& id) const {
+  return absl::StrCat(data_dir_, "/volumes/", id);
+}
+
+absl::Status VolumeStore::Open() {
+  volume::RegisterItkImageIo();
+  const std::string tmp = data_dir_ + "/tmp";
+  if (auto s = RemoveAll(tmp); !s.ok()) return s;
+  if (auto s = MakeDirs(tmp); !s.ok()) return s;
+  if (auto s = MakeDirs(data_dir_ + "/volumes"); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  for (const auto& entry : fs::directory_iterator(data_dir_ + "/volumes")) {
+    if (!entry.is_directory()) continue;
+    const std::string id = entry.path().filename().string();
+    auto bytes = ReadFile(entry.path().string() + "/volume.pb");
+    ddm::storage::v1::StoredVolume v;
+    if (!bytes.ok() || !v.ParseFromString(*bytes) || v.volume().volume_id() != id) {
+      // A directory without its metadata is the remains of an interrupted write.
+      RemoveAll(entry.path().string()).IgnoreError();
+      continue;
+    }
+    const auto& g = v.volume().grid();
+    stored_bytes_ += int64_t{4} * g.size(0) * g.size(1) * g.size(2);
+    volumes_[id] = std::move(v);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<volume::ImageFrame> VolumeStore::FrameFromGrid(const ddm::v1::Grid& grid,
+                                                              const std::string& field) {
+  volume::ImageFrame f;
+  if (grid.size_size() != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".size must have 3 values (got ", grid.size_size(), ")"));
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (grid.size(a) < 1) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".size[", a, "] must be >= 1 (got ", grid.size(a), ")"));
+    }
+    f.size[a] = grid.size(a);
+  }
+  if (grid.spacing_size() != 0 && grid.spacing_size() != 3) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".spacing must have 0 or 3 values"));
+  }
+  if (grid.origin_size() != 0 && grid.origin_size() != 3) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".origin must have 0 or 3 values"));
+  }
+  if (grid.direction_size() != 0 && grid.direction_size() != 9) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".direction must have 0 or 9 values"));
+  }
+  for (int a = 0; a < grid.spacing_size(); ++a) f.spacing[a] = grid.spacing(a);
+  for (int a = 0; a < grid.origin_size(); ++a) f.origin[a] = grid.origin(a);
+  for (int a = 0; a < grid.direction_size(); ++a) f.direction[a] = grid.direction(a);
+  if (auto s = f.Validate(field.c_str()); !s.ok()) return s;
+  return f;
+}
+
+ddm::v1::Grid VolumeStore::GridFromFrame(const volume::ImageFrame& f) {
+  ddm::v1::Grid g;
+  for (int a = 0; a < 3; ++a) {
+    g.add_size(f.size[a]);
+    g.add_spacing(f.spacing[a]);
+    g.add_origin(f.origin[a]);
+  }
+  for (double d : f.direction) g.add_direction(d);
+  return g;
+}
+
+absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
+    const std::string& owner, const ddm::v1::UploadHeader& header) {
+  const auto format = header.format();
+  if (format == ddm::v1::VOLUME_FORMAT_UNSPECIFIED || !ddm::v1::VolumeFormat_IsValid(format)) {
+    return absl::InvalidArgumentError("header.format must be RAW, NIFTI, NRRD or METAIMAGE");
+  }
+  if (header.total_bytes() == 0) {
+    return absl::InvalidArgumentError("header.total_bytes must be > 0");
+  }
+  if (header.sha256().size() != 32) {
+    return absl::InvalidArgumentError(absl::StrCat("header.sha256 must be 32 bytes (got ",
+                                                   header.sha256().size(), ")"));
+  }
+  if (static_cast<int64_t>(header.total_bytes()) > limits_.max_volume_bytes) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "header.total_bytes (", header.total_bytes(), ") exceeds the server's max_volume_bytes (",
+        limits_.max_volume_bytes, ")"));
+  }
+  if (format == ddm::v1::VOLUME_FORMAT_RAW) {
+    const size_t pixel = PixelBytes(header.pixel_type());
+    if (pixel == 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "header.pixel_type: ", static_cast<int>(header.pixel_type()),
+          " is not a known pixel type (UINT8, INT8, UINT16, INT16, UINT32, INT32, FLOAT32, "
+          "FLOAT64)"));
+    }
+    auto frame = FrameFromGrid(header.grid(), "header.grid");
+    if (!frame.ok()) return frame.status();
+    if (auto s = CheckDims(*frame, limits_, "header.grid"); !s.ok()) return s;
+    const uint64_t expect = frame->num_voxels() * pixel;
+    if (header.total_bytes() != expect) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "header.total_bytes is ", header.total_bytes(), " but header.grid.size and "
+          "header.pixel_type need ", expect, " bytes"));
+    }
+  }
+  int64_t need = 1;  // File formats: known after decoding (checked again then).
+  if (format == ddm::v1::VOLUME_FORMAT_RAW) {
+    need = int64_t{4} * header.grid().size(0) * header.grid().size(1) * header.grid().size(2);
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the server's volume storage is full (max_storage_bytes ", limits_.max_storage_bytes,
+          "); delete volumes first"));
+    }
+  }
+  const std::string path = absl::StrCat(data_dir_, "/tmp/upload-", RandomHex(8));
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    return absl::InternalError(absl::StrCat("cannot create ", path, ": ", std::strerror(errno)));
+  }
+  return std::unique_ptr<Upload>(new Upload(this, owner, header, path, fd));
+}
+
+absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
+                                                   const ddm::v1::UploadHeader& header,
+                                                   const std::string& payload_path,
+                                                   uint64_t bytes, const std::string& sha256) {
+  volume::Volume image;
+  if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
+    auto frame = FrameFromGrid(header.grid(), "header.grid");
+    if (!frame.ok()) return frame.status();
+    auto data = ReadFile(payload_path);
+    if (!data.ok()) return data.status();
+    image.frame = *frame;
+    if (auto s = DecodeRaw(header.pixel_type(), *data, image.frame.num_voxels(), &image.voxels);
+        !s.ok()) {
+      return s;
+    }
+  } else {
+    // ITK picks its reader by extension: give the payload the one its format uses.
+    std::string ext;
+    if (header.format() == ddm::v1::VOLUME_FORMAT_NIFTI) {
+      char magic[2] = {0, 0};
+      if (FILE* f = std::fopen(payload_path.c_str(), "rb")) {
+        if (std::fread(magic, 1, 2, f) != 2) magic[0] = 0;
+        std::fclose(f);
+      }
+      ext = (magic[0] == '\x1f' && magic[1] == '\x8b') ? ".nii.gz" : ".nii";
+    } else if (header.format() == ddm::v1::VOLUME_FORMAT_NRRD) {
+      ext = ".nrrd";
+    } else {
+      ext = ".mha";
+    }
+    const std::string named = payload_path + ext;
+    std::error_code ec;
+    fs::create_hard_link(payload_path, named, ec);
+    if (ec) return absl::InternalError(absl::StrCat("link ", named, ": ", ec.message()));
+    auto read = volume::ReadVolume(named);
+    ::unlink(named.c_str());
+    if (!read.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "chunk: the payload is not a readable ", ddm::v1::VolumeFormat_Name(header.format()),
+          " file (", read.status().message(), ")"));
+    }
+    image = *std::move(read);
+    if (auto s = CheckDims(image.frame, limits_, "the decoded volume"); !s.ok()) return s;
+    for (size_t i = 0; i < image.voxels.size(); ++i) {
+      if (!std::isfinite(image.voxels[i])) {
+        return absl::InvalidArgumentError(absl::StrCat("chunk: voxel ", i, " is not finite"));
+      }
+    }
+  }
+  const int64_t need = static_cast<int64_t>(image.voxels.size()) * 4;
+  {
+    absl::MutexLock lock(&mu_);
+    if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "storing this volume (", need, " bytes) would exceed the server's max_storage_bytes (",
+          limits_.max_storage_bytes, ")"));
+    }
+    reserved_bytes_ += need;
+  }
+  auto release = [&] {
+    absl::MutexLock lock(&mu_);
+    reserved_bytes_ -= need;
+  };
+  ddm::storage::v1::StoredVolume stored;
+  ddm::v1::Volume* v = stored.mutable_volume();
+  const std::string id = absl::StrCat(replica_id_, "-v-", RandomHex(8));
+  v->set_volume_id(id);
+  v->set_name(header.name());
+  *v->mutable_grid() = GridFromFrame(image.frame);
+  v->set_source_pixel_type(header.format() == ddm::v1::VOLUME_FORMAT_RAW
+                               ? header.pixel_type()
+                               : ddm::v1::PIXEL_TYPE_UNSPECIFIED);
+  v->set_uploaded_bytes(bytes);
+  v->set_sha256(sha256);
+  const auto [lo, hi] = std::minmax_element(image.voxels.begin(), image.voxels.end());
+  v->set_min_intensity(*lo);
+  v->set_max_intensity(*hi);
+  v->set_created_unix_ms(NowMs());
+  v->set_replica_id(replica_id_);
+  stored.set_owner(owner);
+  // Write into a temp directory, then rename it into place.
+  const std::string tmp_dir = absl::StrCat(data_dir_, "/tmp/volume-", id);
+  absl::Status s = MakeDirs(tmp_dir);
+  if (s.ok()) {
+    s = AtomicWriteFile(tmp_dir + "/voxels.f32",
+                        absl::string_view(reinterpret_cast<const char*>(image.voxels.data()),
+                                          image.voxels.size() * sizeof(float)));
+  }
+  if (s.ok()) s = AtomicWriteFile(tmp_dir + "/volume.pb", stored.SerializeAsString());
+  if (s.ok()) s = AtomicRename(tmp_dir, VolumeDir(id));
+  if (!s.ok()) {
+    RemoveAll(tmp_dir).IgnoreError();
+    release();
+    return s;
+  }
+  auto shared = std::make_shared<const volume::Volume>(std::move(image));
+  absl::MutexLock lock(&mu_);
+  reserved_bytes_ -= need;
+  stored_bytes_ += need;
+  volumes_[id] = stored;
+  loaded_[id] = shared;
+  return stored.volume();
+}
+
+std::vector<ddm::v1::Volume> VolumeStore::List(const std::string& owner) const {
+  absl::MutexLock lock(&mu_);
+  std::vector<ddm::v1::Volume> out;
+  for (const auto& [id, v] : volumes_) {
+    if (v.owner() == owner) out.push_back(v.volume());
+  }
+  std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    return a.created_unix_ms() < b.created_unix_ms();
+  });
+  return out;
+}
+
+absl::StatusOr<ddm::v1::Volume> VolumeStore::Get(const std::string& owner,
+                                                 const std::string& id) const {
+  absl::MutexLock lock(&mu_);
+  auto it = volumes_.find(id);
+  if (it == volumes_.end() || it->second.owner() != owner) {
+    return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+  }
+  return it->second.volume();
+}
+
+absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const std::string& owner,
+                                                                        const std::string& id) {
+  ddm::v1::Volume meta;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = volumes_.find(id);
+    if (it == volumes_.end() || it->second.owner() != owner) {
+      return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+    }
+    if (auto l = loaded_[id].lock()) return l;
+    meta = it->second.volume();
+  }
+  auto frame = FrameFromGrid(meta.grid(), "volume.grid");
+  if (!frame.ok()) return absl::DataLossError(frame.status().message());
+  auto bytes = ReadFile(VolumeDir(id) + "/voxels.f32");
+  if (!bytes.ok()) return absl::DataLossError(bytes.status().message());
+  if (bytes->size() != frame->num_voxels() * sizeof(float)) {
+    return absl::DataLossError(absl::StrCat("volume ", id, ": voxels.f32 has the wrong size"));
+  }
+  volume::Volume image;
+  image.frame = *frame;
+  image.voxels.resize(frame->num_voxels());
+  std::memcpy(image.voxels.data(), bytes->data(), bytes->size());
+  auto shared = std::make_shared<const volume::Volume>(std::move(image));
+  absl::MutexLock lock(&mu_);
+  if (auto l = loaded_[id].lock()) return l;  // Loaded meanwhile by another caller.
+  loaded_[id] = shared;
+  return shared;
+}
+
+absl::Status VolumeStore::Delete(const std::string& owner, const std::string& id) {
+  int64_t bytes = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = volumes_.find(id);
+    if (it == volumes_.end() || it->second.owner() != owner) {
+      return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+    }
+    const auto& g = it->second.volume().grid();
+    bytes = int64_t{4} * g.size(0) * g.size(1) * g.size(2);
+    volumes_.erase(it);
+    loaded_.erase(id);
+    stored_bytes_ -= bytes;
+  }
+  // Rename first so that a crash never leaves a half-deleted volume that looks whole.
+  const std::string doomed = absl::StrCat(data_dir_, "/tmp/deleted-", id);
+  if (auto s = AtomicRename(VolumeDir(id), doomed); !s.ok()) return s;
+  return RemoveAll(doomed);
+}
+
+int64_t VolumeStore::stored_bytes() const {
+  absl::MutexLock lock(&mu_);
+  return stored_bytes_;
+}
+
+}  // namespace ddm::server

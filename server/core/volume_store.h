@@ -1,0 +1,100 @@
+// VolumeStore: the uploaded volumes of a replica under <data_dir>/volumes, by owner. Uploads are
+// streamed to a temp file, checked (size, SHA-256, grid, limits), decoded (RAW, or NIfTI / NRRD /
+// MetaImage with ITK) and committed atomically; voxels are loaded on demand and shared.
+#ifndef DDM_SERVER_CORE_VOLUME_STORE_H_
+#define DDM_SERVER_CORE_VOLUME_STORE_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+#include "ddm/storage/v1/storage.pb.h"
+#include "ddm/v1/segmentation.pb.h"
+#include "ddm/volume/image.h"
+#include "server_limits.h"
+#include "sha256.h"
+
+namespace ddm::server {
+
+class VolumeStore;
+
+// One upload in progress: bytes go to a temp file as they arrive. Destroyed without Commit(),
+// it removes its temp file: an aborted upload leaves nothing behind.
+class Upload {
+ public:
+  ~Upload();
+  Upload(const Upload&) = delete;
+  Upload& operator=(const Upload&) = delete;
+  // Appends one chunk (at most 1 MiB). InvalidArgument (naming `chunk`) past total_bytes.
+  absl::Status Append(absl::string_view chunk);
+  // Verifies size and digest, decodes, validates and stores the volume. Slow (decoding):
+  // call it off the RPC reactor threads.
+  absl::StatusOr<ddm::v1::Volume> Commit();
+
+ private:
+  friend class VolumeStore;
+  Upload(VolumeStore* store, std::string owner, ddm::v1::UploadHeader header, std::string path,
+         int fd);
+  VolumeStore* store_;
+  std::string owner_;
+  ddm::v1::UploadHeader header_;
+  std::string path_;  // The temp file.
+  int fd_ = -1;
+  uint64_t bytes_ = 0;
+  Sha256 hash_;
+};
+
+class VolumeStore {
+ public:
+  static constexpr size_t kMaxChunkBytes = size_t{1} << 20;
+
+  VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits);
+  // Loads the metadata of stored volumes and clears the temp directory.
+  absl::Status Open();
+
+  // Validates an upload header (InvalidArgument naming header.<field>, RESOURCE_EXHAUSTED over
+  // a limit) and opens the upload.
+  absl::StatusOr<std::unique_ptr<Upload>> BeginUpload(const std::string& owner,
+                                                      const ddm::v1::UploadHeader& header);
+  // The owner's volumes, oldest first.
+  std::vector<ddm::v1::Volume> List(const std::string& owner) const;
+  // NOT_FOUND when the id is unknown or belongs to another owner.
+  absl::StatusOr<ddm::v1::Volume> Get(const std::string& owner, const std::string& id) const;
+  // The decoded voxels (loaded once while someone holds them).
+  absl::StatusOr<std::shared_ptr<const volume::Volume>> Load(const std::string& owner,
+                                                             const std::string& id);
+  absl::Status Delete(const std::string& owner, const std::string& id);
+  int64_t stored_bytes() const;
+
+  // Grid conversions shared with the sessions (wire ↔ volume frame).
+  static absl::StatusOr<volume::ImageFrame> FrameFromGrid(const ddm::v1::Grid& grid,
+                                                          const std::string& field);
+  static ddm::v1::Grid GridFromFrame(const volume::ImageFrame& frame);
+
+ private:
+  friend class Upload;
+  absl::StatusOr<ddm::v1::Volume> Store(const std::string& owner,
+                                        const ddm::v1::UploadHeader& header,
+                                        const std::string& payload_path, uint64_t bytes,
+                                        const std::string& sha256);
+  std::string VolumeDir(const std::string& id) const;
+
+  const std::string data_dir_;
+  const std::string replica_id_;
+  const ServerLimits limits_;
+  mutable absl::Mutex mu_;
+  std::map<std::string, ddm::storage::v1::StoredVolume> volumes_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, std::weak_ptr<const volume::Volume>> loaded_ ABSL_GUARDED_BY(mu_);
+  int64_t stored_bytes_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Uploads being committed.
+};
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_CORE_VOLUME_STORE_H_

@@ -1,0 +1,302 @@
+// The session manager without gRPC: uploads, sessions on workers, slow subscribers, cancel,
+// limits, ownership, idle eviction, and exact resumption after a restart.
+#include "session_manager.h"
+
+#include <filesystem>
+
+#include "ddm/engine/metrics.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "proto_convert.h"
+#include "server_test_util.h"
+
+namespace ddm::server {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::Int16Payload;
+using testing::RawHeader;
+using testing::SeedRequest;
+using testing::SpherePhantom;
+
+class SessionManagerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("ddm_manager_" + std::string(::testing::UnitTest::GetInstance()
+                                             ->current_test_info()
+                                             ->name()));
+    std::filesystem::remove_all(dir_);
+    options_.data_dir = dir_.string();
+    options_.workers = 2;
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  std::unique_ptr<SessionManager> OpenManager() {
+    auto m = SessionManager::Open(options_);
+    EXPECT_TRUE(m.ok()) << m.status();
+    return m.ok() ? *std::move(m) : nullptr;
+  }
+
+  std::string Upload(SessionManager& m, const volume::Volume& v, const std::string& owner = "") {
+    const std::string payload = Int16Payload(v);
+    auto up = m.volumes().BeginUpload(owner, RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload));
+    EXPECT_TRUE(up.ok()) << up.status();
+    for (size_t at = 0; at < payload.size(); at += VolumeStore::kMaxChunkBytes) {
+      EXPECT_TRUE((*up)->Append(absl::string_view(payload).substr(at, VolumeStore::kMaxChunkBytes)).ok());
+    }
+    auto vol = (*up)->Commit();
+    EXPECT_TRUE(vol.ok()) << vol.status();
+    return vol.ok() ? vol->volume_id() : "";
+  }
+
+  std::string CreateSession(SessionManager& m, const std::string& volume_id,
+                            const std::string& owner = "", int max_iterations = 0) {
+    auto req = SeedRequest(volume_id, 21, 18, 20, 4);
+    if (max_iterations > 0) req.mutable_parameters()->mutable_convergence()->set_max_iterations(max_iterations);
+    auto spec = SpecFromRequest(req, options_.limits);
+    EXPECT_TRUE(spec.ok()) << spec.status();
+    auto s = m.Create(owner, *spec);
+    EXPECT_TRUE(s.ok()) << s.status();
+    return s.ok() ? s->session_id() : "";
+  }
+
+  std::filesystem::path dir_;
+  ManagerOptions options_;
+};
+
+TEST_F(SessionManagerTest, SessionEvolvesToTheRightAnswer) {
+  auto m = OpenManager();
+  const volume::Phantom ph = SpherePhantom(40);
+  const std::string vid = Upload(*m, ph.image);
+  EXPECT_EQ(vid.rfind("r0-v-", 0), 0u);
+  const std::string sid = CreateSession(*m, vid);
+  EXPECT_EQ(sid.rfind("r0-s-", 0), 0u);
+  auto session = m->Find("", sid);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ((*session)->state(), ddm::v1::SESSION_STATE_CREATED);
+  ASSERT_TRUE(m->Start("", sid).ok());
+  auto last = (*session)->buffer().WaitFor(1 << 30, absl::Seconds(120));
+  ASSERT_NE(last, nullptr);
+  EXPECT_TRUE(last->final);
+  EXPECT_EQ(last->state, ddm::v1::SESSION_STATE_FINISHED);
+  EXPECT_EQ(last->stop_reason, ddm::v1::STOP_REASON_CONVERGED);
+  auto result = m->Result("", sid, true);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_TRUE(result->labels.frame.SameGrid(ph.truth.frame));
+  auto dice = engine::DiceScores(result->labels, ph.truth);
+  ASSERT_TRUE(dice.ok() && dice->size() == 1);
+  EXPECT_GT((*dice)[0].dice, 0.95);
+  const ddm::v1::Session info = (*session)->Info();
+  EXPECT_EQ(info.iteration(), last->iteration());
+  EXPECT_EQ(info.checkpoint_iteration(), last->iteration());  // Checkpointed at the end.
+}
+
+TEST_F(SessionManagerTest, SlowSubscriberNeverHoldsTheEvolutionBack) {
+  auto m = OpenManager();
+  const std::string vid = Upload(*m, SpherePhantom(40).image);
+  const std::string sid = CreateSession(*m, vid);
+  auto session = m->Find("", sid);
+  ASSERT_TRUE(session.ok());
+  // A subscriber that is woken up but never reads.
+  std::atomic<int> wakes{0};
+  const uint64_t h = (*session)->buffer().Subscribe([&] { ++wakes; });
+  ASSERT_TRUE(m->Start("", sid).ok());
+  auto last = (*session)->buffer().WaitFor(1 << 30, absl::Seconds(120));
+  ASSERT_NE(last, nullptr);
+  EXPECT_TRUE(last->final);
+  // Every iteration woke it; the buffer holds one snapshot: reading now skips to the final one.
+  EXPECT_GE(wakes.load(), last->iteration());
+  EXPECT_GT(last->iteration(), 5);
+  EXPECT_EQ((*session)->buffer().Latest(), last);
+  (*session)->buffer().Unsubscribe(h);
+}
+
+TEST_F(SessionManagerTest, CancelStopsARunningSession) {
+  auto m = OpenManager();
+  const std::string vid = Upload(*m, SpherePhantom(40).image);
+  auto req = SeedRequest(vid, 21, 18, 20, 4);
+  // Converges never: tolerances zero, many iterations.
+  auto* c = req.mutable_parameters()->mutable_convergence();
+  c->set_displacement_tolerance(0);
+  c->set_volume_tolerance(0);
+  c->set_max_iterations(5000);
+  auto spec = SpecFromRequest(req, options_.limits);
+  ASSERT_TRUE(spec.ok());
+  auto created = m->Create("", *spec);
+  ASSERT_TRUE(created.ok());
+  const std::string sid = created->session_id();
+  ASSERT_TRUE(m->Start("", sid).ok());
+  auto session = *m->Find("", sid);
+  ASSERT_NE(session->buffer().WaitFor(3, absl::Seconds(60)), nullptr);
+  auto cancelled = m->Cancel("", sid);
+  ASSERT_TRUE(cancelled.ok());
+  EXPECT_EQ(cancelled->state(), ddm::v1::SESSION_STATE_CANCELLED);
+  EXPECT_LT(cancelled->iteration(), 5000);
+  auto last = session->buffer().Latest();
+  EXPECT_TRUE(last->final);
+  for (int i = 0; i < 100 && m->active_sessions() > 0; ++i) absl::SleepFor(absl::Milliseconds(10));
+  EXPECT_EQ(m->active_sessions(), 0);
+  // The model stays available.
+  EXPECT_TRUE(m->Result("", sid, true).ok());
+}
+
+TEST_F(SessionManagerTest, OtherOwnersSeeNothing) {
+  auto m = OpenManager();
+  const std::string vid = Upload(*m, SpherePhantom(24).image, "alice");
+  auto req = SeedRequest(vid, 12, 12, 12, 3);
+  auto spec = SpecFromRequest(req, options_.limits);
+  ASSERT_TRUE(spec.ok());
+  // Bob cannot build on Alice's volume, nor see her session.
+  EXPECT_EQ(m->Create("bob", *spec).status().code(), absl::StatusCode::kNotFound);
+  auto s = m->Create("alice", *spec);
+  ASSERT_TRUE(s.ok()) << s.status();
+  const std::string sid = s->session_id();
+  EXPECT_EQ(m->Find("bob", sid).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(m->Start("bob", sid).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(m->Cancel("bob", sid).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(m->Delete("bob", sid).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(m->Result("bob", sid, false).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(m->List("bob").empty());
+  EXPECT_TRUE(m->volumes().List("bob").empty());
+  EXPECT_EQ(m->List("alice").size(), 1u);
+  EXPECT_EQ(m->DeleteVolume("bob", vid).code(), absl::StatusCode::kNotFound);
+  // Alice's volume is in use until her session goes.
+  EXPECT_EQ(m->DeleteVolume("alice", vid).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_TRUE(m->Delete("alice", sid).ok());
+  EXPECT_TRUE(m->DeleteVolume("alice", vid).ok());
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "volumes" / vid));
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "sessions" / sid));
+}
+
+TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
+  options_.limits.max_volume_dim = 64;
+  options_.limits.max_storage_bytes = 24 * 24 * 24 * 4 + 100;  // Room for one 24³ volume.
+  auto m = OpenManager();
+  const volume::Volume v = SpherePhantom(24).image;
+  const std::string payload = Int16Payload(v);
+  auto header = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+  auto begin = [&](const ddm::v1::UploadHeader& h) { return m->volumes().BeginUpload("", h); };
+  {  // Wrong size for the grid.
+    auto h = header;
+    h.set_total_bytes(payload.size() - 2);
+    auto up = begin(h);
+    EXPECT_EQ(up.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(up.status().message(), HasSubstr("header.total_bytes"));
+  }
+  {  // Bad dims.
+    auto h = header;
+    h.mutable_grid()->set_size(1, 0);
+    EXPECT_THAT(begin(h).status().message(), HasSubstr("header.grid.size[1]"));
+    h.mutable_grid()->set_size(1, 100);
+    EXPECT_EQ(begin(h).status().code(), absl::StatusCode::kResourceExhausted);
+  }
+  {  // Unknown pixel type.
+    auto h = header;
+    h.set_pixel_type(static_cast<ddm::v1::PixelType>(42));
+    EXPECT_THAT(begin(h).status().message(), HasSubstr("header.pixel_type"));
+  }
+  {  // Bad checksum: detected at the end, nothing stored.
+    auto h = header;
+    std::string digest = h.sha256();
+    digest[0] ^= 1;
+    h.set_sha256(digest);
+    auto up = begin(h);
+    ASSERT_TRUE(up.ok());
+    ASSERT_TRUE((*up)->Append(payload).ok());
+    auto r = (*up)->Commit();
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(r.status().message(), HasSubstr("header.sha256"));
+  }
+  {  // More bytes than announced.
+    auto up = begin(header);
+    ASSERT_TRUE(up.ok());
+    ASSERT_TRUE((*up)->Append(payload).ok());
+    EXPECT_THAT((*up)->Append("xx").message(), HasSubstr("chunk"));
+  }
+  {  // Aborted half-way: the temp file goes with it.
+    auto up = begin(header);
+    ASSERT_TRUE(up.ok());
+    ASSERT_TRUE((*up)->Append(payload.substr(0, 1000)).ok());
+  }
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "tmp"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "volumes"));
+  // One volume fits; the second exceeds the storage limit.
+  EXPECT_FALSE(Upload(*m, v).empty());
+  auto up = begin(header);
+  EXPECT_EQ(up.status().code(), absl::StatusCode::kResourceExhausted);
+}
+
+TEST_F(SessionManagerTest, SessionLimitAndIdleEviction) {
+  options_.limits.max_sessions = 2;
+  options_.idle_ttl_seconds = 0.3;
+  auto m = OpenManager();
+  const std::string vid = Upload(*m, SpherePhantom(24).image);
+  auto spec = SpecFromRequest(SeedRequest(vid, 12, 12, 12, 3), options_.limits);
+  ASSERT_TRUE(spec.ok());
+  ASSERT_TRUE(m->Create("", *spec).ok());
+  ASSERT_TRUE(m->Create("", *spec).ok());
+  auto third = m->Create("", *spec);
+  EXPECT_EQ(third.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(third.status().message(), HasSubstr("max_sessions"));
+  // Caps above the server's limits are refused at creation.
+  auto req = SeedRequest(vid, 12, 12, 12, 3);
+  req.mutable_parameters()->mutable_convergence()->set_max_vertices(options_.limits.max_vertices + 1);
+  auto over = SpecFromRequest(req, options_.limits);
+  EXPECT_EQ(over.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(over.status().message(), HasSubstr("parameters.convergence.max_vertices"));
+  // Unused sessions go after the TTL.
+  for (int i = 0; i < 100 && !m->List("").empty(); ++i) absl::SleepFor(absl::Milliseconds(50));
+  EXPECT_TRUE(m->List("").empty());
+  EXPECT_TRUE(m->Create("", *spec).ok());
+}
+
+TEST_F(SessionManagerTest, RestartResumesExactlyFromTheCheckpoint) {
+  options_.checkpoint_every = 4;
+  const volume::Phantom ph = SpherePhantom(40);
+  // The uninterrupted run.
+  ddm::v1::Session reference;
+  std::shared_ptr<const SnapshotEntry> reference_last;
+  std::string vid;
+  {
+    auto m = OpenManager();
+    vid = Upload(*m, ph.image);
+    const std::string sid = CreateSession(*m, vid);
+    ASSERT_TRUE(m->Start("", sid).ok());
+    auto s = *m->Find("", sid);
+    reference_last = s->buffer().WaitFor(1 << 30, absl::Seconds(120));
+    ASSERT_NE(reference_last, nullptr);
+    reference = s->Info();
+    ASSERT_TRUE(m->Delete("", sid).ok());
+  }
+  // The same session interrupted by a shutdown mid-run, then resumed by a new manager.
+  std::string sid;
+  int64_t at_shutdown = 0;
+  {
+    auto m = OpenManager();
+    sid = CreateSession(*m, vid);
+    ASSERT_TRUE(m->Start("", sid).ok());
+    auto s = *m->Find("", sid);
+    ASSERT_NE(s->buffer().WaitFor(7, absl::Seconds(60)), nullptr);
+    m->Shutdown();
+    at_shutdown = s->Info().checkpoint_iteration();
+    EXPECT_GE(at_shutdown, 7);
+    EXPECT_LT(at_shutdown, reference.iteration());
+  }
+  auto m = OpenManager();
+  auto listed = m->List("");
+  ASSERT_EQ(listed.size(), 1u);
+  EXPECT_EQ(listed[0].session_id(), sid);
+  EXPECT_EQ(listed[0].iteration(), at_shutdown);
+  auto s = *m->Find("", sid);
+  auto last = s->buffer().WaitFor(1 << 30, absl::Seconds(120));
+  ASSERT_NE(last, nullptr);
+  EXPECT_EQ(last->state, ddm::v1::SESSION_STATE_FINISHED);
+  EXPECT_EQ(last->iteration(), reference_last->iteration());
+  EXPECT_EQ(last->snapshot->mesh.ids, reference_last->snapshot->mesh.ids);
+  ASSERT_EQ(last->snapshot->labels.size(), 1u);
+  EXPECT_NEAR(last->snapshot->labels[0].volume, reference_last->snapshot->labels[0].volume, 1e-9);
+}
+
+}  // namespace
+}  // namespace ddm::server
