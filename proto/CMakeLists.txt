@@ -1,6 +1,7 @@
 # ddm::proto: the C++ code generated from the wire contract (ddm/v1) and the server's on-disk
-# formats (ddm/storage/v1), with protoc and the gRPC C++ plugin.
-set(DDM_PROTOS ddm/v1/segmentation.proto ddm/storage/v1/storage.proto)
+# formats (ddm/storage/v1) and the standard health protocol (grpc/health/v1), with protoc and the gRPC C++ plugin.
+set(DDM_PROTOS ddm/v1/segmentation.proto ddm/storage/v1/storage.proto
+               grpc/health/v1/health.proto)
 set(DDM_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${DDM_PROTO_OUT})
 set(DDM_PROTO_SOURCES)

@@ -17,3 +17,21 @@ target_link_libraries(ddm_server_core
          absl::strings absl::flat_hash_map Threads::Threads
   PRIVATE OpenSSL::Crypto)
 target_compile_options(ddm_server_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+add_library(ddm_server_rpc
+  rpc/auth.cc
+  rpc/executor.cc
+  rpc/server.cc
+  rpc/service.cc
+  rpc/status_map.cc
+)
+add_library(ddm::server_rpc ALIAS ddm_server_rpc)
+target_include_directories(ddm_server_rpc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/rpc)
+target_link_libraries(ddm_server_rpc
+  PUBLIC ddm::server_core gRPC::grpc++ gRPC::grpc++_reflection)
+target_compile_options(ddm_server_rpc PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# The server binary.
+add_executable(ddm-server main.cc)
+target_link_libraries(ddm-server PRIVATE ddm::server_rpc absl::flags absl::flags_parse
+                                         absl::flags_usage)

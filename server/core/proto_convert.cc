@@ -306,6 +306,21 @@ void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& 
   }
 }
 
+void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
+                          const ddm::v1::SnapshotOptions& options, int64_t skipped,
+                          ddm::v1::Snapshot* out) {
+  out->Clear();
+  if (e.snapshot) SnapshotToProto(*e.snapshot, options, out);
+  out->set_session_id(session_id);
+  out->set_state(e.state);
+  out->set_stop_reason(e.stop_reason);
+  out->set_final(e.final);
+  out->set_level(e.level);
+  out->set_level_edge_length(e.level_edge_length);
+  out->set_elapsed_seconds(e.elapsed_seconds);
+  out->set_skipped(skipped);
+}
+
 void SegmentationStateToProto(const engine::SegmentationState& s,
                               ddm::storage::v1::SegmentationState* out) {
   const engine::ModelState& m = s.model;

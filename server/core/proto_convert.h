@@ -12,6 +12,7 @@
 #include "ddm/v1/segmentation.pb.h"
 #include "server_limits.h"
 #include "session_spec.h"
+#include "snapshot_buffer.h"
 
 namespace ddm::server {
 
@@ -30,6 +31,12 @@ engine::LabelStats LabelStatsFromProto(const ddm::v1::LabelStats& s);
 // stats_only leaves the mesh out; decimation_cell > 0 decimates it.
 void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& options,
                      ddm::v1::Snapshot* out);
+
+// A published entry as a stream message: the snapshot plus the session's fields; `skipped` is
+// the number of iterations this stream did not receive since its previous message.
+void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
+                          const ddm::v1::SnapshotOptions& options, int64_t skipped,
+                          ddm::v1::Snapshot* out);
 
 void SegmentationStateToProto(const engine::SegmentationState& s,
                               ddm::storage::v1::SegmentationState* out);

@@ -205,11 +205,13 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Start(const std::string& owner,
                                                        const std::string& id) {
   auto s = Find(owner, id);
   if (!s.ok()) return s.status();
+  bool created;
   {
     absl::MutexLock lock(&(*s)->mu_);
-    if ((*s)->state_ != ddm::v1::SESSION_STATE_CREATED) return (*s)->Info();
-    (*s)->state_ = ddm::v1::SESSION_STATE_QUEUED;
+    created = (*s)->state_ == ddm::v1::SESSION_STATE_CREATED;
+    if (created) (*s)->state_ = ddm::v1::SESSION_STATE_QUEUED;
   }
+  if (!created) return (*s)->Info();
   // Checkpointed as queued: a restart resumes it even before its first iteration.
   if (auto st = Checkpoint(**s); !st.ok()) return st;
   {

@@ -1,12 +1,20 @@
 // SnapshotBuffer: latest-value slot with wake-ups.
 #include "snapshot_buffer.h"
 
+#include <vector>
+
 namespace ddm::server {
 
 void SnapshotBuffer::Publish(std::shared_ptr<const SnapshotEntry> entry) {
-  absl::MutexLock lock(&mu_);
-  latest_ = std::move(entry);
-  for (auto& [handle, waker] : wakers_) waker();
+  std::vector<Waker> wakers;
+  bool closed;
+  {
+    absl::MutexLock lock(&mu_);
+    latest_ = entry;
+    closed = closed_;
+    for (auto& [handle, waker] : wakers_) wakers.push_back(waker);
+  }
+  for (const Waker& w : wakers) w(entry, closed);
 }
 
 std::shared_ptr<const SnapshotEntry> SnapshotBuffer::Latest() const {
@@ -15,9 +23,15 @@ std::shared_ptr<const SnapshotEntry> SnapshotBuffer::Latest() const {
 }
 
 void SnapshotBuffer::Close() {
-  absl::MutexLock lock(&mu_);
-  closed_ = true;
-  for (auto& [handle, waker] : wakers_) waker();
+  std::vector<Waker> wakers;
+  std::shared_ptr<const SnapshotEntry> latest;
+  {
+    absl::MutexLock lock(&mu_);
+    closed_ = true;
+    latest = latest_;
+    for (auto& [handle, waker] : wakers_) wakers.push_back(waker);
+  }
+  for (const Waker& w : wakers) w(latest, true);
 }
 
 bool SnapshotBuffer::closed() const {
@@ -26,9 +40,17 @@ bool SnapshotBuffer::closed() const {
 }
 
 uint64_t SnapshotBuffer::Subscribe(Waker waker) {
-  absl::MutexLock lock(&mu_);
-  const uint64_t h = next_handle_++;
-  wakers_[h] = std::move(waker);
+  uint64_t h;
+  std::shared_ptr<const SnapshotEntry> latest;
+  bool closed;
+  {
+    absl::MutexLock lock(&mu_);
+    h = next_handle_++;
+    wakers_[h] = waker;
+    latest = latest_;
+    closed = closed_;
+  }
+  waker(latest, closed);
   return h;
 }
 

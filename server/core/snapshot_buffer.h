@@ -33,9 +33,11 @@ struct SnapshotEntry {
 
 class SnapshotBuffer {
  public:
-  // Called, under the buffer's lock, after every Publish and on Close; must be quick and must
-  // not call back into the buffer.
-  using Waker = std::function<void()>;
+  // Called after every Publish (with the new latest snapshot) and on Close (closed = true), on
+  // the publishing thread and outside the buffer's lock; must be quick. A waker may still run
+  // once after Unsubscribe returns (it was already on its way): guard what it captures.
+  using Waker =
+      std::function<void(const std::shared_ptr<const SnapshotEntry>& latest, bool closed)>;
 
   // Replaces the latest snapshot and wakes the subscribers.
   void Publish(std::shared_ptr<const SnapshotEntry> entry);
@@ -44,7 +46,7 @@ class SnapshotBuffer {
   void Close();
   bool closed() const;
 
-  // Returns a handle for Unsubscribe; after Unsubscribe returns the waker is never called again.
+  // Returns a handle for Unsubscribe. The waker is called once at once with the current state.
   uint64_t Subscribe(Waker waker);
   void Unsubscribe(uint64_t handle);
   int num_subscribers() const;

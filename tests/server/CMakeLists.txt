@@ -8,3 +8,4 @@ function(ddm_server_test name)
 endfunction()
 
 ddm_server_test(session_manager_test ddm::server_core)
+ddm_server_test(service_test ddm::server_rpc ddm::volume)

@@ -100,7 +100,7 @@ TEST_F(SessionManagerTest, SlowSubscriberNeverHoldsTheEvolutionBack) {
   ASSERT_TRUE(session.ok());
   // A subscriber that is woken up but never reads.
   std::atomic<int> wakes{0};
-  const uint64_t h = (*session)->buffer().Subscribe([&] { ++wakes; });
+  const uint64_t h = (*session)->buffer().Subscribe([&](const auto&, bool) { ++wakes; });
   ASSERT_TRUE(m->Start("", sid).ok());
   auto last = (*session)->buffer().WaitFor(1 << 30, absl::Seconds(120));
   ASSERT_NE(last, nullptr);

@@ -1,0 +1,98 @@
+// ddm-server: hosts segmentation sessions behind gRPC. Flags: --listen, --data_dir, --workers,
+// limits, TLS, tokens. SIGTERM or SIGINT drains (checkpoints, streams end UNAVAILABLE), exit 0.
+#include <signal.h>
+
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "files.h"
+#include "server.h"
+
+ABSL_FLAG(std::string, listen, "127.0.0.1:50051", "host:port to listen on (port 0: any free)");
+ABSL_FLAG(std::string, data_dir, "./ddm-data", "Directory of volumes, sessions and checkpoints");
+ABSL_FLAG(std::string, replica_id, "r0", "This replica's id (prefix of its volume/session ids)");
+ABSL_FLAG(int, workers, 2, "Worker threads running evolutions");
+ABSL_FLAG(int, rpc_threads, 4, "Threads for slow RPC work (decoding, model building, results)");
+ABSL_FLAG(int, checkpoint_every, 10, "Iterations between checkpoints of a running session");
+ABSL_FLAG(double, idle_ttl, 7 * 24 * 3600, "Unused sessions are deleted after this long, s");
+ABSL_FLAG(int64_t, max_volume_bytes, int64_t{2} << 30, "Largest upload payload, bytes");
+ABSL_FLAG(int, max_volume_dim, 2048, "Largest volume size along one axis, voxels");
+ABSL_FLAG(int64_t, max_volume_voxels, int64_t{512} * 512 * 512, "Largest volume, voxels");
+ABSL_FLAG(int64_t, max_storage_bytes, int64_t{16} << 30, "All stored volumes (float32), bytes");
+ABSL_FLAG(int, max_sessions, 64, "Sessions held by this replica");
+ABSL_FLAG(int, max_iterations, 20000, "Per-session iteration cap");
+ABSL_FLAG(int64_t, max_vertices, 2'000'000, "Per-session interface vertex cap");
+ABSL_FLAG(double, max_session_seconds, 4 * 3600, "Per-session evolution wall-time cap, s");
+ABSL_FLAG(int, max_message_mib, 256, "Largest gRPC message sent or received, MiB");
+ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain (TLS); with --tls_key");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key (TLS)");
+ABSL_FLAG(std::string, tokens_file, "", "Bearer tokens, '<token> <name>' per line");
+ABSL_FLAG(bool, allow_unauthenticated_remote, false,
+          "Listen on a non-loopback address without --tokens_file");
+ABSL_FLAG(std::string, port_file, "", "Write the port listened on to this file once serving");
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("ddm-server: Delaunay deformable model segmentation over gRPC");
+  absl::ParseCommandLine(argc, argv);
+  // Signals are taken by sigwait below: block them before any thread starts.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  ddm::server::ServerOptions o;
+  o.listen = absl::GetFlag(FLAGS_listen);
+  o.manager.data_dir = absl::GetFlag(FLAGS_data_dir);
+  o.manager.replica_id = absl::GetFlag(FLAGS_replica_id);
+  o.manager.workers = absl::GetFlag(FLAGS_workers);
+  o.manager.checkpoint_every = absl::GetFlag(FLAGS_checkpoint_every);
+  o.manager.idle_ttl_seconds = absl::GetFlag(FLAGS_idle_ttl);
+  ddm::server::ServerLimits& l = o.manager.limits;
+  l.max_volume_bytes = absl::GetFlag(FLAGS_max_volume_bytes);
+  l.max_volume_dim = absl::GetFlag(FLAGS_max_volume_dim);
+  l.max_volume_voxels = absl::GetFlag(FLAGS_max_volume_voxels);
+  l.max_storage_bytes = absl::GetFlag(FLAGS_max_storage_bytes);
+  l.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  l.max_iterations = absl::GetFlag(FLAGS_max_iterations);
+  l.max_vertices = absl::GetFlag(FLAGS_max_vertices);
+  l.max_session_seconds = absl::GetFlag(FLAGS_max_session_seconds);
+  o.max_message_mib = absl::GetFlag(FLAGS_max_message_mib);
+  o.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
+  o.tls_key_file = absl::GetFlag(FLAGS_tls_key);
+  o.tokens_file = absl::GetFlag(FLAGS_tokens_file);
+  o.allow_unauthenticated_remote = absl::GetFlag(FLAGS_allow_unauthenticated_remote);
+  o.rpc_threads = absl::GetFlag(FLAGS_rpc_threads);
+
+  auto server = ddm::server::DdmServer::Start(o);
+  if (!server.ok()) {
+    std::fprintf(stderr, "ddm-server: %s\n", std::string(server.status().message()).c_str());
+    return 1;
+  }
+  const int port = (*server)->port();
+  const auto sessions = (*server)->manager().active_sessions();
+  std::fprintf(stderr,
+               "ddm-server: serving on port %d (replica %s, %d workers, %s, %s, data in %s); "
+               "%d sessions resumed\n",
+               port, o.manager.replica_id.c_str(), o.manager.workers,
+               o.tls_cert_file.empty() ? "plaintext" : "TLS",
+               o.tokens_file.empty() ? "no tokens" : "bearer tokens", o.manager.data_dir.c_str(),
+               sessions);
+  if (const std::string pf = absl::GetFlag(FLAGS_port_file); !pf.empty()) {
+    if (auto s = ddm::server::AtomicWriteFile(pf, absl::StrCat(port, "\n")); !s.ok()) {
+      std::fprintf(stderr, "ddm-server: --port_file: %s\n", std::string(s.message()).c_str());
+      return 1;
+    }
+  }
+  int sig = 0;
+  sigwait(&signals, &sig);
+  std::fprintf(stderr, "ddm-server: %s: draining (checkpointing sessions)\n",
+               sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  (*server)->Shutdown();
+  std::fprintf(stderr, "ddm-server: stopped\n");
+  return 0;
+}

@@ -1,0 +1,104 @@
+// DdmServer: builder settings, startup and drain.
+#include "server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_builder.h>
+
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+#include "files.h"
+
+namespace ddm::server {
+
+bool IsLoopback(const std::string& listen) {
+  const size_t colon = listen.rfind(':');
+  std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions& options) {
+  TokenTable tokens;
+  if (!options.tokens_file.empty()) {
+    auto t = TokenTable::Load(options.tokens_file);
+    if (!t.ok()) return t.status();
+    tokens = *std::move(t);
+  } else if (!IsLoopback(options.listen) && !options.allow_unauthenticated_remote) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--listen ", options.listen, " is not a loopback address and there is no "
+        "--tokens_file: give one, or --allow_unauthenticated_remote"));
+  }
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("--tls_cert and --tls_key go together");
+  }
+  if (!options.tls_cert_file.empty()) {
+    auto cert = ReadFile(options.tls_cert_file);
+    if (!cert.ok()) return absl::InvalidArgumentError(absl::StrCat("--tls_cert: ", cert.status().message()));
+    auto key = ReadFile(options.tls_key_file);
+    if (!key.ok()) return absl::InvalidArgumentError(absl::StrCat("--tls_key: ", key.status().message()));
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    credentials = grpc::SslServerCredentials(ssl);
+  } else {
+    credentials = grpc::InsecureServerCredentials();
+  }
+  if (options.max_message_mib < 4 || options.max_message_mib > 2047) {
+    return absl::InvalidArgumentError("--max_message_mib must be in [4, 2047]");
+  }
+
+  std::unique_ptr<DdmServer> s(new DdmServer());
+  s->options_ = options;
+  s->service_ = std::make_unique<SegmentationServiceImpl>(std::move(tokens), options.rpc_threads);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen, credentials, &s->port_);
+  builder.RegisterService(s->service_.get());
+  const int max_bytes = options.max_message_mib * 1024 * 1024;
+  builder.SetMaxReceiveMessageSize(max_bytes);
+  builder.SetMaxSendMessageSize(max_bytes);
+  // Clients keep quiet streams alive with pings; allow them.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  s->server_ = builder.BuildAndStart();
+  if (s->server_ == nullptr || s->port_ == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", options.listen));
+  }
+  s->server_->GetHealthCheckService()->SetServingStatus(false);
+  auto manager = SessionManager::Open(options.manager);
+  if (!manager.ok()) {
+    s->server_->Shutdown();
+    return manager.status();
+  }
+  s->manager_ = *std::move(manager);
+  s->service_->set_manager(s->manager_.get());
+  s->server_->GetHealthCheckService()->SetServingStatus(true);
+  return s;
+}
+
+void DdmServer::Shutdown() {
+  if (shut_down_) return;
+  shut_down_ = true;
+  server_->GetHealthCheckService()->SetServingStatus(false);
+  // Workers stop after their iteration and checkpoint; buffers close, so every snapshot stream
+  // ends with UNAVAILABLE before the server itself shuts down.
+  manager_->Shutdown();
+  server_->Shutdown(std::chrono::system_clock::now() +
+                    std::chrono::milliseconds(static_cast<int64_t>(options_.drain_seconds * 1000)));
+  server_->Wait();
+}
+
+DdmServer::~DdmServer() {
+  Shutdown();
+  service_.reset();  // Joins the RPC threads before the manager goes.
+  manager_.reset();
+}
+
+}  // namespace ddm::server

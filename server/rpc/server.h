@@ -1,0 +1,65 @@
+// DdmServer: the gRPC server around the service — listening port, TLS or plaintext, bearer
+// tokens, health (NOT_SERVING until sessions are recovered and while draining), reflection,
+// message limits, and the drain on shutdown (streams end with UNAVAILABLE, sessions checkpoint).
+#ifndef DDM_SERVER_RPC_SERVER_H_
+#define DDM_SERVER_RPC_SERVER_H_
+
+#include <grpcpp/server.h>
+
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "service.h"
+#include "session_manager.h"
+
+namespace ddm::server {
+
+struct ServerOptions {
+  // host:port to listen on; port 0 picks a free one (see DdmServer::port()).
+  std::string listen = "127.0.0.1:50051";
+  // Sessions, workers, limits, data directory.
+  ManagerOptions manager;
+  // PEM certificate chain and private key for TLS; both empty: plaintext.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Tokens file ("<token> <name>" per line); empty: no authentication.
+  std::string tokens_file;
+  // Without tokens the server refuses non-loopback addresses unless this is set.
+  bool allow_unauthenticated_remote = false;
+  // Largest message sent or received, MiB (snapshots of big meshes are single messages).
+  int max_message_mib = 256;
+  // Threads for slow RPC work (decoding uploads, building models, results).
+  int rpc_threads = 4;
+  // Longest wait for in-flight calls at shutdown, s.
+  double drain_seconds = 5;
+};
+
+class DdmServer {
+ public:
+  // Listens (health NOT_SERVING), recovers the data directory, then serves.
+  static absl::StatusOr<std::unique_ptr<DdmServer>> Start(const ServerOptions& options);
+  ~DdmServer();
+
+  int port() const { return port_; }
+  SessionManager& manager() { return *manager_; }
+  // Health NOT_SERVING, sessions checkpointed, streams ended with UNAVAILABLE, then the gRPC
+  // server shut down. Idempotent.
+  void Shutdown();
+
+ private:
+  DdmServer() = default;
+  ServerOptions options_;
+  std::unique_ptr<SegmentationServiceImpl> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<SessionManager> manager_;
+  int port_ = 0;
+  bool shut_down_ = false;
+};
+
+// Whether `listen` (host:port) names a loopback address.
+bool IsLoopback(const std::string& listen);
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_RPC_SERVER_H_

@@ -1,0 +1,70 @@
+// The gRPC service (callback API), kept thin: it authenticates, validates and converts requests
+// (proto_convert), calls the session manager and maps statuses. Streams pull the latest snapshot
+// from the session's buffer; slow work runs on an executor, never on reactor threads.
+#ifndef DDM_SERVER_RPC_SERVICE_H_
+#define DDM_SERVER_RPC_SERVICE_H_
+
+#include <atomic>
+#include <memory>
+
+#include "auth.h"
+#include "ddm/v1/segmentation.grpc.pb.h"
+#include "executor.h"
+#include "session_manager.h"
+
+namespace ddm::server {
+
+class SegmentationServiceImpl final : public ddm::v1::SegmentationService::CallbackService {
+ public:
+  explicit SegmentationServiceImpl(TokenTable tokens, int executor_threads = 4);
+  ~SegmentationServiceImpl() override;
+
+  // Calls answer UNAVAILABLE until a manager is set (the server recovers it after listening).
+  void set_manager(SessionManager* manager) { manager_.store(manager); }
+
+  grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* UploadVolume(
+      grpc::CallbackServerContext* context, ddm::v1::Volume* response) override;
+  grpc::ServerUnaryReactor* ListVolumes(grpc::CallbackServerContext* context,
+                                        const ddm::v1::ListVolumesRequest* request,
+                                        ddm::v1::ListVolumesResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteVolume(grpc::CallbackServerContext* context,
+                                         const ddm::v1::DeleteVolumeRequest* request,
+                                         ddm::v1::DeleteVolumeResponse* response) override;
+  grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
+                                          const ddm::v1::CreateSessionRequest* request,
+                                          ddm::v1::Session* response) override;
+  grpc::ServerWriteReactor<ddm::v1::Snapshot>* Evolve(
+      grpc::CallbackServerContext* context, const ddm::v1::EvolveRequest* request) override;
+  grpc::ServerWriteReactor<ddm::v1::Snapshot>* WatchSession(
+      grpc::CallbackServerContext* context, const ddm::v1::WatchSessionRequest* request) override;
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context,
+                                       const ddm::v1::GetSessionRequest* request,
+                                       ddm::v1::Session* response) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context,
+                                         const ddm::v1::ListSessionsRequest* request,
+                                         ddm::v1::ListSessionsResponse* response) override;
+  grpc::ServerUnaryReactor* CancelSession(grpc::CallbackServerContext* context,
+                                          const ddm::v1::CancelSessionRequest* request,
+                                          ddm::v1::Session* response) override;
+  grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* context,
+                                          const ddm::v1::DeleteSessionRequest* request,
+                                          ddm::v1::DeleteSessionResponse* response) override;
+  grpc::ServerWriteReactor<ddm::v1::ResultChunk>* GetResult(
+      grpc::CallbackServerContext* context, const ddm::v1::GetResultRequest* request) override;
+
+ private:
+  // The manager and the caller's owner name, or the status to answer.
+  absl::StatusOr<std::string> Owner(grpc::CallbackServerContext* context) const;
+  grpc::ServerWriteReactor<ddm::v1::Snapshot>* Stream(grpc::CallbackServerContext* context,
+                                                      const std::string& session_id, bool start,
+                                                      int64_t from_iteration,
+                                                      const ddm::v1::SnapshotOptions& options);
+
+  const TokenTable tokens_;
+  std::atomic<SessionManager*> manager_{nullptr};
+  Executor executor_;
+};
+
+}  // namespace ddm::server
+
+#endif  // DDM_SERVER_RPC_SERVICE_H_

@@ -1,0 +1,19 @@
+// absl::StatusCode and grpc::StatusCode share their numbering (both follow google.rpc.Code).
+#include "status_map.h"
+
+#include <string>
+
+namespace ddm::server {
+
+static_assert(static_cast<int>(absl::StatusCode::kResourceExhausted) ==
+              static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED));
+static_assert(static_cast<int>(absl::StatusCode::kUnauthenticated) ==
+              static_cast<int>(grpc::StatusCode::UNAUTHENTICATED));
+
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()),
+                      std::string(status.message()));
+}
+
+}  // namespace ddm::server

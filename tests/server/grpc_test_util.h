@@ -1,0 +1,102 @@
+// Client-side helpers for the service tests: channels with raised message limits, uploads in
+// chunks, stream draining, and TLS material made by the test itself (openssl).
+#ifndef DDM_TESTS_SERVER_GRPC_TEST_UTIL_H_
+#define DDM_TESTS_SERVER_GRPC_TEST_UTIL_H_
+
+#include <grpcpp/grpcpp.h>
+
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "ddm/v1/segmentation.grpc.pb.h"
+#include "files.h"
+#include "server_test_util.h"
+
+namespace ddm::server::testing {
+
+inline constexpr int kMaxMessageBytes = 256 * 1024 * 1024;
+
+inline grpc::ChannelArguments ChannelArgs() {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  args.SetMaxSendMessageSize(kMaxMessageBytes);
+  return args;
+}
+
+inline std::unique_ptr<ddm::v1::SegmentationService::Stub> InsecureStub(int port) {
+  auto channel = grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", port),
+                                           grpc::InsecureChannelCredentials(), ChannelArgs());
+  return ddm::v1::SegmentationService::NewStub(channel);
+}
+
+struct UploadResult {
+  grpc::Status status;
+  ddm::v1::Volume volume;
+};
+
+// Streams the header and the payload in chunks of `chunk` bytes.
+inline UploadResult UploadPayload(ddm::v1::SegmentationService::StubInterface& stub,
+                                  const ddm::v1::UploadHeader& header, const std::string& payload,
+                                  size_t chunk = size_t{1} << 20) {
+  grpc::ClientContext ctx;
+  UploadResult r;
+  auto writer = stub.UploadVolume(&ctx, &r.volume);
+  ddm::v1::UploadVolumeRequest req;
+  *req.mutable_header() = header;
+  bool ok = writer->Write(req);
+  for (size_t at = 0; ok && at < payload.size(); at += chunk) {
+    req.set_chunk(payload.substr(at, chunk));
+    ok = writer->Write(req);
+  }
+  writer->WritesDone();
+  r.status = writer->Finish();
+  return r;
+}
+
+inline UploadResult UploadRaw(ddm::v1::SegmentationService::StubInterface& stub,
+                              const volume::Volume& v) {
+  const std::string payload = Int16Payload(v);
+  return UploadPayload(stub, RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload), payload);
+}
+
+// Reads a snapshot stream to its end.
+struct StreamResult {
+  grpc::Status status;
+  std::vector<ddm::v1::Snapshot> snapshots;
+};
+
+template <typename Reader>
+StreamResult Drain(Reader& reader) {
+  StreamResult r;
+  ddm::v1::Snapshot s;
+  while (reader->Read(&s)) r.snapshots.push_back(s);
+  r.status = reader->Finish();
+  return r;
+}
+
+// A self-signed certificate for 127.0.0.1/localhost, made with the openssl command.
+struct TestCertificate {
+  std::string cert_file, key_file, cert_pem;
+};
+
+inline TestCertificate MakeCertificate(const std::string& dir) {
+  TestCertificate c;
+  c.cert_file = dir + "/cert.pem";
+  c.key_file = dir + "/key.pem";
+  const std::string cmd = absl::StrCat(
+      "openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=localhost "
+      "-addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout ",
+      c.key_file, " -out ", c.cert_file, " >/dev/null 2>&1");
+  if (std::system(cmd.c_str()) == 0) {
+    auto pem = ReadFile(c.cert_file);
+    if (pem.ok()) c.cert_pem = *pem;
+  }
+  return c;
+}
+
+}  // namespace ddm::server::testing
+
+#endif  // DDM_TESTS_SERVER_GRPC_TEST_UTIL_H_

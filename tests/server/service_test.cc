@@ -1,0 +1,631 @@
+// The gRPC service against a real server on a real port (in-process DdmServer on port 0, real
+// channels): uploads, errors by status code, streaming, slow and vanished clients, cancel,
+// results, limits, concurrency, big snapshots, TLS with bearer tokens.
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+
+#include <filesystem>
+#include <thread>
+
+#include "ddm/engine/metrics.h"
+#include "ddm/volume/volume_io.h"
+#include "gmock/gmock.h"
+#include "grpc_test_util.h"
+#include "gtest/gtest.h"
+#include "server.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace ddm::server {
+namespace {
+
+using ::testing::HasSubstr;
+using namespace ::ddm::server::testing;  // NOLINT
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = std::filesystem::path(::testing::TempDir()) /
+           ("ddm_service_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    options_.listen = "127.0.0.1:0";
+    options_.manager.data_dir = (dir_ / "data").string();
+    options_.manager.workers = 2;
+  }
+  void TearDown() override {
+    server_.reset();
+    std::filesystem::remove_all(dir_);
+  }
+  void StartServer() {
+    auto s = DdmServer::Start(options_);
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = *std::move(s);
+    stub_ = InsecureStub(server_->port());
+  }
+  // Creates a session on a fresh sphere phantom of size n; returns its id.
+  std::string NewSession(int n, ddm::v1::CreateSessionRequest* request_out = nullptr,
+                         const std::function<void(ddm::v1::CreateSessionRequest*)>& edit = {}) {
+    auto up = UploadRaw(*stub_, SpherePhantom(n).image);
+    EXPECT_TRUE(up.status.ok()) << up.status.error_message();
+    auto req = SeedRequest(up.volume.volume_id(), n / 2 + 1, n / 2 - 2, n / 2, n / 10.0);
+    if (edit) edit(&req);
+    if (request_out) *request_out = req;
+    grpc::ClientContext ctx;
+    ddm::v1::Session s;
+    const grpc::Status st = stub_->CreateSession(&ctx, req, &s);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return s.session_id();
+  }
+  ddm::v1::Session Get(const std::string& id) {
+    grpc::ClientContext ctx;
+    ddm::v1::GetSessionRequest req;
+    req.set_session_id(id);
+    ddm::v1::Session s;
+    EXPECT_TRUE(stub_->GetSession(&ctx, req, &s).ok());
+    return s;
+  }
+  StreamResult Evolve(const std::string& id, uint32_t every = 0) {
+    grpc::ClientContext ctx;
+    ddm::v1::EvolveRequest req;
+    req.set_session_id(id);
+    req.mutable_snapshots()->set_every(every);
+    auto reader = stub_->Evolve(&ctx, req);
+    return Drain(reader);
+  }
+
+  std::filesystem::path dir_;
+  ServerOptions options_;
+  std::unique_ptr<DdmServer> server_;
+  std::unique_ptr<ddm::v1::SegmentationService::Stub> stub_;
+};
+
+// Slow to converge: zero tolerances, a cap.
+void NeverConverges(ddm::v1::CreateSessionRequest* r, int max_iterations) {
+  auto* c = r->mutable_parameters()->mutable_convergence();
+  c->set_displacement_tolerance(0);
+  c->set_volume_tolerance(0);
+  c->set_max_iterations(max_iterations);
+}
+
+TEST_F(ServiceTest, HealthIsServing) {
+  StartServer();
+  auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
+                                     grpc::InsecureChannelCredentials());
+  auto health = grpc::health::v1::Health::NewStub(channel);
+  grpc::ClientContext ctx;
+  grpc::health::v1::HealthCheckRequest req;
+  grpc::health::v1::HealthCheckResponse resp;
+  ASSERT_TRUE(health->Check(&ctx, req, &resp).ok());
+  EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+}
+
+TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
+  StartServer();
+  // RAW int16, 168³ (9.5 MB), sent in 1 MiB chunks.
+  volume::PhantomOptions o;
+  o.frame.size = {168, 160, 176};
+  o.frame.spacing = {0.8, 0.9, 1.1};
+  const volume::Phantom big = volume::SpherePhantom(o);
+  const std::string payload = Int16Payload(big.image);
+  ASSERT_GT(payload.size(), 4u << 20);
+  auto raw = UploadPayload(*stub_, RawHeader(big.image.frame, ddm::v1::PIXEL_TYPE_INT16, payload),
+                           payload);
+  ASSERT_TRUE(raw.status.ok()) << raw.status.error_message();
+  EXPECT_EQ(raw.volume.grid().size(2), 176);
+  EXPECT_DOUBLE_EQ(raw.volume.grid().spacing(1), 0.9);
+  EXPECT_EQ(raw.volume.uploaded_bytes(), payload.size());
+  EXPECT_NEAR(raw.volume.max_intensity(), 180 + 4 * 15, 60);  // Ball 180 plus noise.
+
+  // NIfTI (.nii.gz) of an oblique, anisotropic volume: the frame survives.
+  volume::PhantomOptions p;
+  p.frame.size = {120, 110, 100};
+  p.frame.spacing = {1.0, 1.0, 2.5};
+  p.frame.origin = {-40, 12.5, 7};
+  const double c = std::cos(0.4), s = std::sin(0.4);
+  p.frame.direction = {c, 0, s, 0, 1, 0, -s, 0, c};
+  const volume::Phantom oblique = volume::SpherePhantom(p);
+  const std::string file = (dir_ / "oblique.nii").string();  // Uncompressed: > 4 MiB.
+  ASSERT_TRUE(volume::WriteVolume(file, oblique.image).ok());
+  auto bytes = ReadFile(file);
+  ASSERT_TRUE(bytes.ok());
+  ASSERT_GT(bytes->size(), 4u << 20);
+  ddm::v1::UploadHeader h;
+  h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
+  h.set_total_bytes(bytes->size());
+  h.set_sha256(Sha256::Of(*bytes));
+  auto nii = UploadPayload(*stub_, h, *bytes);
+  ASSERT_TRUE(nii.status.ok()) << nii.status.error_message();
+  auto frame = VolumeStore::FrameFromGrid(nii.volume.grid(), "grid");
+  ASSERT_TRUE(frame.ok());
+  EXPECT_EQ(frame->size, p.frame.size);
+  for (int a = 0; a < 3; ++a) {
+    EXPECT_NEAR(frame->spacing[a], p.frame.spacing[a], 1e-5);
+    EXPECT_NEAR(frame->origin[a], p.frame.origin[a], 1e-4);
+  }
+  for (int a = 0; a < 9; ++a) EXPECT_NEAR(frame->direction[a], p.frame.direction[a], 1e-5);
+  // Both are listed.
+  grpc::ClientContext ctx;
+  ddm::v1::ListVolumesResponse list;
+  ASSERT_TRUE(stub_->ListVolumes(&ctx, {}, &list).ok());
+  EXPECT_EQ(list.volumes_size(), 2);
+  EXPECT_EQ(list.replica_id(), "r0");
+}
+
+TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
+  options_.manager.limits.max_volume_bytes = 1 << 20;
+  StartServer();
+  const volume::Volume v = SpherePhantom(32).image;
+  const std::string payload = Int16Payload(v);
+  const auto good = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+  auto expect = [&](const ddm::v1::UploadHeader& h, const std::string& body, grpc::StatusCode code,
+                    const std::string& field, size_t chunk = size_t{1} << 20) {
+    auto r = UploadPayload(*stub_, h, body, chunk);
+    EXPECT_EQ(r.status.error_code(), code) << field << ": " << r.status.error_message();
+    EXPECT_THAT(r.status.error_message(), HasSubstr(field));
+  };
+  auto h = good;
+  h.set_total_bytes(payload.size() + 2);
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.total_bytes");
+  expect(good, payload.substr(0, payload.size() - 2), grpc::StatusCode::INVALID_ARGUMENT,
+         "header.total_bytes");
+  h = good;
+  h.set_sha256(Sha256::Of("something else"));
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.sha256");
+  h = good;
+  h.mutable_grid()->set_size(0, -3);
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.grid.size[0]");
+  h = good;
+  h.mutable_grid()->clear_size();
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.grid.size");
+  h = good;
+  h.set_pixel_type(static_cast<ddm::v1::PixelType>(99));
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.pixel_type");
+  h = good;
+  h.set_format(ddm::v1::VOLUME_FORMAT_UNSPECIFIED);
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.format");
+  // Not a NIfTI file.
+  h = ddm::v1::UploadHeader();
+  h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
+  h.set_total_bytes(payload.size());
+  h.set_sha256(Sha256::Of(payload));
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "not a readable VOLUME_FORMAT_NIFTI");
+  // Over the server's max_volume_bytes (1 MiB): 64³ int16 is 512 KiB, 96³ is 1.7 MiB.
+  const volume::Volume large = SpherePhantom(96).image;
+  const std::string large_payload = Int16Payload(large);
+  expect(RawHeader(large.frame, ddm::v1::PIXEL_TYPE_INT16, large_payload), large_payload,
+         grpc::StatusCode::RESOURCE_EXHAUSTED, "max_volume_bytes");
+  // Chunks over 1 MiB are refused.
+  const volume::Volume f = SpherePhantom(80).image;  // float32: 2 MB > 1 MiB chunk.
+  std::string fpayload(f.voxels.size() * 4, '\0');
+  std::memcpy(fpayload.data(), f.voxels.data(), fpayload.size());
+  options_.manager.limits.max_volume_bytes = 1 << 30;
+  server_.reset();
+  StartServer();
+  expect(RawHeader(f.frame, ddm::v1::PIXEL_TYPE_FLOAT32, fpayload), fpayload,
+         grpc::StatusCode::INVALID_ARGUMENT, "1 MiB chunk limit", size_t{2} << 20);
+  // Nothing of the failed uploads stayed on disk.
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "volumes"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
+TEST_F(ServiceTest, UnknownIdsAreNotFound) {
+  StartServer();
+  const std::string id = "r0-s-0123456789abcdef";
+  grpc::ClientContext c1;
+  ddm::v1::GetSessionRequest g;
+  g.set_session_id(id);
+  ddm::v1::Session s;
+  EXPECT_EQ(stub_->GetSession(&c1, g, &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext c2;
+  ddm::v1::CancelSessionRequest c;
+  c.set_session_id(id);
+  EXPECT_EQ(stub_->CancelSession(&c2, c, &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext c3;
+  ddm::v1::DeleteSessionRequest d;
+  d.set_session_id(id);
+  ddm::v1::DeleteSessionResponse dr;
+  EXPECT_EQ(stub_->DeleteSession(&c3, d, &dr).error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(Evolve(id).status.error_code(), grpc::StatusCode::NOT_FOUND);
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::WatchSessionRequest w;
+    w.set_session_id(id);
+    auto reader = stub_->WatchSession(&ctx, w);
+    EXPECT_EQ(Drain(reader).status.error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::GetResultRequest r;
+    r.set_session_id(id);
+    auto reader = stub_->GetResult(&ctx, r);
+    ddm::v1::ResultChunk chunk;
+    while (reader->Read(&chunk)) {
+    }
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  grpc::ClientContext c4;
+  ddm::v1::DeleteVolumeRequest dv;
+  dv.set_volume_id("r0-v-00");
+  ddm::v1::DeleteVolumeResponse dvr;
+  EXPECT_EQ(stub_->DeleteVolume(&c4, dv, &dvr).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext c5;
+  auto req = SeedRequest("r0-v-00", 1, 1, 1, 1);
+  const grpc::Status st = stub_->CreateSession(&c5, req, &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_THAT(st.error_message(), HasSubstr("volume_id"));
+}
+
+TEST_F(ServiceTest, BadSessionParametersNameTheField) {
+  StartServer();
+  auto up = UploadRaw(*stub_, SpherePhantom(24).image);
+  ASSERT_TRUE(up.status.ok());
+  auto create = [&](const std::function<void(ddm::v1::CreateSessionRequest*)>& edit) {
+    auto req = SeedRequest(up.volume.volume_id(), 12, 12, 12, 3);
+    edit(&req);
+    grpc::ClientContext ctx;
+    ddm::v1::Session s;
+    return stub_->CreateSession(&ctx, req, &s);
+  };
+  auto st = create([](auto* r) { r->mutable_seeds(0)->set_radius(-1); });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("seeds[0].radius"));
+  st = create([](auto* r) { r->mutable_seeds(0)->mutable_center()->set_x(500); });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("seeds[0].center"));
+  st = create([](auto* r) { r->mutable_parameters()->mutable_convergence()->set_window(0); });
+  EXPECT_THAT(st.error_message(), HasSubstr("parameters.convergence.window"));
+  st = create([](auto* r) { r->mutable_parameters()->set_step(3); });
+  EXPECT_THAT(st.error_message(), HasSubstr("parameters.step"));
+  st = create([](auto* r) { r->clear_seeds(); });
+  EXPECT_THAT(st.error_message(), HasSubstr("seeds"));
+  st = create([](auto* r) {
+    r->mutable_parameters()->mutable_convergence()->set_max_iterations(1 << 30);
+  });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(st.error_message(), HasSubstr("parameters.convergence.max_iterations"));
+}
+
+TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
+  StartServer();
+  const volume::Phantom ph = SpherePhantom(48);
+  const std::string id = NewSession(48);
+  const StreamResult r = Evolve(id);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  ASSERT_GE(r.snapshots.size(), 3u);
+  for (size_t i = 1; i < r.snapshots.size(); ++i) {
+    EXPECT_GT(r.snapshots[i].iteration(), r.snapshots[i - 1].iteration());
+    EXPECT_FALSE(r.snapshots[i - 1].final());
+  }
+  const ddm::v1::Snapshot& last = r.snapshots.back();
+  EXPECT_TRUE(last.final());
+  EXPECT_EQ(last.state(), ddm::v1::SESSION_STATE_FINISHED);
+  EXPECT_EQ(last.stop_reason(), ddm::v1::STOP_REASON_CONVERGED);
+  EXPECT_EQ(last.mesh().ids_size(), last.num_vertices());
+  EXPECT_EQ(last.mesh().positions_size(), 3 * last.num_vertices());
+  ASSERT_EQ(last.labels_size(), 1);
+  EXPECT_EQ(last.labels(0).euler_characteristic(), 2);
+  // GetResult: the same mesh, and the label image on the volume's grid.
+  grpc::ClientContext ctx;
+  ddm::v1::GetResultRequest req;
+  req.set_session_id(id);
+  auto reader = stub_->GetResult(&ctx, req);
+  ddm::v1::ResultChunk chunk;
+  ddm::v1::Snapshot result;
+  ddm::v1::LabelImageHeader header;
+  std::string labels;
+  while (reader->Read(&chunk)) {
+    if (chunk.has_snapshot()) result = chunk.snapshot();
+    if (chunk.has_labels_header()) header = chunk.labels_header();
+    if (chunk.part_case() == ddm::v1::ResultChunk::kLabelsChunk) labels += chunk.labels_chunk();
+  }
+  ASSERT_TRUE(reader->Finish().ok());
+  EXPECT_EQ(result.iteration(), last.iteration());
+  EXPECT_TRUE(result.final());
+  EXPECT_EQ(result.mesh().SerializeAsString(), last.mesh().SerializeAsString());
+  ASSERT_EQ(header.pixel_type(), ddm::v1::PIXEL_TYPE_UINT8);
+  EXPECT_EQ(labels.size(), header.total_bytes());
+  EXPECT_EQ(Sha256::Of(labels), header.sha256());
+  auto frame = VolumeStore::FrameFromGrid(header.grid(), "grid");
+  ASSERT_TRUE(frame.ok());
+  EXPECT_TRUE(frame->SameGrid(ph.truth.frame));
+  volume::LabelImage image;
+  image.frame = *frame;
+  image.voxels.assign(labels.begin(), labels.end());
+  auto dice = engine::DiceScores(image, ph.truth);
+  ASSERT_TRUE(dice.ok() && dice->size() == 1);
+  EXPECT_GT((*dice)[0].dice, 0.95);
+  // Evolve on a finished session sends the final snapshot and ends.
+  const StreamResult again = Evolve(id);
+  ASSERT_TRUE(again.status.ok());
+  ASSERT_EQ(again.snapshots.size(), 1u);
+  EXPECT_TRUE(again.snapshots[0].final());
+  EXPECT_EQ(again.snapshots[0].iteration(), last.iteration());
+}
+
+TEST_F(ServiceTest, SubscriberThatNeverReadsDoesNotHoldTheEvolutionBack) {
+  StartServer();
+  // A bigger mesh (fine edges) so that the unread snapshots fill the transport's windows.
+  const std::string id = NewSession(48, nullptr, [](auto* r) {
+    r->mutable_parameters()->set_edge_length(1.0);
+    NeverConverges(r, 60);
+  });
+  // A client with a plain 64 KiB stream window (no BDP growth), like a slow consumer's.
+  grpc::ChannelArguments args = ChannelArgs();
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 64 * 1024);
+  auto slow = ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
+      absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials(), args));
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest req;
+  req.set_session_id(id);
+  auto reader = slow->Evolve(&ctx, req);
+  // Nobody reads; the session still finishes.
+  ddm::v1::Session s;
+  for (int i = 0; i < 600; ++i) {
+    s = Get(id);
+    if (s.state() == ddm::v1::SESSION_STATE_FINISHED) break;
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  ASSERT_EQ(s.state(), ddm::v1::SESSION_STATE_FINISHED);
+  EXPECT_EQ(s.iteration(), 60);
+  // Reading now: what the transport held, then straight to the final snapshot.
+  const StreamResult r = Drain(reader);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  ASSERT_FALSE(r.snapshots.empty());
+  EXPECT_TRUE(r.snapshots.back().final());
+  EXPECT_EQ(r.snapshots.back().iteration(), 60);
+  int64_t skipped = 0;
+  for (const auto& snap : r.snapshots) skipped += snap.skipped();
+  EXPECT_GT(skipped, 0);
+  EXPECT_LT(r.snapshots.size(), 61u);
+  EXPECT_EQ(r.snapshots.size() + skipped, 61u - r.snapshots.front().iteration());
+}
+
+TEST_F(ServiceTest, EveryKthIterationAndStatsOnly) {
+  StartServer();
+  const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 20); });
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest req;
+  req.set_session_id(id);
+  req.mutable_snapshots()->set_every(5);
+  req.mutable_snapshots()->set_stats_only(true);
+  auto reader = stub_->Evolve(&ctx, req);
+  const StreamResult r = Drain(reader);
+  ASSERT_TRUE(r.status.ok());
+  ASSERT_FALSE(r.snapshots.empty());
+  for (const auto& s : r.snapshots) {
+    EXPECT_TRUE(s.iteration() % 5 == 0 || s.final()) << s.iteration();
+    EXPECT_EQ(s.mesh().ids_size(), 0);
+    EXPECT_GT(s.num_vertices(), 0);
+  }
+  EXPECT_EQ(r.snapshots.back().iteration(), 20);
+}
+
+TEST_F(ServiceTest, CancelMidRunEndsTheStreamWithACancelledFinalSnapshot) {
+  StartServer();
+  const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 5000); });
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest req;
+  req.set_session_id(id);
+  auto reader = stub_->Evolve(&ctx, req);
+  ddm::v1::Snapshot snap;
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(reader->Read(&snap));
+  grpc::ClientContext cctx;
+  ddm::v1::CancelSessionRequest c;
+  c.set_session_id(id);
+  ddm::v1::Session cancelled;
+  ASSERT_TRUE(stub_->CancelSession(&cctx, c, &cancelled).ok());
+  EXPECT_EQ(cancelled.state(), ddm::v1::SESSION_STATE_CANCELLED);
+  const StreamResult rest = Drain(reader);
+  ASSERT_TRUE(rest.status.ok());
+  ASSERT_FALSE(rest.snapshots.empty());
+  EXPECT_TRUE(rest.snapshots.back().final());
+  EXPECT_EQ(rest.snapshots.back().state(), ddm::v1::SESSION_STATE_CANCELLED);
+  EXPECT_LT(rest.snapshots.back().iteration(), 5000);
+}
+
+TEST_F(ServiceTest, ClientDisconnectKeepsTheSession) {
+  StartServer();
+  const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 40); });
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::EvolveRequest req;
+    req.set_session_id(id);
+    auto reader = stub_->Evolve(&ctx, req);
+    ddm::v1::Snapshot snap;
+    ASSERT_TRUE(reader->Read(&snap));
+    ctx.TryCancel();
+    while (reader->Read(&snap)) {
+    }
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  // Re-attach from iteration 10: the first snapshot is at or after it, the last is the final.
+  grpc::ClientContext ctx;
+  ddm::v1::WatchSessionRequest w;
+  w.set_session_id(id);
+  w.set_from_iteration(10);
+  auto reader = stub_->WatchSession(&ctx, w);
+  const StreamResult r = Drain(reader);
+  ASSERT_TRUE(r.status.ok());
+  ASSERT_FALSE(r.snapshots.empty());
+  EXPECT_GE(r.snapshots.front().iteration(), 10);
+  EXPECT_TRUE(r.snapshots.back().final());
+  EXPECT_EQ(r.snapshots.back().iteration(), 40);
+  EXPECT_EQ(Get(id).state(), ddm::v1::SESSION_STATE_FINISHED);
+}
+
+TEST_F(ServiceTest, EightConcurrentSessionsOnTwoWorkersAllFinish) {
+  options_.manager.slice_seconds = 0.2;
+  StartServer();
+  std::vector<std::string> ids;
+  for (int i = 0; i < 8; ++i) ids.push_back(NewSession(32, nullptr, [](auto* r) { NeverConverges(r, 25); }));
+  std::vector<StreamResult> results(8);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 8; ++i) threads.emplace_back([&, i] { results[i] = Evolve(ids[i]); });
+  for (auto& t : threads) t.join();
+  for (int i = 0; i < 8; ++i) {
+    ASSERT_TRUE(results[i].status.ok()) << i << ": " << results[i].status.error_message();
+    ASSERT_FALSE(results[i].snapshots.empty());
+    EXPECT_TRUE(results[i].snapshots.back().final());
+    EXPECT_EQ(results[i].snapshots.back().iteration(), 25);
+    EXPECT_EQ(results[i].snapshots.back().state(), ddm::v1::SESSION_STATE_FINISHED);
+  }
+  grpc::ClientContext ctx;
+  ddm::v1::ListSessionsResponse list;
+  ASSERT_TRUE(stub_->ListSessions(&ctx, {}, &list).ok());
+  EXPECT_EQ(list.sessions_size(), 8);
+}
+
+TEST_F(ServiceTest, SessionLimitIsResourceExhausted) {
+  options_.manager.limits.max_sessions = 1;
+  StartServer();
+  auto up = UploadRaw(*stub_, SpherePhantom(24).image);
+  ASSERT_TRUE(up.status.ok());
+  auto req = SeedRequest(up.volume.volume_id(), 12, 12, 12, 3);
+  ddm::v1::Session s;
+  grpc::ClientContext c1, c2;
+  ASSERT_TRUE(stub_->CreateSession(&c1, req, &s).ok());
+  const grpc::Status st = stub_->CreateSession(&c2, req, &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(st.error_message(), HasSubstr("max_sessions"));
+}
+
+TEST_F(ServiceTest, SnapshotOfTwoHundredThousandVerticesIsDelivered) {
+  StartServer();
+  // A 28 mm ball sampled at 0.21 mm: ~250k interface vertices, a ~15 MB snapshot.
+  const std::string id = NewSession(64, nullptr, [](auto* r) {
+    r->mutable_seeds(0)->set_radius(28);
+    r->mutable_seeds(0)->mutable_center()->set_x(32);
+    r->mutable_seeds(0)->mutable_center()->set_y(32);
+    r->mutable_seeds(0)->mutable_center()->set_z(32);
+    r->mutable_parameters()->set_edge_length(0.21);
+    r->mutable_parameters()->mutable_convergence()->set_max_iterations(1);
+  });
+  const StreamResult r = Evolve(id);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  ASSERT_FALSE(r.snapshots.empty());
+  const ddm::v1::Snapshot& last = r.snapshots.back();
+  EXPECT_GE(last.num_vertices(), 200000);
+  EXPECT_LT(last.num_vertices(), 400000);
+  EXPECT_EQ(last.mesh().ids_size(), last.num_vertices());
+  EXPECT_GT(last.ByteSizeLong(), 4u << 20);
+  // A decimated view of the same session is much smaller.
+  grpc::ClientContext ctx;
+  ddm::v1::WatchSessionRequest w;
+  w.set_session_id(id);
+  w.mutable_snapshots()->set_decimation_cell(1.0);
+  auto reader = stub_->WatchSession(&ctx, w);
+  const StreamResult d = Drain(reader);
+  ASSERT_TRUE(d.status.ok());
+  ASSERT_EQ(d.snapshots.size(), 1u);
+  EXPECT_TRUE(d.snapshots[0].decimated());
+  EXPECT_LT(d.snapshots[0].mesh().ids_size(), last.num_vertices() / 10);
+  EXPECT_GT(d.snapshots[0].mesh().triangles_size(), 0);
+}
+
+// TLS with bearer tokens: each token sees only its own volumes and sessions.
+TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
+  const TestCertificate cert = MakeCertificate(dir_.string());
+  ASSERT_FALSE(cert.cert_pem.empty()) << "openssl could not make a test certificate";
+  const std::string tokens = (dir_ / "tokens").string();
+  ASSERT_TRUE(AtomicWriteFile(tokens, "# test tokens\nalice-token-0123456789 alice\n"
+                                      "bob-token-0123456789abc bob\n")
+                  .ok());
+  options_.tls_cert_file = cert.cert_file;
+  options_.tls_key_file = cert.key_file;
+  options_.tokens_file = tokens;
+  StartServer();
+  auto stub_for = [&](const std::string& token) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = cert.cert_pem;
+    auto creds = grpc::SslCredentials(ssl);
+    if (!token.empty()) {
+      creds = grpc::CompositeChannelCredentials(creds, grpc::AccessTokenCredentials(token));
+    }
+    return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
+        absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
+  };
+  auto alice = stub_for("alice-token-0123456789");
+  auto bob = stub_for("bob-token-0123456789abc");
+  auto up = UploadRaw(*alice, SpherePhantom(24).image);
+  ASSERT_TRUE(up.status.ok()) << up.status.error_message();
+  auto req = SeedRequest(up.volume.volume_id(), 12, 12, 12, 3);
+  ddm::v1::Session s;
+  {
+    grpc::ClientContext ctx;
+    ASSERT_TRUE(alice->CreateSession(&ctx, req, &s).ok());
+  }
+  const std::string id = s.session_id();
+  {  // Bob cannot use Alice's volume...
+    grpc::ClientContext ctx;
+    EXPECT_EQ(bob->CreateSession(&ctx, req, &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {  // ... nor see, watch, cancel or delete her session.
+    grpc::ClientContext ctx;
+    ddm::v1::GetSessionRequest g;
+    g.set_session_id(id);
+    EXPECT_EQ(bob->GetSession(&ctx, g, &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::WatchSessionRequest w;
+    w.set_session_id(id);
+    auto reader = bob->WatchSession(&ctx, w);
+    EXPECT_EQ(Drain(reader).status.error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::CancelSessionRequest c;
+    c.set_session_id(id);
+    EXPECT_EQ(bob->CancelSession(&ctx, c, &s).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::DeleteSessionRequest d;
+    d.set_session_id(id);
+    ddm::v1::DeleteSessionResponse r;
+    EXPECT_EQ(bob->DeleteSession(&ctx, d, &r).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::ListSessionsResponse list;
+    ASSERT_TRUE(bob->ListSessions(&ctx, {}, &list).ok());
+    EXPECT_EQ(list.sessions_size(), 0);
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::ListSessionsResponse list;
+    ASSERT_TRUE(alice->ListSessions(&ctx, {}, &list).ok());
+    EXPECT_EQ(list.sessions_size(), 1);
+  }
+  {  // No token, or an unknown one: UNAUTHENTICATED.
+    auto anonymous = stub_for("");
+    grpc::ClientContext ctx;
+    ddm::v1::ListSessionsResponse list;
+    EXPECT_EQ(anonymous->ListSessions(&ctx, {}, &list).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+    auto stranger = stub_for("not-a-token-at-all-xyz");
+    grpc::ClientContext ctx2;
+    EXPECT_EQ(stranger->ListSessions(&ctx2, {}, &list).error_code(),
+              grpc::StatusCode::UNAUTHENTICATED);
+  }
+  // Alice's session runs to its end through TLS.
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest e;
+  e.set_session_id(id);
+  auto reader = alice->Evolve(&ctx, e);
+  const StreamResult r = Drain(reader);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  EXPECT_TRUE(r.snapshots.back().final());
+}
+
+TEST_F(ServiceTest, RemoteListenWithoutTokensIsRefused) {
+  options_.listen = "0.0.0.0:0";
+  auto s = DdmServer::Start(options_);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.status().message(), HasSubstr("--tokens_file"));
+}
+
+}  // namespace
+}  // namespace ddm::server
