@@ -80,6 +80,8 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
       if (finished_) return;
       finished_ = true;
     }
+    // A failed upload's temp file goes before the client hears of the failure.
+    if (!status.ok()) upload_.reset();
     Finish(ToGrpcStatus(status));
   }
 

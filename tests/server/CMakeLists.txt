@@ -9,3 +9,6 @@ endfunction()
 
 ddm_server_test(session_manager_test ddm::server_core)
 ddm_server_test(service_test ddm::server_rpc ddm::volume)
+ddm_server_test(server_process_test ddm::proto ddm::server_core ddm::volume gRPC::grpc++)
+target_compile_definitions(server_process_test PRIVATE DDM_SERVER_BINARY="$<TARGET_FILE:ddm-server>")
+add_dependencies(server_process_test ddm-server)
