@@ -12,6 +12,8 @@ packages=(
   libinsighttoolkit5-dev libfftw3-dev
   # Wire: gRPC and Protobuf.
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
+  # The service tests make a TLS certificate with the openssl command.
+  openssl
   # Base library, tests and benchmarks.
   libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
   # Tests read the demo's .vtp files back with a real VTK reader.

@@ -22,7 +22,8 @@ ABSL_FLAG(double, idle_ttl, 7 * 24 * 3600, "Unused sessions are deleted after th
 ABSL_FLAG(int64_t, max_volume_bytes, int64_t{2} << 30, "Largest upload payload, bytes");
 ABSL_FLAG(int, max_volume_dim, 2048, "Largest volume size along one axis, voxels");
 ABSL_FLAG(int64_t, max_volume_voxels, int64_t{512} * 512 * 512, "Largest volume, voxels");
-ABSL_FLAG(int64_t, max_storage_bytes, int64_t{16} << 30, "All stored volumes (float32), bytes");
+ABSL_FLAG(int64_t, max_storage_bytes, int64_t{16} << 30,
+          "All stored volumes (payloads as uploaded), bytes");
 ABSL_FLAG(int, max_sessions, 64, "Sessions held by this replica");
 ABSL_FLAG(int, max_iterations, 20000, "Per-session iteration cap");
 ABSL_FLAG(int64_t, max_vertices, 2'000'000, "Per-session interface vertex cap");

@@ -31,7 +31,8 @@ engine::InterfaceMesh DecimateByClustering(const engine::InterfaceMesh& mesh, do
     out.positions[it->second] += p;
     count[it->second] += 1;
   }
-  for (size_t c = 0; c < out.positions.size(); ++c) out.positions[c] = out.positions[c] * (1 / count[c]);
+  for (size_t c = 0; c < out.positions.size(); ++c)
+    out.positions[c] = out.positions[c] * (1 / count[c]);
   for (size_t t = 0; t < mesh.num_triangles(); ++t) {
     const auto& tri = mesh.triangles[t];
     const uint32_t a = cluster[tri[0]], b = cluster[tri[1]], c = cluster[tri[2]];

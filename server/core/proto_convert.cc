@@ -224,22 +224,32 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
 
 ddm::v1::StopReason StopReasonToProto(engine::StopReason r) {
   switch (r) {
-    case engine::StopReason::kRunning: return ddm::v1::STOP_REASON_RUNNING;
-    case engine::StopReason::kConverged: return ddm::v1::STOP_REASON_CONVERGED;
-    case engine::StopReason::kMaxIterations: return ddm::v1::STOP_REASON_MAX_ITERATIONS;
-    case engine::StopReason::kMaxVertices: return ddm::v1::STOP_REASON_MAX_VERTICES;
-    case engine::StopReason::kMaxTime: return ddm::v1::STOP_REASON_MAX_TIME;
+    case engine::StopReason::kRunning:
+      return ddm::v1::STOP_REASON_RUNNING;
+    case engine::StopReason::kConverged:
+      return ddm::v1::STOP_REASON_CONVERGED;
+    case engine::StopReason::kMaxIterations:
+      return ddm::v1::STOP_REASON_MAX_ITERATIONS;
+    case engine::StopReason::kMaxVertices:
+      return ddm::v1::STOP_REASON_MAX_VERTICES;
+    case engine::StopReason::kMaxTime:
+      return ddm::v1::STOP_REASON_MAX_TIME;
   }
   return ddm::v1::STOP_REASON_UNSPECIFIED;
 }
 
 engine::StopReason StopReasonFromProto(ddm::v1::StopReason r) {
   switch (r) {
-    case ddm::v1::STOP_REASON_CONVERGED: return engine::StopReason::kConverged;
-    case ddm::v1::STOP_REASON_MAX_ITERATIONS: return engine::StopReason::kMaxIterations;
-    case ddm::v1::STOP_REASON_MAX_VERTICES: return engine::StopReason::kMaxVertices;
-    case ddm::v1::STOP_REASON_MAX_TIME: return engine::StopReason::kMaxTime;
-    default: return engine::StopReason::kRunning;
+    case ddm::v1::STOP_REASON_CONVERGED:
+      return engine::StopReason::kConverged;
+    case ddm::v1::STOP_REASON_MAX_ITERATIONS:
+      return engine::StopReason::kMaxIterations;
+    case ddm::v1::STOP_REASON_MAX_VERTICES:
+      return engine::StopReason::kMaxVertices;
+    case ddm::v1::STOP_REASON_MAX_TIME:
+      return engine::StopReason::kMaxTime;
+    default:
+      return engine::StopReason::kRunning;
   }
 }
 

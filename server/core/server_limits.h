@@ -14,7 +14,7 @@ struct ServerLimits {
   int max_volume_dim = 2048;
   // Largest number of voxels of one volume.
   int64_t max_volume_voxels = int64_t{512} * 512 * 512;
-  // All stored volumes together (decoded to float32: 4 bytes per voxel), bytes.
+  // All stored volumes together (their payloads as uploaded), bytes.
   int64_t max_storage_bytes = int64_t{16} << 30;
   // Sessions held by the replica, in any state.
   int max_sessions = 64;

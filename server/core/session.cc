@@ -7,9 +7,13 @@ namespace ddm::server {
 
 Session::Session(std::string id, std::string owner, SessionSpec spec, int64_t created_unix_ms,
                  std::string replica_id, std::shared_ptr<const volume::Volume> volume)
-    : id_(std::move(id)), owner_(std::move(owner)), spec_(std::move(spec)),
-      created_unix_ms_(created_unix_ms), replica_id_(std::move(replica_id)),
-      volume_(std::move(volume)), last_used_(absl::Now()) {}
+    : id_(std::move(id)),
+      owner_(std::move(owner)),
+      spec_(std::move(spec)),
+      created_unix_ms_(created_unix_ms),
+      replica_id_(std::move(replica_id)),
+      volume_(std::move(volume)),
+      last_used_(absl::Now()) {}
 
 ddm::v1::SessionState Session::state() const {
   absl::MutexLock lock(&mu_);

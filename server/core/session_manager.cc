@@ -34,8 +34,8 @@ absl::StatusOr<volume::LabelImage> ToLabels(const volume::Volume& v) {
   for (size_t i = 0; i < v.voxels.size(); ++i) {
     const float x = v.voxels[i];
     if (!(x >= 0) || x != std::floor(x) || x > 1e9f) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "initial_labels_volume_id: voxel ", i, " is ", x, ", not an integer label >= 0"));
+      return absl::InvalidArgumentError(absl::StrCat("initial_labels_volume_id: voxel ", i, " is ",
+                                                     x, ", not an integer label >= 0"));
     }
     out.voxels[i] = static_cast<int32_t>(x);
   }
@@ -81,7 +81,8 @@ absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
   std::unique_ptr<SessionManager> m(new SessionManager(options));
   if (auto s = m->volumes_.Open(); !s.ok()) return s;
   if (auto s = m->Recover(); !s.ok()) return s;
-  for (int i = 0; i < options.workers; ++i) m->workers_.emplace_back([p = m.get()] { p->WorkerLoop(); });
+  for (int i = 0; i < options.workers; ++i)
+    m->workers_.emplace_back([p = m.get()] { p->WorkerLoop(); });
   m->janitor_ = std::thread([p = m.get()] { p->JanitorLoop(); });
   return m;
 }
@@ -98,7 +99,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
                                                                int64_t created_unix_ms) {
   auto image = volumes_.Load(owner, spec.volume_id);
   if (!image.ok()) {
-    return absl::Status(image.status().code(), absl::StrCat("volume_id: ", image.status().message()));
+    return absl::Status(image.status().code(),
+                        absl::StrCat("volume_id: ", image.status().message()));
   }
   std::unique_ptr<engine::Segmentation> seg;
   if (!spec.labels_volume_id.empty()) {
@@ -131,9 +133,9 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner
   auto full = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) -> absl::Status {
     if (shut_down_ || stopping_) return absl::UnavailableError("the server is shutting down");
     if (static_cast<int>(sessions_.size()) >= options_.limits.max_sessions) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the server holds its maximum of ", options_.limits.max_sessions,
-          " sessions (max_sessions); delete finished sessions first"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat("the server holds its maximum of ", options_.limits.max_sessions,
+                       " sessions (max_sessions); delete finished sessions first"));
     }
     return absl::OkStatus();
   };
@@ -321,8 +323,7 @@ absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::s
   {
     absl::MutexLock lock(&mu_);
     for (const auto& [sid, s] : sessions_) {
-      if (s->owner() == owner &&
-          (s->spec().volume_id == id || s->spec().labels_volume_id == id)) {
+      if (s->owner() == owner && (s->spec().volume_id == id || s->spec().labels_volume_id == id)) {
         return absl::FailedPreconditionError(
             absl::StrCat("volume ", id, " is used by session ", sid, "; delete it first"));
       }
@@ -341,9 +342,8 @@ void SessionManager::WorkerLoop() {
     std::shared_ptr<Session> s;
     {
       absl::MutexLock lock(&mu_);
-      auto ready = [this]() ABSL_SHARED_LOCKS_REQUIRED(mu_) {
-        return stopping_ || !queue_.empty();
-      };
+      auto ready = [this]()
+                       ABSL_SHARED_LOCKS_REQUIRED(mu_) { return stopping_ || !queue_.empty(); };
       mu_.Await(absl::Condition(&ready));
       if (stopping_) return;
       s = std::move(queue_.front());
@@ -429,8 +429,7 @@ int SessionManager::EvictIdle() {
   {
     absl::MutexLock lock(&mu_);
     for (const auto& [id, s] : sessions_) {
-      if (!IsActive(s->state()) && s->buffer().num_subscribers() == 0 &&
-          s->last_used() < cutoff) {
+      if (!IsActive(s->state()) && s->buffer().num_subscribers() == 0 && s->last_used() < cutoff) {
         idle.push_back(s);
       }
     }

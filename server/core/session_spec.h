@@ -6,8 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "ddm/engine/segmentation.h"
 #include "ddm/engine/seeds.h"
+#include "ddm/engine/segmentation.h"
 #include "ddm/v1/segmentation.pb.h"
 
 namespace ddm::server {

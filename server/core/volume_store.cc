@@ -2,6 +2,7 @@
 #include "volume_store.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -60,15 +61,32 @@ void Convert(const char* data, size_t n, std::vector<float>* out) {
 
 absl::Status DecodeRaw(PixelType t, const std::string& bytes, size_t n, std::vector<float>* out) {
   switch (t) {
-    case ddm::v1::PIXEL_TYPE_UINT8: Convert<uint8_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_INT8: Convert<int8_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_UINT16: Convert<uint16_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_INT16: Convert<int16_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_UINT32: Convert<uint32_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_INT32: Convert<int32_t>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_FLOAT32: Convert<float>(bytes.data(), n, out); break;
-    case ddm::v1::PIXEL_TYPE_FLOAT64: Convert<double>(bytes.data(), n, out); break;
-    default: return absl::InvalidArgumentError("header.pixel_type is not a known pixel type");
+    case ddm::v1::PIXEL_TYPE_UINT8:
+      Convert<uint8_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_INT8:
+      Convert<int8_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_UINT16:
+      Convert<uint16_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_INT16:
+      Convert<int16_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_UINT32:
+      Convert<uint32_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_INT32:
+      Convert<int32_t>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_FLOAT32:
+      Convert<float>(bytes.data(), n, out);
+      break;
+    case ddm::v1::PIXEL_TYPE_FLOAT64:
+      Convert<double>(bytes.data(), n, out);
+      break;
+    default:
+      return absl::InvalidArgumentError("header.pixel_type is not a known pixel type");
   }
   for (size_t i = 0; i < n; ++i) {
     if (!std::isfinite((*out)[i])) {
@@ -77,6 +95,63 @@ absl::Status DecodeRaw(PixelType t, const std::string& bytes, size_t n, std::vec
     }
   }
   return absl::OkStatus();
+}
+
+// Range and finiteness of a RAW payload, read in place (no decoded copy).
+template <typename T>
+absl::Status Scan(const char* data, size_t n, double* lo, double* hi) {
+  float a = std::numeric_limits<float>::infinity(), b = -a;
+  for (size_t i = 0; i < n; ++i) {
+    T v;
+    std::memcpy(&v, data + i * sizeof(T), sizeof(T));
+    const float x = static_cast<float>(v);
+    if (!std::isfinite(x)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("chunk: voxel ", i, " is not finite (NaN or out of float range)"));
+    }
+    a = std::min(a, x);
+    b = std::max(b, x);
+  }
+  *lo = a;
+  *hi = b;
+  return absl::OkStatus();
+}
+
+absl::Status ScanRaw(PixelType t, const char* data, size_t n, double* lo, double* hi) {
+  switch (t) {
+    case ddm::v1::PIXEL_TYPE_UINT8:
+      return Scan<uint8_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_INT8:
+      return Scan<int8_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_UINT16:
+      return Scan<uint16_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_INT16:
+      return Scan<int16_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_UINT32:
+      return Scan<uint32_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_INT32:
+      return Scan<int32_t>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_FLOAT32:
+      return Scan<float>(data, n, lo, hi);
+    case ddm::v1::PIXEL_TYPE_FLOAT64:
+      return Scan<double>(data, n, lo, hi);
+    default:
+      return absl::InvalidArgumentError("header.pixel_type is not a known pixel type");
+  }
+}
+
+// Scans a RAW payload file through a read-only mapping.
+absl::Status ScanRawFile(const ddm::v1::UploadHeader& header, const std::string& path, size_t n,
+                         double* lo, double* hi) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return absl::InternalError(absl::StrCat("cannot open ", path));
+  const size_t size = static_cast<size_t>(header.total_bytes());
+  void* map = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE, fd, 0);
+  ::close(fd);
+  if (map == MAP_FAILED) return absl::InternalError(absl::StrCat("cannot map ", path));
+  const absl::Status s = ScanRaw(header.pixel_type(), static_cast<const char*>(map), n, lo, hi);
+  ::munmap(map, size);
+  return s;
 }
 
 absl::Status CheckDims(const volume::ImageFrame& f, const ServerLimits& limits,
@@ -97,14 +172,88 @@ absl::Status CheckDims(const volume::ImageFrame& f, const ServerLimits& limits,
   return absl::OkStatus();
 }
 
+// The payload's file name extension for ITK (which picks its reader by extension).
+std::string PayloadExtension(const ddm::v1::UploadHeader& header, const std::string& path) {
+  switch (header.format()) {
+    case ddm::v1::VOLUME_FORMAT_NIFTI: {
+      char magic[2] = {0, 0};
+      if (FILE* f = std::fopen(path.c_str(), "rb")) {
+        if (std::fread(magic, 1, 2, f) != 2) magic[0] = 0;
+        std::fclose(f);
+      }
+      return (magic[0] == '\x1f' && magic[1] == '\x8b') ? ".nii.gz" : ".nii";
+    }
+    case ddm::v1::VOLUME_FORMAT_NRRD:
+      return ".nrrd";
+    case ddm::v1::VOLUME_FORMAT_METAIMAGE:
+      return ".mha";
+    default:
+      return ".raw";
+  }
+}
+
+// Reads a whole file with one read(2) into a buffer of its size.
+absl::StatusOr<std::string> ReadWhole(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return absl::NotFoundError(absl::StrCat("cannot open ", path));
+  std::string out(static_cast<size_t>(std::filesystem::file_size(path)), '\0');
+  size_t done = 0;
+  while (done < out.size()) {
+    const ssize_t n = ::read(fd, out.data() + done, out.size() - done);
+    if (n <= 0) {
+      if (n < 0 && errno == EINTR) continue;
+      ::close(fd);
+      return absl::DataLossError(absl::StrCat("cannot read ", path));
+    }
+    done += static_cast<size_t>(n);
+  }
+  ::close(fd);
+  return out;
+}
+
+// Decodes a payload file (`path` must end with its PayloadExtension).
+absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const std::string& path,
+                                      const ServerLimits& limits) {
+  volume::Volume image;
+  if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
+    auto frame = VolumeStore::FrameFromGrid(header.grid(), "header.grid");
+    if (!frame.ok()) return frame.status();
+    auto data = ReadWhole(path);
+    if (!data.ok()) return data.status();
+    image.frame = *frame;
+    if (auto s = DecodeRaw(header.pixel_type(), *data, image.frame.num_voxels(), &image.voxels);
+        !s.ok()) {
+      return s;
+    }
+    return image;
+  }
+  auto read = volume::ReadVolume(path);
+  if (!read.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("chunk: the payload is not a readable ",
+                                                   ddm::v1::VolumeFormat_Name(header.format()),
+                                                   " file (", read.status().message(), ")"));
+  }
+  image = *std::move(read);
+  if (auto s = CheckDims(image.frame, limits, "the decoded volume"); !s.ok()) return s;
+  for (size_t i = 0; i < image.voxels.size(); ++i) {
+    if (!std::isfinite(image.voxels[i])) {
+      return absl::InvalidArgumentError(absl::StrCat("chunk: voxel ", i, " is not finite"));
+    }
+  }
+  return image;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
 
 Upload::Upload(VolumeStore* store, std::string owner, ddm::v1::UploadHeader header,
                std::string path, int fd)
-    : store_(store), owner_(std::move(owner)), header_(std::move(header)),
-      path_(std::move(path)), fd_(fd) {}
+    : store_(store),
+      owner_(std::move(owner)),
+      header_(std::move(header)),
+      path_(std::move(path)),
+      fd_(fd) {}
 
 Upload::~Upload() {
   if (fd_ >= 0) ::close(fd_);
@@ -113,12 +262,12 @@ Upload::~Upload() {
 
 absl::Status Upload::Append(absl::string_view chunk) {
   if (chunk.size() > VolumeStore::kMaxChunkBytes) {
-    return absl::InvalidArgumentError(absl::StrCat("chunk: ", chunk.size(),
-                                                   " bytes exceed the 1 MiB chunk limit"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("chunk: ", chunk.size(), " bytes exceed the 1 MiB chunk limit"));
   }
   if (bytes_ + chunk.size() > header_.total_bytes()) {
-    return absl::InvalidArgumentError(absl::StrCat("chunk: the payload exceeds header.total_bytes (",
-                                                   header_.total_bytes(), ")"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "chunk: the payload exceeds header.total_bytes (", header_.total_bytes(), ")"));
   }
   size_t done = 0;
   while (done < chunk.size()) {
@@ -142,13 +291,18 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
   }
   const std::string digest = hash_.Finish();
   if (digest != header_.sha256()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("header.sha256: the payload's SHA-256 is ", ToHex(digest),
-                     ", the header says ", ToHex(header_.sha256())));
+    return absl::InvalidArgumentError(absl::StrCat("header.sha256: the payload's SHA-256 is ",
+                                                   ToHex(digest), ", the header says ",
+                                                   ToHex(header_.sha256())));
+  }
+  if (::fsync(fd_) != 0) {
+    return absl::InternalError(absl::StrCat("fsync of the upload: ", std::strerror(errno)));
   }
   ::close(fd_);
   fd_ = -1;
-  return store_->Store(owner_, header_, path_, bytes_, digest);
+  auto volume = store_->Store(owner_, header_, path_, bytes_, digest);
+  path_.clear();  // Moved into the store, or removed by it.
+  return volume;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -177,8 +331,7 @@ absl::Status VolumeStore::Open() {
       RemoveAll(entry.path().string()).IgnoreError();
       continue;
     }
-    const auto& g = v.volume().grid();
-    stored_bytes_ += int64_t{4} * g.size(0) * g.size(1) * g.size(2);
+    stored_bytes_ += static_cast<int64_t>(v.volume().uploaded_bytes());
     volumes_[id] = std::move(v);
   }
   return absl::OkStatus();
@@ -235,13 +388,13 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     return absl::InvalidArgumentError("header.total_bytes must be > 0");
   }
   if (header.sha256().size() != 32) {
-    return absl::InvalidArgumentError(absl::StrCat("header.sha256 must be 32 bytes (got ",
-                                                   header.sha256().size(), ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("header.sha256 must be 32 bytes (got ", header.sha256().size(), ")"));
   }
   if (static_cast<int64_t>(header.total_bytes()) > limits_.max_volume_bytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "header.total_bytes (", header.total_bytes(), ") exceeds the server's max_volume_bytes (",
-        limits_.max_volume_bytes, ")"));
+    return absl::ResourceExhaustedError(absl::StrCat("header.total_bytes (", header.total_bytes(),
+                                                     ") exceeds the server's max_volume_bytes (",
+                                                     limits_.max_volume_bytes, ")"));
   }
   if (format == ddm::v1::VOLUME_FORMAT_RAW) {
     const size_t pixel = PixelBytes(header.pixel_type());
@@ -256,21 +409,19 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     if (auto s = CheckDims(*frame, limits_, "header.grid"); !s.ok()) return s;
     const uint64_t expect = frame->num_voxels() * pixel;
     if (header.total_bytes() != expect) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "header.total_bytes is ", header.total_bytes(), " but header.grid.size and "
-          "header.pixel_type need ", expect, " bytes"));
+      return absl::InvalidArgumentError(absl::StrCat("header.total_bytes is ", header.total_bytes(),
+                                                     " but header.grid.size and "
+                                                     "header.pixel_type need ",
+                                                     expect, " bytes"));
     }
   }
-  int64_t need = 1;  // File formats: known after decoding (checked again then).
-  if (format == ddm::v1::VOLUME_FORMAT_RAW) {
-    need = int64_t{4} * header.grid().size(0) * header.grid().size(1) * header.grid().size(2);
-  }
+  const int64_t need = static_cast<int64_t>(header.total_bytes());
   {
     absl::MutexLock lock(&mu_);
     if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "the server's volume storage is full (max_storage_bytes ", limits_.max_storage_bytes,
-          "); delete volumes first"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat("the server's volume storage is full (max_storage_bytes ",
+                       limits_.max_storage_bytes, "); delete volumes first"));
     }
   }
   const std::string path = absl::StrCat(data_dir_, "/tmp/upload-", RandomHex(8));
@@ -283,54 +434,40 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
 
 absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
                                                    const ddm::v1::UploadHeader& header,
-                                                   const std::string& payload_path,
-                                                   uint64_t bytes, const std::string& sha256) {
-  volume::Volume image;
-  if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
-    auto frame = FrameFromGrid(header.grid(), "header.grid");
-    if (!frame.ok()) return frame.status();
-    auto data = ReadFile(payload_path);
-    if (!data.ok()) return data.status();
-    image.frame = *frame;
-    if (auto s = DecodeRaw(header.pixel_type(), *data, image.frame.num_voxels(), &image.voxels);
-        !s.ok()) {
-      return s;
-    }
-  } else {
-    // ITK picks its reader by extension: give the payload the one its format uses.
-    std::string ext;
-    if (header.format() == ddm::v1::VOLUME_FORMAT_NIFTI) {
-      char magic[2] = {0, 0};
-      if (FILE* f = std::fopen(payload_path.c_str(), "rb")) {
-        if (std::fread(magic, 1, 2, f) != 2) magic[0] = 0;
-        std::fclose(f);
-      }
-      ext = (magic[0] == '\x1f' && magic[1] == '\x8b') ? ".nii.gz" : ".nii";
-    } else if (header.format() == ddm::v1::VOLUME_FORMAT_NRRD) {
-      ext = ".nrrd";
-    } else {
-      ext = ".mha";
-    }
-    const std::string named = payload_path + ext;
-    std::error_code ec;
-    fs::create_hard_link(payload_path, named, ec);
-    if (ec) return absl::InternalError(absl::StrCat("link ", named, ": ", ec.message()));
-    auto read = volume::ReadVolume(named);
-    ::unlink(named.c_str());
-    if (!read.ok()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "chunk: the payload is not a readable ", ddm::v1::VolumeFormat_Name(header.format()),
-          " file (", read.status().message(), ")"));
-    }
-    image = *std::move(read);
-    if (auto s = CheckDims(image.frame, limits_, "the decoded volume"); !s.ok()) return s;
-    for (size_t i = 0; i < image.voxels.size(); ++i) {
-      if (!std::isfinite(image.voxels[i])) {
-        return absl::InvalidArgumentError(absl::StrCat("chunk: voxel ", i, " is not finite"));
-      }
-    }
+                                                   const std::string& payload_path, uint64_t bytes,
+                                                   const std::string& sha256) {
+  // Give the payload the extension its format uses, then decode it (validation).
+  const std::string ext = PayloadExtension(header, payload_path);
+  const std::string named = payload_path + ext;
+  if (::rename(payload_path.c_str(), named.c_str()) != 0) {
+    return absl::InternalError(absl::StrCat("rename ", named, ": ", std::strerror(errno)));
   }
-  const int64_t need = static_cast<int64_t>(image.voxels.size()) * 4;
+  struct Unlink {
+    std::string path;
+    ~Unlink() {
+      if (!path.empty()) ::unlink(path.c_str());
+    }
+  } cleanup{named};
+  // RAW payloads are validated in place; file formats are decoded (and the decoded volume kept
+  // for the session that usually follows).
+  volume::ImageFrame frame;
+  double lo = 0, hi = 0;
+  std::shared_ptr<const volume::Volume> decoded;
+  if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
+    auto f = FrameFromGrid(header.grid(), "header.grid");
+    if (!f.ok()) return f.status();
+    frame = *f;
+    if (auto st = ScanRawFile(header, named, frame.num_voxels(), &lo, &hi); !st.ok()) return st;
+  } else {
+    auto image = Decode(header, named, limits_);
+    if (!image.ok()) return image.status();
+    frame = image->frame;
+    const auto [a, b] = std::minmax_element(image->voxels.begin(), image->voxels.end());
+    lo = *a;
+    hi = *b;
+    decoded = std::make_shared<const volume::Volume>(*std::move(image));
+  }
+  const int64_t need = static_cast<int64_t>(bytes);
   {
     absl::MutexLock lock(&mu_);
     if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
@@ -349,26 +486,25 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   const std::string id = absl::StrCat(replica_id_, "-v-", RandomHex(8));
   v->set_volume_id(id);
   v->set_name(header.name());
-  *v->mutable_grid() = GridFromFrame(image.frame);
+  *v->mutable_grid() = GridFromFrame(frame);
   v->set_source_pixel_type(header.format() == ddm::v1::VOLUME_FORMAT_RAW
                                ? header.pixel_type()
                                : ddm::v1::PIXEL_TYPE_UNSPECIFIED);
   v->set_uploaded_bytes(bytes);
   v->set_sha256(sha256);
-  const auto [lo, hi] = std::minmax_element(image.voxels.begin(), image.voxels.end());
-  v->set_min_intensity(*lo);
-  v->set_max_intensity(*hi);
+  v->set_min_intensity(lo);
+  v->set_max_intensity(hi);
   v->set_created_unix_ms(NowMs());
   v->set_replica_id(replica_id_);
   stored.set_owner(owner);
-  // Write into a temp directory, then rename it into place.
+  *stored.mutable_header() = header;
+  stored.set_payload_file("payload" + ext);
+  // Move the (fsync'd) payload into a temp directory with its metadata, then rename the
+  // directory into place.
   const std::string tmp_dir = absl::StrCat(data_dir_, "/tmp/volume-", id);
   absl::Status s = MakeDirs(tmp_dir);
-  if (s.ok()) {
-    s = AtomicWriteFile(tmp_dir + "/voxels.f32",
-                        absl::string_view(reinterpret_cast<const char*>(image.voxels.data()),
-                                          image.voxels.size() * sizeof(float)));
-  }
+  if (s.ok()) s = AtomicRename(named, tmp_dir + "/" + stored.payload_file());
+  if (s.ok()) cleanup.path.clear();
   if (s.ok()) s = AtomicWriteFile(tmp_dir + "/volume.pb", stored.SerializeAsString());
   if (s.ok()) s = AtomicRename(tmp_dir, VolumeDir(id));
   if (!s.ok()) {
@@ -376,12 +512,15 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
     release();
     return s;
   }
-  auto shared = std::make_shared<const volume::Volume>(std::move(image));
   absl::MutexLock lock(&mu_);
   reserved_bytes_ -= need;
   stored_bytes_ += need;
   volumes_[id] = stored;
-  loaded_[id] = shared;
+  if (decoded) {
+    loaded_[id] = decoded;
+    recent_.emplace_back(id, decoded);
+    if (recent_.size() > 2) recent_.pop_front();
+  }
   return stored.volume();
 }
 
@@ -409,7 +548,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Get(const std::string& owner,
 
 absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const std::string& owner,
                                                                         const std::string& id) {
-  ddm::v1::Volume meta;
+  ddm::storage::v1::StoredVolume stored;
   {
     absl::MutexLock lock(&mu_);
     auto it = volumes_.find(id);
@@ -417,20 +556,13 @@ absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const st
       return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
     }
     if (auto l = loaded_[id].lock()) return l;
-    meta = it->second.volume();
+    stored = it->second;
   }
-  auto frame = FrameFromGrid(meta.grid(), "volume.grid");
-  if (!frame.ok()) return absl::DataLossError(frame.status().message());
-  auto bytes = ReadFile(VolumeDir(id) + "/voxels.f32");
-  if (!bytes.ok()) return absl::DataLossError(bytes.status().message());
-  if (bytes->size() != frame->num_voxels() * sizeof(float)) {
-    return absl::DataLossError(absl::StrCat("volume ", id, ": voxels.f32 has the wrong size"));
+  auto image = Decode(stored.header(), VolumeDir(id) + "/" + stored.payload_file(), limits_);
+  if (!image.ok()) {
+    return absl::DataLossError(absl::StrCat("volume ", id, ": ", image.status().message()));
   }
-  volume::Volume image;
-  image.frame = *frame;
-  image.voxels.resize(frame->num_voxels());
-  std::memcpy(image.voxels.data(), bytes->data(), bytes->size());
-  auto shared = std::make_shared<const volume::Volume>(std::move(image));
+  auto shared = std::make_shared<const volume::Volume>(*std::move(image));
   absl::MutexLock lock(&mu_);
   if (auto l = loaded_[id].lock()) return l;  // Loaded meanwhile by another caller.
   loaded_[id] = shared;
@@ -445,10 +577,15 @@ absl::Status VolumeStore::Delete(const std::string& owner, const std::string& id
     if (it == volumes_.end() || it->second.owner() != owner) {
       return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
     }
-    const auto& g = it->second.volume().grid();
-    bytes = int64_t{4} * g.size(0) * g.size(1) * g.size(2);
+    bytes = static_cast<int64_t>(it->second.volume().uploaded_bytes());
     volumes_.erase(it);
     loaded_.erase(id);
+    for (auto r = recent_.begin(); r != recent_.end(); ++r) {
+      if (r->first == id) {
+        recent_.erase(r);
+        break;
+      }
+    }
     stored_bytes_ -= bytes;
   }
   // Rename first so that a crash never leaves a half-deleted volume that looks whole.

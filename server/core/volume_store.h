@@ -1,10 +1,12 @@
 // VolumeStore: the uploaded volumes of a replica under <data_dir>/volumes, by owner. Uploads are
 // streamed to a temp file, checked (size, SHA-256, grid, limits), decoded (RAW, or NIfTI / NRRD /
-// MetaImage with ITK) and committed atomically; voxels are loaded on demand and shared.
+// MetaImage with ITK) and committed atomically as uploaded; voxels are decoded on demand and
+// shared while in use.
 #ifndef DDM_SERVER_CORE_VOLUME_STORE_H_
 #define DDM_SERVER_CORE_VOLUME_STORE_H_
 
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <string>
@@ -91,6 +93,9 @@ class VolumeStore {
   mutable absl::Mutex mu_;
   std::map<std::string, ddm::storage::v1::StoredVolume> volumes_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, std::weak_ptr<const volume::Volume>> loaded_ ABSL_GUARDED_BY(mu_);
+  // The last decoded uploads, kept for the CreateSession that usually follows.
+  std::deque<std::pair<std::string, std::shared_ptr<const volume::Volume>>> recent_
+      ABSL_GUARDED_BY(mu_);
   int64_t stored_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Uploads being committed.
 };

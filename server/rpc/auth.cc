@@ -23,8 +23,8 @@ absl::StatusOr<TokenTable> TokenTable::Load(const std::string& path) {
     words >> token >> name;
     if (token.empty() || token[0] == '#') continue;
     if (token.size() < 16) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "--tokens_file ", path, ":", number, ": tokens must have at least 16 characters"));
+      return absl::InvalidArgumentError(absl::StrCat("--tokens_file ", path, ":", number,
+                                                     ": tokens must have at least 16 characters"));
     }
     if (name.empty()) name = absl::StrCat("token", number);
     if (!t.tokens_.emplace(token, name).second) {

@@ -29,9 +29,10 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
     if (!t.ok()) return t.status();
     tokens = *std::move(t);
   } else if (!IsLoopback(options.listen) && !options.allow_unauthenticated_remote) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--listen ", options.listen, " is not a loopback address and there is no "
-        "--tokens_file: give one, or --allow_unauthenticated_remote"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--listen ", options.listen,
+                     " is not a loopback address and there is no "
+                     "--tokens_file: give one, or --allow_unauthenticated_remote"));
   }
   std::shared_ptr<grpc::ServerCredentials> credentials;
   if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
@@ -39,9 +40,11 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
   }
   if (!options.tls_cert_file.empty()) {
     auto cert = ReadFile(options.tls_cert_file);
-    if (!cert.ok()) return absl::InvalidArgumentError(absl::StrCat("--tls_cert: ", cert.status().message()));
+    if (!cert.ok())
+      return absl::InvalidArgumentError(absl::StrCat("--tls_cert: ", cert.status().message()));
     auto key = ReadFile(options.tls_key_file);
-    if (!key.ok()) return absl::InvalidArgumentError(absl::StrCat("--tls_key: ", key.status().message()));
+    if (!key.ok())
+      return absl::InvalidArgumentError(absl::StrCat("--tls_key: ", key.status().message()));
     grpc::SslServerCredentialsOptions ssl;
     ssl.pem_key_cert_pairs.push_back({*key, *cert});
     credentials = grpc::SslServerCredentials(ssl);

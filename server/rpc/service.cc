@@ -29,7 +29,10 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
  public:
   UploadReactor(grpc::CallbackServerContext* context, SessionManager* manager, std::string owner,
                 Executor* executor, ddm::v1::Volume* response)
-      : context_(context), manager_(manager), owner_(std::move(owner)), executor_(executor),
+      : context_(context),
+        manager_(manager),
+        owner_(std::move(owner)),
+        executor_(executor),
         response_(response) {
     StartRead(&request_);
   }
@@ -203,7 +206,8 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   }
 
   Action WriteLocked(const SnapshotEntry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    const int64_t skipped = last_sent_ < 0 ? 0 : std::max<int64_t>(0, e.iteration() - last_sent_ - 1);
+    const int64_t skipped =
+        last_sent_ < 0 ? 0 : std::max<int64_t>(0, e.iteration() - last_sent_ - 1);
     SnapshotEntryToProto(e, session_->id(), options_, skipped, &message_);
     last_sent_ = e.iteration();
     sent_final_ = e.final;

@@ -21,8 +21,7 @@ using namespace ::ddm::server::testing;  // NOLINT
 
 class ServerProcess {
  public:
-  ServerProcess(const std::string& data_dir, const std::string& port_file)
-      : port_file_(port_file) {
+  ServerProcess(const std::string& data_dir, const std::string& port_file) : port_file_(port_file) {
     std::filesystem::remove(port_file);
     pid_ = fork();
     if (pid_ == 0) {

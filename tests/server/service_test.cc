@@ -10,10 +10,10 @@
 #include "ddm/engine/metrics.h"
 #include "ddm/volume/volume_io.h"
 #include "gmock/gmock.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc_test_util.h"
 #include "gtest/gtest.h"
 #include "server.h"
-#include "grpc/health/v1/health.grpc.pb.h"
 
 namespace ddm::server {
 namespace {
@@ -279,9 +279,8 @@ TEST_F(ServiceTest, BadSessionParametersNameTheField) {
   EXPECT_THAT(st.error_message(), HasSubstr("parameters.step"));
   st = create([](auto* r) { r->clear_seeds(); });
   EXPECT_THAT(st.error_message(), HasSubstr("seeds"));
-  st = create([](auto* r) {
-    r->mutable_parameters()->mutable_convergence()->set_max_iterations(1 << 30);
-  });
+  st = create(
+      [](auto* r) { r->mutable_parameters()->mutable_convergence()->set_max_iterations(1 << 30); });
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(st.error_message(), HasSubstr("parameters.convergence.max_iterations"));
 }
@@ -459,7 +458,8 @@ TEST_F(ServiceTest, EightConcurrentSessionsOnTwoWorkersAllFinish) {
   options_.manager.slice_seconds = 0.2;
   StartServer();
   std::vector<std::string> ids;
-  for (int i = 0; i < 8; ++i) ids.push_back(NewSession(32, nullptr, [](auto* r) { NeverConverges(r, 25); }));
+  for (int i = 0; i < 8; ++i)
+    ids.push_back(NewSession(32, nullptr, [](auto* r) { NeverConverges(r, 25); }));
   std::vector<StreamResult> results(8);
   std::vector<std::thread> threads;
   for (int i = 0; i < 8; ++i) threads.emplace_back([&, i] { results[i] = Evolve(ids[i]); });
@@ -529,8 +529,9 @@ TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
   const TestCertificate cert = MakeCertificate(dir_.string());
   ASSERT_FALSE(cert.cert_pem.empty()) << "openssl could not make a test certificate";
   const std::string tokens = (dir_ / "tokens").string();
-  ASSERT_TRUE(AtomicWriteFile(tokens, "# test tokens\nalice-token-0123456789 alice\n"
-                                      "bob-token-0123456789abc bob\n")
+  ASSERT_TRUE(AtomicWriteFile(tokens,
+                              "# test tokens\nalice-token-0123456789 alice\n"
+                              "bob-token-0123456789abc bob\n")
                   .ok());
   options_.tls_cert_file = cert.cert_file;
   options_.tls_key_file = cert.key_file;

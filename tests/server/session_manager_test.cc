@@ -23,9 +23,8 @@ class SessionManagerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = std::filesystem::path(::testing::TempDir()) /
-           ("ddm_manager_" + std::string(::testing::UnitTest::GetInstance()
-                                             ->current_test_info()
-                                             ->name()));
+           ("ddm_manager_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     std::filesystem::remove_all(dir_);
     options_.data_dir = dir_.string();
     options_.workers = 2;
@@ -40,10 +39,12 @@ class SessionManagerTest : public ::testing::Test {
 
   std::string Upload(SessionManager& m, const volume::Volume& v, const std::string& owner = "") {
     const std::string payload = Int16Payload(v);
-    auto up = m.volumes().BeginUpload(owner, RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload));
+    auto up =
+        m.volumes().BeginUpload(owner, RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload));
     EXPECT_TRUE(up.ok()) << up.status();
     for (size_t at = 0; at < payload.size(); at += VolumeStore::kMaxChunkBytes) {
-      EXPECT_TRUE((*up)->Append(absl::string_view(payload).substr(at, VolumeStore::kMaxChunkBytes)).ok());
+      EXPECT_TRUE(
+          (*up)->Append(absl::string_view(payload).substr(at, VolumeStore::kMaxChunkBytes)).ok());
     }
     auto vol = (*up)->Commit();
     EXPECT_TRUE(vol.ok()) << vol.status();
@@ -53,7 +54,8 @@ class SessionManagerTest : public ::testing::Test {
   std::string CreateSession(SessionManager& m, const std::string& volume_id,
                             const std::string& owner = "", int max_iterations = 0) {
     auto req = SeedRequest(volume_id, 21, 18, 20, 4);
-    if (max_iterations > 0) req.mutable_parameters()->mutable_convergence()->set_max_iterations(max_iterations);
+    if (max_iterations > 0)
+      req.mutable_parameters()->mutable_convergence()->set_max_iterations(max_iterations);
     auto spec = SpecFromRequest(req, options_.limits);
     EXPECT_TRUE(spec.ok()) << spec.status();
     auto s = m.Create(owner, *spec);
@@ -171,7 +173,7 @@ TEST_F(SessionManagerTest, OtherOwnersSeeNothing) {
 
 TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
   options_.limits.max_volume_dim = 64;
-  options_.limits.max_storage_bytes = 24 * 24 * 24 * 4 + 100;  // Room for one 24³ volume.
+  options_.limits.max_storage_bytes = 24 * 24 * 24 * 2 + 100;  // Room for one 24³ int16 volume.
   auto m = OpenManager();
   const volume::Volume v = SpherePhantom(24).image;
   const std::string payload = Int16Payload(v);
@@ -241,7 +243,8 @@ TEST_F(SessionManagerTest, SessionLimitAndIdleEviction) {
   EXPECT_THAT(third.status().message(), HasSubstr("max_sessions"));
   // Caps above the server's limits are refused at creation.
   auto req = SeedRequest(vid, 12, 12, 12, 3);
-  req.mutable_parameters()->mutable_convergence()->set_max_vertices(options_.limits.max_vertices + 1);
+  req.mutable_parameters()->mutable_convergence()->set_max_vertices(options_.limits.max_vertices +
+                                                                    1);
   auto over = SpecFromRequest(req, options_.limits);
   EXPECT_EQ(over.status().code(), absl::StatusCode::kResourceExhausted);
   EXPECT_THAT(over.status().message(), HasSubstr("parameters.convergence.max_vertices"));

@@ -16,9 +16,9 @@
 namespace ddm::engine {
 
 struct ModelState {
-  std::vector<uint64_t> ids;     // Interface vertex ids, ascending.
-  std::vector<Vec3> positions;   // Their positions, mm; parallel to `ids`.
-  std::vector<float> attributes; // attribute_dim floats per vertex, parallel to `ids`.
+  std::vector<uint64_t> ids;      // Interface vertex ids, ascending.
+  std::vector<Vec3> positions;    // Their positions, mm; parallel to `ids`.
+  std::vector<float> attributes;  // attribute_dim floats per vertex, parallel to `ids`.
   // The labelled (label > 0) cells as four indices into `positions`, and their labels. Every
   // other cell of the Delaunay triangulation of frame + positions is background.
   std::vector<std::array<uint32_t, 4>> cells;
@@ -32,8 +32,8 @@ enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMax
 
 struct SegmentationState {
   ModelState model;
-  int level = 0;      // Coarse-to-fine level.
-  int in_window = 0;  // Iterations into the current convergence window.
+  int level = 0;                                 // Coarse-to-fine level.
+  int in_window = 0;                             // Iterations into the current convergence window.
   std::vector<std::pair<uint64_t, Vec3>> moved;  // Summed displacement per id in the window, mm.
   std::vector<LabelStats> window_start;          // Per-label measurements at the window's start.
   std::vector<IntensityModel> models;            // Intensity models in use.
