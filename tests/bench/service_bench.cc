@@ -119,7 +119,7 @@ struct Evolved {
   int received = 0;
   int64_t iterations = 0;
   int64_t vertices = 0;
-  double first = 0, total = 0;  // s from the Evolve call.
+  double first = 0, first_iterated = 0, total = 0;  // s from the Evolve call.
   double bytes = 0;
 };
 
@@ -134,6 +134,7 @@ Evolved Evolve(Stub& stub, const std::string& id, bool stats_only = false) {
   ddm::v1::Snapshot s;
   while (reader->Read(&s)) {
     if (e.received++ == 0) e.first = Since(t0);
+    if (s.iteration() >= 1 && e.first_iterated == 0) e.first_iterated = Since(t0);
     e.iterations = s.iteration();
     e.vertices = s.num_vertices();
     e.bytes += static_cast<double>(s.ByteSizeLong());
@@ -200,7 +201,7 @@ int main(int argc, char** argv) {
   {
     const ddm::volume::Volume v = Sphere(128);
     const std::string vid = Upload(*stub, v);
-    std::vector<double> create, first;
+    std::vector<double> create, first, first_iterated;
     int64_t vertices = 0;
     for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
       const auto t0 = Clock::now();
@@ -208,13 +209,17 @@ int main(int argc, char** argv) {
       create.push_back(Since(t0));
       const Evolved e = Evolve(*stub, id);
       first.push_back(e.first);
+      first_iterated.push_back(e.first_iterated);
       vertices = e.vertices;
     }
     std::printf("## Time to first snapshot (128³ volume, one seed of 10 mm, h = 2 mm)\n\n");
-    std::printf("| CreateSession (s) | Evolve → first snapshot (s) | total (s) | vertices |\n");
-    std::printf("|---:|---:|---:|---:|\n");
-    std::printf("| %.3f | %.3f | %.3f | %ld |\n\n", Median(create), Median(first),
-                Median(create) + Median(first), static_cast<long>(vertices));
+    std::printf(
+        "| CreateSession (s) | Evolve → first snapshot, iteration 0 (s) | Evolve → "
+        "iteration 1 (s) | create + iteration 1 (s) | vertices |\n");
+    std::printf("|---:|---:|---:|---:|---:|\n");
+    std::printf("| %.3f | %.3f | %.3f | %.3f | %ld |\n\n", Median(create), Median(first),
+                Median(first_iterated), Median(create) + Median(first_iterated),
+                static_cast<long>(vertices));
     absl::StrAppendFormat(&json, ", \"first\": {\"create\": %.4f, \"first\": %.4f}", Median(create),
                           Median(first));
   }
@@ -227,6 +232,9 @@ int main(int argc, char** argv) {
     // The ball of radius 28.8 mm sampled at 0.78 mm: about 20k vertices.
     const std::string id = Create(*stub, vid, 47.5, 27, 0.78, 30);
     const Evolved e = Evolve(*stub, id);
+    // The same session streamed without meshes: what streaming full meshes costs the evolution.
+    const std::string quiet_id = Create(*stub, vid, 47.5, 27, 0.78, 30);
+    const Evolved quiet = Evolve(*stub, quiet_id, true);
     // Transport capacity: the full final snapshot fetched again and again.
     const int fetches = 20;
     double bytes = 0;
@@ -243,14 +251,17 @@ int main(int argc, char** argv) {
     }
     const double fetch = Since(t0);
     std::printf("## Streaming at ~20k vertices (96³ volume, h = 0.78 mm, 30 iterations)\n\n");
+    const double full_rate = e.iterations / e.total, quiet_rate = quiet.iterations / quiet.total;
     std::printf(
-        "| vertices | iterations | snapshots received | received/produced | "
-        "iterations/s | MB/snapshot | snapshot fetches/s (GetResult) | MB/s |\n");
-    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|\n");
-    std::printf("| %ld | %ld | %d | %.2f | %.2f | %.2f | %.1f | %.0f |\n\n",
+        "| vertices | iterations | snapshots received | received/produced | iterations/s, full "
+        "meshes | iterations/s, stats only | ratio | MB/snapshot | snapshot fetches/s "
+        "(GetResult) | MB/s |\n");
+    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    std::printf("| %ld | %ld | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f | %.0f |\n\n",
                 static_cast<long>(e.vertices), static_cast<long>(e.iterations), e.received,
-                static_cast<double>(e.received) / (e.iterations + 1), e.iterations / e.total,
-                e.bytes / e.received / 1e6, fetches / fetch, bytes / fetch / 1e6);
+                static_cast<double>(e.received) / (e.iterations + 1), full_rate, quiet_rate,
+                full_rate / quiet_rate, e.bytes / e.received / 1e6, fetches / fetch,
+                bytes / fetch / 1e6);
     absl::StrAppendFormat(&json,
                           ", \"stream\": {\"vertices\": %ld, \"iterations\": %ld, \"received\": "
                           "%d, \"seconds\": %.4f, \"fetches_per_s\": %.3f, \"mb_per_s\": %.2f}",
