@@ -59,8 +59,10 @@ ddm::v1::Session Session::Info() const {
   if (const auto latest = buffer_.Latest()) {
     out.set_stop_reason(latest->stop_reason);
     out.set_iteration(latest->iteration());
-    out.set_num_vertices(latest->snapshot->num_vertices);
-    for (const auto& l : latest->snapshot->labels) LabelStatsToProto(l, out.add_labels());
+    if (latest->snapshot) {
+      out.set_num_vertices(latest->snapshot->num_vertices);
+      for (const auto& l : latest->snapshot->labels) LabelStatsToProto(l, out.add_labels());
+    }
     out.set_elapsed_seconds(latest->elapsed_seconds);
     out.set_level(latest->level);
     out.set_level_edge_length(latest->level_edge_length);

@@ -517,6 +517,12 @@ absl::Status SessionManager::Recover() {
                                          options_.replica_id, nullptr);
       s->SetState(ddm::v1::SESSION_STATE_FAILED,
                   absl::StrCat("recovery after restart failed: ", session.status().ToString()));
+      // Watchers get a final (model-less) snapshot instead of waiting for one forever.
+      auto final = std::make_shared<SnapshotEntry>();
+      final->state = ddm::v1::SESSION_STATE_FAILED;
+      final->error = s->Info().error();
+      final->final = true;
+      s->buffer().Publish(std::move(final));
       session = s;
     }
     absl::MutexLock lock(&mu_);

@@ -100,6 +100,22 @@ TEST_F(ServiceTest, HealthIsServing) {
   EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
+TEST_F(ServiceTest, HealthTurnsNotServingWhileDraining) {
+  StartServer();
+  auto health = grpc::health::v1::Health::NewStub(grpc::CreateChannel(
+      absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext ctx;
+  auto watch = health->Watch(&ctx, {});
+  grpc::health::v1::HealthCheckResponse r;
+  ASSERT_TRUE(watch->Read(&r));
+  EXPECT_EQ(r.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  std::thread stop([&] { server_->Shutdown(); });
+  std::vector<int> seen;
+  while (watch->Read(&r)) seen.push_back(r.status());
+  stop.join();
+  EXPECT_THAT(seen, ::testing::Contains(grpc::health::v1::HealthCheckResponse::NOT_SERVING));
+}
+
 TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
   StartServer();
   // RAW int16, 168³ (9.5 MB), sent in 1 MiB chunks.
@@ -144,11 +160,30 @@ TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
     EXPECT_NEAR(frame->origin[a], p.frame.origin[a], 1e-4);
   }
   for (int a = 0; a < 9; ++a) EXPECT_NEAR(frame->direction[a], p.frame.direction[a], 1e-5);
-  // Both are listed.
+  // NRRD and MetaImage (.mha) files of the same volume decode to the same grid.
+  for (const auto& [ext, format] : {std::pair{".nrrd", ddm::v1::VOLUME_FORMAT_NRRD},
+                                    {".mha", ddm::v1::VOLUME_FORMAT_METAIMAGE}}) {
+    const std::string path = (dir_ / (std::string("oblique") + ext)).string();
+    ASSERT_TRUE(volume::WriteVolume(path, oblique.image).ok());
+    auto file = ReadFile(path);
+    ASSERT_TRUE(file.ok());
+    ddm::v1::UploadHeader fh;
+    fh.set_format(format);
+    fh.set_total_bytes(file->size());
+    fh.set_sha256(Sha256::Of(*file));
+    auto r = UploadPayload(*stub_, fh, *file);
+    ASSERT_TRUE(r.status.ok()) << ext << ": " << r.status.error_message();
+    auto g = VolumeStore::FrameFromGrid(r.volume.grid(), "grid");
+    ASSERT_TRUE(g.ok());
+    EXPECT_EQ(g->size, p.frame.size) << ext;
+    EXPECT_NEAR(g->spacing[2], 2.5, 1e-5) << ext;
+    EXPECT_NEAR(g->direction[2], p.frame.direction[2], 1e-5) << ext;
+  }
+  // All four are listed.
   grpc::ClientContext ctx;
   ddm::v1::ListVolumesResponse list;
   ASSERT_TRUE(stub_->ListVolumes(&ctx, {}, &list).ok());
-  EXPECT_EQ(list.volumes_size(), 2);
+  EXPECT_EQ(list.volumes_size(), 4);
   EXPECT_EQ(list.replica_id(), "r0");
 }
 

@@ -301,5 +301,35 @@ TEST_F(SessionManagerTest, RestartResumesExactlyFromTheCheckpoint) {
   EXPECT_NEAR(last->snapshot->labels[0].volume, reference_last->snapshot->labels[0].volume, 1e-9);
 }
 
+TEST_F(SessionManagerTest, SessionThatCannotBeRecoveredIsListedAsFailed) {
+  std::string sid, vid;
+  {
+    auto m = OpenManager();
+    vid = Upload(*m, SpherePhantom(24).image);
+    auto spec = SpecFromRequest(SeedRequest(vid, 12, 12, 12, 3), options_.limits);
+    ASSERT_TRUE(spec.ok());
+    auto s = m->Create("", *spec);
+    ASSERT_TRUE(s.ok());
+    sid = s->session_id();
+    ASSERT_TRUE(m->Start("", sid).ok());
+  }
+  // The volume's payload is lost while the server is down.
+  for (const auto& f : std::filesystem::directory_iterator(dir_ / "volumes" / vid)) {
+    if (f.path().filename().string().rfind("payload", 0) == 0) std::filesystem::remove(f.path());
+  }
+  auto m = OpenManager();
+  auto s = m->Find("", sid);
+  ASSERT_TRUE(s.ok());
+  const ddm::v1::Session info = (*s)->Info();
+  EXPECT_EQ(info.state(), ddm::v1::SESSION_STATE_FAILED);
+  EXPECT_THAT(info.error(), HasSubstr("recovery after restart failed"));
+  // Watchers are not left waiting, results say why there are none, deleting works.
+  auto last = (*s)->buffer().WaitFor(0, absl::Seconds(5));
+  ASSERT_NE(last, nullptr);
+  EXPECT_TRUE(last->final);
+  EXPECT_EQ(m->Result("", sid, true).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_TRUE(m->Delete("", sid).ok());
+}
+
 }  // namespace
 }  // namespace ddm::server
