@@ -325,9 +325,9 @@ grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* SegmentationServiceImpl::
   return new UploadReactor(context, manager_.load(), *owner, &executor_, response);
 }
 
-grpc::ServerUnaryReactor* SegmentationServiceImpl::ListVolumes(
-    grpc::CallbackServerContext* context, const ddm::v1::ListVolumesRequest*,
-    ddm::v1::ListVolumesResponse* response) {
+grpc::ServerUnaryReactor* SegmentationServiceImpl::Unary(
+    grpc::CallbackServerContext* context, bool slow,
+    std::function<absl::Status(SessionManager&, const std::string&)> work) {
   auto* reactor = context->DefaultReactor();
   auto owner = Owner(context);
   if (!owner.ok()) {
@@ -335,50 +335,46 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::ListVolumes(
     return reactor;
   }
   SessionManager* m = manager_.load();
-  for (auto& v : m->volumes().List(*owner)) *response->add_volumes() = std::move(v);
-  response->set_replica_id(m->options().replica_id);
-  reactor->Finish(grpc::Status::OK);
+  if (!slow) {
+    reactor->Finish(ToGrpcStatus(work(*m, *owner)));
+  } else {
+    executor_.Submit([reactor, m, owner = *owner, work = std::move(work)] {
+      reactor->Finish(ToGrpcStatus(work(*m, owner)));
+    });
+  }
   return reactor;
+}
+
+grpc::ServerUnaryReactor* SegmentationServiceImpl::ListVolumes(
+    grpc::CallbackServerContext* context, const ddm::v1::ListVolumesRequest*,
+    ddm::v1::ListVolumesResponse* response) {
+  return Unary(context, false, [response](SessionManager& m, const std::string& owner) {
+    for (auto& v : m.volumes().List(owner)) *response->add_volumes() = std::move(v);
+    response->set_replica_id(m.options().replica_id);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::DeleteVolume(
     grpc::CallbackServerContext* context, const ddm::v1::DeleteVolumeRequest* request,
     ddm::v1::DeleteVolumeResponse*) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  if (!owner.ok()) {
-    reactor->Finish(ToGrpcStatus(owner.status()));
-    return reactor;
-  }
-  SessionManager* m = manager_.load();
-  executor_.Submit([=, owner = *owner, id = request->volume_id()] {
-    reactor->Finish(ToGrpcStatus(m->DeleteVolume(owner, id)));
-  });
-  return reactor;
+  return Unary(context, true,
+               [id = request->volume_id()](SessionManager& m, const std::string& owner) {
+                 return m.DeleteVolume(owner, id);
+               });
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::CreateSession(
     grpc::CallbackServerContext* context, const ddm::v1::CreateSessionRequest* request,
     ddm::v1::Session* response) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  if (!owner.ok()) {
-    reactor->Finish(ToGrpcStatus(owner.status()));
-    return reactor;
-  }
-  SessionManager* m = manager_.load();
-  auto spec = SpecFromRequest(*request, m->options().limits);
-  if (!spec.ok()) {
-    reactor->Finish(ToGrpcStatus(spec.status()));
-    return reactor;
-  }
   // Building the model (smoothing, seeding, the first triangulation) is slow.
-  executor_.Submit([=, owner = *owner, spec = *std::move(spec)]() mutable {
-    auto session = m->Create(owner, std::move(spec));
+  return Unary(context, true, [request, response](SessionManager& m, const std::string& owner) {
+    auto spec = SpecFromRequest(*request, m.options().limits);
+    if (!spec.ok()) return spec.status();
+    auto session = m.Create(owner, *std::move(spec));
     if (session.ok()) *response = *std::move(session);
-    reactor->Finish(ToGrpcStatus(session.status()));
+    return session.status();
   });
-  return reactor;
 }
 
 grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::Stream(
@@ -414,65 +410,41 @@ grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::WatchSession(
 grpc::ServerUnaryReactor* SegmentationServiceImpl::GetSession(
     grpc::CallbackServerContext* context, const ddm::v1::GetSessionRequest* request,
     ddm::v1::Session* response) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  absl::Status status = owner.status();
-  if (status.ok()) {
-    auto session = manager_.load()->Find(*owner, request->session_id());
-    status = session.status();
-    if (status.ok()) *response = (*session)->Info();
-  }
-  reactor->Finish(ToGrpcStatus(status));
-  return reactor;
+  return Unary(context, false, [request, response](SessionManager& m, const std::string& owner) {
+    auto session = m.Find(owner, request->session_id());
+    if (session.ok()) *response = (*session)->Info();
+    return session.status();
+  });
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::ListSessions(
     grpc::CallbackServerContext* context, const ddm::v1::ListSessionsRequest*,
     ddm::v1::ListSessionsResponse* response) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  if (owner.ok()) {
-    SessionManager* m = manager_.load();
-    for (auto& s : m->List(*owner)) *response->add_sessions() = std::move(s);
-    response->set_replica_id(m->options().replica_id);
-  }
-  reactor->Finish(ToGrpcStatus(owner.status()));
-  return reactor;
+  return Unary(context, false, [response](SessionManager& m, const std::string& owner) {
+    for (auto& s : m.List(owner)) *response->add_sessions() = std::move(s);
+    response->set_replica_id(m.options().replica_id);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::CancelSession(
     grpc::CallbackServerContext* context, const ddm::v1::CancelSessionRequest* request,
     ddm::v1::Session* response) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  if (!owner.ok()) {
-    reactor->Finish(ToGrpcStatus(owner.status()));
-    return reactor;
-  }
-  SessionManager* m = manager_.load();
   // Waits for the session's current iteration to end.
-  executor_.Submit([=, owner = *owner, id = request->session_id()] {
-    auto session = m->Cancel(owner, id);
+  return Unary(context, true, [request, response](SessionManager& m, const std::string& owner) {
+    auto session = m.Cancel(owner, request->session_id());
     if (session.ok()) *response = *std::move(session);
-    reactor->Finish(ToGrpcStatus(session.status()));
+    return session.status();
   });
-  return reactor;
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::DeleteSession(
     grpc::CallbackServerContext* context, const ddm::v1::DeleteSessionRequest* request,
     ddm::v1::DeleteSessionResponse*) {
-  auto* reactor = context->DefaultReactor();
-  auto owner = Owner(context);
-  if (!owner.ok()) {
-    reactor->Finish(ToGrpcStatus(owner.status()));
-    return reactor;
-  }
-  SessionManager* m = manager_.load();
-  executor_.Submit([=, owner = *owner, id = request->session_id()] {
-    reactor->Finish(ToGrpcStatus(m->Delete(owner, id)));
-  });
-  return reactor;
+  return Unary(context, true,
+               [id = request->session_id()](SessionManager& m, const std::string& owner) {
+                 return m.Delete(owner, id);
+               });
 }
 
 grpc::ServerWriteReactor<ddm::v1::ResultChunk>* SegmentationServiceImpl::GetResult(

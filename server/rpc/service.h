@@ -5,6 +5,7 @@
 #define DDM_SERVER_RPC_SERVICE_H_
 
 #include <atomic>
+#include <functional>
 #include <memory>
 
 #include "auth.h"
@@ -55,6 +56,11 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
  private:
   // The manager and the caller's owner name, or the status to answer.
   absl::StatusOr<std::string> Owner(grpc::CallbackServerContext* context) const;
+  // A unary call: authenticates, then runs `work` on the reactor thread (quick calls) or on the
+  // executor (`slow`), and finishes with its status.
+  grpc::ServerUnaryReactor* Unary(
+      grpc::CallbackServerContext* context, bool slow,
+      std::function<absl::Status(SessionManager&, const std::string&)> work);
   grpc::ServerWriteReactor<ddm::v1::Snapshot>* Stream(grpc::CallbackServerContext* context,
                                                       const std::string& session_id, bool start,
                                                       int64_t from_iteration,

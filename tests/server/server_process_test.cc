@@ -61,11 +61,7 @@ class ServerProcess {
 class ServerProcessTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(::testing::TempDir()) /
-           ("ddm_process_" +
-            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = ::ddm::server::testing::FreshTestDir("ddm_process_");
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::unique_ptr<ServerProcess> Launch() {

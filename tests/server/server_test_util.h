@@ -3,14 +3,25 @@
 #define DDM_TESTS_SERVER_SERVER_TEST_UTIL_H_
 
 #include <cstring>
+#include <filesystem>
 #include <string>
 
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/phantoms.h"
+#include "gtest/gtest.h"
 #include "sha256.h"
 #include "volume_store.h"
 
 namespace ddm::server::testing {
+
+// A fresh, empty directory for the running test: <tmp>/<prefix><test name>.
+inline std::filesystem::path FreshTestDir(const std::string& prefix) {
+  const auto dir = std::filesystem::path(::testing::TempDir()) /
+                   (prefix + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
 
 // A sphere phantom on an n³ grid of 1 mm voxels (ball radius 0.3 n, centre n/2 - 0.5).
 inline volume::Phantom SpherePhantom(int n, uint64_t seed = 1) {

@@ -24,11 +24,7 @@ using namespace ::ddm::server::testing;  // NOLINT
 class ServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(::testing::TempDir()) /
-           ("ddm_service_" +
-            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    dir_ = ::ddm::server::testing::FreshTestDir("ddm_service_");
     options_.listen = "127.0.0.1:0";
     options_.manager.data_dir = (dir_ / "data").string();
     options_.manager.workers = 2;

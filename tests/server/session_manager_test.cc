@@ -22,10 +22,7 @@ using testing::SpherePhantom;
 class SessionManagerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::path(::testing::TempDir()) /
-           ("ddm_manager_" +
-            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    std::filesystem::remove_all(dir_);
+    dir_ = ::ddm::server::testing::FreshTestDir("ddm_manager_");
     options_.data_dir = dir_.string();
     options_.workers = 2;
   }
