@@ -245,11 +245,7 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
   if (was_waiting || state == ddm::v1::SESSION_STATE_CREATED) {
     // Not on a worker: end it here.
     (*s)->SetState(ddm::v1::SESSION_STATE_CANCELLED);
-    {
-      absl::MutexLock lock(&(*s)->engine_mu_);
-      if ((*s)->segmentation_) (*s)->PublishLocked(true);
-    }
-    Checkpoint(**s).IgnoreError();
+    End(**s);
     return (*s)->Info();
   }
   // On a worker: it stops after the current iteration.
@@ -377,12 +373,7 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
     }
     if (s->cancel_) {
       s->SetState(ddm::v1::SESSION_STATE_CANCELLED);
-      {
-        absl::MutexLock lock(&s->engine_mu_);
-        s->PublishLocked(true);
-      }
-      Checkpoint(*s).IgnoreError();
-      return;
+      return End(*s);
     }
     if (others_wait && absl::Now() - start > absl::Seconds(options_.slice_seconds)) {
       s->SetState(ddm::v1::SESSION_STATE_QUEUED);
@@ -402,12 +393,19 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
         s->SetState(ddm::v1::SESSION_STATE_FINISHED);
         ended = true;
       }
-      s->PublishLocked(ended);
+      if (!ended) s->PublishLocked(false);
       iteration = s->segmentation_->model().iteration();
     }
-    if (ended || iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
-    if (ended) return;
+    if (ended) return End(*s);
+    if (iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
   }
+}
+
+void SessionManager::End(Session& s) {
+  // Durable first: a client that sees the final snapshot can count on the result surviving.
+  Checkpoint(s).IgnoreError();
+  absl::MutexLock lock(&s.engine_mu_);
+  if (s.segmentation_) s.PublishLocked(true);
 }
 
 void SessionManager::JanitorLoop() {

@@ -86,6 +86,8 @@ class SessionManager {
                                                  SessionSpec spec, int64_t created_unix_ms);
   absl::Status Checkpoint(Session& s);
   void Enqueue(std::shared_ptr<Session> s);
+  // A session that reached an end state (already set): final checkpoint, then the final snapshot.
+  void End(Session& s);
   void WorkerLoop();
   void JanitorLoop();
   // Runs `s` until it ends, is cancelled, the manager stops, or its slice ends with others
