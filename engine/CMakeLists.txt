@@ -1,6 +1,7 @@
 # ddm::engine: the Delaunay deformable model. CGAL is used only inside src/ (compile firewall);
 # the public headers in include/ are plain value types. ddm::volume (volume/) is the ITK side.
 add_subdirectory(volume)
+add_subdirectory(mesh_io)
 add_library(ddm_engine
   src/deformable_model.cc
   src/image_forces.cc
@@ -11,7 +12,6 @@ add_library(ddm_engine
   src/segmentation.cc
   src/sizing_field.cc
   src/velocity_fields.cc
-  src/vtk_writer.cc
 )
 add_library(ddm::engine ALIAS ddm_engine)
 target_include_directories(ddm_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
@@ -23,4 +23,4 @@ target_compile_options(ddm_engine PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # The engine demo: evolves a sample under an analytic field and writes a ParaView series.
 add_executable(ddm_engine_demo tools/engine_demo.cc)
-target_link_libraries(ddm_engine_demo PRIVATE ddm::engine absl::flags absl::flags_parse)
+target_link_libraries(ddm_engine_demo PRIVATE ddm::engine ddm::mesh_io absl::flags absl::flags_parse)

@@ -18,7 +18,7 @@
 #include "ddm/engine/metrics.h"
 #include "ddm/engine/segmentation.h"
 #include "ddm/engine/velocity_fields.h"
-#include "ddm/engine/vtk_writer.h"
+#include "ddm/mesh_io/mesh_writers.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
 
@@ -75,12 +75,12 @@ int RunTori(const std::filesystem::path& out, int every) {
     std::fprintf(stderr, "ddm_engine_demo: %s\n", seg.status().ToString().c_str());
     return 1;
   }
-  std::vector<ddm::engine::PvdEntry> series;
+  std::vector<ddm::mesh_io::PvdEntry> series;
   auto write = [&](const ddm::engine::InterfaceMesh& mesh, int64_t iteration) {
     const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", iteration);
-    if (!ddm::engine::WriteVtp((out / name).string(), mesh).ok()) return false;
+    if (!ddm::mesh_io::WriteVtp((out / name).string(), mesh).ok()) return false;
     series.push_back({static_cast<double>(iteration), name});
-    return ddm::engine::WritePvd((out / "evolution.pvd").string(), series).ok();
+    return ddm::mesh_io::WritePvd((out / "evolution.pvd").string(), series).ok();
   };
   if (!write((*seg)->model().mesh(), 0)) return 1;
   absl::StatusOr<ddm::engine::StopReason> reason = (*seg)->Run([&](const ddm::engine::Snapshot& s) {
@@ -156,10 +156,10 @@ int Run() {
     std::fprintf(stderr, "ddm_engine_demo: %s\n", model.status().ToString().c_str());
     return 1;
   }
-  std::vector<ddm::engine::PvdEntry> series;
+  std::vector<ddm::mesh_io::PvdEntry> series;
   auto write = [&](const ddm::engine::DeformableModel& m) -> bool {
     const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", m.iteration());
-    const absl::Status st = ddm::engine::WriteVtp((out / name).string(), m.mesh());
+    const absl::Status st = ddm::mesh_io::WriteVtp((out / name).string(), m.mesh());
     if (!st.ok()) {
       std::fprintf(stderr, "ddm_engine_demo: %s\n", st.ToString().c_str());
       return false;
@@ -167,7 +167,7 @@ int Run() {
     series.push_back({m.time(), name});
     std::printf("wrote %s: %zu points, %zu triangles\n", name.c_str(), m.mesh().num_vertices(),
                 m.mesh().num_triangles());
-    return ddm::engine::WritePvd((out / "evolution.pvd").string(), series).ok();
+    return ddm::mesh_io::WritePvd((out / "evolution.pvd").string(), series).ok();
   };
   if (!write(**model)) return 1;
   for (int i = 1; i <= steps; ++i) {

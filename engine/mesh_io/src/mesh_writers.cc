@@ -1,0 +1,172 @@
+// Mesh writers: VTK XML PolyData (ASCII), ParaView collections, binary STL and PLY, OBJ.
+#include "ddm/mesh_io/mesh_writers.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <array>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+
+namespace ddm::mesh_io {
+namespace {
+
+using engine::Vec3;
+
+template <typename T>
+void Put(std::ofstream& out, T v) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  out.write(b, sizeof(T));
+}
+
+absl::Status Commit(std::ofstream& out, const std::string& tmp, const std::string& path) {
+  out.close();
+  if (!out) return absl::InternalError(absl::StrCat("cannot write ", tmp));
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    return absl::InternalError(absl::StrCat("cannot rename ", tmp, " to ", path));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp);
+  if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
+  out.precision(9);
+  out << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n"
+      << "<PolyData>\n"
+      << "<Piece NumberOfPoints=\"" << mesh.num_vertices() << "\" NumberOfPolys=\""
+      << mesh.num_triangles() << "\">\n";
+  out << "<PointData Scalars=\"vertex_id\">\n"
+      << "<DataArray type=\"UInt64\" Name=\"vertex_id\" format=\"ascii\">\n";
+  for (const uint64_t id : mesh.ids) out << id << '\n';
+  out << "</DataArray>\n</PointData>\n";
+  out << "<CellData Scalars=\"back_label\">\n"
+      << "<DataArray type=\"Int32\" Name=\"front_label\" format=\"ascii\">\n";
+  for (const auto& l : mesh.triangle_labels) out << l[0] << '\n';
+  out << "</DataArray>\n<DataArray type=\"Int32\" Name=\"back_label\" format=\"ascii\">\n";
+  for (const auto& l : mesh.triangle_labels) out << l[1] << '\n';
+  out << "</DataArray>\n</CellData>\n";
+  out << "<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n";
+  for (const Vec3& p : mesh.positions) out << p.x << ' ' << p.y << ' ' << p.z << '\n';
+  out << "</DataArray>\n</Points>\n";
+  out << "<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n";
+  for (const auto& t : mesh.triangles) out << t[0] << ' ' << t[1] << ' ' << t[2] << '\n';
+  out << "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
+  for (size_t i = 1; i <= mesh.num_triangles(); ++i) out << 3 * i << '\n';
+  out << "</DataArray>\n</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
+  return Commit(out, tmp, path);
+}
+
+absl::Status WritePvd(const std::string& path, const std::vector<PvdEntry>& entries) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp);
+  if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
+  out.precision(12);
+  out << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
+      << "<Collection>\n";
+  for (const PvdEntry& e : entries) {
+    out << "<DataSet timestep=\"" << e.time << "\" group=\"\" part=\"0\" file=\"" << e.file
+        << "\"/>\n";
+  }
+  out << "</Collection>\n</VTKFile>\n";
+  return Commit(out, tmp, path);
+}
+
+std::vector<int32_t> MeshLabels(const InterfaceMesh& mesh) {
+  std::set<int32_t> labels;
+  for (const auto& l : mesh.triangle_labels) {
+    for (const int32_t v : l) {
+      if (v > 0) labels.insert(v);
+    }
+  }
+  return {labels.begin(), labels.end()};
+}
+
+absl::Status WriteStl(const std::string& path, const InterfaceMesh& mesh, int32_t label) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp, std::ios::binary);
+  if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
+  char header[80] = {};
+  std::snprintf(header, sizeof(header), "ddm: boundary of label %d, mm", label);
+  out.write(header, 80);
+  uint32_t count = 0;
+  for (const auto& l : mesh.triangle_labels) count += (l[0] == label) != (l[1] == label);
+  Put(out, count);
+  for (size_t t = 0; t < mesh.num_triangles(); ++t) {
+    const auto& l = mesh.triangle_labels[t];
+    if ((l[0] == label) == (l[1] == label)) continue;
+    // The normal points into the front label: out of `label` when it is the back one.
+    std::array<uint32_t, 3> v = mesh.triangles[t];
+    if (l[0] == label) std::swap(v[1], v[2]);
+    const Vec3 a = mesh.positions[v[0]], b = mesh.positions[v[1]], c = mesh.positions[v[2]];
+    Vec3 n = engine::Cross(b - a, c - a);
+    const double len = engine::Norm(n);
+    if (len > 0) n = n * (1 / len);
+    for (const double x : {n.x, n.y, n.z}) Put(out, static_cast<float>(x));
+    for (const Vec3& p : {a, b, c}) {
+      for (const double x : {p.x, p.y, p.z}) Put(out, static_cast<float>(x));
+    }
+    Put(out, uint16_t{0});
+  }
+  return Commit(out, tmp, path);
+}
+
+absl::Status WritePly(const std::string& path, const InterfaceMesh& mesh) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp, std::ios::binary);
+  if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
+  out << "ply\nformat binary_little_endian 1.0\ncomment ddm interface mesh, mm\n"
+      << "element vertex " << mesh.num_vertices() << "\n"
+      << "property float x\nproperty float y\nproperty float z\n"
+      << "property uint vertex_id\nproperty uint vertex_id_high\n"
+      << "element face " << mesh.num_triangles() << "\n"
+      << "property list uchar int vertex_indices\n"
+      << "property int front_label\nproperty int back_label\nend_header\n";
+  for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+    const Vec3& p = mesh.positions[i];
+    for (const double x : {p.x, p.y, p.z}) Put(out, static_cast<float>(x));
+    Put(out, static_cast<uint32_t>(mesh.ids[i] & 0xffffffffu));
+    Put(out, static_cast<uint32_t>(mesh.ids[i] >> 32));
+  }
+  for (size_t t = 0; t < mesh.num_triangles(); ++t) {
+    Put(out, uint8_t{3});
+    for (const uint32_t v : mesh.triangles[t]) Put(out, static_cast<int32_t>(v));
+    Put(out, mesh.triangle_labels[t][0]);
+    Put(out, mesh.triangle_labels[t][1]);
+  }
+  return Commit(out, tmp, path);
+}
+
+absl::Status WriteObj(const std::string& path, const InterfaceMesh& mesh) {
+  const std::string tmp = path + ".tmp";
+  std::ofstream out(tmp);
+  if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
+  out.precision(9);
+  out << "# ddm interface mesh, mm; one group per (front, back) label pair\n";
+  for (const Vec3& p : mesh.positions) out << "v " << p.x << ' ' << p.y << ' ' << p.z << '\n';
+  std::vector<size_t> order(mesh.num_triangles());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return mesh.triangle_labels[a] < mesh.triangle_labels[b];
+  });
+  std::array<int32_t, 2> group = {-1, -1};
+  for (const size_t t : order) {
+    if (mesh.triangle_labels[t] != group) {
+      group = mesh.triangle_labels[t];
+      out << "g labels_" << group[0] << '_' << group[1] << '\n';
+    }
+    const auto& v = mesh.triangles[t];
+    out << "f " << v[0] + 1 << ' ' << v[1] + 1 << ' ' << v[2] + 1 << '\n';
+  }
+  return Commit(out, tmp, path);
+}
+
+}  // namespace ddm::mesh_io
