@@ -19,7 +19,8 @@ find_package(absl CONFIG REQUIRED)
 find_package(CGAL CONFIG REQUIRED)
 # ITK for images (readers, writers, filters); its config needs the C language enabled.
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
-                                         ITKIOGDCM ITKSmoothing ITKImageGradient ITKLevelSets)
+                                         ITKIOGDCM ITKIOPNG ITKSmoothing ITKImageGradient
+                                         ITKLevelSets)
 
 # gRPC and Protobuf for the wire (server/, client/); OpenSSL for SHA-256 of payloads.
 find_package(Protobuf REQUIRED)
@@ -30,6 +31,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(engine)
 add_subdirectory(proto)
 add_subdirectory(server)
+add_subdirectory(client)
 
 if(DDM_BUILD_TESTS)
   enable_testing()

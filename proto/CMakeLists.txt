@@ -26,3 +26,9 @@ add_library(ddm_proto ${DDM_PROTO_SOURCES})
 add_library(ddm::proto ALIAS ddm_proto)
 target_include_directories(ddm_proto PUBLIC ${DDM_PROTO_OUT})
 target_link_libraries(ddm_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# The wire's checksum (SHA-256 over OpenSSL), shared by the server and the client.
+add_library(ddm_wire wire/src/sha256.cc)
+add_library(ddm::wire ALIAS ddm_wire)
+target_include_directories(ddm_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/wire/include)
+target_link_libraries(ddm_wire PUBLIC absl::strings PRIVATE OpenSSL::Crypto)

@@ -6,16 +6,15 @@ add_library(ddm_server_core
   core/proto_convert.cc
   core/session.cc
   core/session_manager.cc
-  core/sha256.cc
   core/snapshot_buffer.cc
   core/volume_store.cc
 )
 add_library(ddm::server_core ALIAS ddm_server_core)
 target_include_directories(ddm_server_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
 target_link_libraries(ddm_server_core
-  PUBLIC ddm::engine ddm::proto absl::status absl::statusor absl::synchronization absl::time
+  PUBLIC ddm::engine ddm::proto ddm::wire absl::status absl::statusor absl::synchronization absl::time
          absl::strings absl::flat_hash_map Threads::Threads
-  PRIVATE OpenSSL::Crypto)
+)
 target_compile_options(ddm_server_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 add_library(ddm_server_rpc

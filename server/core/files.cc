@@ -33,7 +33,8 @@ absl::Status SyncPath(const std::string& path) {
 
 absl::Status AtomicRename(const std::string& from, const std::string& to) {
   if (::rename(from.c_str(), to.c_str()) != 0) return Errno("rename to", to);
-  return SyncPath(fs::path(to).parent_path().string());
+  const fs::path parent = fs::path(to).parent_path();
+  return SyncPath(parent.empty() ? "." : parent.string());
 }
 
 absl::Status AtomicWriteFile(const std::string& path, absl::string_view data) {

@@ -292,8 +292,8 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
   const std::string digest = hash_.Finish();
   if (digest != header_.sha256()) {
     return absl::InvalidArgumentError(absl::StrCat("header.sha256: the payload's SHA-256 is ",
-                                                   ToHex(digest), ", the header says ",
-                                                   ToHex(header_.sha256())));
+                                                   wire::ToHex(digest), ", the header says ",
+                                                   wire::ToHex(header_.sha256())));
   }
   if (::fsync(fd_) != 0) {
     return absl::InternalError(absl::StrCat("fsync of the upload: ", std::strerror(errno)));

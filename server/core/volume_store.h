@@ -20,7 +20,7 @@
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/image.h"
 #include "server_limits.h"
-#include "sha256.h"
+#include "ddm/wire/sha256.h"
 
 namespace ddm::server {
 
@@ -49,7 +49,7 @@ class Upload {
   std::string path_;  // The temp file.
   int fd_ = -1;
   uint64_t bytes_ = 0;
-  Sha256 hash_;
+  wire::Sha256 hash_;
 };
 
 class VolumeStore {

@@ -7,7 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "proto_convert.h"
-#include "sha256.h"
+#include "ddm/wire/sha256.h"
 #include "status_map.h"
 
 namespace ddm::server {
@@ -280,7 +280,7 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
                         : bytes == 2 ? ddm::v1::PIXEL_TYPE_UINT16
                                      : ddm::v1::PIXEL_TYPE_INT32);
       h->set_total_bytes(payload.size());
-      h->set_sha256(Sha256::Of(payload));
+      h->set_sha256(wire::Sha256::Of(payload));
       for (size_t at = 0; at < payload.size(); at += VolumeStore::kMaxChunkBytes) {
         chunks_.emplace_back().set_labels_chunk(payload.substr(at, VolumeStore::kMaxChunkBytes));
       }

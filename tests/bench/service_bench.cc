@@ -25,7 +25,7 @@
 #include "ddm/v1/segmentation.grpc.pb.h"
 #include "ddm/volume/phantoms.h"
 #include "server.h"
-#include "sha256.h"
+#include "ddm/wire/sha256.h"
 #include "volume_store.h"
 
 ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
@@ -72,7 +72,7 @@ std::string Upload(Stub& stub, const ddm::volume::Volume& v) {
   *h.mutable_grid() = ddm::server::VolumeStore::GridFromFrame(v.frame);
   h.set_pixel_type(ddm::v1::PIXEL_TYPE_INT16);
   h.set_total_bytes(payload.size());
-  h.set_sha256(ddm::server::Sha256::Of(payload));
+  h.set_sha256(ddm::wire::Sha256::Of(payload));
   grpc::ClientContext ctx;
   ddm::v1::Volume out;
   auto w = stub.UploadVolume(&ctx, &out);

@@ -9,7 +9,7 @@
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/phantoms.h"
 #include "gtest/gtest.h"
-#include "sha256.h"
+#include "ddm/wire/sha256.h"
 #include "volume_store.h"
 
 namespace ddm::server::testing {
@@ -48,7 +48,7 @@ inline ddm::v1::UploadHeader RawHeader(const volume::ImageFrame& frame, ddm::v1:
   *h.mutable_grid() = VolumeStore::GridFromFrame(frame);
   h.set_pixel_type(type);
   h.set_total_bytes(payload.size());
-  h.set_sha256(Sha256::Of(payload));
+  h.set_sha256(wire::Sha256::Of(payload));
   h.set_name("phantom");
   return h;
 }

@@ -145,7 +145,7 @@ TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
   ddm::v1::UploadHeader h;
   h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
   h.set_total_bytes(bytes->size());
-  h.set_sha256(Sha256::Of(*bytes));
+  h.set_sha256(wire::Sha256::Of(*bytes));
   auto nii = UploadPayload(*stub_, h, *bytes);
   ASSERT_TRUE(nii.status.ok()) << nii.status.error_message();
   auto frame = VolumeStore::FrameFromGrid(nii.volume.grid(), "grid");
@@ -166,7 +166,7 @@ TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
     ddm::v1::UploadHeader fh;
     fh.set_format(format);
     fh.set_total_bytes(file->size());
-    fh.set_sha256(Sha256::Of(*file));
+    fh.set_sha256(wire::Sha256::Of(*file));
     auto r = UploadPayload(*stub_, fh, *file);
     ASSERT_TRUE(r.status.ok()) << ext << ": " << r.status.error_message();
     auto g = VolumeStore::FrameFromGrid(r.volume.grid(), "grid");
@@ -201,7 +201,7 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   expect(good, payload.substr(0, payload.size() - 2), grpc::StatusCode::INVALID_ARGUMENT,
          "header.total_bytes");
   h = good;
-  h.set_sha256(Sha256::Of("something else"));
+  h.set_sha256(wire::Sha256::Of("something else"));
   expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.sha256");
   h = good;
   h.mutable_grid()->set_size(0, -3);
@@ -219,7 +219,7 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   h = ddm::v1::UploadHeader();
   h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
   h.set_total_bytes(payload.size());
-  h.set_sha256(Sha256::Of(payload));
+  h.set_sha256(wire::Sha256::Of(payload));
   expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "not a readable VOLUME_FORMAT_NIFTI");
   // Over the server's max_volume_bytes (1 MiB): 64³ int16 is 512 KiB, 96³ is 1.7 MiB.
   const volume::Volume large = SpherePhantom(96).image;
@@ -355,7 +355,7 @@ TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
   EXPECT_EQ(result.mesh().SerializeAsString(), last.mesh().SerializeAsString());
   ASSERT_EQ(header.pixel_type(), ddm::v1::PIXEL_TYPE_UINT8);
   EXPECT_EQ(labels.size(), header.total_bytes());
-  EXPECT_EQ(Sha256::Of(labels), header.sha256());
+  EXPECT_EQ(wire::Sha256::Of(labels), header.sha256());
   auto frame = VolumeStore::FrameFromGrid(header.grid(), "grid");
   ASSERT_TRUE(frame.ok());
   EXPECT_TRUE(frame->SameGrid(ph.truth.frame));

@@ -151,14 +151,26 @@ absl::Status WriteAs(const std::string& path, const Image<T>& image) {
     return absl::InvalidArgumentError(absl::StrCat(
         "image has ", image.voxels.size(), " voxels for a grid of ", image.frame.num_voxels()));
   }
+  // Written under a hidden name with the same extension (ITK picks the format by it), then
+  // renamed: a failure never leaves half a file at `path`.
+  const std::filesystem::path target(path);
+  const std::string tmp =
+      (target.parent_path() / (".partial-" + target.filename().string())).string();
   try {
     auto writer = itk::ImageFileWriter<ItkImage<T>>::New();
-    writer->SetFileName(path);
+    writer->SetFileName(tmp);
     writer->SetInput(ToItk(image));
     writer->UseCompressionOn();
     writer->Update();
   } catch (const itk::ExceptionObject& e) {
+    std::filesystem::remove(tmp);
     return absl::InvalidArgumentError(absl::StrCat(path, ": cannot write: ", e.GetDescription()));
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, target, ec);
+  if (ec) {
+    std::filesystem::remove(tmp);
+    return absl::InternalError(absl::StrCat(path, ": cannot rename into place: ", ec.message()));
   }
   return absl::OkStatus();
 }

@@ -1,9 +1,9 @@
 // SHA-256 through OpenSSL's EVP interface.
-#include "sha256.h"
+#include "ddm/wire/sha256.h"
 
 #include <openssl/evp.h>
 
-namespace ddm::server {
+namespace ddm::wire {
 
 struct Sha256::Ctx {
   EVP_MD_CTX* md = EVP_MD_CTX_new();
@@ -42,4 +42,4 @@ std::string ToHex(absl::string_view bytes) {
   return out;
 }
 
-}  // namespace ddm::server
+}  // namespace ddm::wire

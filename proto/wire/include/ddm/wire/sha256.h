@@ -1,13 +1,14 @@
-// Incremental SHA-256 (OpenSSL) for upload and result payloads.
-#ifndef DDM_SERVER_CORE_SHA256_H_
-#define DDM_SERVER_CORE_SHA256_H_
+// Incremental SHA-256 (OpenSSL): the wire contract's checksum of upload and result payloads,
+// shared by the server and the client.
+#ifndef DDM_WIRE_SHA256_H_
+#define DDM_WIRE_SHA256_H_
 
 #include <memory>
 #include <string>
 
 #include "absl/strings/string_view.h"
 
-namespace ddm::server {
+namespace ddm::wire {
 
 class Sha256 {
  public:
@@ -29,6 +30,6 @@ class Sha256 {
 // Lower-case hex of a binary string.
 std::string ToHex(absl::string_view bytes);
 
-}  // namespace ddm::server
+}  // namespace ddm::wire
 
-#endif  // DDM_SERVER_CORE_SHA256_H_
+#endif  // DDM_WIRE_SHA256_H_

@@ -1,0 +1,14 @@
+# ddm::client: the stub wrapper library; cli/: the `ddm` command-line client. No CGAL: the client
+# needs the wire (ddm::proto), images (ddm::volume) and mesh writers (ddm::mesh_io) only.
+add_library(ddm_client src/client.cc)
+add_library(ddm::client ALIAS ddm_client)
+target_include_directories(ddm_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(ddm_client PUBLIC ddm::proto ddm::wire ddm::volume gRPC::grpc++
+                                        absl::status absl::statusor absl::synchronization)
+target_compile_options(ddm_client PRIVATE -Wall -Wextra -Wno-unused-parameter)
+
+# The `ddm` command-line client.
+add_executable(ddm cli/main.cc cli/outputs.cc cli/progress.cc cli/seeds.cc)
+target_link_libraries(ddm PRIVATE ddm::client ddm::mesh_io absl::flags absl::flags_parse
+                                  absl::flags_usage absl::flags_reflection absl::str_format)
+target_compile_options(ddm PRIVATE -Wall -Wextra -Wno-unused-parameter)

@@ -1,0 +1,647 @@
+// ddm: the command-line client of ddm-server.
+//   ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR
+//   ddm watch SESSION --out DIR | ddm result SESSION --out DIR
+//   ddm sessions list|show|cancel|delete [SESSION] | ddm volumes list|delete [VOLUME]
+//   ddm health | ddm phantom sphere|tori|multi --size N --out FILE.nii.gz
+// Errors: one line on stderr naming the problem, exit status 1 (2 for usage errors).
+#include <signal.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/reflection.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "ddm/client/client.h"
+#include "ddm/volume/phantoms.h"
+#include "ddm/volume/volume_io.h"
+#include "outputs.h"
+#include "progress.h"
+#include "seeds.h"
+
+// Connection.
+ABSL_FLAG(std::string, server, "127.0.0.1:50051", "ddm-server address, host:port");
+ABSL_FLAG(bool, tls, false, "Use TLS (system root certificates unless --tls_ca)");
+ABSL_FLAG(std::string, tls_ca, "", "PEM root certificates to trust (implies --tls)");
+ABSL_FLAG(std::string, token, "", "Bearer token (or the DDM_TOKEN environment variable)");
+ABSL_FLAG(std::string, token_file, "", "File holding the bearer token");
+ABSL_FLAG(double, timeout, 120, "Deadline of each unary call and upload, s");
+// Input and output.
+ABSL_FLAG(std::string, volume, "", "Input volume: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a DICOM dir");
+ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or JSON");
+ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
+ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
+ABSL_FLAG(std::string, out, "", "Output directory");
+ABSL_FLAG(std::vector<std::string>, mesh_format, {}, "Extra final-mesh formats: stl,ply,obj");
+ABSL_FLAG(bool, quiet, false, "No progress output");
+ABSL_FLAG(bool, detach, false, "Ctrl-C leaves the session running (default: cancels it)");
+ABSL_FLAG(int64_t, from, 0, "watch: first iteration wanted");
+ABSL_FLAG(std::string, name, "", "Session name");
+// Snapshots.
+ABSL_FLAG(int, every, 1, "Stream every k-th iteration (the final one always)");
+ABSL_FLAG(bool, no_series, false, "Do not write the per-iteration mesh series");
+ABSL_FLAG(double, decimate, 0, "Decimate streamed meshes on a grid of this cell size, mm");
+// Evolution parameters (unset: the engine's defaults).
+ABSL_FLAG(double, edge_length, 0, "Final target edge length, mm (0: twice the voxel size)");
+ABSL_FLAG(std::vector<std::string>, coarse_levels, {}, "Coarse edge lengths run first, mm");
+ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge length");
+ABSL_FLAG(double, coarse_step, 0, "Step at coarse levels (0: --step)");
+ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");
+ABSL_FLAG(double, region_weight, 1, "Weight of region competition");
+ABSL_FLAG(double, region_saturation, 8, "Energy difference at which region speed saturates");
+ABSL_FLAG(double, region_sigma, 1, "Smoothing of the image read by the region term, mm");
+ABSL_FLAG(double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
+ABSL_FLAG(double, edge_weight, 0, "Weight of geodesic-active-contour edge attraction");
+ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
+ABSL_FLAG(double, edge_contrast, 0, "Edge-stopping contrast (0: 90th gradient percentile)");
+ABSL_FLAG(std::vector<std::string>, balloon, {}, "Balloon speeds, label:speed,...");
+ABSL_FLAG(std::vector<std::string>, intensity, {}, "Fixed intensity models, label:mean:sigma,...");
+ABSL_FLAG(std::string, adaptive, "", "Curvature-adaptive sizing min_edge:max_edge[:accuracy], mm");
+ABSL_FLAG(std::vector<std::string>, sizing_region, {},
+          "Regions with their own edge length: box:x0:y0:z0:x1:y1:z1:h or half:nx:ny:nz:offset:h");
+ABSL_FLAG(int, window, 8, "Iterations per convergence window");
+ABSL_FLAG(double, displacement_tolerance, 2.5, "Convergence: displacement per window, steps");
+ABSL_FLAG(double, volume_tolerance, 0.002, "Convergence: relative volume change per window");
+ABSL_FLAG(double, coarse_displacement_tolerance, 4, "The same at coarse levels");
+ABSL_FLAG(double, coarse_volume_tolerance, 0.01, "The same at coarse levels");
+ABSL_FLAG(int, max_iterations, 1000, "Iteration cap");
+ABSL_FLAG(int64_t, max_vertices, 2000000, "Interface vertex cap");
+ABSL_FLAG(double, max_seconds, 3600, "Evolution wall-time cap, s");
+// Phantoms.
+ABSL_FLAG(int, size, 96, "phantom: voxels per side");
+ABSL_FLAG(double, noise, 15, "phantom: noise standard deviation");
+ABSL_FLAG(std::vector<std::string>, spacing, {}, "phantom: voxel spacing sx,sy,sz, mm");
+
+namespace ddm::client {
+namespace {
+
+constexpr int kUsage = 2;
+
+std::vector<std::string> g_seed_texts, g_label_texts;  // Repeatable --seed / --label.
+
+int Fail(const absl::Status& s) {
+  std::fprintf(stderr, "ddm: %s\n", std::string(s.message()).c_str());
+  return 1;
+}
+
+int Usage(const std::string& what) {
+  std::fprintf(stderr, "ddm: %s (see ddm --help)\n", what.c_str());
+  return kUsage;
+}
+
+// Whether a parameter flag differs from its default (the defaults are the engine's).
+bool Given(const char* flag) {
+  const absl::CommandLineFlag* f = absl::FindCommandLineFlag(flag);
+  return f != nullptr && f->CurrentValue() != f->DefaultValue();
+}
+
+// Names the server for connection failures.
+absl::Status Explain(const absl::Status& s) {
+  if (s.code() == absl::StatusCode::kUnavailable) {
+    return absl::UnavailableError(absl::StrCat("cannot reach ddm-server at ",
+                                               absl::GetFlag(FLAGS_server), " (", s.message(),
+                                               ")"));
+  }
+  if (s.code() == absl::StatusCode::kUnauthenticated) {
+    return absl::UnauthenticatedError(
+        absl::StrCat("the server refused the credentials: ", s.message()));
+  }
+  if (s.code() == absl::StatusCode::kDeadlineExceeded) {
+    return absl::DeadlineExceededError(absl::StrCat("no answer from ", absl::GetFlag(FLAGS_server),
+                                                    " within --timeout (", s.message(), ")"));
+  }
+  return s;
+}
+
+absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags() {
+  ClientOptions o;
+  o.target = absl::GetFlag(FLAGS_server);
+  o.tls = absl::GetFlag(FLAGS_tls);
+  o.tls_root_certs_file = absl::GetFlag(FLAGS_tls_ca);
+  o.unary_timeout_seconds = absl::GetFlag(FLAGS_timeout);
+  o.token = absl::GetFlag(FLAGS_token);
+  if (const std::string f = absl::GetFlag(FLAGS_token_file); !f.empty()) {
+    FILE* in = std::fopen(f.c_str(), "r");
+    if (in == nullptr) return absl::InvalidArgumentError(absl::StrCat("--token_file ", f, ": cannot read it"));
+    char buf[4096] = {};
+    const size_t n = std::fread(buf, 1, sizeof(buf) - 1, in);
+    std::fclose(in);
+    o.token = std::string(buf, n);
+    while (!o.token.empty() && std::isspace(static_cast<unsigned char>(o.token.back()))) o.token.pop_back();
+  }
+  if (o.token.empty()) {
+    if (const char* env = std::getenv("DDM_TOKEN")) o.token = env;
+  }
+  return Client::Connect(o);
+}
+
+absl::StatusOr<std::vector<double>> Numbers(const std::vector<std::string>& parts,
+                                            const std::string& flag) {
+  std::vector<double> out;
+  for (const std::string& p : parts) {
+    double v;
+    if (!absl::SimpleAtod(p, &v)) {
+      return absl::InvalidArgumentError(absl::StrCat("--", flag, ": '", p, "' is not a number"));
+    }
+    out.push_back(v);
+  }
+  return out;
+}
+
+// The evolution parameters given on the command line.
+absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
+  ddm::v1::SegmentationParameters p;
+  ddm::v1::ForceParameters* f = p.mutable_forces();
+  if (Given("region_weight")) f->set_region_weight(absl::GetFlag(FLAGS_region_weight));
+  if (Given("region_saturation")) f->set_region_saturation(absl::GetFlag(FLAGS_region_saturation));
+  if (Given("region_sigma")) f->set_region_sigma(absl::GetFlag(FLAGS_region_sigma));
+  if (Given("curvature_weight")) f->set_curvature_weight(absl::GetFlag(FLAGS_curvature_weight));
+  if (Given("edge_weight")) f->set_edge_weight(absl::GetFlag(FLAGS_edge_weight));
+  if (Given("edge_sigma")) f->set_edge_sigma(absl::GetFlag(FLAGS_edge_sigma));
+  if (Given("edge_contrast")) f->set_edge_contrast(absl::GetFlag(FLAGS_edge_contrast));
+  for (const std::string& b : absl::GetFlag(FLAGS_balloon)) {
+    auto v = Numbers(absl::StrSplit(b, ':'), "balloon");
+    if (!v.ok()) return v.status();
+    if (v->size() != 2) return absl::InvalidArgumentError("--balloon: expected label:speed");
+    auto* x = f->add_balloon();
+    x->set_label(static_cast<int32_t>((*v)[0]));
+    x->set_speed((*v)[1]);
+  }
+  for (const std::string& m : absl::GetFlag(FLAGS_intensity)) {
+    auto v = Numbers(absl::StrSplit(m, ':'), "intensity");
+    if (!v.ok()) return v.status();
+    if (v->size() != 3) return absl::InvalidArgumentError("--intensity: expected label:mean:sigma");
+    auto* x = f->add_intensity_models();
+    x->set_label(static_cast<int32_t>((*v)[0]));
+    x->set_mean((*v)[1]);
+    x->set_sigma((*v)[2]);
+  }
+  if (Given("edge_length")) p.set_edge_length(absl::GetFlag(FLAGS_edge_length));
+  auto levels = Numbers(absl::GetFlag(FLAGS_coarse_levels), "coarse_levels");
+  if (!levels.ok()) return levels.status();
+  for (const double l : *levels) p.add_coarse_levels(l);
+  for (const std::string& r : absl::GetFlag(FLAGS_sizing_region)) {
+    std::vector<std::string> parts = absl::StrSplit(r, ':');
+    const std::string kind = parts.empty() ? "" : parts[0];
+    if (!parts.empty()) parts.erase(parts.begin());
+    auto v = Numbers(parts, "sizing_region");
+    if (!v.ok()) return v.status();
+    auto* x = p.add_sizing_regions();
+    auto vec = [](ddm::v1::Vec3* out, const double* a) {
+      out->set_x(a[0]);
+      out->set_y(a[1]);
+      out->set_z(a[2]);
+    };
+    if (kind == "box" && v->size() == 7) {
+      vec(x->mutable_box()->mutable_lo(), v->data());
+      vec(x->mutable_box()->mutable_hi(), v->data() + 3);
+      x->set_edge_length((*v)[6]);
+    } else if (kind == "half" && v->size() == 5) {
+      vec(x->mutable_half_space()->mutable_normal(), v->data());
+      x->mutable_half_space()->set_offset((*v)[3]);
+      x->set_edge_length((*v)[4]);
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--sizing_region ", r, ": expected box:x0:y0:z0:x1:y1:z1:h or half:nx:ny:nz:offset:h"));
+    }
+  }
+  if (const std::string a = absl::GetFlag(FLAGS_adaptive); !a.empty()) {
+    auto v = Numbers(absl::StrSplit(a, ':'), "adaptive");
+    if (!v.ok()) return v.status();
+    if (v->size() < 2 || v->size() > 3) {
+      return absl::InvalidArgumentError("--adaptive: expected min_edge:max_edge[:accuracy]");
+    }
+    p.mutable_adaptive()->set_min_edge((*v)[0]);
+    p.mutable_adaptive()->set_max_edge((*v)[1]);
+    if (v->size() == 3) p.mutable_adaptive()->set_accuracy((*v)[2]);
+  }
+  if (Given("step")) p.set_step(absl::GetFlag(FLAGS_step));
+  if (Given("coarse_step")) p.set_coarse_step(absl::GetFlag(FLAGS_coarse_step));
+  if (Given("reestimate_every")) p.set_reestimate_every(absl::GetFlag(FLAGS_reestimate_every));
+  ddm::v1::ConvergenceParameters* c = p.mutable_convergence();
+  if (Given("window")) c->set_window(absl::GetFlag(FLAGS_window));
+  if (Given("displacement_tolerance")) {
+    c->set_displacement_tolerance(absl::GetFlag(FLAGS_displacement_tolerance));
+  }
+  if (Given("volume_tolerance")) c->set_volume_tolerance(absl::GetFlag(FLAGS_volume_tolerance));
+  if (Given("coarse_displacement_tolerance")) {
+    c->set_coarse_displacement_tolerance(absl::GetFlag(FLAGS_coarse_displacement_tolerance));
+  }
+  if (Given("coarse_volume_tolerance")) {
+    c->set_coarse_volume_tolerance(absl::GetFlag(FLAGS_coarse_volume_tolerance));
+  }
+  if (Given("max_iterations")) c->set_max_iterations(absl::GetFlag(FLAGS_max_iterations));
+  if (Given("max_vertices")) c->set_max_vertices(absl::GetFlag(FLAGS_max_vertices));
+  if (Given("max_seconds")) c->set_max_seconds(absl::GetFlag(FLAGS_max_seconds));
+  return p;
+}
+
+ddm::v1::SnapshotOptions SnapshotOptionsFromFlags() {
+  ddm::v1::SnapshotOptions o;
+  o.set_every(static_cast<uint32_t>(std::max(1, absl::GetFlag(FLAGS_every))));
+  o.set_stats_only(absl::GetFlag(FLAGS_no_series));
+  o.set_decimation_cell(absl::GetFlag(FLAGS_decimate));
+  return o;
+}
+
+absl::StatusOr<std::vector<LabelInfo>> LabelsFromFlags() {
+  std::vector<LabelInfo> out;
+  for (const std::string& t : g_label_texts) {
+    auto l = ParseLabel(t);
+    if (!l.ok()) return l.status();
+    out.push_back(*l);
+  }
+  return out;
+}
+
+// Ctrl-C while streaming: cancel the session (or, with --detach, leave it running) and end the
+// stream. A second Ctrl-C ends the stream at once.
+class Interrupts {
+ public:
+  Interrupts() {
+    sigemptyset(&set_);
+    sigaddset(&set_, SIGINT);
+    sigaddset(&set_, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+  }
+  void Watch(Client* client, const std::string& session, bool detach) {
+    thread_ = std::thread([this, client, session, detach] {
+      int count = 0, sig = 0;
+      while (sigwait(&set_, &sig) == 0) {
+        if (sig == SIGUSR1) return;  // Done().
+        interrupted_ = true;
+        if (detach || ++count > 1) {
+          client->StopStream();
+        } else {
+          std::fprintf(stderr, "\nddm: cancelling session %s (Ctrl-C again to stop waiting)\n",
+                       session.c_str());
+          client->CancelSession(session).IgnoreError();
+        }
+      }
+    });
+  }
+  void Done() {
+    if (thread_.joinable()) {
+      pthread_kill(thread_.native_handle(), SIGUSR1);
+      thread_.join();
+    }
+  }
+  bool interrupted() const { return interrupted_; }
+  ~Interrupts() { Done(); }
+
+  void AddDoneSignal() {
+    sigaddset(&set_, SIGUSR1);
+    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+  }
+
+ private:
+  sigset_t set_;
+  std::thread thread_;
+  std::atomic<bool> interrupted_{false};
+};
+
+// Streams a session into `out` (Evolve when `start`, else Watch) and writes the results.
+int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
+           const std::string& volume_path, const volume::Volume* input, double t0_seconds) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto labels = LabelsFromFlags();
+  if (!labels.ok()) return Fail(labels.status());
+  OutputOptions oo;
+  oo.dir = absl::GetFlag(FLAGS_out);
+  oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
+  oo.labels = *labels;
+  oo.series = !absl::GetFlag(FLAGS_no_series);
+  auto writer = OutputWriter::Create(oo);
+  if (!writer.ok()) return Fail(writer.status());
+  const bool detach = absl::GetFlag(FLAGS_detach);
+  Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0);
+  Interrupts interrupts;
+  interrupts.AddDoneSignal();
+  interrupts.Watch(&client, session_id, detach);
+  absl::Status write_error;
+  ddm::v1::Snapshot last;
+  auto on_snapshot = [&](const ddm::v1::Snapshot& s) {
+    progress.Update(s);
+    if (write_error.ok()) write_error = (*writer)->AddSnapshot(s);
+    last = s;
+  };
+  const ddm::v1::SnapshotOptions so = SnapshotOptionsFromFlags();
+  absl::Status st = start ? client.Evolve(session_id, so, on_snapshot)
+                          : client.Watch(session_id, from, so, on_snapshot);
+  interrupts.Done();
+  progress.Done();
+  if (!write_error.ok()) return Fail(write_error);
+  if (interrupts.interrupted() && detach) {
+    std::fprintf(stderr,
+                 "ddm: detached; session %s keeps running. Re-attach with:\n  ddm watch %s "
+                 "--server %s --out %s\n",
+                 session_id.c_str(), session_id.c_str(), absl::GetFlag(FLAGS_server).c_str(),
+                 oo.dir.c_str());
+    return 0;
+  }
+  if (!st.ok()) return Fail(Explain(st));
+  auto result = client.GetResult(session_id);
+  if (!result.ok()) return Fail(Explain(result.status()));
+  RunInfo info;
+  info.server = absl::GetFlag(FLAGS_server);
+  info.session_id = session_id;
+  info.volume = volume_path;
+  info.wall_seconds =
+      t0_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto files = (*writer)->Finish(*result, input, info);
+  if (!files.ok()) return Fail(files.status());
+  const ddm::v1::Snapshot& s = result->snapshot;
+  progress.Say(absl::StrCat("ddm: session ", session_id, " ",
+                            ddm::v1::SessionState_Name(s.state()).substr(14), " (",
+                            ddm::v1::StopReason_Name(s.stop_reason()).substr(12), ") after ",
+                            s.iteration(), " iterations; wrote ", oo.dir, "/{",
+                            absl::StrJoin(*files, ","), "}"));
+  progress.Say(absl::StrCat("ddm: open ", oo.dir,
+                            "/evolution.pvd or final.vtp in ParaView; labels.nii.gz (with "
+                            "labels.ctbl) in 3D Slicer or ITK-SNAP (labels_itksnap.txt)"));
+  if (s.state() == ddm::v1::SESSION_STATE_FAILED) {
+    return Fail(absl::InternalError(absl::StrCat("session ", session_id,
+                                                 " failed on the server (ddm sessions show ",
+                                                 session_id, ")")));
+  }
+  return interrupts.interrupted() ? 130 : 0;
+}
+
+int Segment() {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string path = absl::GetFlag(FLAGS_volume);
+  if (path.empty()) return Usage("segment needs --volume FILE");
+  if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
+  std::vector<SeedSpec> seeds;
+  for (const std::string& t : g_seed_texts) {
+    auto s = ParseSeed(t);
+    if (!s.ok()) return Fail(s.status());
+    seeds.push_back(*s);
+  }
+  if (const std::string f = absl::GetFlag(FLAGS_seeds); !f.empty()) {
+    auto s = ReadSeedsFile(f);
+    if (!s.ok()) return Fail(s.status());
+    seeds.insert(seeds.end(), s->begin(), s->end());
+  }
+  const std::string init = absl::GetFlag(FLAGS_init_labels);
+  if (seeds.empty() && init.empty()) {
+    return Usage("segment needs --seed x,y,z,r,label, --seeds FILE or --init_labels FILE");
+  }
+  const std::string units = absl::GetFlag(FLAGS_seed_units);
+  if (units != "mm" && units != "voxel") return Usage("--seed_units must be mm or voxel");
+  if (auto l = LabelsFromFlags(); !l.ok()) return Fail(l.status());
+  auto params = ParametersFromFlags();
+  if (!params.ok()) return Fail(params.status());
+  if (!init.empty() && !std::filesystem::exists(init)) {
+    return Fail(absl::NotFoundError(absl::StrCat("--init_labels ", init, ": no such file")));
+  }
+  // The volume is read here too: overlays, voxel-unit seeds, and a clear error before uploading.
+  auto input = volume::ReadVolume(path);
+  if (!input.ok()) return Fail(input.status());
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  Progress progress(absl::GetFlag(FLAGS_quiet), false);
+  progress.Say(absl::StrCat("ddm: uploading ", path, " to ", absl::GetFlag(FLAGS_server)));
+  auto volume = (*client)->UploadFile(path);
+  if (!volume.ok()) return Fail(Explain(volume.status()));
+  ddm::v1::CreateSessionRequest req;
+  req.set_volume_id(volume->volume_id());
+  req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
+                                                 : absl::GetFlag(FLAGS_name));
+  if (!init.empty()) {
+    auto labels = (*client)->UploadFile(init);
+    if (!labels.ok()) return Fail(Explain(labels.status()));
+    req.set_initial_labels_volume_id(labels->volume_id());
+  }
+  const volume::ImageFrame& f = input->frame;
+  const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
+  for (const SeedSpec& s : seeds) {
+    auto* x = req.add_seeds();
+    volume::Point3 c = {s.center[0], s.center[1], s.center[2]};
+    double r = s.radius;
+    if (units == "voxel") {
+      c = f.IndexToPhysical(c[0], c[1], c[2]);
+      r *= min_spacing;
+    }
+    x->mutable_center()->set_x(c[0]);
+    x->mutable_center()->set_y(c[1]);
+    x->mutable_center()->set_z(c[2]);
+    x->set_radius(r);
+    x->set_label(s.label);
+  }
+  *req.mutable_parameters() = *params;
+  auto session = (*client)->CreateSession(req);
+  if (!session.ok()) return Fail(Explain(session.status()));
+  progress.Say(absl::StrCat("ddm: session ", session->session_id(), " created (",
+                            volume->grid().size(0), "×", volume->grid().size(1), "×",
+                            volume->grid().size(2), " voxels, ", seeds.size(), " seeds); ",
+                            absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
+  return Follow(**client, session->session_id(), true, 0, path, &*input,
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+}
+
+int WatchOrResult(const std::vector<char*>& args, bool watch) {
+  if (args.size() < 3) return Usage(absl::StrCat(args[1], " needs a SESSION id"));
+  if (absl::GetFlag(FLAGS_out).empty()) return Usage(absl::StrCat(args[1], " needs --out DIR"));
+  const std::string id = args[2];
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  // Overlays when the caller names the input volume.
+  absl::StatusOr<volume::Volume> input = absl::NotFoundError("");
+  if (!absl::GetFlag(FLAGS_volume).empty()) {
+    input = volume::ReadVolume(absl::GetFlag(FLAGS_volume));
+    if (!input.ok()) return Fail(input.status());
+  }
+  if (watch) {
+    return Follow(**client, id, false, absl::GetFlag(FLAGS_from), absl::GetFlag(FLAGS_volume),
+                  input.ok() ? &*input : nullptr, 0);
+  }
+  auto result = (*client)->GetResult(id);
+  if (!result.ok()) return Fail(Explain(result.status()));
+  auto labels = LabelsFromFlags();
+  if (!labels.ok()) return Fail(labels.status());
+  OutputOptions oo;
+  oo.dir = absl::GetFlag(FLAGS_out);
+  oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
+  oo.labels = *labels;
+  auto writer = OutputWriter::Create(oo);
+  if (!writer.ok()) return Fail(writer.status());
+  RunInfo info;
+  info.server = absl::GetFlag(FLAGS_server);
+  info.session_id = id;
+  info.volume = absl::GetFlag(FLAGS_volume);
+  auto files = (*writer)->Finish(*result, input.ok() ? &*input : nullptr, info);
+  if (!files.ok()) return Fail(files.status());
+  std::printf("%s: %s\n", oo.dir.c_str(), absl::StrJoin(*files, " ").c_str());
+  return 0;
+}
+
+void PrintSession(const ddm::v1::Session& s) {
+  std::string labels;
+  for (const auto& l : s.labels()) {
+    absl::StrAppend(&labels, " label ", l.label(), ": ", l.volume(), " mm³ (", l.components(),
+                    " components, χ ", l.euler_characteristic(), ")");
+  }
+  std::printf("%s  %-9s %-14s iteration %ld  %ld vertices  %.1f s%s%s%s\n",
+              s.session_id().c_str(), ddm::v1::SessionState_Name(s.state()).substr(14).c_str(),
+              ddm::v1::StopReason_Name(s.stop_reason()).substr(12).c_str(),
+              static_cast<long>(s.iteration()), static_cast<long>(s.num_vertices()),
+              s.elapsed_seconds(), labels.c_str(), s.name().empty() ? "" : "  ",
+              s.name().c_str());
+  if (!s.error().empty()) std::printf("  error: %s\n", s.error().c_str());
+}
+
+int Sessions(const std::vector<char*>& args) {
+  const std::string verb = args.size() > 2 ? args[2] : "list";
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  if (verb == "list") {
+    auto list = (*client)->ListSessions();
+    if (!list.ok()) return Fail(Explain(list.status()));
+    for (const auto& s : *list) PrintSession(s);
+    if (list->empty()) std::printf("no sessions\n");
+    return 0;
+  }
+  if (args.size() < 4) return Usage(absl::StrCat("sessions ", verb, " needs a SESSION id"));
+  const std::string id = args[3];
+  if (verb == "show") {
+    auto s = (*client)->GetSession(id);
+    if (!s.ok()) return Fail(Explain(s.status()));
+    PrintSession(*s);
+    return 0;
+  }
+  if (verb == "cancel") {
+    auto s = (*client)->CancelSession(id);
+    if (!s.ok()) return Fail(Explain(s.status()));
+    PrintSession(*s);
+    return 0;
+  }
+  if (verb == "delete") {
+    if (auto st = (*client)->DeleteSession(id); !st.ok()) return Fail(Explain(st));
+    std::printf("deleted %s\n", id.c_str());
+    return 0;
+  }
+  return Usage(absl::StrCat("sessions ", verb, ": expected list, show, cancel or delete"));
+}
+
+int Volumes(const std::vector<char*>& args) {
+  const std::string verb = args.size() > 2 ? args[2] : "list";
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  if (verb == "list") {
+    auto list = (*client)->ListVolumes();
+    if (!list.ok()) return Fail(Explain(list.status()));
+    for (const auto& v : *list) {
+      std::printf("%s  %d×%d×%d  %lu bytes  %s\n", v.volume_id().c_str(), v.grid().size(0),
+                  v.grid().size(1), v.grid().size(2),
+                  static_cast<unsigned long>(v.uploaded_bytes()), v.name().c_str());
+    }
+    return 0;
+  }
+  if (verb == "delete" && args.size() >= 4) {
+    if (auto st = (*client)->DeleteVolume(args[3]); !st.ok()) return Fail(Explain(st));
+    std::printf("deleted %s\n", args[3]);
+    return 0;
+  }
+  return Usage("volumes: expected list or delete VOLUME");
+}
+
+int Health() {
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  auto ok = (*client)->Healthy();
+  if (!ok.ok()) return Fail(Explain(ok.status()));
+  std::printf("%s: %s\n", absl::GetFlag(FLAGS_server).c_str(), *ok ? "SERVING" : "NOT_SERVING");
+  return *ok ? 0 : 1;
+}
+
+int Phantom(const std::vector<char*>& args) {
+  const std::string kind = args.size() > 2 ? args[2] : "";
+  const std::string out = absl::GetFlag(FLAGS_out);
+  if (kind != "sphere" && kind != "tori" && kind != "multi") {
+    return Usage("phantom: expected sphere, tori or multi");
+  }
+  if (out.empty()) return Usage("phantom needs --out FILE.nii.gz");
+  volume::PhantomOptions o;
+  const int n = absl::GetFlag(FLAGS_size);
+  if (n < 8 || n > 1024) return Usage("--size must be in [8, 1024]");
+  o.frame.size = {n, n, n};
+  o.noise_sigma = absl::GetFlag(FLAGS_noise);
+  const auto spacing = absl::GetFlag(FLAGS_spacing);
+  if (!spacing.empty()) {
+    auto v = Numbers(spacing, "spacing");
+    if (!v.ok()) return Fail(v.status());
+    if (v->size() != 3) return Usage("--spacing: expected sx,sy,sz");
+    o.frame.spacing = {(*v)[0], (*v)[1], (*v)[2]};
+  }
+  const volume::Phantom p = kind == "sphere" ? volume::SpherePhantom(o)
+                            : kind == "tori" ? volume::LinkedToriPhantom(o)
+                                             : volume::MultiMaterialPhantom(o);
+  std::string truth = out;
+  for (const std::string ext : {".nii.gz", ".nii", ".nrrd", ".mha"}) {
+    if (truth.size() > ext.size() && truth.compare(truth.size() - ext.size(), ext.size(), ext) == 0) {
+      truth = truth.substr(0, truth.size() - ext.size()) + "_truth" + ext;
+      break;
+    }
+  }
+  if (truth == out) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
+  if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
+  if (auto st = volume::WriteLabelImage(truth, p.truth); !st.ok()) return Fail(st);
+  std::printf("%s (%d³ voxels) and its ground truth %s\n", out.c_str(), n, truth.c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace ddm::client
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "the ddm client.\n"
+      "  ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR\n"
+      "  ddm watch SESSION --out DIR [--from N]     ddm result SESSION --out DIR\n"
+      "  ddm sessions list|show|cancel|delete [SESSION]   ddm volumes list|delete [VOLUME]\n"
+      "  ddm health                                  ddm phantom sphere|tori|multi --size N "
+      "--out FILE.nii.gz\n"
+      "Repeatable: --seed x,y,z,r[,label]   --label NAME:label[:#rrggbb]");
+  // --seed and --label repeat (their values hold commas): take them out before absl parses.
+  std::vector<char*> rest = {argv[0]};
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    for (const auto& [flag, list] : {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
+                                     std::pair{std::string("--label"), &ddm::client::g_label_texts}}) {
+      if (a == flag && i + 1 < argc) {
+        list->push_back(argv[++i]);
+        a.clear();
+        break;
+      }
+      if (a.rfind(flag + "=", 0) == 0) {
+        list->push_back(a.substr(flag.size() + 1));
+        a.clear();
+        break;
+      }
+    }
+    if (!a.empty()) rest.push_back(argv[i]);
+  }
+  int rest_argc = static_cast<int>(rest.size());
+  std::vector<char*> args = absl::ParseCommandLine(rest_argc, rest.data());
+  if (args.size() < 2) return ddm::client::Usage("expected a command");
+  const std::string command = args[1];
+  if (command == "segment") return ddm::client::Segment();
+  if (command == "watch") return ddm::client::WatchOrResult(args, true);
+  if (command == "result") return ddm::client::WatchOrResult(args, false);
+  if (command == "sessions") return ddm::client::Sessions(args);
+  if (command == "volumes") return ddm::client::Volumes(args);
+  if (command == "health") return ddm::client::Health();
+  if (command == "phantom") return ddm::client::Phantom(args);
+  return ddm::client::Usage(absl::StrCat("unknown command ", command));
+}

@@ -1,0 +1,221 @@
+// OutputWriter: meshes, label image, label tables, overlays and the run summary.
+#include "outputs.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "ddm/volume/overlay.h"
+#include "ddm/volume/volume_io.h"
+
+namespace ddm::client {
+namespace {
+
+absl::Status WriteText(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp);
+    out << text;
+    if (!out) return absl::InternalError(absl::StrCat("cannot write ", tmp));
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    return absl::InternalError(absl::StrCat("cannot rename ", tmp, " to ", path));
+  }
+  return absl::OkStatus();
+}
+
+std::string JsonString(const std::string& s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    if (static_cast<unsigned char>(c) >= 0x20) out += c;
+  }
+  return out + "\"";
+}
+
+const char* StateName(ddm::v1::SessionState s) {
+  switch (s) {
+    case ddm::v1::SESSION_STATE_CREATED: return "created";
+    case ddm::v1::SESSION_STATE_QUEUED: return "queued";
+    case ddm::v1::SESSION_STATE_RUNNING: return "running";
+    case ddm::v1::SESSION_STATE_FINISHED: return "finished";
+    case ddm::v1::SESSION_STATE_CANCELLED: return "cancelled";
+    case ddm::v1::SESSION_STATE_FAILED: return "failed";
+    default: return "unknown";
+  }
+}
+
+const char* StopName(ddm::v1::StopReason r) {
+  switch (r) {
+    case ddm::v1::STOP_REASON_RUNNING: return "running";
+    case ddm::v1::STOP_REASON_CONVERGED: return "converged";
+    case ddm::v1::STOP_REASON_MAX_ITERATIONS: return "max_iterations";
+    case ddm::v1::STOP_REASON_MAX_VERTICES: return "max_vertices";
+    case ddm::v1::STOP_REASON_MAX_TIME: return "max_time";
+    default: return "unknown";
+  }
+}
+
+}  // namespace
+
+engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& m) {
+  engine::InterfaceMesh out;
+  out.ids.assign(m.ids().begin(), m.ids().end());
+  out.positions.resize(m.ids_size());
+  for (int i = 0; i < m.ids_size() && 3 * i + 2 < m.positions_size(); ++i) {
+    out.positions[i] = {m.positions(3 * i), m.positions(3 * i + 1), m.positions(3 * i + 2)};
+  }
+  const int n = std::min(m.triangles_size() / 3, m.triangle_labels_size() / 2);
+  out.triangles.resize(n);
+  out.triangle_labels.resize(n);
+  for (int t = 0; t < n; ++t) {
+    out.triangles[t] = {m.triangles(3 * t), m.triangles(3 * t + 1), m.triangles(3 * t + 2)};
+    out.triangle_labels[t] = {m.triangle_labels(2 * t), m.triangle_labels(2 * t + 1)};
+  }
+  return out;
+}
+
+absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions options) {
+  for (const std::string& f : options.mesh_formats) {
+    if (f != "stl" && f != "ply" && f != "obj") {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--mesh_format ", f, ": expected stl, ply or obj"));
+    }
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(options.dir) / "mesh", ec);
+  if (ec) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--out ", options.dir, ": cannot create it (", ec.message(), ")"));
+  }
+  return std::unique_ptr<OutputWriter>(new OutputWriter(std::move(options)));
+}
+
+std::string OutputWriter::Path(const std::string& name) const {
+  return (std::filesystem::path(options_.dir) / name).string();
+}
+
+std::string OutputWriter::NameOf(int32_t label) const {
+  for (const LabelInfo& l : options_.labels) {
+    if (l.label == label) return l.name;
+  }
+  return absl::StrCat("label ", label);
+}
+
+std::array<uint8_t, 3> OutputWriter::ColourOf(int32_t label) const {
+  for (const LabelInfo& l : options_.labels) {
+    if (l.label == label && l.has_colour) return l.rgb;
+  }
+  return volume::DefaultColour(label);
+}
+
+absl::Status OutputWriter::AddSnapshot(const ddm::v1::Snapshot& s) {
+  if (!options_.series || s.mesh().ids_size() == 0) return absl::OkStatus();
+  const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", s.iteration());
+  if (auto st = mesh_io::WriteVtp(Path(name), MeshFromProto(s.mesh())); !st.ok()) return st;
+  if (series_.empty() || series_.back().file != name) {
+    series_.push_back({static_cast<double>(s.iteration()), name});
+  }
+  return mesh_io::WritePvd(Path("evolution.pvd"), series_);
+}
+
+absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& result,
+                                                              const volume::Volume* input,
+                                                              const RunInfo& info) {
+  std::vector<std::string> files;
+  if (!series_.empty()) files.push_back("evolution.pvd");
+  const engine::InterfaceMesh mesh = MeshFromProto(result.snapshot.mesh());
+  if (auto st = mesh_io::WriteVtp(Path("final.vtp"), mesh); !st.ok()) return st;
+  files.push_back("final.vtp");
+  for (const std::string& f : options_.mesh_formats) {
+    if (f == "ply") {
+      if (auto st = mesh_io::WritePly(Path("final.ply"), mesh); !st.ok()) return st;
+      files.push_back("final.ply");
+    } else if (f == "obj") {
+      if (auto st = mesh_io::WriteObj(Path("final.obj"), mesh); !st.ok()) return st;
+      files.push_back("final.obj");
+    } else {
+      for (const int32_t l : mesh_io::MeshLabels(mesh)) {
+        const std::string name = absl::StrCat("final_label_", l, ".stl");
+        if (auto st = mesh_io::WriteStl(Path(name), mesh, l); !st.ok()) return st;
+        files.push_back(name);
+      }
+    }
+  }
+  if (auto st = volume::WriteLabelImage(Path("labels.nii.gz"), result.labels); !st.ok()) {
+    return st;
+  }
+  files.push_back("labels.nii.gz");
+  // Label tables: every label of the result plus the named ones.
+  std::vector<int32_t> labels;
+  for (const auto& l : result.snapshot.labels()) labels.push_back(l.label());
+  for (const LabelInfo& l : options_.labels) {
+    if (std::find(labels.begin(), labels.end(), l.label) == labels.end()) labels.push_back(l.label);
+  }
+  std::sort(labels.begin(), labels.end());
+  std::string snap =
+      "################################################\n"
+      "# ITK-SnAP Label Description File (written by ddm)\n"
+      "# IDX   -R-  -G-  -B-  -A--  VIS MSH  LABEL\n"
+      "################################################\n"
+      "    0     0    0    0        0  0  0    \"Clear Label\"\n";
+  std::string slicer = "# 3D Slicer color table (written by ddm): label name R G B A\n0 background 0 0 0 0\n";
+  for (const int32_t l : labels) {
+    const auto c = ColourOf(l);
+    absl::StrAppendFormat(&snap, "%5d %5d %4d %4d        1  1  1    \"%s\"\n", l, c[0], c[1], c[2],
+                          NameOf(l));
+    std::string name = NameOf(l);
+    std::replace(name.begin(), name.end(), ' ', '_');
+    absl::StrAppendFormat(&slicer, "%d %s %d %d %d 255\n", l, name, c[0], c[1], c[2]);
+  }
+  if (auto st = WriteText(Path("labels_itksnap.txt"), snap); !st.ok()) return st;
+  if (auto st = WriteText(Path("labels.ctbl"), slicer); !st.ok()) return st;
+  files.push_back("labels_itksnap.txt");
+  files.push_back("labels.ctbl");
+  if (input != nullptr && input->frame.SameGrid(result.labels.frame)) {
+    std::vector<volume::LabelColour> colours;
+    for (const int32_t l : labels) colours.push_back({l, ColourOf(l)});
+    const char* names[3] = {"overlay_sagittal.png", "overlay_coronal.png", "overlay_axial.png"};
+    for (int axis = 0; axis < 3; ++axis) {
+      if (auto st = volume::WriteOverlayPng(Path(names[axis]), *input, result.labels, axis,
+                                            colours);
+          !st.ok()) {
+        return st;
+      }
+      files.push_back(names[axis]);
+    }
+  }
+  const ddm::v1::Snapshot& s = result.snapshot;
+  std::string json = "{\n";
+  absl::StrAppendFormat(&json, "  \"server\": %s,\n  \"session_id\": %s,\n  \"volume\": %s,\n",
+                        JsonString(info.server), JsonString(info.session_id),
+                        JsonString(info.volume));
+  absl::StrAppendFormat(&json,
+                        "  \"state\": \"%s\",\n  \"stop_reason\": \"%s\",\n  \"iterations\": "
+                        "%d,\n  \"wall_seconds\": %.3f,\n  \"evolution_seconds\": %.3f,\n  "
+                        "\"vertices\": %d,\n  \"triangles\": %d,\n  \"labels\": [",
+                        StateName(s.state()), StopName(s.stop_reason()), s.iteration(),
+                        info.wall_seconds, s.elapsed_seconds(), s.mesh().ids_size(),
+                        s.mesh().triangles_size() / 3);
+  for (int i = 0; i < s.labels_size(); ++i) {
+    const auto& l = s.labels(i);
+    absl::StrAppendFormat(&json,
+                          "%s\n    {\"label\": %d, \"name\": %s, \"volume_mm3\": %.6g, "
+                          "\"area_mm2\": %.6g, \"components\": %d, \"euler_characteristic\": %d}",
+                          i ? "," : "", l.label(), JsonString(NameOf(l.label())), l.volume(),
+                          l.area(), l.components(), l.euler_characteristic());
+  }
+  json += "\n  ],\n  \"files\": [";
+  files.push_back("summary.json");
+  for (size_t i = 0; i < files.size(); ++i) {
+    absl::StrAppend(&json, i ? ", " : "", JsonString(files[i]));
+  }
+  json += "]\n}\n";
+  if (auto st = WriteText(Path("summary.json"), json); !st.ok()) return st;
+  return files;
+}
+
+}  // namespace ddm::client

@@ -1,0 +1,63 @@
+// The files `ddm segment`, `ddm watch` and `ddm result` leave in --out: the mesh series
+// (mesh/iter_NNNNN.vtp + evolution.pvd for ParaView), final.vtp (+ STL/PLY/OBJ on request),
+// labels.nii.gz on the input's grid with ITK-SNAP and 3D Slicer label tables beside it, slice
+// overlays (PNG) and summary.json. Every file is written under a temp name and renamed.
+#ifndef DDM_CLIENT_CLI_OUTPUTS_H_
+#define DDM_CLIENT_CLI_OUTPUTS_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "ddm/client/client.h"
+#include "ddm/engine/interface_mesh.h"
+#include "ddm/mesh_io/mesh_writers.h"
+#include "ddm/v1/segmentation.pb.h"
+#include "ddm/volume/image.h"
+#include "seeds.h"
+
+namespace ddm::client {
+
+struct OutputOptions {
+  std::string dir;                        // Created if missing.
+  std::vector<std::string> mesh_formats;  // Extra formats of the final mesh: stl, ply, obj.
+  std::vector<LabelInfo> labels;          // Names and colours (labels without one get defaults).
+  bool series = true;                     // Write every received snapshot's mesh.
+};
+
+// What summary.json records beyond the final snapshot.
+struct RunInfo {
+  std::string server;
+  std::string session_id;
+  std::string volume;       // The input file.
+  double wall_seconds = 0;  // Client-side wall time of the run.
+};
+
+engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& mesh);
+
+class OutputWriter {
+ public:
+  // InvalidArgument when a mesh format is unknown or the directory cannot be made.
+  static absl::StatusOr<std::unique_ptr<OutputWriter>> Create(OutputOptions options);
+  // Writes the snapshot's mesh into the series (if it has one) and rewrites evolution.pvd.
+  absl::Status AddSnapshot(const ddm::v1::Snapshot& snapshot);
+  // final.vtp (+ formats), labels.nii.gz and its label tables, overlays (when `input` is given:
+  // the volume on the result's grid), summary.json. Returns the files written.
+  absl::StatusOr<std::vector<std::string>> Finish(const Result& result,
+                                                  const volume::Volume* input,
+                                                  const RunInfo& info);
+
+ private:
+  explicit OutputWriter(OutputOptions options) : options_(std::move(options)) {}
+  std::string Path(const std::string& name) const;
+  std::string NameOf(int32_t label) const;
+  std::array<uint8_t, 3> ColourOf(int32_t label) const;
+
+  OutputOptions options_;
+  std::vector<mesh_io::PvdEntry> series_;
+};
+
+}  // namespace ddm::client
+
+#endif  // DDM_CLIENT_CLI_OUTPUTS_H_

@@ -1,0 +1,331 @@
+// Client: channel setup, uploads, unary calls, snapshot streams, results, health.
+#include "ddm/client/client.h"
+
+#include <grpcpp/create_channel.h>
+#include <grpcpp/security/credentials.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "ddm/volume/volume_io.h"
+#include "ddm/wire/sha256.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace ddm::client {
+namespace {
+
+constexpr size_t kChunk = size_t{1} << 20;
+
+ddm::v1::Grid GridOf(const volume::ImageFrame& f) {
+  ddm::v1::Grid g;
+  for (int a = 0; a < 3; ++a) {
+    g.add_size(f.size[a]);
+    g.add_spacing(f.spacing[a]);
+    g.add_origin(f.origin[a]);
+  }
+  for (const double d : f.direction) g.add_direction(d);
+  return g;
+}
+
+absl::StatusOr<volume::ImageFrame> FrameOf(const ddm::v1::Grid& g) {
+  if (g.size_size() != 3 || g.spacing_size() != 3 || g.origin_size() != 3 ||
+      g.direction_size() != 9) {
+    return absl::DataLossError("the server sent an incomplete grid");
+  }
+  volume::ImageFrame f;
+  for (int a = 0; a < 3; ++a) {
+    f.size[a] = g.size(a);
+    f.spacing[a] = g.spacing(a);
+    f.origin[a] = g.origin(a);
+  }
+  for (int a = 0; a < 9; ++a) f.direction[a] = g.direction(a);
+  return f;
+}
+
+// The upload format of a file name, or UNSPECIFIED when it must be decoded here.
+ddm::v1::VolumeFormat FormatOf(const std::string& path) {
+  if (absl::EndsWith(path, ".nii") || absl::EndsWith(path, ".nii.gz")) {
+    return ddm::v1::VOLUME_FORMAT_NIFTI;
+  }
+  if (absl::EndsWith(path, ".nrrd")) return ddm::v1::VOLUME_FORMAT_NRRD;
+  if (absl::EndsWith(path, ".mha")) return ddm::v1::VOLUME_FORMAT_METAIMAGE;
+  return ddm::v1::VOLUME_FORMAT_UNSPECIFIED;
+}
+
+}  // namespace
+
+absl::Status FromGrpc(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
+  std::shared_ptr<grpc::ChannelCredentials> creds;
+  if (options.tls || !options.tls_root_certs_file.empty()) {
+    grpc::SslCredentialsOptions ssl;
+    if (!options.tls_root_certs_file.empty()) {
+      std::ifstream in(options.tls_root_certs_file);
+      if (!in) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("--tls_ca ", options.tls_root_certs_file, ": cannot read it"));
+      }
+      std::stringstream pem;
+      pem << in.rdbuf();
+      ssl.pem_root_certs = pem.str();
+    }
+    creds = grpc::SslCredentials(ssl);
+    if (!options.token.empty()) {
+      creds = grpc::CompositeChannelCredentials(creds, grpc::AccessTokenCredentials(options.token));
+    }
+  } else {
+    creds = grpc::InsecureChannelCredentials();
+  }
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(options.max_message_mib * 1024 * 1024);
+  args.SetMaxSendMessageSize(options.max_message_mib * 1024 * 1024);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, static_cast<int>(options.keepalive_seconds * 1000));
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  auto channel = grpc::CreateCustomChannel(options.target, creds, args);
+  return std::make_unique<Client>(ddm::v1::SegmentationService::NewStub(channel), channel,
+                                  options);
+}
+
+Client::Client(std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub,
+               std::shared_ptr<grpc::Channel> channel, ClientOptions options)
+    : stub_(std::move(stub)), channel_(std::move(channel)), options_(std::move(options)) {}
+
+void Client::Prepare(grpc::ClientContext* context, bool unary) const {
+  if (unary) {
+    context->set_deadline(std::chrono::system_clock::now() +
+                          std::chrono::milliseconds(
+                              static_cast<int64_t>(options_.unary_timeout_seconds * 1000)));
+  }
+  // On an insecure channel the token travels as plain metadata (call credentials refuse it).
+  const bool tls = options_.tls || !options_.tls_root_certs_file.empty();
+  if (!tls && !options_.token.empty()) {
+    context->AddMetadata("authorization", "Bearer " + options_.token);
+  }
+}
+
+absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header,
+                                                    const std::string& payload) {
+  header.set_total_bytes(payload.size());
+  header.set_sha256(wire::Sha256::Of(payload));
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::Volume volume;
+  auto writer = stub_->UploadVolume(&ctx, &volume);
+  ddm::v1::UploadVolumeRequest req;
+  *req.mutable_header() = header;
+  bool ok = writer->Write(req);
+  for (size_t at = 0; ok && at < payload.size(); at += kChunk) {
+    req.set_chunk(payload.substr(at, kChunk));
+    ok = writer->Write(req);
+  }
+  writer->WritesDone();
+  if (auto s = FromGrpc(writer->Finish()); !s.ok()) return s;
+  return volume;
+}
+
+absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image,
+                                                     const std::string& name) {
+  ddm::v1::UploadHeader h;
+  h.set_format(ddm::v1::VOLUME_FORMAT_RAW);
+  *h.mutable_grid() = GridOf(image.frame);
+  h.set_pixel_type(ddm::v1::PIXEL_TYPE_FLOAT32);
+  h.set_name(name);
+  std::string payload(image.voxels.size() * sizeof(float), '\0');
+  std::memcpy(payload.data(), image.voxels.data(), payload.size());  // Little-endian host.
+  return UploadBytes(std::move(h), payload);
+}
+
+absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
+  }
+  const std::string name = std::filesystem::path(path).filename().string();
+  const ddm::v1::VolumeFormat format = FormatOf(path);
+  if (format == ddm::v1::VOLUME_FORMAT_UNSPECIFIED) {
+    auto image = volume::ReadVolume(path);
+    if (!image.ok()) return image.status();
+    return UploadVolume(*image, name);
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+  std::stringstream bytes;
+  bytes << in.rdbuf();
+  ddm::v1::UploadHeader h;
+  h.set_format(format);
+  h.set_name(name);
+  auto v = UploadBytes(std::move(h), bytes.str());
+  if (!v.ok()) {
+    return absl::Status(v.status().code(), absl::StrCat(path, ": ", v.status().message()));
+  }
+  return v;
+}
+
+absl::StatusOr<ddm::v1::Session> Client::CreateSession(
+    const ddm::v1::CreateSessionRequest& request) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::Session s;
+  if (auto st = FromGrpc(stub_->CreateSession(&ctx, request, &s)); !st.ok()) return st;
+  return s;
+}
+
+absl::StatusOr<ddm::v1::Session> Client::GetSession(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::GetSessionRequest req;
+  req.set_session_id(session_id);
+  ddm::v1::Session s;
+  if (auto st = FromGrpc(stub_->GetSession(&ctx, req, &s)); !st.ok()) return st;
+  return s;
+}
+
+absl::StatusOr<std::vector<ddm::v1::Session>> Client::ListSessions() {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::ListSessionsResponse resp;
+  if (auto st = FromGrpc(stub_->ListSessions(&ctx, {}, &resp)); !st.ok()) return st;
+  return std::vector<ddm::v1::Session>(resp.sessions().begin(), resp.sessions().end());
+}
+
+absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::CancelSessionRequest req;
+  req.set_session_id(session_id);
+  ddm::v1::Session s;
+  if (auto st = FromGrpc(stub_->CancelSession(&ctx, req, &s)); !st.ok()) return st;
+  return s;
+}
+
+absl::Status Client::DeleteSession(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::DeleteSessionRequest req;
+  req.set_session_id(session_id);
+  ddm::v1::DeleteSessionResponse resp;
+  return FromGrpc(stub_->DeleteSession(&ctx, req, &resp));
+}
+
+absl::StatusOr<std::vector<ddm::v1::Volume>> Client::ListVolumes() {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::ListVolumesResponse resp;
+  if (auto st = FromGrpc(stub_->ListVolumes(&ctx, {}, &resp)); !st.ok()) return st;
+  return std::vector<ddm::v1::Volume>(resp.volumes().begin(), resp.volumes().end());
+}
+
+absl::Status Client::DeleteVolume(const std::string& volume_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::DeleteVolumeRequest req;
+  req.set_volume_id(volume_id);
+  ddm::v1::DeleteVolumeResponse resp;
+  return FromGrpc(stub_->DeleteVolume(&ctx, req, &resp));
+}
+
+template <typename Reader>
+absl::Status Client::Drain(grpc::ClientContext* context, Reader& reader, const SnapshotFn& fn) {
+  {
+    absl::MutexLock lock(&mu_);
+    stream_ = context;
+    if (stop_) context->TryCancel();
+  }
+  ddm::v1::Snapshot s;
+  while (reader->Read(&s)) fn(s);
+  const grpc::Status status = reader->Finish();
+  absl::MutexLock lock(&mu_);
+  stream_ = nullptr;
+  return FromGrpc(status);
+}
+
+absl::Status Client::Evolve(const std::string& session_id,
+                            const ddm::v1::SnapshotOptions& options,
+                            const SnapshotFn& on_snapshot) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, false);
+  ddm::v1::EvolveRequest req;
+  req.set_session_id(session_id);
+  *req.mutable_snapshots() = options;
+  auto reader = stub_->Evolve(&ctx, req);
+  return Drain(&ctx, reader, on_snapshot);
+}
+
+absl::Status Client::Watch(const std::string& session_id, int64_t from_iteration,
+                           const ddm::v1::SnapshotOptions& options,
+                           const SnapshotFn& on_snapshot) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, false);
+  ddm::v1::WatchSessionRequest req;
+  req.set_session_id(session_id);
+  req.set_from_iteration(from_iteration);
+  *req.mutable_snapshots() = options;
+  auto reader = stub_->WatchSession(&ctx, req);
+  return Drain(&ctx, reader, on_snapshot);
+}
+
+void Client::StopStream() {
+  absl::MutexLock lock(&mu_);
+  stop_ = true;
+  if (stream_ != nullptr) stream_->TryCancel();
+}
+
+absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  ddm::v1::GetResultRequest req;
+  req.set_session_id(session_id);
+  auto reader = stub_->GetResult(&ctx, req);
+  Result r;
+  ddm::v1::LabelImageHeader header;
+  std::string payload;
+  ddm::v1::ResultChunk chunk;
+  while (reader->Read(&chunk)) {
+    if (chunk.has_snapshot()) r.snapshot = std::move(*chunk.mutable_snapshot());
+    if (chunk.has_labels_header()) header = chunk.labels_header();
+    if (chunk.part_case() == ddm::v1::ResultChunk::kLabelsChunk) payload += chunk.labels_chunk();
+  }
+  if (auto st = FromGrpc(reader->Finish()); !st.ok()) return st;
+  if (payload.size() != header.total_bytes() || wire::Sha256::Of(payload) != header.sha256()) {
+    return absl::DataLossError("the result's label image does not match its size or SHA-256");
+  }
+  auto frame = FrameOf(header.grid());
+  if (!frame.ok()) return frame.status();
+  const size_t bytes = header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT8    ? 1
+                       : header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT16 ? 2
+                       : header.pixel_type() == ddm::v1::PIXEL_TYPE_INT32  ? 4
+                                                                           : 0;
+  if (bytes == 0 || payload.size() != frame->num_voxels() * bytes) {
+    return absl::DataLossError("the result's label image has an unexpected pixel type or size");
+  }
+  r.labels.frame = *frame;
+  r.labels.voxels.resize(frame->num_voxels());
+  for (size_t i = 0; i < r.labels.voxels.size(); ++i) {
+    uint32_t v = 0;
+    std::memcpy(&v, payload.data() + i * bytes, bytes);
+    r.labels.voxels[i] = static_cast<int32_t>(v);
+  }
+  return r;
+}
+
+absl::StatusOr<bool> Client::Healthy() {
+  if (channel_ == nullptr) return absl::FailedPreconditionError("no channel");
+  auto health = grpc::health::v1::Health::NewStub(channel_);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true);
+  grpc::health::v1::HealthCheckResponse resp;
+  if (auto st = FromGrpc(health->Check(&ctx, {}, &resp)); !st.ok()) return st;
+  return resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+}
+
+}  // namespace ddm::client
