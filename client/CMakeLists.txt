@@ -7,8 +7,12 @@ target_link_libraries(ddm_client PUBLIC ddm::proto ddm::wire ddm::volume gRPC::g
                                         absl::status absl::statusor absl::synchronization)
 target_compile_options(ddm_client PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
-# The `ddm` command-line client.
-add_executable(ddm cli/main.cc cli/outputs.cc cli/progress.cc cli/seeds.cc)
-target_link_libraries(ddm PRIVATE ddm::client ddm::mesh_io absl::flags absl::flags_parse
-                                  absl::flags_usage absl::flags_reflection absl::str_format)
+# The `ddm` command-line client: its parts (seeds, outputs, progress) and the binary.
+add_library(ddm_cli cli/outputs.cc cli/progress.cc cli/seeds.cc)
+target_include_directories(ddm_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli)
+target_link_libraries(ddm_cli PUBLIC ddm::client ddm::mesh_io absl::str_format)
+target_compile_options(ddm_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
+add_executable(ddm cli/main.cc)
+target_link_libraries(ddm PRIVATE ddm_cli absl::flags absl::flags_parse absl::flags_usage
+                                  absl::flags_reflection)
 target_compile_options(ddm PRIVATE -Wall -Wextra -Wno-unused-parameter)

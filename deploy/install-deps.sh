@@ -16,8 +16,8 @@ packages=(
   openssl
   # Base library, tests and benchmarks.
   libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
-  # Tests read the demo's .vtp files back with a real VTK reader.
-  python3 python3-vtk9
+  # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
+  python3 python3-vtk9 python3-grpcio python3-protobuf
 )
 
 missing=()

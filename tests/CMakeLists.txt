@@ -11,6 +11,7 @@ endif()
 
 add_subdirectory(engine)
 add_subdirectory(server)
+add_subdirectory(client)
 if(DDM_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()

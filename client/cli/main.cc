@@ -7,6 +7,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -22,6 +23,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
 #include "ddm/client/client.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
@@ -37,7 +39,8 @@ ABSL_FLAG(std::string, token, "", "Bearer token (or the DDM_TOKEN environment va
 ABSL_FLAG(std::string, token_file, "", "File holding the bearer token");
 ABSL_FLAG(double, timeout, 120, "Deadline of each unary call and upload, s");
 // Input and output.
-ABSL_FLAG(std::string, volume, "", "Input volume: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a DICOM dir");
+ABSL_FLAG(std::string, volume, "",
+          "Input volume: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a DICOM dir");
 ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or JSON");
 ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
 ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
@@ -108,9 +111,8 @@ bool Given(const char* flag) {
 // Names the server for connection failures.
 absl::Status Explain(const absl::Status& s) {
   if (s.code() == absl::StatusCode::kUnavailable) {
-    return absl::UnavailableError(absl::StrCat("cannot reach ddm-server at ",
-                                               absl::GetFlag(FLAGS_server), " (", s.message(),
-                                               ")"));
+    return absl::UnavailableError(absl::StrCat(
+        "cannot reach ddm-server at ", absl::GetFlag(FLAGS_server), " (", s.message(), ")"));
   }
   if (s.code() == absl::StatusCode::kUnauthenticated) {
     return absl::UnauthenticatedError(
@@ -132,12 +134,14 @@ absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags() {
   o.token = absl::GetFlag(FLAGS_token);
   if (const std::string f = absl::GetFlag(FLAGS_token_file); !f.empty()) {
     FILE* in = std::fopen(f.c_str(), "r");
-    if (in == nullptr) return absl::InvalidArgumentError(absl::StrCat("--token_file ", f, ": cannot read it"));
+    if (in == nullptr)
+      return absl::InvalidArgumentError(absl::StrCat("--token_file ", f, ": cannot read it"));
     char buf[4096] = {};
     const size_t n = std::fread(buf, 1, sizeof(buf) - 1, in);
     std::fclose(in);
     o.token = std::string(buf, n);
-    while (!o.token.empty() && std::isspace(static_cast<unsigned char>(o.token.back()))) o.token.pop_back();
+    while (!o.token.empty() && std::isspace(static_cast<unsigned char>(o.token.back())))
+      o.token.pop_back();
   }
   if (o.token.empty()) {
     if (const char* env = std::getenv("DDM_TOKEN")) o.token = env;
@@ -264,49 +268,62 @@ absl::StatusOr<std::vector<LabelInfo>> LabelsFromFlags() {
   return out;
 }
 
-// Ctrl-C while streaming: cancel the session (or, with --detach, leave it running) and end the
-// stream. A second Ctrl-C ends the stream at once.
+// Ctrl-C and SIGTERM. Blocked in every thread from the start of main (gRPC's threads included)
+// and taken by one thread: before a session streams they end the process (exit 130); while it
+// streams the session is cancelled (or, with --detach, left running) and the stream ends; a
+// second one ends the stream at once.
 class Interrupts {
  public:
-  Interrupts() {
+  static Interrupts& Get() {
+    static Interrupts* i = new Interrupts();
+    return *i;
+  }
+  // Call first thing in main, before any thread exists.
+  void Install() {
     sigemptyset(&set_);
     sigaddset(&set_, SIGINT);
     sigaddset(&set_, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &set_, nullptr);
+    std::thread([this] {
+      int sig = 0;
+      while (sigwait(&set_, &sig) == 0) Handle();
+    }).detach();
   }
-  void Watch(Client* client, const std::string& session, bool detach) {
-    thread_ = std::thread([this, client, session, detach] {
-      int count = 0, sig = 0;
-      while (sigwait(&set_, &sig) == 0) {
-        if (sig == SIGUSR1) return;  // Done().
-        interrupted_ = true;
-        if (detach || ++count > 1) {
-          client->StopStream();
-        } else {
-          std::fprintf(stderr, "\nddm: cancelling session %s (Ctrl-C again to stop waiting)\n",
-                       session.c_str());
-          client->CancelSession(session).IgnoreError();
-        }
-      }
-    });
+  void Follow(Client* client, const std::string& session, bool detach) {
+    absl::MutexLock lock(&mu_);
+    client_ = client;
+    session_ = session;
+    detach_ = detach;
   }
-  void Done() {
-    if (thread_.joinable()) {
-      pthread_kill(thread_.native_handle(), SIGUSR1);
-      thread_.join();
-    }
+  void Unfollow() {
+    absl::MutexLock lock(&mu_);
+    client_ = nullptr;
   }
   bool interrupted() const { return interrupted_; }
-  ~Interrupts() { Done(); }
-
-  void AddDoneSignal() {
-    sigaddset(&set_, SIGUSR1);
-    pthread_sigmask(SIG_BLOCK, &set_, nullptr);
-  }
 
  private:
+  void Handle() {
+    absl::MutexLock lock(&mu_);
+    interrupted_ = true;
+    if (client_ == nullptr) {
+      std::fprintf(stderr, "\nddm: interrupted\n");
+      std::_Exit(130);
+    }
+    if (detach_ || ++count_ > 1) {
+      client_->StopStream();
+    } else {
+      std::fprintf(stderr, "\nddm: cancelling session %s (Ctrl-C again to stop waiting)\n",
+                   session_.c_str());
+      // Off this thread: the cancel call waits for the session's current iteration.
+      std::thread([c = client_, id = session_] { c->CancelSession(id).IgnoreError(); }).detach();
+    }
+  }
   sigset_t set_;
-  std::thread thread_;
+  absl::Mutex mu_;
+  Client* client_ ABSL_GUARDED_BY(mu_) = nullptr;
+  std::string session_ ABSL_GUARDED_BY(mu_);
+  bool detach_ ABSL_GUARDED_BY(mu_) = false;
+  int count_ ABSL_GUARDED_BY(mu_) = 0;
   std::atomic<bool> interrupted_{false};
 };
 
@@ -325,9 +342,8 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   if (!writer.ok()) return Fail(writer.status());
   const bool detach = absl::GetFlag(FLAGS_detach);
   Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0);
-  Interrupts interrupts;
-  interrupts.AddDoneSignal();
-  interrupts.Watch(&client, session_id, detach);
+  Interrupts& interrupts = Interrupts::Get();
+  interrupts.Follow(&client, session_id, detach);
   absl::Status write_error;
   ddm::v1::Snapshot last;
   auto on_snapshot = [&](const ddm::v1::Snapshot& s) {
@@ -338,7 +354,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   const ddm::v1::SnapshotOptions so = SnapshotOptionsFromFlags();
   absl::Status st = start ? client.Evolve(session_id, so, on_snapshot)
                           : client.Watch(session_id, from, so, on_snapshot);
-  interrupts.Done();
+  interrupts.Unfollow();
   progress.Done();
   if (!write_error.ok()) return Fail(write_error);
   if (interrupts.interrupted() && detach) {
@@ -361,18 +377,16 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   auto files = (*writer)->Finish(*result, input, info);
   if (!files.ok()) return Fail(files.status());
   const ddm::v1::Snapshot& s = result->snapshot;
-  progress.Say(absl::StrCat("ddm: session ", session_id, " ",
-                            ddm::v1::SessionState_Name(s.state()).substr(14), " (",
-                            ddm::v1::StopReason_Name(s.stop_reason()).substr(12), ") after ",
-                            s.iteration(), " iterations; wrote ", oo.dir, "/{",
-                            absl::StrJoin(*files, ","), "}"));
+  progress.Say(absl::StrCat(
+      "ddm: session ", session_id, " ", ddm::v1::SessionState_Name(s.state()).substr(14), " (",
+      ddm::v1::StopReason_Name(s.stop_reason()).substr(12), ") after ", s.iteration(),
+      " iterations; wrote ", oo.dir, "/{", absl::StrJoin(*files, ","), "}"));
   progress.Say(absl::StrCat("ddm: open ", oo.dir,
                             "/evolution.pvd or final.vtp in ParaView; labels.nii.gz (with "
                             "labels.ctbl) in 3D Slicer or ITK-SNAP (labels_itksnap.txt)"));
   if (s.state() == ddm::v1::SESSION_STATE_FAILED) {
-    return Fail(absl::InternalError(absl::StrCat("session ", session_id,
-                                                 " failed on the server (ddm sessions show ",
-                                                 session_id, ")")));
+    return Fail(absl::InternalError(absl::StrCat(
+        "session ", session_id, " failed on the server (ddm sessions show ", session_id, ")")));
   }
   return interrupts.interrupted() ? 130 : 0;
 }
@@ -411,18 +425,9 @@ int Segment() {
   auto client = ConnectFromFlags();
   if (!client.ok()) return Fail(client.status());
   Progress progress(absl::GetFlag(FLAGS_quiet), false);
-  progress.Say(absl::StrCat("ddm: uploading ", path, " to ", absl::GetFlag(FLAGS_server)));
-  auto volume = (*client)->UploadFile(path);
-  if (!volume.ok()) return Fail(Explain(volume.status()));
   ddm::v1::CreateSessionRequest req;
-  req.set_volume_id(volume->volume_id());
   req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
                                                  : absl::GetFlag(FLAGS_name));
-  if (!init.empty()) {
-    auto labels = (*client)->UploadFile(init);
-    if (!labels.ok()) return Fail(Explain(labels.status()));
-    req.set_initial_labels_volume_id(labels->volume_id());
-  }
   const volume::ImageFrame& f = input->frame;
   const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
   for (const SeedSpec& s : seeds) {
@@ -433,6 +438,15 @@ int Segment() {
       c = f.IndexToPhysical(c[0], c[1], c[2]);
       r *= min_spacing;
     }
+    const auto box = f.PhysicalBounds();
+    for (int a = 0; a < 3; ++a) {
+      if (!(c[a] >= box[0][a] && c[a] <= box[1][a])) {
+        return Fail(absl::InvalidArgumentError(absl::StrCat(
+            "seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ", units,
+            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1], ", ",
+            box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2], ") mm)")));
+      }
+    }
     x->mutable_center()->set_x(c[0]);
     x->mutable_center()->set_y(c[1]);
     x->mutable_center()->set_z(c[2]);
@@ -440,11 +454,33 @@ int Segment() {
     x->set_label(s.label);
   }
   *req.mutable_parameters() = *params;
+  auto volume = (*client)->UploadFile(path);
+  if (!volume.ok()) return Fail(Explain(volume.status()));
+  req.set_volume_id(volume->volume_id());
+  // Uploads that no session uses are removed again when creation fails.
+  auto discard = [&] {
+    (*client)->DeleteVolume(req.volume_id()).IgnoreError();
+    if (!req.initial_labels_volume_id().empty()) {
+      (*client)->DeleteVolume(req.initial_labels_volume_id()).IgnoreError();
+    }
+  };
+  if (!init.empty()) {
+    auto labels = (*client)->UploadFile(init);
+    if (!labels.ok()) {
+      discard();
+      return Fail(Explain(labels.status()));
+    }
+    req.set_initial_labels_volume_id(labels->volume_id());
+  }
   auto session = (*client)->CreateSession(req);
-  if (!session.ok()) return Fail(Explain(session.status()));
-  progress.Say(absl::StrCat("ddm: session ", session->session_id(), " created (",
-                            volume->grid().size(0), "×", volume->grid().size(1), "×",
-                            volume->grid().size(2), " voxels, ", seeds.size(), " seeds); ",
+  if (!session.ok()) {
+    discard();
+    return Fail(Explain(session.status()));
+  }
+  progress.Say(absl::StrCat("ddm: uploaded ", path, " (", volume->grid().size(0), "×",
+                            volume->grid().size(1), "×", volume->grid().size(2), " voxels) to ",
+                            absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
+                            " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
   return Follow(**client, session->session_id(), true, 0, path, &*input,
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
@@ -492,12 +528,11 @@ void PrintSession(const ddm::v1::Session& s) {
     absl::StrAppend(&labels, " label ", l.label(), ": ", l.volume(), " mm³ (", l.components(),
                     " components, χ ", l.euler_characteristic(), ")");
   }
-  std::printf("%s  %-9s %-14s iteration %ld  %ld vertices  %.1f s%s%s%s\n",
-              s.session_id().c_str(), ddm::v1::SessionState_Name(s.state()).substr(14).c_str(),
+  std::printf("%s  %-9s %-14s iteration %ld  %ld vertices  %.1f s%s%s%s\n", s.session_id().c_str(),
+              ddm::v1::SessionState_Name(s.state()).substr(14).c_str(),
               ddm::v1::StopReason_Name(s.stop_reason()).substr(12).c_str(),
               static_cast<long>(s.iteration()), static_cast<long>(s.num_vertices()),
-              s.elapsed_seconds(), labels.c_str(), s.name().empty() ? "" : "  ",
-              s.name().c_str());
+              s.elapsed_seconds(), labels.c_str(), s.name().empty() ? "" : "  ", s.name().c_str());
   if (!s.error().empty()) std::printf("  error: %s\n", s.error().c_str());
 }
 
@@ -589,7 +624,8 @@ int Phantom(const std::vector<char*>& args) {
                                              : volume::MultiMaterialPhantom(o);
   std::string truth = out;
   for (const std::string ext : {".nii.gz", ".nii", ".nrrd", ".mha"}) {
-    if (truth.size() > ext.size() && truth.compare(truth.size() - ext.size(), ext.size(), ext) == 0) {
+    if (truth.size() > ext.size() &&
+        truth.compare(truth.size() - ext.size(), ext.size(), ext) == 0) {
       truth = truth.substr(0, truth.size() - ext.size()) + "_truth" + ext;
       break;
     }
@@ -605,6 +641,7 @@ int Phantom(const std::vector<char*>& args) {
 }  // namespace ddm::client
 
 int main(int argc, char** argv) {
+  ddm::client::Interrupts::Get().Install();
   absl::SetProgramUsageMessage(
       "the ddm client.\n"
       "  ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR\n"
@@ -617,8 +654,9 @@ int main(int argc, char** argv) {
   std::vector<char*> rest = {argv[0]};
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
-    for (const auto& [flag, list] : {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
-                                     std::pair{std::string("--label"), &ddm::client::g_label_texts}}) {
+    for (const auto& [flag, list] :
+         {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
+          std::pair{std::string("--label"), &ddm::client::g_label_texts}}) {
       if (a == flag && i + 1 < argc) {
         list->push_back(argv[++i]);
         a.clear();

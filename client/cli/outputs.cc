@@ -38,24 +38,37 @@ std::string JsonString(const std::string& s) {
 
 const char* StateName(ddm::v1::SessionState s) {
   switch (s) {
-    case ddm::v1::SESSION_STATE_CREATED: return "created";
-    case ddm::v1::SESSION_STATE_QUEUED: return "queued";
-    case ddm::v1::SESSION_STATE_RUNNING: return "running";
-    case ddm::v1::SESSION_STATE_FINISHED: return "finished";
-    case ddm::v1::SESSION_STATE_CANCELLED: return "cancelled";
-    case ddm::v1::SESSION_STATE_FAILED: return "failed";
-    default: return "unknown";
+    case ddm::v1::SESSION_STATE_CREATED:
+      return "created";
+    case ddm::v1::SESSION_STATE_QUEUED:
+      return "queued";
+    case ddm::v1::SESSION_STATE_RUNNING:
+      return "running";
+    case ddm::v1::SESSION_STATE_FINISHED:
+      return "finished";
+    case ddm::v1::SESSION_STATE_CANCELLED:
+      return "cancelled";
+    case ddm::v1::SESSION_STATE_FAILED:
+      return "failed";
+    default:
+      return "unknown";
   }
 }
 
 const char* StopName(ddm::v1::StopReason r) {
   switch (r) {
-    case ddm::v1::STOP_REASON_RUNNING: return "running";
-    case ddm::v1::STOP_REASON_CONVERGED: return "converged";
-    case ddm::v1::STOP_REASON_MAX_ITERATIONS: return "max_iterations";
-    case ddm::v1::STOP_REASON_MAX_VERTICES: return "max_vertices";
-    case ddm::v1::STOP_REASON_MAX_TIME: return "max_time";
-    default: return "unknown";
+    case ddm::v1::STOP_REASON_RUNNING:
+      return "running";
+    case ddm::v1::STOP_REASON_CONVERGED:
+      return "converged";
+    case ddm::v1::STOP_REASON_MAX_ITERATIONS:
+      return "max_iterations";
+    case ddm::v1::STOP_REASON_MAX_VERTICES:
+      return "max_vertices";
+    case ddm::v1::STOP_REASON_MAX_TIME:
+      return "max_time";
+    default:
+      return "unknown";
   }
 }
 
@@ -162,7 +175,8 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
       "# IDX   -R-  -G-  -B-  -A--  VIS MSH  LABEL\n"
       "################################################\n"
       "    0     0    0    0        0  0  0    \"Clear Label\"\n";
-  std::string slicer = "# 3D Slicer color table (written by ddm): label name R G B A\n0 background 0 0 0 0\n";
+  std::string slicer =
+      "# 3D Slicer color table (written by ddm): label name R G B A\n0 background 0 0 0 0\n";
   for (const int32_t l : labels) {
     const auto c = ColourOf(l);
     absl::StrAppendFormat(&snap, "%5d %5d %4d %4d        1  1  1    \"%s\"\n", l, c[0], c[1], c[2],
@@ -180,8 +194,8 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
     for (const int32_t l : labels) colours.push_back({l, ColourOf(l)});
     const char* names[3] = {"overlay_sagittal.png", "overlay_coronal.png", "overlay_axial.png"};
     for (int axis = 0; axis < 3; ++axis) {
-      if (auto st = volume::WriteOverlayPng(Path(names[axis]), *input, result.labels, axis,
-                                            colours);
+      if (auto st =
+              volume::WriteOverlayPng(Path(names[axis]), *input, result.labels, axis, colours);
           !st.ok()) {
         return st;
       }

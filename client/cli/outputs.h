@@ -44,8 +44,7 @@ class OutputWriter {
   absl::Status AddSnapshot(const ddm::v1::Snapshot& snapshot);
   // final.vtp (+ formats), labels.nii.gz and its label tables, overlays (when `input` is given:
   // the volume on the result's grid), summary.json. Returns the files written.
-  absl::StatusOr<std::vector<std::string>> Finish(const Result& result,
-                                                  const volume::Volume* input,
+  absl::StatusOr<std::vector<std::string>> Finish(const Result& result, const volume::Volume* input,
                                                   const RunInfo& info);
 
  private:

@@ -16,7 +16,8 @@ void Progress::Update(const ddm::v1::Snapshot& s) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   if (first_iteration_ < 0) first_iteration_ = s.iteration();
   const double rate = elapsed > 0 ? (s.iteration() - first_iteration_) / elapsed : 0;
-  std::string line = absl::StrFormat("iteration %4d  %7d vertices", s.iteration(), s.num_vertices());
+  std::string line =
+      absl::StrFormat("iteration %4d  %7d vertices", s.iteration(), s.num_vertices());
   for (const auto& l : s.labels()) {
     absl::StrAppendFormat(&line, "  label %d: %.6g mm³", l.label(), l.volume());
   }

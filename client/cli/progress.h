@@ -24,7 +24,7 @@ class Progress {
  private:
   const bool quiet_, tty_;
   const std::chrono::steady_clock::time_point start_;
-  bool open_ = false;        // A TTY line is being updated.
+  bool open_ = false;  // A TTY line is being updated.
   int64_t first_iteration_ = -1;
 };
 

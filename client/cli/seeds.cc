@@ -2,8 +2,8 @@
 #include "seeds.h"
 
 #include <cctype>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -18,7 +18,8 @@ namespace {
 
 absl::Status Check(const SeedSpec& s, const std::string& where) {
   for (const double c : s.center) {
-    if (!std::isfinite(c)) return absl::InvalidArgumentError(where + ": coordinates must be finite");
+    if (!std::isfinite(c))
+      return absl::InvalidArgumentError(where + ": coordinates must be finite");
   }
   if (!(s.radius > 0) || !std::isfinite(s.radius)) {
     return absl::InvalidArgumentError(where + ": the radius must be > 0");
@@ -33,7 +34,7 @@ class Json {
   struct Value {
     enum Kind { kNumber, kArray, kObject } kind = kNumber;
     double number = 0;
-    std::vector<Value> items;                          // kArray
+    std::vector<Value> items;                            // kArray
     std::vector<std::pair<std::string, Value>> members;  // kObject
   };
   explicit Json(std::string text) : text_(std::move(text)) {}
@@ -179,7 +180,8 @@ absl::StatusOr<SeedSpec> ParseSeed(const std::string& text) {
   }
   s.center = {v[0], v[1], v[2]};
   s.radius = v[3];
-  if (v[4] != std::floor(v[4])) return absl::InvalidArgumentError(where + ": label must be an integer");
+  if (v[4] != std::floor(v[4]))
+    return absl::InvalidArgumentError(where + ": label must be an integer");
   s.label = static_cast<int32_t>(v[4]);
   if (auto st = Check(s, where); !st.ok()) return st;
   return s;
@@ -193,9 +195,11 @@ absl::StatusOr<std::vector<SeedSpec>> ReadSeedsFile(const std::string& path) {
   std::vector<SeedSpec> out;
   if (absl::EndsWith(path, ".json")) {
     auto v = Json(text.str()).Parse();
-    if (!v.ok()) return absl::InvalidArgumentError(absl::StrCat("--seeds ", path, ": ", v.status().message()));
+    if (!v.ok())
+      return absl::InvalidArgumentError(absl::StrCat("--seeds ", path, ": ", v.status().message()));
     if (v->kind != Json::Value::kArray) {
-      return absl::InvalidArgumentError(absl::StrCat("--seeds ", path, ": expected an array of seeds"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("--seeds ", path, ": expected an array of seeds"));
     }
     for (size_t i = 0; i < v->items.size(); ++i) {
       auto s = SeedFromJson(v->items[i], absl::StrCat("--seeds ", path, ": seed ", i));

@@ -92,8 +92,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   auto channel = grpc::CreateCustomChannel(options.target, creds, args);
-  return std::make_unique<Client>(ddm::v1::SegmentationService::NewStub(channel), channel,
-                                  options);
+  return std::make_unique<Client>(ddm::v1::SegmentationService::NewStub(channel), channel, options);
 }
 
 Client::Client(std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub,
@@ -102,9 +101,9 @@ Client::Client(std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub
 
 void Client::Prepare(grpc::ClientContext* context, bool unary) const {
   if (unary) {
-    context->set_deadline(std::chrono::system_clock::now() +
-                          std::chrono::milliseconds(
-                              static_cast<int64_t>(options_.unary_timeout_seconds * 1000)));
+    context->set_deadline(
+        std::chrono::system_clock::now() +
+        std::chrono::milliseconds(static_cast<int64_t>(options_.unary_timeout_seconds * 1000)));
   }
   // On an insecure channel the token travels as plain metadata (call credentials refuse it).
   const bool tls = options_.tls || !options_.tls_root_certs_file.empty();
@@ -165,8 +164,8 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
   h.set_format(format);
   h.set_name(name);
   auto v = UploadBytes(std::move(h), bytes.str());
-  if (!v.ok()) {
-    return absl::Status(v.status().code(), absl::StrCat(path, ": ", v.status().message()));
+  if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
   }
   return v;
 }
@@ -249,8 +248,7 @@ absl::Status Client::Drain(grpc::ClientContext* context, Reader& reader, const S
   return FromGrpc(status);
 }
 
-absl::Status Client::Evolve(const std::string& session_id,
-                            const ddm::v1::SnapshotOptions& options,
+absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::SnapshotOptions& options,
                             const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
   Prepare(&ctx, false);
@@ -262,8 +260,7 @@ absl::Status Client::Evolve(const std::string& session_id,
 }
 
 absl::Status Client::Watch(const std::string& session_id, int64_t from_iteration,
-                           const ddm::v1::SnapshotOptions& options,
-                           const SnapshotFn& on_snapshot) {
+                           const ddm::v1::SnapshotOptions& options, const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
   Prepare(&ctx, false);
   ddm::v1::WatchSessionRequest req;

@@ -2,10 +2,10 @@
 #include "ddm/mesh_io/mesh_writers.h"
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <array>
 #include <set>
 
 #include "absl/strings/str_cat.h"

@@ -16,14 +16,13 @@ namespace ddm::volume {
 
 std::array<uint8_t, 3> DefaultColour(int32_t label) {
   static const std::array<uint8_t, 3> kPalette[] = {
-      {230, 25, 75}, {60, 180, 75},  {255, 225, 25}, {0, 130, 200}, {245, 130, 48},
+      {230, 25, 75},  {60, 180, 75},  {255, 225, 25}, {0, 130, 200},  {245, 130, 48},
       {145, 30, 180}, {70, 240, 240}, {240, 50, 230}, {210, 245, 60}, {250, 190, 212}};
   return kPalette[static_cast<uint32_t>(label - 1) % 10];
 }
 
-absl::Status WriteOverlayPng(const std::string& path, const Volume& image,
-                             const LabelImage& labels, int axis,
-                             const std::vector<LabelColour>& colours) {
+absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const LabelImage& labels,
+                             int axis, const std::vector<LabelColour>& colours) {
   if (axis < 0 || axis > 2) return absl::InvalidArgumentError("overlay axis must be 0, 1 or 2");
   if (!image.frame.SameGrid(labels.frame)) {
     return absl::InvalidArgumentError("overlay: the label image is not on the volume's grid");

@@ -26,11 +26,10 @@ std::array<uint8_t, 3> DefaultColour(int32_t label);
 // 1: coronal, i-k; 0: sagittal, j-k) of `image` in grey (window: 1st to 99th percentile of the
 // slice), with the voxels on a label boundary of `labels` (same grid) in their label's colour
 // (`colours`, else DefaultColour). Pixels are square: the slice is resampled (nearest) to its
-// smaller spacing, magnified to about 512 pixels across; the higher index of the vertical axis is at the top. InvalidArgument when
-// the grids differ.
-absl::Status WriteOverlayPng(const std::string& path, const Volume& image,
-                             const LabelImage& labels, int axis,
-                             const std::vector<LabelColour>& colours = {});
+// smaller spacing, magnified to about 512 pixels across; the higher index of the vertical axis is
+// at the top. InvalidArgument when the grids differ.
+absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const LabelImage& labels,
+                             int axis, const std::vector<LabelColour>& colours = {});
 
 }  // namespace ddm::volume
 

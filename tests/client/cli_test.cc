@@ -1,0 +1,344 @@
+// `ddm` end to end: a real ddm-server process and the real ddm binary. Outputs exist and parse
+// back (VTK's reader for final.vtp, ITK for labels.nii.gz: the input's frame, Dice against the
+// phantom's truth); `watch` after a killed client; bad input fails with one clear line and no
+// half-written output.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "ddm/engine/metrics.h"
+#include "ddm/volume/phantoms.h"
+#include "ddm/volume/volume_io.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace ddm::client {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct Outcome {
+  int code = -1;
+  std::string out, err;
+};
+
+// Runs a shell command line with stdout and stderr captured.
+Outcome Shell(const std::string& cmd, const fs::path& dir) {
+  const fs::path out = dir / "cmd.out", err = dir / "cmd.err";
+  const int status =
+      std::system(absl::StrCat(cmd, " >", out.string(), " 2>", err.string()).c_str());
+  Outcome r;
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = Slurp(out);
+  r.err = Slurp(err);
+  return r;
+}
+
+class Server {
+ public:
+  Server(const fs::path& dir, const std::string& extra = "") {
+    const fs::path port_file = dir / "port";
+    fs::remove(port_file);
+    pid_ = fork();
+    if (pid_ == 0) {
+      const std::string cmd = absl::StrCat(
+          "exec ", DDM_SERVER_BINARY, " --listen=127.0.0.1:0 --data_dir=", (dir / "data").string(),
+          " --port_file=", port_file.string(), " ", extra, " 2>", (dir / "server.log").string());
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    for (int i = 0; i < 400 && port_ == 0; ++i) {
+      std::ifstream in(port_file);
+      if (!(in >> port_)) port_ = 0;
+      if (port_ == 0) absl::SleepFor(absl::Milliseconds(25));
+    }
+  }
+  ~Server() {
+    kill(pid_, SIGTERM);
+    waitpid(pid_, nullptr, 0);
+  }
+  std::string address() const { return absl::StrCat("127.0.0.1:", port_); }
+  int port() const { return port_; }
+
+ private:
+  pid_t pid_ = -1;
+  int port_ = 0;
+};
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ =
+        fs::path(::testing::TempDir()) /
+        ("ddm_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Ddm(const std::string& args) { return absl::StrCat(DDM_CLI_BINARY, " ", args); }
+
+  // Checks the outputs of a finished run against the phantom it segmented.
+  void ExpectOutputs(const fs::path& out, const volume::Phantom& ph, double min_dice) {
+    for (const char* f :
+         {"evolution.pvd", "final.vtp", "labels.nii.gz", "labels_itksnap.txt", "labels.ctbl",
+          "overlay_axial.png", "overlay_coronal.png", "overlay_sagittal.png", "summary.json"}) {
+      EXPECT_TRUE(fs::exists(out / f)) << f;
+    }
+    // No temp files left.
+    for (const auto& e : fs::recursive_directory_iterator(out)) {
+      EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << e.path();
+      EXPECT_EQ(e.path().filename().string().rfind(".partial-", 0), std::string::npos);
+    }
+    // PNGs are PNGs.
+    EXPECT_EQ(Slurp(out / "overlay_axial.png").substr(1, 3), "PNG");
+    // final.vtp through VTK's reader: the counts of the summary (the last snapshot).
+    const std::string summary = Slurp(out / "summary.json");
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(summary, m, std::regex("\"vertices\": (\\d+),")));
+    const int vertices = std::stoi(m[1]);
+    ASSERT_TRUE(std::regex_search(summary, m, std::regex("\"triangles\": (\\d+),")));
+    const int triangles = std::stoi(m[1]);
+    EXPECT_GT(vertices, 100);
+    const Outcome vtp = Shell(
+        absl::StrCat("/usr/bin/python3 ", DDM_VTP_COUNTS, " ", (out / "final.vtp").string()), dir_);
+    ASSERT_EQ(vtp.code, 0) << vtp.err;
+    EXPECT_EQ(vtp.out, absl::StrCat(vertices, " ", triangles, " 1\n"));
+    EXPECT_THAT(summary, HasSubstr("\"state\": \"finished\""));
+    EXPECT_THAT(summary, HasSubstr("\"components\": 1, \"euler_characteristic\": 2"));
+    // The label image: the input's grid and frame, and the right answer.
+    auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
+    ASSERT_TRUE(labels.ok()) << labels.status();
+    const volume::ImageFrame &a = labels->frame, &b = ph.truth.frame;
+    EXPECT_EQ(a.size, b.size);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(a.spacing[i], b.spacing[i], 1e-5);
+      EXPECT_NEAR(a.origin[i], b.origin[i], 1e-4);
+    }
+    for (int i = 0; i < 9; ++i) EXPECT_NEAR(a.direction[i], b.direction[i], 1e-5);
+    volume::LabelImage aligned = *labels;
+    aligned.frame = b;  // Same grid up to float rounding in the NIfTI header.
+    auto dice = engine::DiceScores(aligned, ph.truth);
+    ASSERT_TRUE(dice.ok() && dice->size() == 1);
+    EXPECT_GE((*dice)[0].dice, min_dice);
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
+  Server server(dir_);
+  ASSERT_GT(server.port(), 0);
+  const Outcome health = Shell(Ddm(absl::StrCat("health --server ", server.address())), dir_);
+  EXPECT_EQ(health.code, 0) << health.err;
+  EXPECT_THAT(health.out, HasSubstr("SERVING"));
+  const fs::path input = dir_ / "sphere.nii.gz";
+  const Outcome ph =
+      Shell(Ddm(absl::StrCat("phantom sphere --size 48 --out ", input.string())), dir_);
+  ASSERT_EQ(ph.code, 0) << ph.err;
+  ASSERT_TRUE(fs::exists(dir_ / "sphere_truth.nii.gz"));
+  auto image = volume::ReadVolume(input.string());
+  auto truth = volume::ReadLabelImage((dir_ / "sphere_truth.nii.gz").string());
+  ASSERT_TRUE(image.ok() && truth.ok());
+  // Seeds from a JSON file, in voxel units.
+  std::ofstream(dir_ / "seeds.json") << R"([{"center": [25, 21, 24], "radius": 4, "label": 1}])";
+  const fs::path out = dir_ / "run";
+  const Outcome seg =
+      Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
+                             " --seeds ", (dir_ / "seeds.json").string(),
+                             " --seed_units voxel --label ball:1:#00ff00 "
+                             "--mesh_format stl,ply,obj --out ",
+                             out.string())),
+            dir_);
+  ASSERT_EQ(seg.code, 0) << seg.err;
+  EXPECT_THAT(seg.err, HasSubstr("iteration"));  // Progress lines (stderr is not a TTY).
+  EXPECT_THAT(seg.err, HasSubstr("FINISHED"));
+  ExpectOutputs(out, {*image, *truth}, 0.98);
+  EXPECT_TRUE(fs::exists(out / "final_label_1.stl"));
+  EXPECT_TRUE(fs::exists(out / "final.ply"));
+  EXPECT_TRUE(fs::exists(out / "final.obj"));
+  EXPECT_THAT(Slurp(out / "labels_itksnap.txt"), HasSubstr("\"ball\""));
+  EXPECT_THAT(Slurp(out / "labels.ctbl"), HasSubstr("1 ball 0 255 0 255"));
+  // The binary STL holds exactly the boundary triangles of label 1.
+  const std::string stl = Slurp(out / "final_label_1.stl");
+  uint32_t count = 0;
+  std::memcpy(&count, stl.data() + 80, 4);
+  EXPECT_EQ(stl.size(), 84u + 50u * count);
+  // The series lists every mesh file.
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(out / "mesh"))
+    files += e.path().extension() == ".vtp";
+  const std::string pvd = Slurp(out / "evolution.pvd");
+  int listed = 0;
+  for (size_t at = pvd.find("<DataSet"); at != std::string::npos;
+       at = pvd.find("<DataSet", at + 1)) {
+    ++listed;
+  }
+  EXPECT_GT(files, 3);
+  EXPECT_EQ(listed, files);
+  // sessions list / show know it.
+  const Outcome list = Shell(Ddm(absl::StrCat("sessions list --server ", server.address())), dir_);
+  EXPECT_EQ(list.code, 0);
+  EXPECT_THAT(list.out, HasSubstr("FINISHED"));
+}
+
+TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
+  Server server(dir_);
+  volume::PhantomOptions o;
+  o.frame.size = {56, 52, 24};
+  o.frame.spacing = {0.9, 1.0, 2.5};
+  o.frame.origin = {-30, 10, 5};
+  const double c = std::cos(0.35), s = std::sin(0.35);
+  o.frame.direction = {c, -s, 0, s, c, 0, 0, 0, 1};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  const fs::path input = dir_ / "oblique.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(input.string(), ph.image).ok());
+  const volume::Point3 centre = o.frame.IndexToPhysical(28, 24, 12);
+  const fs::path out = dir_ / "run";
+  const Outcome seg =
+      Shell(Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ",
+                             input.string(), " --seed ", centre[0] + 1, ",", centre[1] - 1, ",",
+                             centre[2], ",5,1 --out ", out.string())),
+            dir_);
+  ASSERT_EQ(seg.code, 0) << seg.err;
+  EXPECT_EQ(seg.err, "");  // --quiet.
+  ExpectOutputs(out, ph, 0.97);
+}
+
+TEST_F(CliTest, WatchAfterAKilledClientContinues) {
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
+            0);
+  // A run that does not converge: 200 iterations.
+  const fs::path out = dir_ / "first";
+  const std::string cmd = Ddm(absl::StrCat(
+      "segment --server ", server.address(), " --volume ", input.string(),
+      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 200 "
+      "--out ",
+      out.string()));
+  const pid_t client = fork();
+  if (client == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>/dev/null").c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
+    absl::SleepFor(absl::Milliseconds(25));
+  }
+  kill(client, SIGKILL);
+  waitpid(client, nullptr, 0);
+  const Outcome list = Shell(Ddm(absl::StrCat("sessions list --server ", server.address())), dir_);
+  ASSERT_EQ(list.code, 0) << list.err;
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(list.out, m, std::regex("(r0-s-[0-9a-f]+)"))) << list.out;
+  const std::string id = m[1];
+  const fs::path again = dir_ / "again";
+  const Outcome watch =
+      Shell(Ddm(absl::StrCat("watch ", id, " --server ", server.address(), " --volume ",
+                             input.string(), " --out ", again.string())),
+            dir_);
+  ASSERT_EQ(watch.code, 0) << watch.err;
+  const std::string summary = Slurp(again / "summary.json");
+  EXPECT_THAT(summary, HasSubstr("\"iterations\": 200"));
+  EXPECT_THAT(summary, HasSubstr("\"stop_reason\": \"max_iterations\""));
+  EXPECT_TRUE(fs::exists(again / "labels.nii.gz"));
+  EXPECT_TRUE(fs::exists(again / "overlay_axial.png"));
+}
+
+TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
+  Server server(dir_, "");
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 24 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "out";
+  auto expect_failure = [&](const std::string& args, const std::string& says) {
+    const Outcome r = Shell(Ddm(args + " --out " + out.string()), dir_);
+    EXPECT_NE(r.code, 0) << args;
+    EXPECT_THAT(r.err, HasSubstr(says)) << args;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << args << " left " << out;
+  };
+  const std::string srv = " --server " + server.address();
+  expect_failure("segment" + srv + " --volume /nonexistent/head.nii.gz --seed 1,2,3,4",
+                 "/nonexistent/head.nii.gz");
+  expect_failure("segment" + srv + " --volume " + input.string() + " --seed 1,2,x,4",
+                 "--seed 1,2,x,4");
+  expect_failure("segment" + srv + " --volume " + input.string() + " --seeds /nonexistent.csv",
+                 "/nonexistent.csv");
+  expect_failure("segment --server 127.0.0.1:1 --volume " + input.string() + " --seed 12,12,12,3",
+                 "cannot reach ddm-server at 127.0.0.1:1");
+  expect_failure("segment" + srv + " --volume " + input.string() + " --seed 500,12,12,3",
+                 "is outside the volume");
+  expect_failure("segment" + srv + " --volume " + input.string(), "needs --seed");
+  // Refused by the server: the field is named, and the upload is not left behind.
+  expect_failure("segment" + srv + " --volume " + input.string() + " --seed 12,12,12,3 --step 5",
+                 "parameters.step");
+  const Outcome volumes = Shell(Ddm("volumes list" + srv), dir_);
+  EXPECT_EQ(volumes.code, 0);
+  EXPECT_EQ(volumes.out, "");
+  expect_failure("frobnicate", "unknown command frobnicate");
+  // A server with tokens: a wrong token is refused.
+  const fs::path tokdir = dir_ / "tok";
+  fs::create_directories(tokdir);
+  std::ofstream(tokdir / "tokens") << "right-token-0123456789 alice\n";
+  Server secured(tokdir, "--tokens_file=" + (tokdir / "tokens").string());
+  expect_failure("segment --server " + secured.address() +
+                     " --token wrong-token-0123456789 --volume " + input.string() +
+                     " --seed 12,12,12,3",
+                 "refused the credentials");
+  const Outcome ok = Shell(
+      Ddm("sessions list --server " + secured.address() + " --token right-token-0123456789"), dir_);
+  EXPECT_EQ(ok.code, 0) << ok.err;
+}
+
+TEST_F(CliTest, CtrlCCancelsTheSession) {
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "run";
+  const std::string cmd = Ddm(absl::StrCat(
+      "segment --server ", server.address(), " --volume ", input.string(),
+      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 5000 "
+      "--out ",
+      out.string()));
+  const pid_t client = fork();
+  if (client == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>/dev/null").c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
+    absl::SleepFor(absl::Milliseconds(25));
+  }
+  kill(client, SIGINT);
+  int status = 0;
+  waitpid(client, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  const std::string summary = Slurp(out / "summary.json");
+  EXPECT_THAT(summary, HasSubstr("\"state\": \"cancelled\""));
+  EXPECT_TRUE(fs::exists(out / "labels.nii.gz"));
+}
+
+}  // namespace
+}  // namespace ddm::client
