@@ -21,6 +21,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
@@ -45,6 +46,7 @@ ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or J
 ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
 ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
 ABSL_FLAG(std::string, out, "", "Output directory");
+ABSL_FLAG(std::string, truth, "", "Ground-truth label image: report Dice per label");
 ABSL_FLAG(std::vector<std::string>, mesh_format, {}, "Extra final-mesh formats: stl,ply,obj");
 ABSL_FLAG(bool, quiet, false, "No progress output");
 ABSL_FLAG(bool, detach, false, "Ctrl-C leaves the session running (default: cancels it)");
@@ -374,6 +376,12 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   info.volume = volume_path;
   info.wall_seconds =
       t0_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
+  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
+    truth = volume::ReadLabelImage(t);
+    if (!truth.ok()) return Fail(truth.status());
+    info.truth = &*truth;
+  }
   auto files = (*writer)->Finish(*result, input, info);
   if (!files.ok()) return Fail(files.status());
   const ddm::v1::Snapshot& s = result->snapshot;
@@ -381,6 +389,13 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
       "ddm: session ", session_id, " ", ddm::v1::SessionState_Name(s.state()).substr(14), " (",
       ddm::v1::StopReason_Name(s.stop_reason()).substr(12), ") after ", s.iteration(),
       " iterations; wrote ", oo.dir, "/{", absl::StrJoin(*files, ","), "}"));
+  if (info.truth != nullptr) {
+    std::string dice;
+    for (const auto& [l, d] : Dice(result->labels, *info.truth)) {
+      absl::StrAppend(&dice, " label ", l, ": ", absl::StrFormat("%.4f", d));
+    }
+    progress.Say(absl::StrCat("ddm: Dice against ", absl::GetFlag(FLAGS_truth), ":", dice));
+  }
   progress.Say(absl::StrCat("ddm: open ", oo.dir,
                             "/evolution.pvd or final.vtp in ParaView; labels.nii.gz (with "
                             "labels.ctbl) in 3D Slicer or ITK-SNAP (labels_itksnap.txt)"));

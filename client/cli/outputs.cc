@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -88,6 +89,19 @@ engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& m) {
     out.triangles[t] = {m.triangles(3 * t), m.triangles(3 * t + 1), m.triangles(3 * t + 2)};
     out.triangle_labels[t] = {m.triangle_labels(2 * t), m.triangle_labels(2 * t + 1)};
   }
+  return out;
+}
+
+std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
+                                             const volume::LabelImage& b) {
+  std::map<int32_t, std::array<int64_t, 3>> counts;  // |A|, |B|, |A ∩ B|.
+  for (size_t i = 0; i < a.voxels.size() && i < b.voxels.size(); ++i) {
+    if (a.voxels[i] > 0) ++counts[a.voxels[i]][0];
+    if (b.voxels[i] > 0) ++counts[b.voxels[i]][1];
+    if (a.voxels[i] > 0 && a.voxels[i] == b.voxels[i]) ++counts[a.voxels[i]][2];
+  }
+  std::vector<std::pair<int32_t, double>> out;
+  for (const auto& [l, c] : counts) out.push_back({l, 2.0 * c[2] / std::max<int64_t>(1, c[0] + c[1])});
   return out;
 }
 
@@ -222,7 +236,17 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
                           i ? "," : "", l.label(), JsonString(NameOf(l.label())), l.volume(),
                           l.area(), l.components(), l.euler_characteristic());
   }
-  json += "\n  ],\n  \"files\": [";
+  json += "\n  ],\n";
+  if (info.truth != nullptr && info.truth->frame.size == result.labels.frame.size) {
+    json += "  \"dice\": {";
+    bool first = true;
+    for (const auto& [l, d] : Dice(result.labels, *info.truth)) {
+      absl::StrAppendFormat(&json, "%s\"%d\": %.4f", first ? "" : ", ", l, d);
+      first = false;
+    }
+    json += "},\n";
+  }
+  json += "  \"files\": [";
   files.push_back("summary.json");
   for (size_t i = 0; i < files.size(); ++i) {
     absl::StrAppend(&json, i ? ", " : "", JsonString(files[i]));

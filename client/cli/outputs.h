@@ -32,7 +32,13 @@ struct RunInfo {
   std::string session_id;
   std::string volume;       // The input file.
   double wall_seconds = 0;  // Client-side wall time of the run.
+  // Optional ground truth on the result's grid: summary.json then has per-label Dice.
+  const volume::LabelImage* truth = nullptr;
 };
+
+// Dice coefficient of each label > 0 present in `a` or `b` (same grid), ascending by label.
+std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
+                                             const volume::LabelImage& b);
 
 engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& mesh);
 

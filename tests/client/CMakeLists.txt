@@ -10,3 +10,16 @@ target_compile_definitions(cli_test PRIVATE
   DDM_VTP_COUNTS="${CMAKE_CURRENT_SOURCE_DIR}/vtp_counts.py")
 add_dependencies(cli_test ddm-server ddm)
 gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+# The Python example against a real server (Debian's python3-grpcio at /usr/bin/python3).
+add_test(NAME python_example_segments_a_phantom
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_example_test.py
+                 $<TARGET_FILE:ddm-server> ${PROJECT_SOURCE_DIR}/client/python/segment_phantom.py
+                 ${PROJECT_BINARY_DIR}/client/python ${CMAKE_CURRENT_BINARY_DIR}/python_example)
+set_tests_properties(python_example_segments_a_phantom PROPERTIES TIMEOUT 300)
+
+# The README's main job, deploy/demo.sh, end to end.
+add_test(NAME readme_demo_segments_the_tori
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
+                 ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
+set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
