@@ -8,12 +8,13 @@ set(DDM_PROTO_SOURCES)
 foreach(proto ${DDM_PROTOS})
   string(REGEX REPLACE "\\.proto$" "" base ${proto})
   set(outputs ${DDM_PROTO_OUT}/${base}.pb.cc ${DDM_PROTO_OUT}/${base}.pb.h
-              ${DDM_PROTO_OUT}/${base}.grpc.pb.cc ${DDM_PROTO_OUT}/${base}.grpc.pb.h)
+              ${DDM_PROTO_OUT}/${base}.grpc.pb.cc ${DDM_PROTO_OUT}/${base}.grpc.pb.h
+              ${DDM_PROTO_OUT}/${base}_mock.grpc.pb.h)
   add_custom_command(
     OUTPUT ${outputs}
     COMMAND protobuf::protoc
     ARGS --proto_path=${CMAKE_CURRENT_SOURCE_DIR} --cpp_out=${DDM_PROTO_OUT}
-         --grpc_out=${DDM_PROTO_OUT}
+         --grpc_out=generate_mock_code=true:${DDM_PROTO_OUT}
          --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
          ${CMAKE_CURRENT_SOURCE_DIR}/${proto}
     DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${proto} ${DDM_PROTOS_DEPS} protobuf::protoc

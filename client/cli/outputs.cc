@@ -101,7 +101,8 @@ std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
     if (a.voxels[i] > 0 && a.voxels[i] == b.voxels[i]) ++counts[a.voxels[i]][2];
   }
   std::vector<std::pair<int32_t, double>> out;
-  for (const auto& [l, c] : counts) out.push_back({l, 2.0 * c[2] / std::max<int64_t>(1, c[0] + c[1])});
+  for (const auto& [l, c] : counts)
+    out.push_back({l, 2.0 * c[2] / std::max<int64_t>(1, c[0] + c[1])});
   return out;
 }
 

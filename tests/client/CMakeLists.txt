@@ -23,3 +23,7 @@ add_test(NAME readme_demo_segments_the_tori
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
                  ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
 set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
+
+add_executable(client_test client_test.cc)
+target_link_libraries(client_test PRIVATE ddm::client GTest::gmock GTest::gtest_main)
+gtest_discover_tests(client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
