@@ -18,6 +18,8 @@ packages=(
   libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
   # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
   python3 python3-vtk9 python3-grpcio python3-protobuf
+  # Deployment tests: the gateway (nginx), script and manifest checks.
+  nginx shellcheck python3-yaml
 )
 
 missing=()

@@ -35,6 +35,8 @@ ABSL_FLAG(std::string, tokens_file, "", "Bearer tokens, '<token> <name>' per lin
 ABSL_FLAG(bool, allow_unauthenticated_remote, false,
           "Listen on a non-loopback address without --tokens_file");
 ABSL_FLAG(std::string, port_file, "", "Write the port listened on to this file once serving");
+ABSL_FLAG(std::string, health_listen, "",
+          "Also serve grpc.health.v1 alone on this host:port, plaintext, no tokens (probes)");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("ddm-server: Delaunay deformable model segmentation over gRPC");
@@ -68,6 +70,7 @@ int main(int argc, char** argv) {
   o.tokens_file = absl::GetFlag(FLAGS_tokens_file);
   o.allow_unauthenticated_remote = absl::GetFlag(FLAGS_allow_unauthenticated_remote);
   o.rpc_threads = absl::GetFlag(FLAGS_rpc_threads);
+  o.health_listen = absl::GetFlag(FLAGS_health_listen);
 
   auto server = ddm::server::DdmServer::Start(o);
   if (!server.ok()) {

@@ -39,6 +39,8 @@ ABSL_FLAG(std::string, tls_ca, "", "PEM root certificates to trust (implies --tl
 ABSL_FLAG(std::string, token, "", "Bearer token (or the DDM_TOKEN environment variable)");
 ABSL_FLAG(std::string, token_file, "", "File holding the bearer token");
 ABSL_FLAG(double, timeout, 120, "Deadline of each unary call and upload, s");
+ABSL_FLAG(std::string, replica, "",
+          "Behind a gateway: the replica that list commands ask (default: any)");
 // Input and output.
 ABSL_FLAG(std::string, volume, "",
           "Input volume: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a DICOM dir");
@@ -133,6 +135,7 @@ absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags() {
   o.tls = absl::GetFlag(FLAGS_tls);
   o.tls_root_certs_file = absl::GetFlag(FLAGS_tls_ca);
   o.unary_timeout_seconds = absl::GetFlag(FLAGS_timeout);
+  o.replica = absl::GetFlag(FLAGS_replica);
   o.token = absl::GetFlag(FLAGS_token);
   if (const std::string f = absl::GetFlag(FLAGS_token_file); !f.empty()) {
     FILE* in = std::fopen(f.c_str(), "r");
@@ -480,7 +483,7 @@ int Segment() {
     }
   };
   if (!init.empty()) {
-    auto labels = (*client)->UploadFile(init);
+    auto labels = (*client)->UploadFile(init, RouteOf(volume->volume_id()));
     if (!labels.ok()) {
       discard();
       return Fail(Explain(labels.status()));

@@ -59,6 +59,14 @@ ddm::v1::VolumeFormat FormatOf(const std::string& path) {
 
 }  // namespace
 
+std::string RouteOf(const std::string& id) {
+  for (const char* kind : {"-v-", "-s-"}) {
+    const size_t at = id.find(kind);
+    if (at != std::string::npos && at > 0) return id.substr(0, at);
+  }
+  return "";
+}
+
 absl::Status FromGrpc(const grpc::Status& status) {
   if (status.ok()) return absl::OkStatus();
   return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
@@ -99,7 +107,9 @@ Client::Client(std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub
                std::shared_ptr<grpc::Channel> channel, ClientOptions options)
     : stub_(std::move(stub)), channel_(std::move(channel)), options_(std::move(options)) {}
 
-void Client::Prepare(grpc::ClientContext* context, bool unary) const {
+void Client::Prepare(grpc::ClientContext* context, bool unary, const std::string& id) const {
+  const std::string route = id.empty() ? options_.replica : RouteOf(id);
+  if (!route.empty()) context->AddMetadata("x-ddm-route", route);
   if (unary) {
     context->set_deadline(
         std::chrono::system_clock::now() +
@@ -113,11 +123,12 @@ void Client::Prepare(grpc::ClientContext* context, bool unary) const {
 }
 
 absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header,
-                                                    const std::string& payload) {
+                                                    const std::string& payload,
+                                                    const std::string& route) {
   header.set_total_bytes(payload.size());
   header.set_sha256(wire::Sha256::Of(payload));
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, route.empty() ? "" : route + "-v-");
   ddm::v1::Volume volume;
   auto writer = stub_->UploadVolume(&ctx, &volume);
   ddm::v1::UploadVolumeRequest req;
@@ -133,7 +144,8 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header
 }
 
 absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image,
-                                                     const std::string& name) {
+                                                     const std::string& name,
+                                                     const std::string& route) {
   ddm::v1::UploadHeader h;
   h.set_format(ddm::v1::VOLUME_FORMAT_RAW);
   *h.mutable_grid() = GridOf(image.frame);
@@ -141,10 +153,11 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image
   h.set_name(name);
   std::string payload(image.voxels.size() * sizeof(float), '\0');
   std::memcpy(payload.data(), image.voxels.data(), payload.size());  // Little-endian host.
-  return UploadBytes(std::move(h), payload);
+  return UploadBytes(std::move(h), payload, route);
 }
 
-absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
+absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
+                                                   const std::string& route) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
@@ -154,7 +167,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
   if (format == ddm::v1::VOLUME_FORMAT_UNSPECIFIED) {
     auto image = volume::ReadVolume(path);
     if (!image.ok()) return image.status();
-    return UploadVolume(*image, name);
+    return UploadVolume(*image, name, route);
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
@@ -163,7 +176,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
   ddm::v1::UploadHeader h;
   h.set_format(format);
   h.set_name(name);
-  auto v = UploadBytes(std::move(h), bytes.str());
+  auto v = UploadBytes(std::move(h), bytes.str(), route);
   if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
   }
@@ -173,7 +186,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path) {
 absl::StatusOr<ddm::v1::Session> Client::CreateSession(
     const ddm::v1::CreateSessionRequest& request) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, request.volume_id());
   ddm::v1::Session s;
   if (auto st = FromGrpc(stub_->CreateSession(&ctx, request, &s)); !st.ok()) return st;
   return s;
@@ -181,7 +194,7 @@ absl::StatusOr<ddm::v1::Session> Client::CreateSession(
 
 absl::StatusOr<ddm::v1::Session> Client::GetSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, session_id);
   ddm::v1::GetSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
@@ -199,7 +212,7 @@ absl::StatusOr<std::vector<ddm::v1::Session>> Client::ListSessions() {
 
 absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, session_id);
   ddm::v1::CancelSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
@@ -209,7 +222,7 @@ absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& sessio
 
 absl::Status Client::DeleteSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, session_id);
   ddm::v1::DeleteSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::DeleteSessionResponse resp;
@@ -226,7 +239,7 @@ absl::StatusOr<std::vector<ddm::v1::Volume>> Client::ListVolumes() {
 
 absl::Status Client::DeleteVolume(const std::string& volume_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, volume_id);
   ddm::v1::DeleteVolumeRequest req;
   req.set_volume_id(volume_id);
   ddm::v1::DeleteVolumeResponse resp;
@@ -251,7 +264,7 @@ absl::Status Client::Drain(grpc::ClientContext* context, Reader& reader, const S
 absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::SnapshotOptions& options,
                             const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, false);
+  Prepare(&ctx, false, session_id);
   ddm::v1::EvolveRequest req;
   req.set_session_id(session_id);
   *req.mutable_snapshots() = options;
@@ -262,7 +275,7 @@ absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::Snapsh
 absl::Status Client::Watch(const std::string& session_id, int64_t from_iteration,
                            const ddm::v1::SnapshotOptions& options, const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, false);
+  Prepare(&ctx, false, session_id);
   ddm::v1::WatchSessionRequest req;
   req.set_session_id(session_id);
   req.set_from_iteration(from_iteration);
@@ -279,7 +292,7 @@ void Client::StopStream() {
 
 absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true);
+  Prepare(&ctx, true, session_id);
   ddm::v1::GetResultRequest req;
   req.set_session_id(session_id);
   auto reader = stub_->GetResult(&ctx, req);

@@ -317,11 +317,12 @@ void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& 
 }
 
 void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
-                          const ddm::v1::SnapshotOptions& options, int64_t skipped,
-                          ddm::v1::Snapshot* out) {
+                          const std::string& replica_id, const ddm::v1::SnapshotOptions& options,
+                          int64_t skipped, ddm::v1::Snapshot* out) {
   out->Clear();
   if (e.snapshot) SnapshotToProto(*e.snapshot, options, out);
   out->set_session_id(session_id);
+  out->set_replica_id(replica_id);
   out->set_state(e.state);
   out->set_stop_reason(e.stop_reason);
   out->set_final(e.final);

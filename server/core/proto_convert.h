@@ -35,8 +35,8 @@ void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& 
 // A published entry as a stream message: the snapshot plus the session's fields; `skipped` is
 // the number of iterations this stream did not receive since its previous message.
 void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
-                          const ddm::v1::SnapshotOptions& options, int64_t skipped,
-                          ddm::v1::Snapshot* out);
+                          const std::string& replica_id, const ddm::v1::SnapshotOptions& options,
+                          int64_t skipped, ddm::v1::Snapshot* out);
 
 void SegmentationStateToProto(const engine::SegmentationState& s,
                               ddm::storage::v1::SegmentationState* out);

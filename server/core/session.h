@@ -26,6 +26,7 @@ class Session {
 
   const std::string& id() const { return id_; }
   const std::string& owner() const { return owner_; }
+  const std::string& replica_id() const { return replica_id_; }
   const SessionSpec& spec() const { return spec_; }
   SnapshotBuffer& buffer() { return buffer_; }
 

@@ -74,28 +74,49 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
   if (s->server_ == nullptr || s->port_ == 0) {
     return absl::UnavailableError(absl::StrCat("cannot listen on ", options.listen));
   }
-  s->server_->GetHealthCheckService()->SetServingStatus(false);
+  if (!options.health_listen.empty()) {
+    grpc::ServerBuilder health;
+    health.AddListeningPort(options.health_listen, grpc::InsecureServerCredentials(),
+                            &s->health_port_);
+    s->health_server_ = health.BuildAndStart();  // The default health service only.
+    if (s->health_server_ == nullptr || s->health_port_ == 0) {
+      s->server_->Shutdown();
+      return absl::UnavailableError(
+          absl::StrCat("--health_listen: cannot listen on ", options.health_listen));
+    }
+  }
+  s->SetServing(false);
   auto manager = SessionManager::Open(options.manager);
   if (!manager.ok()) {
     s->server_->Shutdown();
+    if (s->health_server_) s->health_server_->Shutdown();
     return manager.status();
   }
   s->manager_ = *std::move(manager);
   s->service_->set_manager(s->manager_.get());
-  s->server_->GetHealthCheckService()->SetServingStatus(true);
+  s->SetServing(true);
   return s;
+}
+
+void DdmServer::SetServing(bool serving) {
+  server_->GetHealthCheckService()->SetServingStatus(serving);
+  if (health_server_) health_server_->GetHealthCheckService()->SetServingStatus(serving);
 }
 
 void DdmServer::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
-  server_->GetHealthCheckService()->SetServingStatus(false);
+  SetServing(false);
   // Workers stop after their iteration and checkpoint; buffers close, so every snapshot stream
   // ends with UNAVAILABLE before the server itself shuts down.
   manager_->Shutdown();
   server_->Shutdown(std::chrono::system_clock::now() +
                     std::chrono::milliseconds(static_cast<int64_t>(options_.drain_seconds * 1000)));
   server_->Wait();
+  if (health_server_) {
+    health_server_->Shutdown(std::chrono::system_clock::now());
+    health_server_->Wait();
+  }
 }
 
 DdmServer::~DdmServer() {

@@ -33,6 +33,9 @@ struct ServerOptions {
   int rpc_threads = 4;
   // Longest wait for in-flight calls at shutdown, s.
   double drain_seconds = 5;
+  // Optional second host:port serving only grpc.health.v1, plaintext and without tokens (for
+  // kubelet gRPC probes, which send no token and do not verify TLS); empty: none.
+  std::string health_listen;
 };
 
 class DdmServer {
@@ -42,6 +45,7 @@ class DdmServer {
   ~DdmServer();
 
   int port() const { return port_; }
+  int health_port() const { return health_port_; }
   SessionManager& manager() { return *manager_; }
   // Health NOT_SERVING, sessions checkpointed, streams ended with UNAVAILABLE, then the gRPC
   // server shut down. Idempotent.
@@ -52,9 +56,12 @@ class DdmServer {
   ServerOptions options_;
   std::unique_ptr<SegmentationServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<grpc::Server> health_server_;  // --health_listen.
+  int health_port_ = 0;
   std::unique_ptr<SessionManager> manager_;
   int port_ = 0;
   bool shut_down_ = false;
+  void SetServing(bool serving);
 };
 
 // Whether `listen` (host:port) names a loopback address.

@@ -208,7 +208,7 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   Action WriteLocked(const SnapshotEntry& e) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     const int64_t skipped =
         last_sent_ < 0 ? 0 : std::max<int64_t>(0, e.iteration() - last_sent_ - 1);
-    SnapshotEntryToProto(e, session_->id(), options_, skipped, &message_);
+    SnapshotEntryToProto(e, session_->id(), session_->replica_id(), options_, skipped, &message_);
     last_sent_ = e.iteration();
     sent_final_ = e.final;
     writing_ = true;
@@ -261,7 +261,8 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
     auto result = manager->Result(owner, request.session_id(), !request.skip_labels());
     if (!result.ok()) return result.status();
     if (!request.skip_mesh() && result->snapshot) {
-      SnapshotEntryToProto(*result->snapshot, request.session_id(), {}, 0,
+      SnapshotEntryToProto(*result->snapshot, request.session_id(),
+                           manager->options().replica_id, {}, 0,
                            chunks_.emplace_back().mutable_snapshot());
     }
     if (!request.skip_labels()) {

@@ -96,7 +96,31 @@ TEST_F(ServiceTest, HealthIsServing) {
   EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
+TEST_F(ServiceTest, PlaintextHealthPortAnswersWithoutTokensAndServesNothingElse) {
+  const std::string tokens = (dir_ / "tokens").string();
+  ASSERT_TRUE(AtomicWriteFile(tokens, "secret-token-0123456789 alice\n").ok());
+  options_.tokens_file = tokens;
+  options_.health_listen = "127.0.0.1:0";
+  StartServer();
+  ASSERT_GT(server_->health_port(), 0);
+  auto channel = grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->health_port()),
+                                     grpc::InsecureChannelCredentials());
+  grpc::ClientContext ctx;
+  grpc::health::v1::HealthCheckResponse r;
+  ASSERT_TRUE(grpc::health::v1::Health::NewStub(channel)->Check(&ctx, {}, &r).ok());
+  EXPECT_EQ(r.status(), grpc::health::v1::HealthCheckResponse::SERVING);
+  grpc::ClientContext ctx2;
+  ddm::v1::ListSessionsResponse list;
+  EXPECT_EQ(ddm::v1::SegmentationService::NewStub(channel)->ListSessions(&ctx2, {}, &list)
+                .error_code(),
+            grpc::StatusCode::UNIMPLEMENTED);
+  // The main port still wants a token.
+  grpc::ClientContext ctx3;
+  EXPECT_EQ(stub_->ListSessions(&ctx3, {}, &list).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+}
+
 TEST_F(ServiceTest, HealthTurnsNotServingWhileDraining) {
+  options_.drain_seconds = 0.5;  // The open Watch stream is ended by the drain deadline.
   StartServer();
   auto health = grpc::health::v1::Health::NewStub(grpc::CreateChannel(
       absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials()));

@@ -36,6 +36,9 @@ struct ClientOptions {
   double keepalive_seconds = 30;
   // Largest message received, MiB; must match the server's --max_message_mib.
   int max_message_mib = 256;
+  // Route of calls that name no id (ListSessions, ListVolumes) behind a gateway: a replica id,
+  // or "" for any replica.
+  std::string replica;
 };
 
 // A session's result: the final (or current) snapshot and the label image on the volume's grid.
@@ -43,6 +46,9 @@ struct Result {
   ddm::v1::Snapshot snapshot;
   volume::LabelImage labels;
 };
+
+// The replica prefix of a volume or session id ("r1" of "r1-s-0123…"), or "" when it has none.
+std::string RouteOf(const std::string& id);
 
 // grpc::Status → absl::Status (same code and message).
 absl::Status FromGrpc(const grpc::Status& status);
@@ -58,13 +64,18 @@ class Client {
   // Uploads a volume file: .nii, .nii.gz, .nrrd and .mha travel as file bytes (decoded on the
   // server); anything else ITK reads (DICOM series directories, .mhd, .nhdr) is decoded here
   // and sent as RAW float32. NotFound / InvalidArgument name the file.
-  absl::StatusOr<ddm::v1::Volume> UploadFile(const std::string& path);
+  // `route`: the replica to upload to behind a gateway ("" = any; a second volume for the same
+  // session must go to the first one's replica).
+  absl::StatusOr<ddm::v1::Volume> UploadFile(const std::string& path,
+                                             const std::string& route = "");
   // Uploads decoded voxels as RAW float32 on their grid.
   absl::StatusOr<ddm::v1::Volume> UploadVolume(const volume::Volume& image,
-                                               const std::string& name);
+                                               const std::string& name,
+                                               const std::string& route = "");
   // Uploads a payload as it is (header.sha256 and total_bytes are filled in).
   absl::StatusOr<ddm::v1::Volume> UploadBytes(ddm::v1::UploadHeader header,
-                                              const std::string& payload);
+                                              const std::string& payload,
+                                              const std::string& route = "");
 
   absl::StatusOr<ddm::v1::Session> CreateSession(const ddm::v1::CreateSessionRequest& request);
   absl::StatusOr<ddm::v1::Session> GetSession(const std::string& session_id);
@@ -90,7 +101,8 @@ class Client {
   absl::StatusOr<bool> Healthy();
 
  private:
-  void Prepare(grpc::ClientContext* context, bool unary) const;
+  // Deadline (unary), token metadata, and the x-ddm-route of `id` (or options.replica).
+  void Prepare(grpc::ClientContext* context, bool unary, const std::string& id = "") const;
   template <typename Reader>
   absl::Status Drain(grpc::ClientContext* context, Reader& reader, const SnapshotFn& fn);
 
