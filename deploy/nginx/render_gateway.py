@@ -8,6 +8,7 @@
 --any HOST:PORT names the address used for calls without a route (Kubernetes: the headless
 service, resolved at request time); without it, an upstream group of all replicas is used.
 --resolver is needed when addresses are DNS names (nginx resolves variable targets at run time).
+--tls_cert/--tls_key terminate TLS at the gateway (PEM paths as nginx sees them).
 --prefix writes a self-contained configuration for a foreground nginx in that directory (pid,
 logs and temp files there), as the tests run it.
 """
@@ -18,7 +19,7 @@ import sys
 TEMPLATE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "ddm-gateway.conf.template")
 
 
-def render(listen, replicas, any_target=None, resolver=None, prefix=None):
+def render(listen, replicas, any_target=None, resolver=None, prefix=None, tls=None):
     """replicas: list of (replica id, host:port)."""
     with open(TEMPLATE, encoding="utf-8") as f:
         text = f.read()
@@ -44,7 +45,9 @@ def render(listen, replicas, any_target=None, resolver=None, prefix=None):
     for key, value in [("@@MAIN@@", main), ("@@ACCESS_LOG@@", access_log),
                        ("@@RESOLVER@@", "  resolver %s valid=10s;" % resolver if resolver else ""),
                        ("@@POOL@@", pool), ("@@ANY@@", any_target), ("@@ROUTES@@", routes),
-                       ("@@LISTEN@@", listen)]:
+                       ("@@LISTEN@@", listen), ("@@SSL@@", "ssl " if tls else ""),
+                       ("@@TLS@@", "    ssl_certificate %s;\n    ssl_certificate_key %s;\n" % tls
+                        if tls else "")]:
         text = text.replace(key, value)
     return text
 
@@ -56,6 +59,8 @@ def main():
     parser.add_argument("--any")
     parser.add_argument("--resolver")
     parser.add_argument("--prefix")
+    parser.add_argument("--tls_cert")
+    parser.add_argument("--tls_key")
     args = parser.parse_args()
     replicas = []
     for r in args.replica:
@@ -65,7 +70,10 @@ def main():
         replicas.append((rid, addr))
     if not replicas:
         parser.error("give at least one --replica")
-    sys.stdout.write(render(args.listen, replicas, args.any, args.resolver, args.prefix))
+    if bool(args.tls_cert) != bool(args.tls_key):
+        parser.error("--tls_cert and --tls_key go together")
+    tls = (args.tls_cert, args.tls_key) if args.tls_cert else None
+    sys.stdout.write(render(args.listen, replicas, args.any, args.resolver, args.prefix, tls))
 
 
 if __name__ == "__main__":

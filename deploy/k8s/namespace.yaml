@@ -1,0 +1,5 @@
+# The namespace of the ddm deployment.
+apiVersion: v1
+kind: Namespace
+metadata:
+  name: ddm
