@@ -103,20 +103,18 @@ def main():
     runtime = docker.split("FROM debian:bookworm-slim", 1)[1]
     install = re.search(r"--no-install-recommends(.*?)&&", runtime, re.S).group(1)
     packages = set(install.replace("\\", " ").split())
-    needed = set()
+    libraries = set()
     for binary in [server_bin, cli_bin]:
         for line in subprocess.run(["ldd", binary], capture_output=True, text=True,
                                    check=True).stdout.splitlines():
             m = re.search(r"=> (/\S+)", line)
-            if not m:
-                continue
-            owner = subprocess.run(["dpkg", "-S", os.path.realpath(m.group(1))],
-                                   capture_output=True, text=True, check=False)
-            if owner.returncode != 0:
-                owner = subprocess.run(["dpkg", "-S", m.group(1)], capture_output=True, text=True,
-                                       check=False)
-            if owner.returncode == 0:
-                needed.add(owner.stdout.split(":")[0])
+            if m:
+                libraries.add(m.group(1))
+                libraries.add(os.path.realpath(m.group(1)))
+    # One dpkg query for all (paths dpkg does not know, e.g. symlinks, are skipped).
+    owners = subprocess.run(["dpkg", "-S"] + sorted(libraries), capture_output=True, text=True,
+                            check=False).stdout
+    needed = {line.split(":")[0] for line in owners.splitlines() if ": /" in line}
     base = {"libc6", "libgcc-s1", "libstdc++6"}  # In bookworm-slim already.
     missing = sorted(needed - packages - base)
     check(not missing, "the runtime stage installs the binaries' libraries (missing: %s)" % missing)
