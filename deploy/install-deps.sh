@@ -27,15 +27,27 @@ for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 
-if [ "${#missing[@]}" -eq 0 ]; then
-  echo "install-deps: all ${#packages[@]} packages already installed"
-  exit 0
-fi
-
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -q
-$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+# Node.js runs the Kubernetes schema check; keep a Node.js that is already there.
+if ! command -v npm >/dev/null 2>&1; then missing+=(nodejs npm); fi
+
+if [ "${#missing[@]}" -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+else
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -q
+  $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# The Kubernetes manifests are validated against the API's OpenAPI schemas (tests/deploy), with
+# pinned npm packages in a directory of their own.
+k8s_tools=/opt/ddm-tools/k8s-schema
+if [ ! -f "${k8s_tools}/node_modules/kubernetes-models/package.json" ]; then
+  echo "install-deps: installing kubernetes-models into ${k8s_tools}"
+  $SUDO mkdir -p "${k8s_tools}"
+  $SUDO npm install --prefix "${k8s_tools}" --no-audit --no-fund --silent \
+    kubernetes-models@5.1.0 js-yaml@4.1.0
+fi
 echo "install-deps: done"

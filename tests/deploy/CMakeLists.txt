@@ -15,3 +15,9 @@ add_test(NAME shellcheck_scripts
 add_test(NAME deploy_manifests_dockerfile_compose
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/manifests_test.py ${PROJECT_SOURCE_DIR}
                  $<TARGET_FILE:ddm-server> $<TARGET_FILE:ddm>)
+
+# The manifests against the Kubernetes API's OpenAPI schemas (kubernetes-models from npm).
+file(GLOB DDM_K8S_MANIFESTS ${PROJECT_SOURCE_DIR}/deploy/k8s/*.yaml)
+add_test(NAME k8s_manifests_match_the_api_schemas
+         COMMAND node ${CMAKE_CURRENT_SOURCE_DIR}/validate_k8s.js /opt/ddm-tools/k8s-schema
+                 ${DDM_K8S_MANIFESTS})
