@@ -719,11 +719,13 @@ Snapshot DeformableModel::TakeSnapshot() const {
     const int32_t l = c->info().label;
     if (l != 0 && find(c->info().index) == c->info().index) ++components[l];
   }
-  // Boundary surfaces: area, facets and V − E + F per label.
+  // Boundary surfaces: area, facets and V − E + F per label. Unique vertices and edges are
+  // counted without sorting: vertices by a per-label stamp, edges (u < v) grouped by u in a
+  // counting sort (CSR) and deduplicated within each u's short list.
   const InterfaceMesh& m = im.mesh;
+  const size_t nv = m.num_vertices();
   std::vector<double> area(max_label + 1, 0.0);
   std::vector<int64_t> facets(max_label + 1, 0);
-  std::vector<std::vector<uint64_t>> edges(max_label + 1), vertices(max_label + 1);
   for (size_t t = 0; t < m.triangles.size(); ++t) {
     const auto& tri = m.triangles[t];
     const double a = 0.5 * Norm(Cross(m.positions[tri[1]] - m.positions[tri[0]],
@@ -732,28 +734,50 @@ Snapshot DeformableModel::TakeSnapshot() const {
       if (l == 0) continue;
       area[l] += a;
       ++facets[l];
-      for (int k = 0; k < 3; ++k) {
-        uint64_t u = tri[k], v = tri[(k + 1) % 3];
-        if (u > v) std::swap(u, v);
-        edges[l].push_back((u << 32) | v);
-        vertices[l].push_back(tri[k]);
-      }
     }
   }
+  std::vector<int32_t> stamp(nv, -1);
+  std::vector<uint32_t> start(nv + 1), fill, next;
   for (int32_t l = 1; l <= max_label; ++l) {
     if (components[l] == 0 && facets[l] == 0) continue;
-    auto count_unique = [](std::vector<uint64_t>& v) {
-      std::sort(v.begin(), v.end());
-      return static_cast<int64_t>(std::unique(v.begin(), v.end()) - v.begin());
-    };
+    int64_t unique_vertices = 0, unique_edges = 0;
+    std::fill(start.begin(), start.end(), 0);
+    for (size_t t = 0; t < m.triangles.size(); ++t) {
+      const auto& lab = m.triangle_labels[t];
+      if (lab[0] != l && lab[1] != l) continue;
+      const auto& tri = m.triangles[t];
+      for (int k = 0; k < 3; ++k) {
+        if (stamp[tri[k]] != l) {
+          stamp[tri[k]] = l;
+          ++unique_vertices;
+        }
+        ++start[std::min(tri[k], tri[(k + 1) % 3]) + 1];
+      }
+    }
+    for (size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
+    next.assign(start[nv], 0);
+    fill.assign(start.begin(), start.end() - 1);
+    for (size_t t = 0; t < m.triangles.size(); ++t) {
+      const auto& lab = m.triangle_labels[t];
+      if (lab[0] != l && lab[1] != l) continue;
+      const auto& tri = m.triangles[t];
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t a = tri[k], b = tri[(k + 1) % 3];
+        next[fill[std::min(a, b)]++] = std::max(a, b);
+      }
+    }
+    for (size_t v = 0; v < nv; ++v) {
+      auto first = next.begin() + start[v], last = next.begin() + start[v + 1];
+      std::sort(first, last);  // A few entries: the edges from v to higher vertices.
+      unique_edges += std::unique(first, last) - first;
+    }
     LabelStats ls;
     ls.label = l;
     ls.volume = volume[l];
     ls.area = area[l];
     ls.components = components[l];
     ls.boundary_facets = facets[l];
-    ls.euler_characteristic =
-        static_cast<int>(count_unique(vertices[l]) - count_unique(edges[l]) + facets[l]);
+    ls.euler_characteristic = static_cast<int>(unique_vertices - unique_edges + facets[l]);
     s.labels.push_back(ls);
   }
   return s;

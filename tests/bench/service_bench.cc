@@ -22,10 +22,11 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "ddm/engine/segmentation.h"
 #include "ddm/v1/segmentation.grpc.pb.h"
 #include "ddm/volume/phantoms.h"
-#include "server.h"
 #include "ddm/wire/sha256.h"
+#include "server.h"
 #include "volume_store.h"
 
 ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
@@ -235,6 +236,27 @@ int main(int argc, char** argv) {
     // The same session streamed without meshes: what streaming full meshes costs the evolution.
     const std::string quiet_id = Create(*stub, vid, 47.5, 27, 0.78, 30);
     const Evolved quiet = Evolve(*stub, quiet_id, true);
+    // The same evolution run by the engine directly in this process: the server's overhead
+    // (snapshots, buffers, checkpoints every 10 iterations, the stream) is the ratio.
+    double engine_rate = 0;
+    {
+      ddm::engine::SegmentationOptions o;
+      o.edge_length = 0.78;
+      o.convergence.displacement_tolerance = 0;
+      o.convergence.volume_tolerance = 0;
+      o.convergence.max_iterations = 30;
+      auto seg = ddm::engine::Segmentation::FromSeeds(v, {{{48.5, 45.5, 47.5}, 27, 1}}, o);
+      if (seg.ok()) {
+        const auto t0 = Clock::now();
+        int64_t n = 0;
+        while (true) {
+          auto r = (*seg)->Step();
+          ++n;
+          if (!r.ok() || *r != ddm::engine::StopReason::kRunning) break;
+        }
+        engine_rate = n / Since(t0);
+      }
+    }
     // Transport capacity: the full final snapshot fetched again and again.
     const int fetches = 20;
     double bytes = 0;
@@ -254,19 +276,23 @@ int main(int argc, char** argv) {
     const double full_rate = e.iterations / e.total, quiet_rate = quiet.iterations / quiet.total;
     std::printf(
         "| vertices | iterations | snapshots received | received/produced | iterations/s, full "
-        "meshes | iterations/s, stats only | ratio | MB/snapshot | snapshot fetches/s "
-        "(GetResult) | MB/s |\n");
-    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
-    std::printf("| %ld | %ld | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f | %.0f |\n\n",
-                static_cast<long>(e.vertices), static_cast<long>(e.iterations), e.received,
-                static_cast<double>(e.received) / (e.iterations + 1), full_rate, quiet_rate,
-                full_rate / quiet_rate, e.bytes / e.received / 1e6, fetches / fetch,
-                bytes / fetch / 1e6);
+        "meshes | iterations/s, stats only | ratio | engine alone, in process (it/s) | server "
+        "full / engine | MB/snapshot | snapshot fetches/s (GetResult) | MB/s |\n");
+    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    std::printf(
+        "| %ld | %ld | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.1f | %.0f |\n\n",
+        static_cast<long>(e.vertices), static_cast<long>(e.iterations), e.received,
+        static_cast<double>(e.received) / (e.iterations + 1), full_rate, quiet_rate,
+        full_rate / quiet_rate, engine_rate, full_rate / engine_rate, e.bytes / e.received / 1e6,
+        fetches / fetch, bytes / fetch / 1e6);
     absl::StrAppendFormat(&json,
                           ", \"stream\": {\"vertices\": %ld, \"iterations\": %ld, \"received\": "
-                          "%d, \"seconds\": %.4f, \"fetches_per_s\": %.3f, \"mb_per_s\": %.2f}",
+                          "%d, \"seconds\": %.4f, \"stats_only_seconds\": %.4f, "
+                          "\"engine_iterations_per_s\": %.3f, \"fetches_per_s\": %.3f, "
+                          "\"mb_per_s\": %.2f}",
                           static_cast<long>(e.vertices), static_cast<long>(e.iterations),
-                          e.received, e.total, fetches / fetch, bytes / fetch / 1e6);
+                          e.received, e.total, quiet.total, engine_rate, fetches / fetch,
+                          bytes / fetch / 1e6);
   }
   std::fflush(stdout);
 
