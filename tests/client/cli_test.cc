@@ -340,5 +340,43 @@ TEST_F(CliTest, CtrlCCancelsTheSession) {
   EXPECT_TRUE(fs::exists(out / "labels.nii.gz"));
 }
 
+TEST_F(CliTest, CtrlCWithDetachLeavesTheSessionRunning) {
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "run", log = dir_ / "detach.err";
+  const std::string cmd = Ddm(absl::StrCat(
+      "segment --detach --server ", server.address(), " --volume ", input.string(),
+      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 5000 "
+      "--out ",
+      out.string()));
+  const pid_t client = fork();
+  if (client == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>" + log.string()).c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
+    absl::SleepFor(absl::Milliseconds(25));
+  }
+  kill(client, SIGINT);
+  int status = 0;
+  waitpid(client, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  const std::string err = Slurp(log);
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(err, m, std::regex("ddm watch (r0-s-[0-9a-f]+)"))) << err;
+  const std::string id = m[1];
+  const Outcome show =
+      Shell(Ddm(absl::StrCat("sessions show ", id, " --server ", server.address())), dir_);
+  EXPECT_THAT(show.out, ::testing::AnyOf(HasSubstr("RUNNING"), HasSubstr("QUEUED")));
+  const Outcome cancel =
+      Shell(Ddm(absl::StrCat("sessions cancel ", id, " --server ", server.address())), dir_);
+  EXPECT_EQ(cancel.code, 0) << cancel.err;
+  EXPECT_THAT(cancel.out, HasSubstr("CANCELLED"));
+}
+
 }  // namespace
 }  // namespace ddm::client
