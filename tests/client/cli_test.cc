@@ -96,6 +96,26 @@ class CliTest : public ::testing::Test {
   void TearDown() override { fs::remove_all(dir_); }
   std::string Ddm(const std::string& args) { return absl::StrCat(DDM_CLI_BINARY, " ", args); }
 
+  // Starts `cmd` in the background (stderr to `err`) and waits until `file` exists.
+  static pid_t Background(const std::string& cmd, const fs::path& err, const fs::path& file) {
+    const pid_t pid = fork();
+    if (pid == 0) {
+      execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>" + err.string()).c_str(),
+            static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    for (int i = 0; i < 400 && !fs::exists(file); ++i) absl::SleepFor(absl::Milliseconds(25));
+    return pid;
+  }
+  // A segmentation of a 40³ sphere that does not converge (cap `iterations`), plus `flags`.
+  std::string LongSegment(const std::string& server, const fs::path& input, int iterations,
+                          const fs::path& out, const std::string& flags = "") {
+    return Ddm(absl::StrCat("segment ", flags, " --server ", server, " --volume ", input.string(),
+                            " --seed 21,18,20,4,1 --displacement_tolerance 0 "
+                            "--volume_tolerance 0 --max_iterations ",
+                            iterations, " --out ", out.string()));
+  }
+
   // Checks the outputs of a finished run against the phantom it segmented.
   void ExpectOutputs(const fs::path& out, const volume::Phantom& ph, double min_dice) {
     for (const char* f :
@@ -230,20 +250,8 @@ TEST_F(CliTest, WatchAfterAKilledClientContinues) {
             0);
   // A run that does not converge: 200 iterations.
   const fs::path out = dir_ / "first";
-  const std::string cmd = Ddm(absl::StrCat(
-      "segment --server ", server.address(), " --volume ", input.string(),
-      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 200 "
-      "--out ",
-      out.string()));
-  const pid_t client = fork();
-  if (client == 0) {
-    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>/dev/null").c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
-    absl::SleepFor(absl::Milliseconds(25));
-  }
+  const pid_t client = Background(LongSegment(server.address(), input, 200, out), "/dev/null",
+                                  out / "mesh" / "iter_00003.vtp");
   kill(client, SIGKILL);
   waitpid(client, nullptr, 0);
   const Outcome list = Shell(Ddm(absl::StrCat("sessions list --server ", server.address())), dir_);
@@ -316,20 +324,8 @@ TEST_F(CliTest, CtrlCCancelsTheSession) {
   ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
             0);
   const fs::path out = dir_ / "run";
-  const std::string cmd = Ddm(absl::StrCat(
-      "segment --server ", server.address(), " --volume ", input.string(),
-      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 5000 "
-      "--out ",
-      out.string()));
-  const pid_t client = fork();
-  if (client == 0) {
-    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>/dev/null").c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
-    absl::SleepFor(absl::Milliseconds(25));
-  }
+  const pid_t client = Background(LongSegment(server.address(), input, 5000, out), "/dev/null",
+                                  out / "mesh" / "iter_00003.vtp");
   kill(client, SIGINT);
   int status = 0;
   waitpid(client, &status, 0);
@@ -346,20 +342,8 @@ TEST_F(CliTest, CtrlCWithDetachLeavesTheSessionRunning) {
   ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
             0);
   const fs::path out = dir_ / "run", log = dir_ / "detach.err";
-  const std::string cmd = Ddm(absl::StrCat(
-      "segment --detach --server ", server.address(), " --volume ", input.string(),
-      " --seed 21,18,20,4,1 --displacement_tolerance 0 --volume_tolerance 0 --max_iterations 5000 "
-      "--out ",
-      out.string()));
-  const pid_t client = fork();
-  if (client == 0) {
-    execl("/bin/sh", "sh", "-c", ("exec " + cmd + " 2>" + log.string()).c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  for (int i = 0; i < 400 && !fs::exists(out / "mesh" / "iter_00003.vtp"); ++i) {
-    absl::SleepFor(absl::Milliseconds(25));
-  }
+  const pid_t client = Background(LongSegment(server.address(), input, 5000, out, "--detach"), log,
+                                  out / "mesh" / "iter_00003.vtp");
   kill(client, SIGINT);
   int status = 0;
   waitpid(client, &status, 0);
