@@ -19,8 +19,8 @@
 #include "ddm/storage/v1/storage.pb.h"
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/image.h"
-#include "server_limits.h"
 #include "ddm/wire/sha256.h"
+#include "server_limits.h"
 
 namespace ddm::server {
 

@@ -6,8 +6,8 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "proto_convert.h"
 #include "ddm/wire/sha256.h"
+#include "proto_convert.h"
 #include "status_map.h"
 
 namespace ddm::server {
@@ -261,9 +261,8 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
     auto result = manager->Result(owner, request.session_id(), !request.skip_labels());
     if (!result.ok()) return result.status();
     if (!request.skip_mesh() && result->snapshot) {
-      SnapshotEntryToProto(*result->snapshot, request.session_id(),
-                           manager->options().replica_id, {}, 0,
-                           chunks_.emplace_back().mutable_snapshot());
+      SnapshotEntryToProto(*result->snapshot, request.session_id(), manager->options().replica_id,
+                           {}, 0, chunks_.emplace_back().mutable_snapshot());
     }
     if (!request.skip_labels()) {
       const volume::LabelImage& l = result->labels;

@@ -60,9 +60,7 @@ class ServerProcess {
 
 class ServerProcessTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = ::ddm::server::testing::FreshTestDir("ddm_process_");
-  }
+  void SetUp() override { dir_ = ::ddm::server::testing::FreshTestDir("ddm_process_"); }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::unique_ptr<ServerProcess> Launch() {
     auto p = std::make_unique<ServerProcess>((dir_ / "data").string(), (dir_ / "port").string());

@@ -8,8 +8,8 @@
 
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/phantoms.h"
-#include "gtest/gtest.h"
 #include "ddm/wire/sha256.h"
+#include "gtest/gtest.h"
 #include "volume_store.h"
 
 namespace ddm::server::testing {

@@ -111,9 +111,9 @@ TEST_F(ServiceTest, PlaintextHealthPortAnswersWithoutTokensAndServesNothingElse)
   EXPECT_EQ(r.status(), grpc::health::v1::HealthCheckResponse::SERVING);
   grpc::ClientContext ctx2;
   ddm::v1::ListSessionsResponse list;
-  EXPECT_EQ(ddm::v1::SegmentationService::NewStub(channel)->ListSessions(&ctx2, {}, &list)
-                .error_code(),
-            grpc::StatusCode::UNIMPLEMENTED);
+  EXPECT_EQ(
+      ddm::v1::SegmentationService::NewStub(channel)->ListSessions(&ctx2, {}, &list).error_code(),
+      grpc::StatusCode::UNIMPLEMENTED);
   // The main port still wants a token.
   grpc::ClientContext ctx3;
   EXPECT_EQ(stub_->ListSessions(&ctx3, {}, &list).error_code(), grpc::StatusCode::UNAUTHENTICATED);

@@ -69,8 +69,7 @@ class Client {
   absl::StatusOr<ddm::v1::Volume> UploadFile(const std::string& path,
                                              const std::string& route = "");
   // Uploads decoded voxels as RAW float32 on their grid.
-  absl::StatusOr<ddm::v1::Volume> UploadVolume(const volume::Volume& image,
-                                               const std::string& name,
+  absl::StatusOr<ddm::v1::Volume> UploadVolume(const volume::Volume& image, const std::string& name,
                                                const std::string& route = "");
   // Uploads a payload as it is (header.sha256 and total_bytes are filled in).
   absl::StatusOr<ddm::v1::Volume> UploadBytes(ddm::v1::UploadHeader header,

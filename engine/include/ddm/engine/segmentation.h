@@ -88,9 +88,9 @@ class Segmentation {
 
   // A segmentation saved by ExportState(), rebuilt exactly: the same image and options give
   // the same iterations from there on. DataLoss when the state does not fit them.
-  static absl::StatusOr<std::unique_ptr<Segmentation>> FromState(
-      const volume::Volume& image, const SegmentationOptions& options,
-      const SegmentationState& state);
+  static absl::StatusOr<std::unique_ptr<Segmentation>> FromState(const volume::Volume& image,
+                                                                 const SegmentationOptions& options,
+                                                                 const SegmentationState& state);
   // Everything FromState() needs (a checkpoint).
   SegmentationState ExportState() const;
 
