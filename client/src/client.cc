@@ -107,9 +107,9 @@ Client::Client(std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub
                std::shared_ptr<grpc::Channel> channel, ClientOptions options)
     : stub_(std::move(stub)), channel_(std::move(channel)), options_(std::move(options)) {}
 
-void Client::Prepare(grpc::ClientContext* context, bool unary, const std::string& id) const {
-  const std::string route = id.empty() ? options_.replica : RouteOf(id);
-  if (!route.empty()) context->AddMetadata("x-ddm-route", route);
+void Client::Prepare(grpc::ClientContext* context, bool unary, const std::string& route) const {
+  const std::string& r = route.empty() ? options_.replica : route;
+  if (!r.empty()) context->AddMetadata("x-ddm-route", r);
   if (unary) {
     context->set_deadline(
         std::chrono::system_clock::now() +
@@ -128,7 +128,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header
   header.set_total_bytes(payload.size());
   header.set_sha256(wire::Sha256::Of(payload));
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, route.empty() ? "" : route + "-v-");
+  Prepare(&ctx, true, route);
   ddm::v1::Volume volume;
   auto writer = stub_->UploadVolume(&ctx, &volume);
   ddm::v1::UploadVolumeRequest req;
@@ -186,7 +186,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
 absl::StatusOr<ddm::v1::Session> Client::CreateSession(
     const ddm::v1::CreateSessionRequest& request) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, request.volume_id());
+  Prepare(&ctx, true, RouteOf(request.volume_id()));
   ddm::v1::Session s;
   if (auto st = FromGrpc(stub_->CreateSession(&ctx, request, &s)); !st.ok()) return st;
   return s;
@@ -194,7 +194,7 @@ absl::StatusOr<ddm::v1::Session> Client::CreateSession(
 
 absl::StatusOr<ddm::v1::Session> Client::GetSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, session_id);
+  Prepare(&ctx, true, RouteOf(session_id));
   ddm::v1::GetSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
@@ -212,7 +212,7 @@ absl::StatusOr<std::vector<ddm::v1::Session>> Client::ListSessions() {
 
 absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, session_id);
+  Prepare(&ctx, true, RouteOf(session_id));
   ddm::v1::CancelSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
@@ -222,7 +222,7 @@ absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& sessio
 
 absl::Status Client::DeleteSession(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, session_id);
+  Prepare(&ctx, true, RouteOf(session_id));
   ddm::v1::DeleteSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::DeleteSessionResponse resp;
@@ -239,7 +239,7 @@ absl::StatusOr<std::vector<ddm::v1::Volume>> Client::ListVolumes() {
 
 absl::Status Client::DeleteVolume(const std::string& volume_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, volume_id);
+  Prepare(&ctx, true, RouteOf(volume_id));
   ddm::v1::DeleteVolumeRequest req;
   req.set_volume_id(volume_id);
   ddm::v1::DeleteVolumeResponse resp;
@@ -264,7 +264,7 @@ absl::Status Client::Drain(grpc::ClientContext* context, Reader& reader, const S
 absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::SnapshotOptions& options,
                             const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, false, session_id);
+  Prepare(&ctx, false, RouteOf(session_id));
   ddm::v1::EvolveRequest req;
   req.set_session_id(session_id);
   *req.mutable_snapshots() = options;
@@ -275,7 +275,7 @@ absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::Snapsh
 absl::Status Client::Watch(const std::string& session_id, int64_t from_iteration,
                            const ddm::v1::SnapshotOptions& options, const SnapshotFn& on_snapshot) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, false, session_id);
+  Prepare(&ctx, false, RouteOf(session_id));
   ddm::v1::WatchSessionRequest req;
   req.set_session_id(session_id);
   req.set_from_iteration(from_iteration);
@@ -292,7 +292,7 @@ void Client::StopStream() {
 
 absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
   grpc::ClientContext ctx;
-  Prepare(&ctx, true, session_id);
+  Prepare(&ctx, true, RouteOf(session_id));
   ddm::v1::GetResultRequest req;
   req.set_session_id(session_id);
   auto reader = stub_->GetResult(&ctx, req);

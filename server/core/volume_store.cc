@@ -192,25 +192,6 @@ std::string PayloadExtension(const ddm::v1::UploadHeader& header, const std::str
   }
 }
 
-// Reads a whole file with one read(2) into a buffer of its size.
-absl::StatusOr<std::string> ReadWhole(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return absl::NotFoundError(absl::StrCat("cannot open ", path));
-  std::string out(static_cast<size_t>(std::filesystem::file_size(path)), '\0');
-  size_t done = 0;
-  while (done < out.size()) {
-    const ssize_t n = ::read(fd, out.data() + done, out.size() - done);
-    if (n <= 0) {
-      if (n < 0 && errno == EINTR) continue;
-      ::close(fd);
-      return absl::DataLossError(absl::StrCat("cannot read ", path));
-    }
-    done += static_cast<size_t>(n);
-  }
-  ::close(fd);
-  return out;
-}
-
 // Decodes a payload file (`path` must end with its PayloadExtension).
 absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const std::string& path,
                                       const ServerLimits& limits) {
@@ -218,7 +199,7 @@ absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const
   if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
     auto frame = VolumeStore::FrameFromGrid(header.grid(), "header.grid");
     if (!frame.ok()) return frame.status();
-    auto data = ReadWhole(path);
+    auto data = ReadFile(path);
     if (!data.ok()) return data.status();
     image.frame = *frame;
     if (auto s = DecodeRaw(header.pixel_type(), *data, image.frame.num_voxels(), &image.voxels);

@@ -100,8 +100,9 @@ class Client {
   absl::StatusOr<bool> Healthy();
 
  private:
-  // Deadline (unary), token metadata, and the x-ddm-route of `id` (or options.replica).
-  void Prepare(grpc::ClientContext* context, bool unary, const std::string& id = "") const;
+  // Deadline (unary), token metadata, and the x-ddm-route `route` (empty: options.replica;
+  // callers pass RouteOf(the id the call names)).
+  void Prepare(grpc::ClientContext* context, bool unary, const std::string& route = "") const;
   template <typename Reader>
   absl::Status Drain(grpc::ClientContext* context, Reader& reader, const SnapshotFn& fn);
 
