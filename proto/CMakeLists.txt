@@ -28,8 +28,10 @@ add_library(ddm::proto ALIAS ddm_proto)
 target_include_directories(ddm_proto PUBLIC ${DDM_PROTO_OUT})
 target_link_libraries(ddm_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-# The wire's checksum (SHA-256 over OpenSSL), shared by the server and the client.
-add_library(ddm_wire wire/src/sha256.cc)
+# What the server and the client share about the wire: the payload checksum (SHA-256 over
+# OpenSSL), grid ↔ frame conversion, and the status mapping.
+add_library(ddm_wire wire/src/grid.cc wire/src/sha256.cc wire/src/status.cc)
 add_library(ddm::wire ALIAS ddm_wire)
 target_include_directories(ddm_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/wire/include)
-target_link_libraries(ddm_wire PUBLIC absl::strings PRIVATE OpenSSL::Crypto)
+target_link_libraries(ddm_wire PUBLIC ddm_proto ddm::volume absl::status absl::statusor
+                                      absl::strings PRIVATE OpenSSL::Crypto)

@@ -22,7 +22,6 @@ add_library(ddm_server_rpc
   rpc/executor.cc
   rpc/server.cc
   rpc/service.cc
-  rpc/status_map.cc
 )
 add_library(ddm::server_rpc ALIAS ddm_server_rpc)
 target_include_directories(ddm_server_rpc PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/rpc)

@@ -13,39 +13,15 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "ddm/volume/volume_io.h"
+#include "ddm/wire/grid.h"
 #include "ddm/wire/sha256.h"
+#include "ddm/wire/status.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace ddm::client {
 namespace {
 
 constexpr size_t kChunk = size_t{1} << 20;
-
-ddm::v1::Grid GridOf(const volume::ImageFrame& f) {
-  ddm::v1::Grid g;
-  for (int a = 0; a < 3; ++a) {
-    g.add_size(f.size[a]);
-    g.add_spacing(f.spacing[a]);
-    g.add_origin(f.origin[a]);
-  }
-  for (const double d : f.direction) g.add_direction(d);
-  return g;
-}
-
-absl::StatusOr<volume::ImageFrame> FrameOf(const ddm::v1::Grid& g) {
-  if (g.size_size() != 3 || g.spacing_size() != 3 || g.origin_size() != 3 ||
-      g.direction_size() != 9) {
-    return absl::DataLossError("the server sent an incomplete grid");
-  }
-  volume::ImageFrame f;
-  for (int a = 0; a < 3; ++a) {
-    f.size[a] = g.size(a);
-    f.spacing[a] = g.spacing(a);
-    f.origin[a] = g.origin(a);
-  }
-  for (int a = 0; a < 9; ++a) f.direction[a] = g.direction(a);
-  return f;
-}
 
 // The upload format of a file name, or UNSPECIFIED when it must be decoded here.
 ddm::v1::VolumeFormat FormatOf(const std::string& path) {
@@ -65,11 +41,6 @@ std::string RouteOf(const std::string& id) {
     if (at != std::string::npos && at > 0) return id.substr(0, at);
   }
   return "";
-}
-
-absl::Status FromGrpc(const grpc::Status& status) {
-  if (status.ok()) return absl::OkStatus();
-  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
 }
 
 absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
@@ -139,7 +110,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header
     ok = writer->Write(req);
   }
   writer->WritesDone();
-  if (auto s = FromGrpc(writer->Finish()); !s.ok()) return s;
+  if (auto s = wire::FromGrpcStatus(writer->Finish()); !s.ok()) return s;
   return volume;
 }
 
@@ -148,7 +119,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image
                                                      const std::string& route) {
   ddm::v1::UploadHeader h;
   h.set_format(ddm::v1::VOLUME_FORMAT_RAW);
-  *h.mutable_grid() = GridOf(image.frame);
+  *h.mutable_grid() = wire::GridFromFrame(image.frame);
   h.set_pixel_type(ddm::v1::PIXEL_TYPE_FLOAT32);
   h.set_name(name);
   std::string payload(image.voxels.size() * sizeof(float), '\0');
@@ -188,7 +159,7 @@ absl::StatusOr<ddm::v1::Session> Client::CreateSession(
   grpc::ClientContext ctx;
   Prepare(&ctx, true, RouteOf(request.volume_id()));
   ddm::v1::Session s;
-  if (auto st = FromGrpc(stub_->CreateSession(&ctx, request, &s)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(stub_->CreateSession(&ctx, request, &s)); !st.ok()) return st;
   return s;
 }
 
@@ -198,7 +169,7 @@ absl::StatusOr<ddm::v1::Session> Client::GetSession(const std::string& session_i
   ddm::v1::GetSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
-  if (auto st = FromGrpc(stub_->GetSession(&ctx, req, &s)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(stub_->GetSession(&ctx, req, &s)); !st.ok()) return st;
   return s;
 }
 
@@ -206,7 +177,7 @@ absl::StatusOr<std::vector<ddm::v1::Session>> Client::ListSessions() {
   grpc::ClientContext ctx;
   Prepare(&ctx, true);
   ddm::v1::ListSessionsResponse resp;
-  if (auto st = FromGrpc(stub_->ListSessions(&ctx, {}, &resp)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(stub_->ListSessions(&ctx, {}, &resp)); !st.ok()) return st;
   return std::vector<ddm::v1::Session>(resp.sessions().begin(), resp.sessions().end());
 }
 
@@ -216,7 +187,7 @@ absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& sessio
   ddm::v1::CancelSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
-  if (auto st = FromGrpc(stub_->CancelSession(&ctx, req, &s)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(stub_->CancelSession(&ctx, req, &s)); !st.ok()) return st;
   return s;
 }
 
@@ -226,14 +197,14 @@ absl::Status Client::DeleteSession(const std::string& session_id) {
   ddm::v1::DeleteSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::DeleteSessionResponse resp;
-  return FromGrpc(stub_->DeleteSession(&ctx, req, &resp));
+  return wire::FromGrpcStatus(stub_->DeleteSession(&ctx, req, &resp));
 }
 
 absl::StatusOr<std::vector<ddm::v1::Volume>> Client::ListVolumes() {
   grpc::ClientContext ctx;
   Prepare(&ctx, true);
   ddm::v1::ListVolumesResponse resp;
-  if (auto st = FromGrpc(stub_->ListVolumes(&ctx, {}, &resp)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(stub_->ListVolumes(&ctx, {}, &resp)); !st.ok()) return st;
   return std::vector<ddm::v1::Volume>(resp.volumes().begin(), resp.volumes().end());
 }
 
@@ -243,7 +214,7 @@ absl::Status Client::DeleteVolume(const std::string& volume_id) {
   ddm::v1::DeleteVolumeRequest req;
   req.set_volume_id(volume_id);
   ddm::v1::DeleteVolumeResponse resp;
-  return FromGrpc(stub_->DeleteVolume(&ctx, req, &resp));
+  return wire::FromGrpcStatus(stub_->DeleteVolume(&ctx, req, &resp));
 }
 
 template <typename Reader>
@@ -258,7 +229,7 @@ absl::Status Client::Drain(grpc::ClientContext* context, Reader& reader, const S
   const grpc::Status status = reader->Finish();
   absl::MutexLock lock(&mu_);
   stream_ = nullptr;
-  return FromGrpc(status);
+  return wire::FromGrpcStatus(status);
 }
 
 absl::Status Client::Evolve(const std::string& session_id, const ddm::v1::SnapshotOptions& options,
@@ -305,12 +276,15 @@ absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
     if (chunk.has_labels_header()) header = chunk.labels_header();
     if (chunk.part_case() == ddm::v1::ResultChunk::kLabelsChunk) payload += chunk.labels_chunk();
   }
-  if (auto st = FromGrpc(reader->Finish()); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(reader->Finish()); !st.ok()) return st;
   if (payload.size() != header.total_bytes() || wire::Sha256::Of(payload) != header.sha256()) {
     return absl::DataLossError("the result's label image does not match its size or SHA-256");
   }
-  auto frame = FrameOf(header.grid());
-  if (!frame.ok()) return frame.status();
+  auto frame = wire::FrameFromGrid(header.grid(), "labels_header.grid");
+  if (!frame.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("the server sent a bad grid: ", frame.status().message()));
+  }
   const size_t bytes = header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT8    ? 1
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT16 ? 2
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_INT32  ? 4
@@ -334,7 +308,7 @@ absl::StatusOr<bool> Client::Healthy() {
   grpc::ClientContext ctx;
   Prepare(&ctx, true);
   grpc::health::v1::HealthCheckResponse resp;
-  if (auto st = FromGrpc(health->Check(&ctx, {}, &resp)); !st.ok()) return st;
+  if (auto st = wire::FromGrpcStatus(health->Check(&ctx, {}, &resp)); !st.ok()) return st;
   return resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
 }
 

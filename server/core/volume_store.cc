@@ -14,6 +14,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "ddm/volume/volume_io.h"
+#include "ddm/wire/grid.h"
 #include "files.h"
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW payloads are read in place");
@@ -197,7 +198,7 @@ absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const
                                       const ServerLimits& limits) {
   volume::Volume image;
   if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
-    auto frame = VolumeStore::FrameFromGrid(header.grid(), "header.grid");
+    auto frame = wire::FrameFromGrid(header.grid(), "header.grid");
     if (!frame.ok()) return frame.status();
     auto data = ReadFile(path);
     if (!data.ok()) return data.status();
@@ -318,47 +319,6 @@ absl::Status VolumeStore::Open() {
   return absl::OkStatus();
 }
 
-absl::StatusOr<volume::ImageFrame> VolumeStore::FrameFromGrid(const ddm::v1::Grid& grid,
-                                                              const std::string& field) {
-  volume::ImageFrame f;
-  if (grid.size_size() != 3) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ".size must have 3 values (got ", grid.size_size(), ")"));
-  }
-  for (int a = 0; a < 3; ++a) {
-    if (grid.size(a) < 1) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".size[", a, "] must be >= 1 (got ", grid.size(a), ")"));
-    }
-    f.size[a] = grid.size(a);
-  }
-  if (grid.spacing_size() != 0 && grid.spacing_size() != 3) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ".spacing must have 0 or 3 values"));
-  }
-  if (grid.origin_size() != 0 && grid.origin_size() != 3) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ".origin must have 0 or 3 values"));
-  }
-  if (grid.direction_size() != 0 && grid.direction_size() != 9) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ".direction must have 0 or 9 values"));
-  }
-  for (int a = 0; a < grid.spacing_size(); ++a) f.spacing[a] = grid.spacing(a);
-  for (int a = 0; a < grid.origin_size(); ++a) f.origin[a] = grid.origin(a);
-  for (int a = 0; a < grid.direction_size(); ++a) f.direction[a] = grid.direction(a);
-  if (auto s = f.Validate(field.c_str()); !s.ok()) return s;
-  return f;
-}
-
-ddm::v1::Grid VolumeStore::GridFromFrame(const volume::ImageFrame& f) {
-  ddm::v1::Grid g;
-  for (int a = 0; a < 3; ++a) {
-    g.add_size(f.size[a]);
-    g.add_spacing(f.spacing[a]);
-    g.add_origin(f.origin[a]);
-  }
-  for (double d : f.direction) g.add_direction(d);
-  return g;
-}
-
 absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     const std::string& owner, const ddm::v1::UploadHeader& header) {
   const auto format = header.format();
@@ -385,7 +345,7 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
           " is not a known pixel type (UINT8, INT8, UINT16, INT16, UINT32, INT32, FLOAT32, "
           "FLOAT64)"));
     }
-    auto frame = FrameFromGrid(header.grid(), "header.grid");
+    auto frame = wire::FrameFromGrid(header.grid(), "header.grid");
     if (!frame.ok()) return frame.status();
     if (auto s = CheckDims(*frame, limits_, "header.grid"); !s.ok()) return s;
     const uint64_t expect = frame->num_voxels() * pixel;
@@ -435,7 +395,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   double lo = 0, hi = 0;
   std::shared_ptr<const volume::Volume> decoded;
   if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
-    auto f = FrameFromGrid(header.grid(), "header.grid");
+    auto f = wire::FrameFromGrid(header.grid(), "header.grid");
     if (!f.ok()) return f.status();
     frame = *f;
     if (auto st = ScanRawFile(header, named, frame.num_voxels(), &lo, &hi); !st.ok()) return st;
@@ -467,7 +427,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   const std::string id = absl::StrCat(replica_id_, "-v-", RandomHex(8));
   v->set_volume_id(id);
   v->set_name(header.name());
-  *v->mutable_grid() = GridFromFrame(frame);
+  *v->mutable_grid() = wire::GridFromFrame(frame);
   v->set_source_pixel_type(header.format() == ddm::v1::VOLUME_FORMAT_RAW
                                ? header.pixel_type()
                                : ddm::v1::PIXEL_TYPE_UNSPECIFIED);

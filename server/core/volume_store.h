@@ -74,11 +74,6 @@ class VolumeStore {
   absl::Status Delete(const std::string& owner, const std::string& id);
   int64_t stored_bytes() const;
 
-  // Grid conversions shared with the sessions (wire ↔ volume frame).
-  static absl::StatusOr<volume::ImageFrame> FrameFromGrid(const ddm::v1::Grid& grid,
-                                                          const std::string& field);
-  static ddm::v1::Grid GridFromFrame(const volume::ImageFrame& frame);
-
  private:
   friend class Upload;
   absl::StatusOr<ddm::v1::Volume> Store(const std::string& owner,

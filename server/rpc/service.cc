@@ -6,9 +6,10 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/wire/grid.h"
 #include "ddm/wire/sha256.h"
+#include "ddm/wire/status.h"
 #include "proto_convert.h"
-#include "status_map.h"
 
 namespace ddm::server {
 namespace {
@@ -19,7 +20,7 @@ using ddm::v1::Snapshot;
 template <typename T>
 class FailedWriter final : public grpc::ServerWriteReactor<T> {
  public:
-  explicit FailedWriter(const absl::Status& status) { this->Finish(ToGrpcStatus(status)); }
+  explicit FailedWriter(const absl::Status& status) { this->Finish(wire::ToGrpcStatus(status)); }
   void OnDone() override { delete this; }
 };
 
@@ -85,7 +86,7 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
     }
     // A failed upload's temp file goes before the client hears of the failure.
     if (!status.ok()) upload_.reset();
-    Finish(ToGrpcStatus(status));
+    Finish(wire::ToGrpcStatus(status));
   }
 
   grpc::CallbackServerContext* context_;
@@ -186,7 +187,7 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   Action FinishLocked(const absl::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (finished_) return {};
     finished_ = true;
-    return {Action::kFinish, ToGrpcStatus(status)};
+    return {Action::kFinish, wire::ToGrpcStatus(status)};
   }
 
   // What to do next when no write is in flight.
@@ -245,7 +246,7 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
                ddm::v1::GetResultRequest request) {
     executor->Submit([this, manager, owner = std::move(owner), request = std::move(request)] {
       absl::Status status = Prepare(manager, owner, request);
-      if (!status.ok()) return Finish(ToGrpcStatus(status));
+      if (!status.ok()) return Finish(wire::ToGrpcStatus(status));
       Next();
     });
   }
@@ -275,7 +276,7 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
         std::memcpy(&payload[i * bytes], &v, bytes);  // Little-endian: the low bytes.
       }
       ddm::v1::LabelImageHeader* h = chunks_.emplace_back().mutable_labels_header();
-      *h->mutable_grid() = VolumeStore::GridFromFrame(l.frame);
+      *h->mutable_grid() = wire::GridFromFrame(l.frame);
       h->set_pixel_type(bytes == 1   ? ddm::v1::PIXEL_TYPE_UINT8
                         : bytes == 2 ? ddm::v1::PIXEL_TYPE_UINT16
                                      : ddm::v1::PIXEL_TYPE_INT32);
@@ -317,7 +318,7 @@ grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* SegmentationServiceImpl::
   if (!owner.ok()) {
     class Failed final : public grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest> {
      public:
-      explicit Failed(const absl::Status& s) { Finish(ToGrpcStatus(s)); }
+      explicit Failed(const absl::Status& s) { Finish(wire::ToGrpcStatus(s)); }
       void OnDone() override { delete this; }
     };
     return new Failed(owner.status());
@@ -331,15 +332,15 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::Unary(
   auto* reactor = context->DefaultReactor();
   auto owner = Owner(context);
   if (!owner.ok()) {
-    reactor->Finish(ToGrpcStatus(owner.status()));
+    reactor->Finish(wire::ToGrpcStatus(owner.status()));
     return reactor;
   }
   SessionManager* m = manager_.load();
   if (!slow) {
-    reactor->Finish(ToGrpcStatus(work(*m, *owner)));
+    reactor->Finish(wire::ToGrpcStatus(work(*m, *owner)));
   } else {
     executor_.Submit([reactor, m, owner = *owner, work = std::move(work)] {
-      reactor->Finish(ToGrpcStatus(work(*m, owner)));
+      reactor->Finish(wire::ToGrpcStatus(work(*m, owner)));
     });
   }
   return reactor;

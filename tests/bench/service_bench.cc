@@ -25,6 +25,7 @@
 #include "ddm/engine/segmentation.h"
 #include "ddm/v1/segmentation.grpc.pb.h"
 #include "ddm/volume/phantoms.h"
+#include "ddm/wire/grid.h"
 #include "ddm/wire/sha256.h"
 #include "server.h"
 #include "volume_store.h"
@@ -70,7 +71,7 @@ std::string Upload(Stub& stub, const ddm::volume::Volume& v) {
   const std::string payload = Int16Payload(v);
   ddm::v1::UploadHeader h;
   h.set_format(ddm::v1::VOLUME_FORMAT_RAW);
-  *h.mutable_grid() = ddm::server::VolumeStore::GridFromFrame(v.frame);
+  *h.mutable_grid() = ::ddm::wire::GridFromFrame(v.frame);
   h.set_pixel_type(ddm::v1::PIXEL_TYPE_INT16);
   h.set_total_bytes(payload.size());
   h.set_sha256(ddm::wire::Sha256::Of(payload));

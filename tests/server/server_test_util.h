@@ -8,6 +8,7 @@
 
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/phantoms.h"
+#include "ddm/wire/grid.h"
 #include "ddm/wire/sha256.h"
 #include "gtest/gtest.h"
 #include "volume_store.h"
@@ -45,7 +46,7 @@ inline ddm::v1::UploadHeader RawHeader(const volume::ImageFrame& frame, ddm::v1:
                                        const std::string& payload) {
   ddm::v1::UploadHeader h;
   h.set_format(ddm::v1::VOLUME_FORMAT_RAW);
-  *h.mutable_grid() = VolumeStore::GridFromFrame(frame);
+  *h.mutable_grid() = ::ddm::wire::GridFromFrame(frame);
   h.set_pixel_type(type);
   h.set_total_bytes(payload.size());
   h.set_sha256(wire::Sha256::Of(payload));

@@ -9,6 +9,7 @@
 
 #include "ddm/engine/metrics.h"
 #include "ddm/volume/volume_io.h"
+#include "ddm/wire/grid.h"
 #include "gmock/gmock.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc_test_util.h"
@@ -172,7 +173,7 @@ TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
   h.set_sha256(wire::Sha256::Of(*bytes));
   auto nii = UploadPayload(*stub_, h, *bytes);
   ASSERT_TRUE(nii.status.ok()) << nii.status.error_message();
-  auto frame = VolumeStore::FrameFromGrid(nii.volume.grid(), "grid");
+  auto frame = ::ddm::wire::FrameFromGrid(nii.volume.grid(), "grid");
   ASSERT_TRUE(frame.ok());
   EXPECT_EQ(frame->size, p.frame.size);
   for (int a = 0; a < 3; ++a) {
@@ -193,7 +194,7 @@ TEST_F(ServiceTest, UploadsRawAndNiftiLargerThanFourMiB) {
     fh.set_sha256(wire::Sha256::Of(*file));
     auto r = UploadPayload(*stub_, fh, *file);
     ASSERT_TRUE(r.status.ok()) << ext << ": " << r.status.error_message();
-    auto g = VolumeStore::FrameFromGrid(r.volume.grid(), "grid");
+    auto g = ::ddm::wire::FrameFromGrid(r.volume.grid(), "grid");
     ASSERT_TRUE(g.ok());
     EXPECT_EQ(g->size, p.frame.size) << ext;
     EXPECT_NEAR(g->spacing[2], 2.5, 1e-5) << ext;
@@ -380,7 +381,7 @@ TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
   ASSERT_EQ(header.pixel_type(), ddm::v1::PIXEL_TYPE_UINT8);
   EXPECT_EQ(labels.size(), header.total_bytes());
   EXPECT_EQ(wire::Sha256::Of(labels), header.sha256());
-  auto frame = VolumeStore::FrameFromGrid(header.grid(), "grid");
+  auto frame = ::ddm::wire::FrameFromGrid(header.grid(), "grid");
   ASSERT_TRUE(frame.ok());
   EXPECT_TRUE(frame->SameGrid(ph.truth.frame));
   volume::LabelImage image;

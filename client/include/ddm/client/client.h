@@ -50,9 +50,6 @@ struct Result {
 // The replica prefix of a volume or session id ("r1" of "r1-s-0123…"), or "" when it has none.
 std::string RouteOf(const std::string& id);
 
-// grpc::Status → absl::Status (same code and message).
-absl::Status FromGrpc(const grpc::Status& status);
-
 class Client {
  public:
   // A channel to options.target. InvalidArgument for unreadable TLS files.

@@ -1,9 +1,9 @@
 // absl::StatusCode and grpc::StatusCode share their numbering (both follow google.rpc.Code).
-#include "status_map.h"
+#include "ddm/wire/status.h"
 
 #include <string>
 
-namespace ddm::server {
+namespace ddm::wire {
 
 static_assert(static_cast<int>(absl::StatusCode::kResourceExhausted) ==
               static_cast<int>(grpc::StatusCode::RESOURCE_EXHAUSTED));
@@ -15,4 +15,9 @@ grpc::Status ToGrpcStatus(const absl::Status& status) {
   return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
 }
 
-}  // namespace ddm::server
+absl::Status FromGrpcStatus(const grpc::Status& status) {
+  if (status.ok()) return absl::OkStatus();
+  return absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+}
+
+}  // namespace ddm::wire
