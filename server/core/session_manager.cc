@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/engine/status_macros.h"
 #include "ddm/storage/v1/storage.pb.h"
 #include "files.h"
 #include "proto_convert.h"
@@ -122,10 +123,36 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
   }
   auto session = std::make_shared<Session>(id, owner, std::move(spec), created_unix_ms,
                                            options_.replica_id, *image);
-  absl::MutexLock lock(&session->engine_mu_);
-  session->segmentation_ = std::move(seg);
-  session->PublishLocked(false);
+  Adopt(*session, std::move(seg), false);
   return session;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
+    const ddm::storage::v1::StoredSession& stored, const SessionSpec& spec,
+    const ddm::storage::v1::Checkpoint& cp) {
+  DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,
+                       volumes_.Load(stored.owner(), spec.volume_id));
+  DDM_ASSIGN_OR_RETURN(engine::SegmentationState state,
+                       SegmentationStateFromProto(cp.segmentation()));
+  DDM_ASSIGN_OR_RETURN(std::unique_ptr<engine::Segmentation> seg,
+                       engine::Segmentation::FromState(*image, spec.options, state));
+  auto s = std::make_shared<Session>(stored.session_id(), stored.owner(), spec,
+                                     stored.created_unix_ms(), options_.replica_id, image);
+  // Queued and running sessions are queued again; the others keep their state.
+  const bool active = IsActive(cp.state());
+  s->SetState(active ? ddm::v1::SESSION_STATE_QUEUED : cp.state(), cp.error());
+  {
+    absl::MutexLock lock(&s->mu_);
+    s->checkpoint_iteration_ = state.model.iteration;
+  }
+  Adopt(*s, std::move(seg), !active && cp.state() != ddm::v1::SESSION_STATE_CREATED);
+  return s;
+}
+
+void SessionManager::Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg, bool ended) {
+  absl::MutexLock lock(&s.engine_mu_);
+  s.segmentation_ = std::move(seg);
+  s.PublishLocked(ended);
 }
 
 absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner,
@@ -473,38 +500,10 @@ absl::Status SessionManager::Recover() {
     bool have_cp = false;
     if (auto c = ReadFile(dir + "/checkpoint.pb"); c.ok()) have_cp = cp.ParseFromString(*c);
     auto spec = SpecFromRequest(stored.request(), options_.limits);
-    absl::StatusOr<std::shared_ptr<Session>> session = absl::UnknownError("");
-    if (!spec.ok()) {
-      session = spec.status();
-    } else if (!have_cp) {
-      session = Build(id, stored.owner(), *spec, stored.created_unix_ms());
-    } else {
-      auto image = volumes_.Load(stored.owner(), spec->volume_id);
-      auto state = SegmentationStateFromProto(cp.segmentation());
-      if (!image.ok()) {
-        session = image.status();
-      } else if (!state.ok()) {
-        session = state.status();
-      } else {
-        auto seg = engine::Segmentation::FromState(**image, spec->options, *state);
-        if (!seg.ok()) {
-          session = seg.status();
-        } else {
-          auto s = std::make_shared<Session>(id, stored.owner(), *spec, stored.created_unix_ms(),
-                                             options_.replica_id, *image);
-          const bool ended = !IsActive(cp.state()) && cp.state() != ddm::v1::SESSION_STATE_CREATED;
-          s->SetState(IsActive(cp.state()) ? ddm::v1::SESSION_STATE_QUEUED : cp.state(),
-                      cp.error());
-          {
-            absl::MutexLock lock(&s->mu_);
-            s->checkpoint_iteration_ = state->model.iteration;
-          }
-          absl::MutexLock lock(&s->engine_mu_);
-          s->segmentation_ = *std::move(seg);
-          s->PublishLocked(ended);
-          session = s;
-        }
-      }
+    absl::StatusOr<std::shared_ptr<Session>> session = spec.status();
+    if (spec.ok()) {
+      session = have_cp ? Restore(stored, *spec, cp)
+                        : Build(id, stored.owner(), *spec, stored.created_unix_ms());
     }
     if (!session.ok()) {
       // Listed as FAILED (its files are kept for inspection until it is deleted).

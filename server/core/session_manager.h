@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "ddm/storage/v1/storage.pb.h"
 #include "ddm/volume/image.h"
 #include "server_limits.h"
 #include "session.h"
@@ -84,6 +85,12 @@ class SessionManager {
   absl::Status Recover();
   absl::StatusOr<std::shared_ptr<Session>> Build(const std::string& id, const std::string& owner,
                                                  SessionSpec spec, int64_t created_unix_ms);
+  // A stored session rebuilt from its checkpoint.
+  absl::StatusOr<std::shared_ptr<Session>> Restore(const ddm::storage::v1::StoredSession& stored,
+                                                   const SessionSpec& spec,
+                                                   const ddm::storage::v1::Checkpoint& cp);
+  // Gives `s` its engine and publishes the first snapshot (final when `ended`).
+  void Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg, bool ended);
   absl::Status Checkpoint(Session& s);
   void Enqueue(std::shared_ptr<Session> s);
   // A session that reached an end state (already set): final checkpoint, then the final snapshot.
