@@ -500,11 +500,10 @@ absl::Status SessionManager::Recover() {
     bool have_cp = false;
     if (auto c = ReadFile(dir + "/checkpoint.pb"); c.ok()) have_cp = cp.ParseFromString(*c);
     auto spec = SpecFromRequest(stored.request(), options_.limits);
-    absl::StatusOr<std::shared_ptr<Session>> session = spec.status();
-    if (spec.ok()) {
-      session = have_cp ? Restore(stored, *spec, cp)
-                        : Build(id, stored.owner(), *spec, stored.created_unix_ms());
-    }
+    absl::StatusOr<std::shared_ptr<Session>> session =
+        !spec.ok() ? absl::StatusOr<std::shared_ptr<Session>>(spec.status())
+        : have_cp  ? Restore(stored, *spec, cp)
+                   : Build(id, stored.owner(), *spec, stored.created_unix_ms());
     if (!session.ok()) {
       // Listed as FAILED (its files are kept for inspection until it is deleted).
       SessionSpec failed;
