@@ -1,7 +1,6 @@
 # ddm::server. core/: the session manager, volume store, checkpoints and the one proto
 # conversion unit (plain C++ and protobuf messages, no gRPC). rpc/: the thin gRPC layer.
 add_library(ddm_server_core
-  core/decimate.cc
   core/files.cc
   core/proto_convert.cc
   core/session.cc

@@ -4,7 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "decimate.h"
+#include "ddm/engine/mesh_decimation.h"
 
 namespace ddm::server {
 namespace {
@@ -294,7 +294,7 @@ void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& 
   engine::InterfaceMesh decimated;
   const engine::InterfaceMesh* m = &s.mesh;
   if (options.decimation_cell() > 0 && std::isfinite(options.decimation_cell())) {
-    decimated = DecimateByClustering(s.mesh, options.decimation_cell());
+    decimated = engine::DecimateByClustering(s.mesh, options.decimation_cell());
     m = &decimated;
     out->set_decimated(true);
   }

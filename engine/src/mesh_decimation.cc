@@ -1,20 +1,20 @@
 // Vertex clustering on a hashed grid.
-#include "decimate.h"
+#include "ddm/engine/mesh_decimation.h"
 
 #include <cmath>
 #include <cstdint>
 
 #include "absl/container/flat_hash_map.h"
 
-namespace ddm::server {
+namespace ddm::engine {
 
-engine::InterfaceMesh DecimateByClustering(const engine::InterfaceMesh& mesh, double cell) {
-  engine::InterfaceMesh out;
+InterfaceMesh DecimateByClustering(const InterfaceMesh& mesh, double cell) {
+  InterfaceMesh out;
   absl::flat_hash_map<uint64_t, uint32_t> cluster_of_cell;
   std::vector<uint32_t> cluster(mesh.num_vertices());
   std::vector<double> count;
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
-    const engine::Vec3& p = mesh.positions[i];
+    const Vec3& p = mesh.positions[i];
     const auto q = [cell](double x) {
       return static_cast<uint64_t>(static_cast<int64_t>(std::floor(x / cell)) + (1 << 20)) &
              0x1fffff;
@@ -43,4 +43,4 @@ engine::InterfaceMesh DecimateByClustering(const engine::InterfaceMesh& mesh, do
   return out;
 }
 
-}  // namespace ddm::server
+}  // namespace ddm::engine
