@@ -3,6 +3,7 @@
     python_example_test.py DDM_SERVER EXAMPLE STUBS WORKDIR
 """
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -32,7 +33,9 @@ def main():
         if run.returncode != 0:
             print("the example failed", file=sys.stderr)
             return 1
-        if "final: SESSION_STATE_FINISHED" not in run.stdout or "iteration 1 " not in run.stdout:
+        # A busy client may skip early snapshots (it gets the latest one): any evolved iteration.
+        streamed = re.search(r"^iteration [1-9][0-9]* ", run.stdout, re.M)
+        if "final: SESSION_STATE_FINISHED" not in run.stdout or not streamed:
             print("the example did not stream a finished session", file=sys.stderr)
             return 1
         return 0
