@@ -50,13 +50,16 @@ ddm::v1::Session Session::Info() const {
   out.set_created_unix_ms(created_unix_ms_);
   *out.mutable_request() = spec_.request;
   out.set_replica_id(replica_id_);
+  std::shared_ptr<const SnapshotEntry> latest;
   {
+    // The state and the latest snapshot together: EndWith changes both under mu_.
     absl::MutexLock lock(&mu_);
     out.set_state(state_);
     out.set_error(error_);
     out.set_checkpoint_iteration(checkpoint_iteration_);
+    latest = buffer_.Latest();
   }
-  if (const auto latest = buffer_.Latest()) {
+  if (latest) {
     out.set_stop_reason(latest->stop_reason);
     out.set_iteration(latest->iteration());
     if (latest->snapshot) {
@@ -70,10 +73,15 @@ ddm::v1::Session Session::Info() const {
   return out;
 }
 
-void Session::PublishLocked(bool final) {
+void Session::PublishLocked(bool final) { buffer_.Publish(MakeEntryLocked(final, nullptr)); }
+
+std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndState* ending) {
   auto e = std::make_shared<SnapshotEntry>();
   e->snapshot = std::make_shared<const engine::Snapshot>(segmentation_->model().TakeSnapshot());
-  {
+  if (ending != nullptr) {
+    e->state = ending->state;
+    e->error = ending->error;
+  } else {
     absl::MutexLock lock(&mu_);
     e->state = state_;
     e->error = error_;
@@ -83,7 +91,17 @@ void Session::PublishLocked(bool final) {
   e->level = segmentation_->level();
   e->level_edge_length = segmentation_->level_edge_length();
   e->elapsed_seconds = segmentation_->elapsed_seconds();
-  buffer_.Publish(std::move(e));
+  return e;
+}
+
+void Session::EndWith(std::shared_ptr<SnapshotEntry> final_entry, const EndState& ending) {
+  {
+    absl::MutexLock lock(&mu_);
+    state_ = ending.state;
+    error_ = ending.error;
+    if (final_entry) buffer_.Replace(std::move(final_entry));
+  }
+  buffer_.Wake();
 }
 
 }  // namespace ddm::server

@@ -19,6 +19,12 @@
 
 namespace ddm::server {
 
+// The state a session ends in, before it is made visible.
+struct EndState {
+  ddm::v1::SessionState state;  // FINISHED, CANCELLED or FAILED.
+  std::string error;            // Why it failed; empty otherwise.
+};
+
 class Session {
  public:
   Session(std::string id, std::string owner, SessionSpec spec, int64_t created_unix_ms,
@@ -43,6 +49,12 @@ class Session {
 
   // Publishes the engine's current snapshot with the session's fields (engine_mu_ held).
   void PublishLocked(bool final) ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
+  // The engine's current snapshot with the session's fields, or with `ending`'s state.
+  std::shared_ptr<SnapshotEntry> MakeEntryLocked(bool final, const EndState* ending)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
+  // Sets the end state and makes `final_entry` (if any) the latest snapshot in one step: whoever
+  // sees one sees the other (GetSession, ListSessions, a stream's final snapshot).
+  void EndWith(std::shared_ptr<SnapshotEntry> final_entry, const EndState& ending);
   void SetState(ddm::v1::SessionState state, std::string error = "");
 
   const std::string id_, owner_;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/status_macros.h"
@@ -201,7 +202,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const std::string&
   return it->second;
 }
 
-absl::Status SessionManager::Checkpoint(Session& s) {
+absl::Status SessionManager::Checkpoint(Session& s, const EndState* ending) {
   ddm::storage::v1::Checkpoint cp;
   int64_t iteration = 0;
   {
@@ -210,7 +211,10 @@ absl::Status SessionManager::Checkpoint(Session& s) {
     SegmentationStateToProto(s.segmentation_->ExportState(), cp.mutable_segmentation());
     iteration = s.segmentation_->model().iteration();
   }
-  {
+  if (ending != nullptr) {
+    cp.set_state(ending->state);
+    cp.set_error(ending->error);
+  } else {
     absl::MutexLock lock(&s.mu_);
     cp.set_state(s.state_);
     cp.set_error(s.error_);
@@ -271,8 +275,7 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
   const auto state = (*s)->state();
   if (was_waiting || state == ddm::v1::SESSION_STATE_CREATED) {
     // Not on a worker: end it here.
-    (*s)->SetState(ddm::v1::SESSION_STATE_CANCELLED);
-    End(**s);
+    End(**s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
     return (*s)->Info();
   }
   // On a worker: it stops after the current iteration.
@@ -398,41 +401,43 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
       Checkpoint(*s).IgnoreError();  // Still RUNNING on disk: resumed after the restart.
       return;
     }
-    if (s->cancel_) {
-      s->SetState(ddm::v1::SESSION_STATE_CANCELLED);
-      return End(*s);
-    }
+    if (s->cancel_) return End(*s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
     if (others_wait && absl::Now() - start > absl::Seconds(options_.slice_seconds)) {
       s->SetState(ddm::v1::SESSION_STATE_QUEUED);
       Checkpoint(*s).IgnoreError();
       Enqueue(s);
       return;
     }
-    bool ended = false;
+    std::optional<EndState> ending;
     int64_t iteration = 0;
     {
       absl::MutexLock lock(&s->engine_mu_);
       absl::StatusOr<engine::StopReason> r = s->segmentation_->Step();
       if (!r.ok()) {
-        s->SetState(ddm::v1::SESSION_STATE_FAILED, std::string(r.status().ToString()));
-        ended = true;
+        ending = EndState{ddm::v1::SESSION_STATE_FAILED, std::string(r.status().ToString())};
       } else if (*r != engine::StopReason::kRunning) {
-        s->SetState(ddm::v1::SESSION_STATE_FINISHED);
-        ended = true;
+        ending = EndState{ddm::v1::SESSION_STATE_FINISHED, ""};
+      } else {
+        s->PublishLocked(false);
       }
-      if (!ended) s->PublishLocked(false);
       iteration = s->segmentation_->model().iteration();
     }
-    if (ended) return End(*s);
+    if (ending) return End(*s, *ending);
     if (iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
   }
 }
 
-void SessionManager::End(Session& s) {
+void SessionManager::End(Session& s, const EndState& ending) {
   // Durable first: a client that sees the final snapshot can count on the result surviving.
-  Checkpoint(s).IgnoreError();
-  absl::MutexLock lock(&s.engine_mu_);
-  if (s.segmentation_) s.PublishLocked(true);
+  Checkpoint(s, &ending).IgnoreError();
+  // Then the final snapshot and the state together: a client that sees either (a stream's final
+  // snapshot, GetSession, ListSessions) finds the other.
+  std::shared_ptr<SnapshotEntry> final_entry;
+  {
+    absl::MutexLock lock(&s.engine_mu_);
+    if (s.segmentation_) final_entry = s.MakeEntryLocked(true, &ending);
+  }
+  s.EndWith(std::move(final_entry), ending);
 }
 
 void SessionManager::JanitorLoop() {

@@ -91,10 +91,12 @@ class SessionManager {
                                                    const ddm::storage::v1::Checkpoint& cp);
   // Gives `s` its engine and publishes the first snapshot (final when `ended`).
   void Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg, bool ended);
-  absl::Status Checkpoint(Session& s);
+  // Writes the session's checkpoint; with `ending`, it records that end state instead of the
+  // current one.
+  absl::Status Checkpoint(Session& s, const EndState* ending = nullptr);
   void Enqueue(std::shared_ptr<Session> s);
-  // A session that reached an end state (already set): final checkpoint, then the final snapshot.
-  void End(Session& s);
+  // Ends a session in `ending`: the final checkpoint, then the final snapshot, then the state.
+  void End(Session& s, const EndState& ending);
   void WorkerLoop();
   void JanitorLoop();
   // Runs `s` until it ends, is cancelled, the manager stops, or its slice ends with others

@@ -6,15 +6,26 @@
 namespace ddm::server {
 
 void SnapshotBuffer::Publish(std::shared_ptr<const SnapshotEntry> entry) {
+  Replace(std::move(entry));
+  Wake();
+}
+
+void SnapshotBuffer::Replace(std::shared_ptr<const SnapshotEntry> entry) {
+  absl::MutexLock lock(&mu_);
+  latest_ = std::move(entry);
+}
+
+void SnapshotBuffer::Wake() {
   std::vector<Waker> wakers;
+  std::shared_ptr<const SnapshotEntry> latest;
   bool closed;
   {
     absl::MutexLock lock(&mu_);
-    latest_ = entry;
+    latest = latest_;
     closed = closed_;
     for (auto& [handle, waker] : wakers_) wakers.push_back(waker);
   }
-  for (const Waker& w : wakers) w(entry, closed);
+  for (const Waker& w : wakers) w(latest, closed);
 }
 
 std::shared_ptr<const SnapshotEntry> SnapshotBuffer::Latest() const {

@@ -41,6 +41,11 @@ class SnapshotBuffer {
 
   // Replaces the latest snapshot and wakes the subscribers.
   void Publish(std::shared_ptr<const SnapshotEntry> entry);
+  // Publish in two steps, for a caller that makes the new snapshot visible together with a state
+  // change of its own (under its own lock): Replace() swaps it in, Wake() then wakes the
+  // subscribers (outside that lock: wakers may do real work).
+  void Replace(std::shared_ptr<const SnapshotEntry> entry);
+  void Wake();
   std::shared_ptr<const SnapshotEntry> Latest() const;
   // Ends every subscription: the server is shutting down (closed() is then true).
   void Close();

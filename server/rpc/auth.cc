@@ -1,6 +1,8 @@
 // Tokens file parsing and bearer-token lookup.
 #include "auth.h"
 
+#include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -12,7 +14,10 @@ namespace ddm::server {
 
 absl::StatusOr<TokenTable> TokenTable::Load(const std::string& path) {
   std::ifstream in(path);
-  if (!in) return absl::InvalidArgumentError(absl::StrCat("--tokens_file ", path, ": cannot open"));
+  if (!in) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--tokens_file ", path, ": cannot open (", std::strerror(errno), ")"));
+  }
   TokenTable t;
   std::string line;
   int number = 0;

@@ -111,6 +111,42 @@ TEST_F(SessionManagerTest, SlowSubscriberNeverHoldsTheEvolutionBack) {
   (*session)->buffer().Unsubscribe(h);
 }
 
+// The end of a session is seen the same way from every side: a subscriber that receives the
+// final snapshot finds the session ended, and a poller that finds it ended finds the final
+// snapshot (the state is not changed before the final snapshot is published, nor after).
+TEST_F(SessionManagerTest, EndedStateAndFinalSnapshotAreSeenTogether) {
+  auto m = OpenManager();
+  const std::string vid = Upload(*m, SpherePhantom(32).image);
+  for (int round = 0; round < 3; ++round) {
+    const std::string sid = CreateSession(*m, vid, "", 15 + round);
+    auto session = m->Find("", sid);
+    ASSERT_TRUE(session.ok());
+    std::atomic<int> final_seen_while_active{0}, finals{0};
+    const uint64_t h = (*session)->buffer().Subscribe([&](const auto& latest, bool) {
+      if (latest && latest->final) {
+        ++finals;
+        if (!(*session)->ended()) ++final_seen_while_active;
+      }
+    });
+    ASSERT_TRUE(m->Start("", sid).ok());
+    int ended_without_final = 0, polls = 0;
+    while (true) {
+      const ddm::v1::Session info = (*session)->Info();
+      ++polls;
+      if (info.state() == ddm::v1::SESSION_STATE_FINISHED) {
+        const auto latest = (*session)->buffer().Latest();
+        if (!latest || !latest->final || info.iteration() != 15 + round) ++ended_without_final;
+        break;
+      }
+      ASSERT_LT(polls, 10'000'000);
+    }
+    (*session)->buffer().Unsubscribe(h);
+    EXPECT_EQ(ended_without_final, 0);
+    EXPECT_EQ(final_seen_while_active.load(), 0);
+    EXPECT_EQ(finals.load(), 1);
+  }
+}
+
 TEST_F(SessionManagerTest, CancelStopsARunningSession) {
   auto m = OpenManager();
   const std::string vid = Upload(*m, SpherePhantom(40).image);
