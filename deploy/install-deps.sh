@@ -1,53 +1,101 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package that ddm's build, tests and benchmarks need.
-# Idempotent: safe to run again; used by the README, CI and the container build.
+# Installs the Debian 12 packages that ddm needs, by profile. With no argument: everything the
+# README's commands need (build, tests, benchmarks). Idempotent: safe to run again; used by the
+# README, CI and the container build.
+#
+#   deploy/install-deps.sh [--build] [--test] [--runtime]
+#     --build    compilers, CMake and the -dev packages (enough to build ddm-server and ddm)
+#     --test     what the test suite starts or reads with (Python, VTK, nginx, Node.js, ...)
+#     --runtime  the shared libraries that ddm-server and ddm run on, nothing else (the image)
+# Every failing step prints its own error and the command that failed; exit status 1.
 set -euo pipefail
 
-packages=(
-  # Toolchain.
-  build-essential cmake ninja-build pkg-config git ca-certificates
-  # Geometry: CGAL is header-only on top of GMP/MPFR/Boost.
-  libcgal-dev libgmp-dev libmpfr-dev libboost-dev
-  # Images: ITK (its link needs FFTW named explicitly).
-  libinsighttoolkit5-dev libfftw3-dev
-  # Wire: gRPC and Protobuf.
-  libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
-  # The service tests make a TLS certificate with the openssl command.
-  openssl
-  # Base library, tests and benchmarks.
-  libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
-  # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
-  python3 python3-vtk9 python3-grpcio python3-protobuf
-  # Deployment tests: the gateway (nginx), script and manifest checks.
-  nginx shellcheck python3-yaml
-)
+say() { echo "install-deps: $*"; }
+die() { echo "install-deps: $*" >&2; exit 1; }
+# Runs a command, printing it; on failure names it (its own error output is not hidden).
+run() {
+  say "+ $*"
+  local rc=0
+  "$@" || rc=$?
+  if [ "$rc" -ne 0 ]; then die "FAILED (exit $rc): $*"; fi
+}
+
+build=0 test=0 runtime=0
+if [ "$#" -eq 0 ]; then build=1 test=1; fi
+for arg in "$@"; do
+  case "$arg" in
+    --build) build=1 ;;
+    --test) test=1 ;;
+    --runtime) runtime=1 ;;
+    -h | --help) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "install-deps: unknown argument '$arg' (see --help)" >&2; exit 2 ;;
+  esac
+done
+
+packages=()
+if [ "$build" -eq 1 ]; then
+  packages+=(
+    # Toolchain.
+    build-essential cmake ninja-build pkg-config git ca-certificates
+    # Geometry: CGAL is header-only on top of GMP/MPFR/Boost.
+    libcgal-dev libgmp-dev libmpfr-dev libboost-dev
+    # Images: ITK (its link needs FFTW named explicitly).
+    libinsighttoolkit5-dev libfftw3-dev
+    # Wire: gRPC and Protobuf.
+    libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
+    # Base library, tests and benchmarks (built with the rest).
+    libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
+  )
+fi
+if [ "$test" -eq 1 ]; then
+  packages+=(
+    # The service tests make a TLS certificate with the openssl command.
+    openssl
+    # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
+    python3 python3-vtk9 python3-grpcio python3-protobuf
+    # Deployment tests: the gateway (nginx), script and manifest checks.
+    nginx shellcheck python3-yaml
+  )
+fi
+if [ "$runtime" -eq 1 ]; then
+  packages+=(
+    # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
+    libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
+    libgmp10 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
+    libexpat1 libuuid1 zlib1g ca-certificates
+  )
+fi
 
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-export DEBIAN_FRONTEND=noninteractive
 # Node.js runs the Kubernetes schema check; keep a Node.js that is already there.
-if ! command -v npm >/dev/null 2>&1; then missing+=(nodejs npm); fi
+if [ "$test" -eq 1 ] && ! command -v npm >/dev/null 2>&1; then missing+=(nodejs npm); fi
 
+sudo=()
+if [ "$(id -u)" -ne 0 ]; then sudo=(sudo); fi
+export DEBIAN_FRONTEND=noninteractive
 if [ "${#missing[@]}" -eq 0 ]; then
-  echo "install-deps: all ${#packages[@]} packages already installed"
+  say "all ${#packages[@]} packages already installed"
 else
-  echo "install-deps: installing ${missing[*]}"
-  $SUDO apt-get update -q
-  $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+  say "installing ${missing[*]}"
+  run "${sudo[@]}" apt-get update -q
+  run "${sudo[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
 # The Kubernetes manifests are validated against the API's OpenAPI schemas (tests/deploy), with
-# pinned npm packages in a directory of their own.
-k8s_tools=/opt/ddm-tools/k8s-schema
-if [ ! -f "${k8s_tools}/node_modules/kubernetes-models/package.json" ]; then
-  echo "install-deps: installing kubernetes-models into ${k8s_tools}"
-  $SUDO mkdir -p "${k8s_tools}"
-  $SUDO npm install --prefix "${k8s_tools}" --no-audit --no-fund --silent \
-    kubernetes-models@5.1.0 js-yaml@4.1.0
+# the npm packages pinned by tests/deploy/k8s-schema/package-lock.json, in a directory of their own.
+if [ "$test" -eq 1 ]; then
+  here="$(cd "$(dirname "$0")" && pwd)"
+  pins="$here/../tests/deploy/k8s-schema"
+  k8s_tools=/opt/ddm-tools/k8s-schema
+  if ! cmp -s "$pins/package-lock.json" "$k8s_tools/package-lock.json" ||
+     [ ! -f "$k8s_tools/node_modules/kubernetes-models/package.json" ]; then
+    say "installing the pinned kubernetes-models into ${k8s_tools} (node $(node --version))"
+    run "${sudo[@]}" mkdir -p "$k8s_tools"
+    run "${sudo[@]}" cp "$pins/package.json" "$pins/package-lock.json" "$k8s_tools/"
+    run "${sudo[@]}" npm ci --prefix "$k8s_tools" --no-audit --no-fund --loglevel=error
+  fi
 fi
-echo "install-deps: done"
+say "done"
