@@ -1,34 +1,59 @@
 # ddm: the server and the client in one image.
-#   docker build -f deploy/Dockerfile -t ddm .
-# The builder runs the README's own commands (deploy/install-deps.sh, the release preset, the
-# tests); the runtime stage has the shared libraries only, a non-root user and /data.
+#   docker build -f deploy/Dockerfile -t ddm .                            (builds, runs the tests)
+#   docker build -f deploy/Dockerfile --build-arg DDM_RUN_TESTS=0 -t ddm .  (skips the tests)
+# The builder runs the README's own commands (deploy/install-deps.sh, the release preset and, by
+# default, the tests); the runtime stage has the shared libraries only (install-deps.sh --runtime),
+# a non-root user (uid 10001) and /data. Layers: dependencies, then sources, then deploy/ (tests
+# read it), so an edit to a script or a manifest does not rebuild the code. deploy/test-image.sh
+# builds and checks this image with podman.
 
 FROM debian:bookworm AS builder
+# 1 runs ctest --preset release in the build (≈ the README's test command); 0 skips it (CI runs it).
+ARG DDM_RUN_TESTS=1
 WORKDIR /src
 COPY deploy/install-deps.sh deploy/install-deps.sh
-RUN ./deploy/install-deps.sh && rm -rf /var/lib/apt/lists/*
-COPY . .
-RUN cmake --preset release && cmake --build --preset release && ctest --preset release \
+COPY tests/deploy/k8s-schema tests/deploy/k8s-schema
+RUN if [ "$DDM_RUN_TESTS" = 1 ]; then ./deploy/install-deps.sh --build --test; \
+    else ./deploy/install-deps.sh --build; fi \
+    && rm -rf /var/lib/apt/lists/*
+COPY CMakeLists.txt CMakePresets.json ./
+COPY proto proto
+COPY engine engine
+COPY server server
+COPY client client
+COPY tests tests
+RUN cmake --preset release \
+    && if [ "$DDM_RUN_TESTS" = 1 ]; then cmake --build --preset release; \
+       else cmake --build --preset release --target ddm-server ddm; fi
+COPY deploy deploy
+COPY .ci .ci
+RUN if [ "$DDM_RUN_TESTS" = 1 ]; then ctest --preset release; fi \
     && strip build/release/server/ddm-server build/release/client/ddm
 
 FROM debian:bookworm-slim
-# Runtime libraries of ddm-server and ddm (ldd → dpkg -S on the builder).
-RUN apt-get update -q && apt-get install -y -q --no-install-recommends \
-      libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0 \
-      libgmp10 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5 \
-      libexpat1 libuuid1 zlib1g ca-certificates \
-    && rm -rf /var/lib/apt/lists/* \
+# Where the image was built from (deploy/test-image.sh passes them).
+ARG DDM_SOURCE=unknown
+ARG DDM_REVISION=unknown
+LABEL org.opencontainers.image.title="ddm" \
+      org.opencontainers.image.description="Segmentation service: Delaunay deformable models over gRPC" \
+      org.opencontainers.image.source="${DDM_SOURCE}" \
+      org.opencontainers.image.revision="${DDM_REVISION}"
+COPY deploy/install-deps.sh /tmp/install-deps.sh
+RUN /tmp/install-deps.sh --runtime \
+    && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh \
     && groupadd --system --gid 10001 ddm \
     && useradd --system --uid 10001 --gid ddm --home-dir /data --shell /usr/sbin/nologin ddm \
     && mkdir -p /data && chown ddm:ddm /data
 COPY --from=builder /src/build/release/server/ddm-server /src/build/release/client/ddm \
      /usr/local/bin/
-USER ddm
+USER 10001:10001
 VOLUME /data
-# 50051: the service (TLS and tokens when configured); 50052: health only, plaintext (probes).
+# 50051: the service (bearer tokens; TLS when configured); 50052: health only, plaintext (probes).
 EXPOSE 50051 50052
 HEALTHCHECK --interval=15s --timeout=5s --start-period=20s --retries=3 \
   CMD ["ddm", "health", "--server", "127.0.0.1:50052", "--timeout", "4"]
 ENTRYPOINT ["ddm-server"]
+# Tokens are required: mount a "<token> <name>" file at /run/secrets/ddm_tokens (a secret). Without
+# one the server refuses to start; a local-only run must say so (deploy/README.md).
 CMD ["--listen=0.0.0.0:50051", "--health_listen=0.0.0.0:50052", "--data_dir=/data", \
-     "--allow_unauthenticated_remote"]
+     "--tokens_file=/run/secrets/ddm_tokens"]

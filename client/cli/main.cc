@@ -520,6 +520,11 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
     return Follow(**client, id, false, absl::GetFlag(FLAGS_from), absl::GetFlag(FLAGS_volume),
                   input.ok() ? &*input : nullptr, 0);
   }
+  absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
+  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
+    truth = volume::ReadLabelImage(t);
+    if (!truth.ok()) return Fail(truth.status());
+  }
   auto result = (*client)->GetResult(id);
   if (!result.ok()) return Fail(Explain(result.status()));
   auto labels = LabelsFromFlags();
@@ -534,6 +539,7 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   info.server = absl::GetFlag(FLAGS_server);
   info.session_id = id;
   info.volume = absl::GetFlag(FLAGS_volume);
+  if (truth.ok()) info.truth = &*truth;
   auto files = (*writer)->Finish(*result, input.ok() ? &*input : nullptr, info);
   if (!files.ok()) return Fail(files.status());
   std::printf("%s: %s\n", oo.dir.c_str(), absl::StrJoin(*files, " ").c_str());

@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "ddm/engine/metrics.h"
@@ -270,6 +271,23 @@ TEST_F(CliTest, WatchAfterAKilledClientContinues) {
   EXPECT_THAT(summary, HasSubstr("\"stop_reason\": \"max_iterations\""));
   EXPECT_TRUE(fs::exists(again / "labels.nii.gz"));
   EXPECT_TRUE(fs::exists(again / "overlay_axial.png"));
+  // `ddm result` of the ended session: the same labels, and Dice against the truth.
+  const fs::path result_dir = dir_ / "result";
+  const fs::path truth = dir_ / "sphere_truth.nii.gz";
+  const Outcome result =
+      Shell(Ddm(absl::StrCat("result ", id, " --server ", server.address(), " --truth ",
+                             truth.string(), " --out ", result_dir.string())),
+            dir_);
+  ASSERT_EQ(result.code, 0) << result.err;
+  auto watched = volume::ReadLabelImage((again / "labels.nii.gz").string());
+  auto fetched = volume::ReadLabelImage((result_dir / "labels.nii.gz").string());
+  auto reference = volume::ReadLabelImage(truth.string());
+  ASSERT_TRUE(watched.ok() && fetched.ok() && reference.ok());
+  EXPECT_EQ(watched->voxels, fetched->voxels);
+  auto dice = engine::DiceScores(*fetched, *reference);
+  ASSERT_TRUE(dice.ok() && dice->size() == 1);
+  EXPECT_THAT(Slurp(result_dir / "summary.json"),
+              HasSubstr(absl::StrFormat("\"dice\": {\"1\": %.4f}", (*dice)[0].dice)));
 }
 
 TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {

@@ -10,7 +10,9 @@ set_tests_properties(gateway_routes_each_session_to_its_replica PROPERTIES TIMEO
 
 add_test(NAME shellcheck_scripts
          COMMAND shellcheck ${PROJECT_SOURCE_DIR}/deploy/install-deps.sh
-                 ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${PROJECT_SOURCE_DIR}/.ci/run)
+                 ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${PROJECT_SOURCE_DIR}/.ci/run
+                 ${PROJECT_SOURCE_DIR}/deploy/fresh-debian-check.sh
+                 ${PROJECT_SOURCE_DIR}/deploy/test-image.sh)
 
 add_test(NAME deploy_manifests_dockerfile_compose
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/manifests_test.py ${PROJECT_SOURCE_DIR}

@@ -95,14 +95,32 @@ def main():
     # The Dockerfile.
     with open(os.path.join(root, "deploy/Dockerfile"), encoding="utf-8") as f:
         docker = f.read()
-    for needle in ["FROM debian:bookworm AS builder", "./deploy/install-deps.sh",
+    for needle in ["FROM debian:bookworm AS builder", "./deploy/install-deps.sh --build",
                    "cmake --preset release", "cmake --build --preset release",
-                   "ctest --preset release", "FROM debian:bookworm-slim", "USER ddm",
-                   "VOLUME /data", "EXPOSE 50051", "HEALTHCHECK", '"ddm", "health"']:
+                   "ctest --preset release", "ARG DDM_RUN_TESTS=1", "FROM debian:bookworm-slim",
+                   "install-deps.sh --runtime", "USER 10001:10001", "VOLUME /data",
+                   "EXPOSE 50051", "HEALTHCHECK", '"ddm", "health"',
+                   '"--tokens_file=/run/secrets/ddm_tokens"', "org.opencontainers.image.revision",
+                   "org.opencontainers.image.source"]:
         check(needle in docker, "Dockerfile has %s" % needle)
-    runtime = docker.split("FROM debian:bookworm-slim", 1)[1]
-    install = re.search(r"--no-install-recommends(.*?)&&", runtime, re.S).group(1)
-    packages = set(install.replace("\\", " ").split())
+    check("--allow_unauthenticated_remote" not in docker,
+          "the image's default command does not serve without tokens")
+    # Sources are copied after the dependency layer, deploy/ after the build.
+    order = [docker.find(s) for s in ["RUN if [ \"$DDM_RUN_TESTS\" = 1 ]; then ./deploy/install-deps.sh",
+                                       "COPY engine engine", "RUN cmake --preset release",
+                                       "COPY deploy deploy", "then ctest --preset release"]]
+    check(-1 not in order and order == sorted(order),
+          "Dockerfile layers: dependencies, sources, build, deploy/, tests")
+    with open(os.path.join(root, ".dockerignore"), encoding="utf-8") as f:
+        ignored = f.read().split()
+    for pattern in ["build/", ".git/", "**/*.md"]:
+        check(pattern in ignored, ".dockerignore leaves out %s" % pattern)
+    # The runtime packages are install-deps.sh's --runtime profile.
+    with open(os.path.join(root, "deploy/install-deps.sh"), encoding="utf-8") as f:
+        script = f.read()
+    block = re.search(r'if \[ "\$runtime" -eq 1 \]; then\n\s*packages\+=\((.*?)\n\s*\)', script,
+                      re.S).group(1)
+    packages = set(re.sub(r"#.*", "", block).split())
     libraries = set()
     for binary in [server_bin, cli_bin]:
         for line in subprocess.run(["ldd", binary], capture_output=True, text=True,
