@@ -27,6 +27,8 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
+# zlib: the upload checks inflate compressed payloads (bounded) before ITK reads them.
+find_package(ZLIB REQUIRED)
 
 add_subdirectory(engine)
 add_subdirectory(proto)

@@ -13,6 +13,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/volume/format_check.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
 #include "files.h"
@@ -209,6 +210,21 @@ absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const
     }
     return image;
   }
+  // The header first, by our own reading of the format: nothing but the uploaded bytes, dims
+  // within the limits, finite geometry, every voxel byte present. Only then does ITK see it.
+  const volume::FileFormat format =
+      header.format() == ddm::v1::VOLUME_FORMAT_NIFTI  ? volume::FileFormat::kNifti
+      : header.format() == ddm::v1::VOLUME_FORMAT_NRRD ? volume::FileFormat::kNrrd
+                                                       : volume::FileFormat::kMetaImage;
+  volume::FormatLimits format_limits;
+  format_limits.max_dim = limits.max_volume_dim;
+  format_limits.max_voxels = limits.max_volume_voxels;
+  format_limits.allow_external_data = false;
+  if (auto checked = volume::CheckImageFile(path, format, format_limits); !checked.ok()) {
+    const absl::Status& st = checked.status();
+    if (absl::IsResourceExhausted(st)) return st;
+    return absl::InvalidArgumentError(absl::StrCat("chunk: ", st.message()));
+  }
   auto read = volume::ReadVolume(path);
   if (!read.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("chunk: the payload is not a readable ",
@@ -217,6 +233,12 @@ absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const
   }
   image = *std::move(read);
   if (auto s = CheckDims(image.frame, limits, "the decoded volume"); !s.ok()) return s;
+  if (image.voxels.empty() || image.voxels.size() != image.frame.num_voxels()) {
+    return absl::InvalidArgumentError("chunk: the decoded volume has no voxels");
+  }
+  if (auto s = image.frame.Validate("the decoded volume"); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("chunk: ", s.message()));
+  }
   for (size_t i = 0; i < image.voxels.size(); ++i) {
     if (!std::isfinite(image.voxels[i])) {
       return absl::InvalidArgumentError(absl::StrCat("chunk: voxel ", i, " is not finite"));

@@ -4,7 +4,10 @@
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <limits>
 #include <thread>
 
 #include "ddm/engine/metrics.h"
@@ -20,6 +23,7 @@ namespace ddm::server {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using namespace ::ddm::server::testing;  // NOLINT
 
 class ServiceTest : public ::testing::Test {
@@ -74,6 +78,16 @@ class ServiceTest : public ::testing::Test {
   std::filesystem::path dir_;
   ServerOptions options_;
   std::unique_ptr<DdmServer> server_;
+  // The server's health as a client sees it.
+  grpc::health::v1::HealthCheckResponse::ServingStatus Health() {
+    auto health = grpc::health::v1::Health::NewStub(grpc::CreateChannel(
+        absl::StrCat("127.0.0.1:", server_->port()), grpc::InsecureChannelCredentials()));
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    grpc::health::v1::HealthCheckResponse resp;
+    if (!health->Check(&ctx, {}, &resp).ok()) return grpc::health::v1::HealthCheckResponse::UNKNOWN;
+    return resp.status();
+  }
   std::unique_ptr<ddm::v1::SegmentationService::Stub> stub_;
 };
 
@@ -245,7 +259,7 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
   h.set_total_bytes(payload.size());
   h.set_sha256(wire::Sha256::Of(payload));
-  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "not a readable VOLUME_FORMAT_NIFTI");
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "NIfTI header: sizeof_hdr");
   // Over the server's max_volume_bytes (1 MiB): 64³ int16 is 512 KiB, 96³ is 1.7 MiB.
   const volume::Volume large = SpherePhantom(96).image;
   const std::string large_payload = Int16Payload(large);
@@ -261,6 +275,77 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   expect(RawHeader(f.frame, ddm::v1::PIXEL_TYPE_FLOAT32, fpayload), fpayload,
          grpc::StatusCode::INVALID_ARGUMENT, "1 MiB chunk limit", size_t{2} << 20);
   // Nothing of the failed uploads stayed on disk.
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "volumes"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
+// Files that name other files, NaN geometry, a zero dim, truncated or corrupt data: each is
+// INVALID_ARGUMENT naming the problem, nothing of the server's own files is read, the server
+// stays up, and nothing is left on disk.
+TEST_F(ServiceTest, HostileFileUploadsAreRefusedAndTheServerLives) {
+  StartServer();
+  const volume::Volume v = SpherePhantom(16).image;
+  auto file_of = [&](const std::string& name) {
+    const std::string path = (dir_ / name).string();
+    EXPECT_TRUE(volume::WriteVolume(path, v).ok());
+    return *ReadFile(path);
+  };
+  auto upload = [&](ddm::v1::VolumeFormat format, const std::string& body) {
+    ddm::v1::UploadHeader h;
+    h.set_format(format);
+    h.set_total_bytes(body.size());
+    h.set_sha256(wire::Sha256::Of(body));
+    return UploadPayload(*stub_, h, body);
+  };
+  struct Case {
+    const char* what;
+    ddm::v1::VolumeFormat format;
+    std::string body;
+    const char* says;
+  };
+  std::vector<Case> cases;
+  const std::string tokens = (dir_ / "secret").string();
+  std::ofstream(tokens) << "0123456789abcdef0123 alice\n";
+  cases.push_back({"NRRD data file", ddm::v1::VOLUME_FORMAT_NRRD,
+                   absl::StrCat("NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\n"
+                                "encoding: raw\ndata file: ",
+                                tokens, "\nbyte skip: 3\n\n"),
+                   "'data file' names another file"});
+  cases.push_back({"MetaImage ElementDataFile", ddm::v1::VOLUME_FORMAT_METAIMAGE,
+                   absl::StrCat("ObjectType = Image\nNDims = 3\nBinaryData = True\n"
+                                "DimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = ",
+                                tokens, "\n"),
+                   "names another file"});
+  cases.push_back({"MetaImage /dev/zero", ddm::v1::VOLUME_FORMAT_METAIMAGE,
+                   "ObjectType = Image\nNDims = 3\nBinaryData = True\nDimSize = 2 2 2\n"
+                   "ElementType = MET_UCHAR\nElementDataFile = /dev/zero\n",
+                   "names another file"});
+  cases.push_back({"MetaImage DimSize 0", ddm::v1::VOLUME_FORMAT_METAIMAGE,
+                   "ObjectType = Image\nNDims = 3\nBinaryData = True\nDimSize = 0 16 16\n"
+                   "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n" +
+                       std::string(256, 'a'),
+                   "size[0] = 0"});
+  std::string nan_sform = file_of("nan.nii");
+  const int16_t one = 1;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(nan_sform.data() + 254, &one, 2);
+  std::memcpy(nan_sform.data() + 280, &nan, 4);
+  cases.push_back(
+      {"NIfTI NaN srow", ddm::v1::VOLUME_FORMAT_NIFTI, nan_sform, "srow_x[0] is not finite"});
+  std::string cut = file_of("cut.nii");
+  cut.resize(cut.size() - 100);
+  cases.push_back({"NIfTI truncated", ddm::v1::VOLUME_FORMAT_NIFTI, cut, "truncated"});
+  std::string mha = file_of("corrupt.mha");
+  for (size_t i = mha.find("ElementDataFile") + 40; i + 8 < mha.size(); i += 5) mha[i] ^= 0x33;
+  cases.push_back({"MetaImage corrupt zlib", ddm::v1::VOLUME_FORMAT_METAIMAGE, mha, "corrupt"});
+  for (const Case& c : cases) {
+    auto r = upload(c.format, c.body);
+    EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << c.what << ": " << r.status.error_message();
+    EXPECT_THAT(r.status.error_message(), HasSubstr(c.says)) << c.what;
+    EXPECT_THAT(r.status.error_message(), Not(HasSubstr("alice"))) << c.what;
+    EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING) << c.what;
+  }
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "volumes"));
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
 }

@@ -16,8 +16,12 @@
 #include <cmath>
 #include <filesystem>
 #include <mutex>
+#include <optional>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "ddm/volume/format_check.h"
 
 namespace ddm::volume {
 namespace {}  // namespace
@@ -107,6 +111,33 @@ absl::Status Inspect(const std::string& path) {
   return absl::OkStatus();
 }
 
+// Our own check of the header before ITK reads it (ITK aborts on some corrupt headers and
+// zero-fills truncated data). Separate data files (.nhdr, .mhd, .hdr/.img) are the user's own
+// files here and allowed; everything else about them is checked.
+absl::Status CheckHeader(const std::string& path) {
+  const std::string name = absl::AsciiStrToLower(std::filesystem::path(path).filename().string());
+  FormatLimits limits;
+  // Only the two-file spellings may name a data file; a .nrrd or .mha that does is refused.
+  limits.allow_external_data =
+      absl::EndsWith(name, ".hdr") || absl::EndsWith(name, ".nhdr") || absl::EndsWith(name, ".mhd");
+  std::optional<FileFormat> format;
+  if (absl::EndsWith(name, ".nii") || absl::EndsWith(name, ".nii.gz") ||
+      absl::EndsWith(name, ".hdr")) {
+    format = FileFormat::kNifti;
+  } else if (absl::EndsWith(name, ".nrrd") || absl::EndsWith(name, ".nhdr")) {
+    format = FileFormat::kNrrd;
+  } else if (absl::EndsWith(name, ".mha") || absl::EndsWith(name, ".mhd")) {
+    format = FileFormat::kMetaImage;
+  } else if (auto sniffed = SniffImageFile(path); sniffed.ok()) {
+    format = *sniffed;
+  }
+  if (!format) return absl::OkStatus();  // Not one of ours: ITK's readers decide.
+  auto info = CheckImageFile(path, *format, limits);
+  if (!info.ok())
+    return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
+  return absl::OkStatus();
+}
+
 template <typename T>
 absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
   RegisterItkImageIo();
@@ -133,6 +164,7 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
       reader->Update();
       return FromItk<T>(reader->GetOutput());
     }
+    if (absl::Status s = CheckHeader(path); !s.ok()) return s;
     if (absl::Status s = Inspect(path); !s.ok()) return s;
     auto reader = itk::ImageFileReader<ItkImage<T>>::New();
     reader->SetFileName(path);

@@ -3,3 +3,8 @@ target_include_directories(volume_io_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
 target_link_libraries(volume_io_test PRIVATE ddm::volume ${ITK_LIBRARIES} GTest::gmock
                                              GTest::gtest_main)
 gtest_discover_tests(volume_io_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(format_check_test format_check_test.cc)
+target_link_libraries(format_check_test PRIVATE ddm::volume ZLIB::ZLIB GTest::gmock
+                                                GTest::gtest_main)
+gtest_discover_tests(format_check_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})

@@ -188,7 +188,7 @@ TEST(VolumeIoTest, ErrorsNameTheFileAndTheReason) {
   vw->Update();
   absl::StatusOr<Volume> v = ReadVolume(vpath);
   EXPECT_EQ(v.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(v.status().message()), HasSubstr("3 components"));
+  EXPECT_THAT(std::string(v.status().message()), HasSubstr("vector images are not supported"));
 
   using Four = itk::Image<float, 4>;
   auto four = Four::New();
@@ -203,7 +203,7 @@ TEST(VolumeIoTest, ErrorsNameTheFileAndTheReason) {
   fw->Update();
   absl::StatusOr<Volume> f = ReadVolume(fpath);
   EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(f.status().message()), HasSubstr("4-D"));
+  EXPECT_THAT(std::string(f.status().message()), HasSubstr("dim[4] = 3"));
 }
 
 TEST(ImageTest, TrilinearSamplingInPhysicalSpace) {
