@@ -10,6 +10,10 @@
 FROM debian:bookworm AS builder
 # 1 runs ctest --preset release in the build (≈ the README's test command); 0 skips it (CI runs it).
 ARG DDM_RUN_TESTS=1
+# Behind a TLS-intercepting proxy, npm (the test tools) needs the proxy's CA: pass a PEM file
+# mounted into the build (deploy/test-image.sh does so where the host has extra CAs). A build
+# argument: it is not kept in the image.
+ARG NODE_EXTRA_CA_CERTS
 WORKDIR /src
 COPY deploy/install-deps.sh deploy/install-deps.sh
 COPY tests/deploy/k8s-schema tests/deploy/k8s-schema

@@ -123,6 +123,18 @@ say "container limits: nofile=$nofile nproc=$nproc"
 revision="$(git -C "$repo" rev-parse HEAD 2>/dev/null || echo unknown)"
 if [ -n "$(git -C "$repo" status --porcelain 2>/dev/null)" ]; then revision="$revision-dirty"; fi
 source_url="$(git -C "$repo" config --get remote.origin.url 2>/dev/null || echo "file://$repo")"
+# Only where the host has extra CA certificates (a TLS-intercepting proxy): npm in the build
+# trusts them through NODE_EXTRA_CA_CERTS, from a read-only mount; the image keeps neither.
+shopt -s nullglob
+extra_cas=(/usr/local/share/ca-certificates/*.crt)
+shopt -u nullglob
+if [ "${#extra_cas[@]}" -gt 0 ]; then
+  mkdir -p "$work/host-ca"
+  cat "${extra_cas[@]}" >"$work/host-ca/extra.pem"
+  build_flags+=(-v "$work/host-ca:/run/ddm-host-ca:ro"
+                --build-arg NODE_EXTRA_CA_CERTS=/run/ddm-host-ca/extra.pem)
+  say "the build trusts the host's extra CA certificates: ${extra_cas[*]}"
+fi
 say "podman build (DDM_RUN_TESTS=$with_tests; log: $log)"
 start=$SECONDS
 "${podman[@]}" build --format docker --pull=never "${build_flags[@]}" \
@@ -135,6 +147,10 @@ labels="$("${podman[@]}" image inspect --format \
   '{{index .Labels "org.opencontainers.image.source"}} {{index .Labels "org.opencontainers.image.revision"}}' "$image")"
 [ "$labels" = "$source_url $revision" ] || fail "OCI labels: '$labels'"
 ok "OCI labels source=$source_url revision=$revision"
+image_env="$("${podman[@]}" image inspect --format '{{.Config.Env}}' "$image")"
+case "$image_env" in
+  *NODE_EXTRA_CA_CERTS* | *ddm-host-ca*) fail "the build's CA setting leaked into the image" ;;
+esac
 healthcmd="$("${podman[@]}" image inspect --format '{{.Config.Healthcheck.Test}}' "$image")"
 case "$healthcmd" in *health*) ok "HEALTHCHECK kept: $healthcmd" ;; *) fail "no HEALTHCHECK" ;; esac
 
