@@ -13,6 +13,7 @@
 #include <cmath>
 #include <iterator>
 #include <numeric>
+#include <unordered_set>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -474,9 +475,10 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromSpheres(
       return absl::InvalidArgumentError(
           absl::StrCat("seeds[", i, "].radius must be > 0 (got ", s.radius, ")"));
     }
-    if (s.label <= 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("seeds[", i, "].label must be > 0 (got ", s.label, "; 0 is background)"));
+    if (s.label <= 0 || s.label > kMaxLabel) {
+      return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].label must be in 1..",
+                                                     kMaxLabel, " (got ", s.label,
+                                                     "; 0 is background)"));
     }
   }
   auto impl = std::make_unique<Impl>(options);
@@ -497,7 +499,10 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelImage
                                                    " voxels"));
   }
   for (const int32_t l : image.voxels) {
-    if (l < 0) return absl::InvalidArgumentError("image.voxels: labels must be >= 0");
+    if (l < 0 || l > kMaxLabel) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("image.voxels: labels must be in 0..", kMaxLabel, " (got ", l, ")"));
+    }
   }
   auto impl = std::make_unique<Impl>(options);
   const std::vector<Vec3> points =
@@ -686,14 +691,41 @@ Snapshot DeformableModel::TakeSnapshot() const {
   s.timings = im.timings;
   s.counters = im.counters;
 
+  // Labels present, densely indexed: nothing below is sized by a label's value.
+  std::vector<int32_t> present;
+  {
+    std::unordered_set<int32_t> seen;
+    int32_t previous = 0;
+    auto note = [&](int32_t l) {
+      if (l == 0 || l == previous) return;  // Neighbouring cells mostly share a label.
+      previous = l;
+      if (seen.insert(l).second) present.push_back(l);
+    };
+    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) note(c->info().label);
+    for (const auto& lab : im.mesh.triangle_labels) {
+      note(lab[0]);
+      note(lab[1]);
+    }
+  }
+  std::sort(present.begin(), present.end());
+  const size_t num_labels = present.size();
+  int32_t last_label = 0;
+  size_t last_index = 0;
+  auto index_of = [&](int32_t l) {  // l != 0 and present; consecutive lookups repeat a lot.
+    if (l != last_label) {
+      last_label = l;
+      last_index = static_cast<size_t>(std::lower_bound(present.begin(), present.end(), l) -
+                                       present.begin());
+    }
+    return last_index;
+  };
+
   // Region volumes and components (union-find over cells joined through same-label facets).
   std::vector<CellHandle> cells;
   cells.reserve(tr.number_of_finite_cells());
-  int32_t max_label = 0;
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
     c->info().index = static_cast<uint32_t>(cells.size());
     cells.push_back(c);
-    max_label = std::max(max_label, c->info().label);
   }
   std::vector<uint32_t> parent(cells.size());
   std::iota(parent.begin(), parent.end(), 0u);
@@ -701,12 +733,12 @@ Snapshot DeformableModel::TakeSnapshot() const {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];
     return x;
   };
-  std::vector<double> volume(max_label + 1, 0.0);
+  std::vector<double> volume(num_labels, 0.0);
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
     if (l == 0) continue;
-    volume[l] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(), c->vertex(2)->point(),
-                              c->vertex(3)->point());
+    volume[index_of(l)] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(),
+                                        c->vertex(2)->point(), c->vertex(3)->point());
     for (int i = 0; i < 4; ++i) {
       const CellHandle n = c->neighbor(i);
       if (tr.is_infinite(n) || n->info().label != l) continue;
@@ -714,70 +746,80 @@ Snapshot DeformableModel::TakeSnapshot() const {
       if (a != b) parent[std::max(a, b)] = std::min(a, b);
     }
   }
-  std::vector<int> components(max_label + 1, 0);
+  std::vector<int> components(num_labels, 0);
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
-    if (l != 0 && find(c->info().index) == c->info().index) ++components[l];
+    if (l != 0 && find(c->info().index) == c->info().index) ++components[index_of(l)];
   }
-  // Boundary surfaces: area, facets and V − E + F per label. Unique vertices and edges are
-  // counted without sorting: vertices by a per-label stamp, edges (u < v) grouped by u in a
-  // counting sort (CSR) and deduplicated within each u's short list.
+  // Boundary surfaces: area, facets and V − E + F per label, over each label's own triangles.
+  // Unique vertices and edges are counted without sorting the whole list: vertices get a
+  // per-label local number (a stamp), edges (u < v) are grouped by u in a counting sort (CSR)
+  // and deduplicated within each u's short list.
   const InterfaceMesh& m = im.mesh;
   const size_t nv = m.num_vertices();
-  std::vector<double> area(max_label + 1, 0.0);
-  std::vector<int64_t> facets(max_label + 1, 0);
+  std::vector<double> area(num_labels, 0.0);
+  std::vector<uint32_t> first(num_labels + 1, 0);  // CSR of the triangles of each label.
+  for (const auto& lab : m.triangle_labels) {
+    for (const int32_t l : lab) {
+      if (l != 0) ++first[index_of(l) + 1];
+    }
+  }
+  for (size_t k = 0; k < num_labels; ++k) first[k + 1] += first[k];
+  std::vector<uint32_t> tris(first[num_labels]);
+  std::vector<uint32_t> at(first.begin(), first.end() - 1);
   for (size_t t = 0; t < m.triangles.size(); ++t) {
     const auto& tri = m.triangles[t];
     const double a = 0.5 * Norm(Cross(m.positions[tri[1]] - m.positions[tri[0]],
                                       m.positions[tri[2]] - m.positions[tri[0]]));
     for (const int32_t l : m.triangle_labels[t]) {
       if (l == 0) continue;
-      area[l] += a;
-      ++facets[l];
+      const size_t k = index_of(l);
+      area[k] += a;
+      tris[at[k]++] = static_cast<uint32_t>(t);
     }
   }
-  std::vector<int32_t> stamp(nv, -1);
-  std::vector<uint32_t> start(nv + 1), fill, next;
-  for (int32_t l = 1; l <= max_label; ++l) {
-    if (components[l] == 0 && facets[l] == 0) continue;
-    int64_t unique_vertices = 0, unique_edges = 0;
-    std::fill(start.begin(), start.end(), 0);
-    for (size_t t = 0; t < m.triangles.size(); ++t) {
-      const auto& lab = m.triangle_labels[t];
-      if (lab[0] != l && lab[1] != l) continue;
-      const auto& tri = m.triangles[t];
-      for (int k = 0; k < 3; ++k) {
-        if (stamp[tri[k]] != l) {
-          stamp[tri[k]] = l;
-          ++unique_vertices;
+  std::vector<int64_t> stamp(nv, -1);
+  std::vector<uint32_t> local(nv), start, fill, next;
+  for (size_t k = 0; k < num_labels; ++k) {
+    const int64_t facets = first[k + 1] - first[k];
+    if (components[k] == 0 && facets == 0) continue;
+    uint32_t unique_vertices = 0;
+    for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
+      for (const uint32_t v : m.triangles[tris[i]]) {
+        if (stamp[v] != static_cast<int64_t>(k)) {
+          stamp[v] = static_cast<int64_t>(k);
+          local[v] = unique_vertices++;
         }
-        ++start[std::min(tri[k], tri[(k + 1) % 3]) + 1];
       }
     }
-    for (size_t v = 0; v < nv; ++v) start[v + 1] += start[v];
-    next.assign(start[nv], 0);
+    start.assign(unique_vertices + 1, 0);
+    for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
+      const auto& tri = m.triangles[tris[i]];
+      for (int e = 0; e < 3; ++e) ++start[std::min(local[tri[e]], local[tri[(e + 1) % 3]]) + 1];
+    }
+    for (uint32_t v = 0; v < unique_vertices; ++v) start[v + 1] += start[v];
+    next.assign(start[unique_vertices], 0);
     fill.assign(start.begin(), start.end() - 1);
-    for (size_t t = 0; t < m.triangles.size(); ++t) {
-      const auto& lab = m.triangle_labels[t];
-      if (lab[0] != l && lab[1] != l) continue;
-      const auto& tri = m.triangles[t];
-      for (int k = 0; k < 3; ++k) {
-        const uint32_t a = tri[k], b = tri[(k + 1) % 3];
+    for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
+      const auto& tri = m.triangles[tris[i]];
+      for (int e = 0; e < 3; ++e) {
+        const uint32_t a = local[tri[e]], b = local[tri[(e + 1) % 3]];
         next[fill[std::min(a, b)]++] = std::max(a, b);
       }
     }
-    for (size_t v = 0; v < nv; ++v) {
-      auto first = next.begin() + start[v], last = next.begin() + start[v + 1];
-      std::sort(first, last);  // A few entries: the edges from v to higher vertices.
-      unique_edges += std::unique(first, last) - first;
+    int64_t unique_edges = 0;
+    for (uint32_t v = 0; v < unique_vertices; ++v) {
+      auto lo = next.begin() + start[v], hi = next.begin() + start[v + 1];
+      std::sort(lo, hi);  // A few entries: the edges from v to higher vertices.
+      unique_edges += std::unique(lo, hi) - lo;
     }
     LabelStats ls;
-    ls.label = l;
-    ls.volume = volume[l];
-    ls.area = area[l];
-    ls.components = components[l];
-    ls.boundary_facets = facets[l];
-    ls.euler_characteristic = static_cast<int>(unique_vertices - unique_edges + facets[l]);
+    ls.label = present[k];
+    ls.volume = volume[k];
+    ls.area = area[k];
+    ls.components = components[k];
+    ls.boundary_facets = facets;
+    ls.euler_characteristic = static_cast<int>(unique_vertices - unique_edges + facets);
     s.labels.push_back(ls);
   }
   return s;

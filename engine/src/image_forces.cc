@@ -7,6 +7,7 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/engine/seeds.h"
 #include "ddm/engine/velocity_fields.h"
 #include "ddm/volume/filters.h"
 
@@ -46,16 +47,16 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
     if (absl::Status s = check(v, name, positive); !s.ok()) return s;
   }
   for (size_t i = 0; i < o.balloon.size(); ++i) {
-    if (o.balloon[i].first < 0 || !Finite(o.balloon[i].second)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("forces.balloon[", i, "]: label must be >= 0 and speed finite"));
+    if (o.balloon[i].first < 0 || o.balloon[i].first > kMaxLabel || !Finite(o.balloon[i].second)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "forces.balloon[", i, "]: label must be in 0..", kMaxLabel, " and speed finite"));
     }
   }
   for (size_t i = 0; i < o.intensity_models.size(); ++i) {
     const IntensityModel& m = o.intensity_models[i];
-    if (m.label < 0) {
+    if (m.label < 0 || m.label > kMaxLabel) {
       return absl::InvalidArgumentError(
-          absl::StrCat("forces.intensity_models[", i, "].label must be >= 0"));
+          absl::StrCat("forces.intensity_models[", i, "].label must be in 0..", kMaxLabel));
     }
     if (!Finite(m.mean)) {
       return absl::InvalidArgumentError(

@@ -46,6 +46,10 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
   if (o->edge_contrast < 0) return InvalidArgumentError(f + "edge_contrast must be >= 0");
   for (int i = 0; i < p.balloon_size(); ++i) {
     const auto& b = p.balloon(i);
+    if (b.label() < 0 || b.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(
+          StrCat(f, "balloon[", i, "].label must be in 0..", engine::kMaxLabel));
+    }
     if (!std::isfinite(b.speed())) {
       return InvalidArgumentError(StrCat(f, "balloon[", i, "].speed must be finite"));
     }
@@ -53,8 +57,9 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
   }
   for (int i = 0; i < p.intensity_models_size(); ++i) {
     const auto& m = p.intensity_models(i);
-    if (m.label() < 0) {
-      return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].label must be >= 0"));
+    if (m.label() < 0 || m.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(
+          StrCat(f, "intensity_models[", i, "].label must be in 0..", engine::kMaxLabel));
     }
     if (!std::isfinite(m.mean())) {
       return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].mean must be finite"));
@@ -145,9 +150,9 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
       return InvalidArgumentError(
           StrCat("seeds[", i, "].radius must be > 0 mm (got ", s.radius(), ")"));
     }
-    if (s.label() < 1) {
-      return InvalidArgumentError(
-          StrCat("seeds[", i, "].label must be >= 1 (got ", s.label(), "; 0 is background)"));
+    if (s.label() < 1 || s.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(StrCat("seeds[", i, "].label must be in 1..", engine::kMaxLabel,
+                                         " (got ", s.label(), "; 0 is background)"));
     }
     spec.seeds.push_back({FromProto(s.center()), s.radius(), s.label()});
   }

@@ -35,9 +35,10 @@ absl::StatusOr<volume::LabelImage> ToLabels(const volume::Volume& v) {
   out.voxels.resize(v.voxels.size());
   for (size_t i = 0; i < v.voxels.size(); ++i) {
     const float x = v.voxels[i];
-    if (!(x >= 0) || x != std::floor(x) || x > 1e9f) {
+    if (!(x >= 0) || x != std::floor(x) || x > static_cast<float>(engine::kMaxLabel)) {
       return absl::InvalidArgumentError(absl::StrCat("initial_labels_volume_id: voxel ", i, " is ",
-                                                     x, ", not an integer label >= 0"));
+                                                     x, ", not an integer label in 0..",
+                                                     engine::kMaxLabel));
     }
     out.voxels[i] = static_cast<int32_t>(x);
   }

@@ -77,8 +77,9 @@ std::string RunIteration() {
               absl::GetFlag(FLAGS_repeats));
   std::printf(
       "| vertices | cells | velocity | advect | resample | omega | delaunay | labelling "
-      "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell |\n");
-  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+      "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell "
+      "| snapshot (s) |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
     // Four balls of radius 0.15: area 4·4π r², (√3/2) h² per vertex.
@@ -97,11 +98,13 @@ std::string RunIteration() {
     // A rotation about the domain's centre moving the vertices by about h/4 per iteration.
     const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
     const double dt = 0.25 * options.edge_length / 0.3;
-    std::vector<double> steps[9], bare, ratio, walk;
+    std::vector<double> steps[9], bare, ratio, walk, snapshot;
     Snapshot s;
     for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
       if (!(*model)->Step(field, dt).ok()) break;
+      const auto t0 = Clock::now();
       s = (*model)->TakeSnapshot();
+      snapshot.push_back(Since(t0));
       const auto& t = s.timings;
       const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
                                 t.labelling, t.cleanup, t.interface, t.total};
@@ -114,8 +117,8 @@ std::string RunIteration() {
     std::printf("| %lld | %lld |", static_cast<long long>(s.num_vertices),
                 static_cast<long long>(s.num_cells));
     for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
-    std::printf(" %.4f | %.4f | %.2f | %.2f |\n", Median(steps[8]), Median(bare), Median(ratio),
-                Median(walk));
+    std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f |\n", Median(steps[8]), Median(bare),
+                Median(ratio), Median(walk), Median(snapshot));
     std::fflush(stdout);
     absl::StrAppend(&json, first ? "" : ",",
                     absl::StrFormat("{\"vertices\": %d, \"cells\": %d, \"total_s\": %.6f, "

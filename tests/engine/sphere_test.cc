@@ -115,3 +115,41 @@ TEST(SphereTest, GrowingSphereSplitsAndInterpolatesAttributes) {
 
 }  // namespace
 }  // namespace ddm::engine
+
+namespace ddm::engine {
+namespace {
+
+// Label values are names, not sizes: two balls labelled 7 and kMaxLabel have the statistics of
+// two balls labelled 1 and 2, and labels outside 1..kMaxLabel are refused.
+TEST(SphereTest, LabelValuesUpToTheMaximumCostNothing) {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = 0.03;
+  auto model = DeformableModel::FromSpheres(
+      options, {{{0.3, 0.5, 0.5}, 0.2, 7}, {{0.75, 0.5, 0.5}, 0.2, kMaxLabel}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const Snapshot s = (*model)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 2u);
+  const double exact = 4.0 / 3.0 * M_PI * std::pow(0.2, 3);
+  EXPECT_EQ(s.labels[0].label, 7);
+  EXPECT_EQ(s.labels[1].label, kMaxLabel);
+  for (const LabelStats& l : s.labels) {
+    EXPECT_NEAR(l.volume, exact, 0.05 * exact) << l.label;
+    EXPECT_EQ(l.components, 1) << l.label;
+    EXPECT_EQ(l.euler_characteristic, 2) << l.label;
+  }
+  for (const int32_t bad : {0, -1, kMaxLabel + 1, 2147483647}) {
+    auto m = DeformableModel::FromSpheres(options, {{{0.5, 0.5, 0.5}, 0.2, bad}});
+    EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(m.status().message().find("seeds[0].label"), absl::string_view::npos) << bad;
+  }
+  volume::LabelImage image;
+  image.frame.size = {8, 8, 8};
+  image.voxels.assign(512, 0);
+  image.voxels[100] = 1'000'000'000;
+  auto from_image = DeformableModel::FromLabelImage(options, image);
+  EXPECT_EQ(from_image.status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace ddm::engine

@@ -424,6 +424,34 @@ TEST_F(ServiceTest, BadSessionParametersNameTheField) {
       [](auto* r) { r->mutable_parameters()->mutable_convergence()->set_max_iterations(1 << 30); });
   EXPECT_EQ(st.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
   EXPECT_THAT(st.error_message(), HasSubstr("parameters.convergence.max_iterations"));
+  // Label values beyond the documented maximum (they crashed the server: length_error and
+  // bad_alloc from arrays sized by the label's value); the maximum itself works.
+  for (const int64_t label : {int64_t{2147483647}, int64_t{2147483646}, int64_t{1} << 28,
+                              int64_t{engine::kMaxLabel} + 1}) {
+    st = create([&](auto* r) { r->mutable_seeds(0)->set_label(static_cast<int32_t>(label)); });
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << label;
+    EXPECT_THAT(st.error_message(), HasSubstr("seeds[0].label")) << label;
+  }
+  for (const int64_t label : {int64_t{2147483647}, int64_t{-3}}) {
+    st = create([&](auto* r) {
+      auto* m = r->mutable_parameters()->mutable_forces()->add_intensity_models();
+      m->set_label(static_cast<int32_t>(label));
+      m->set_mean(1);
+      m->set_sigma(1);
+    });
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << label;
+    EXPECT_THAT(st.error_message(), HasSubstr("intensity_models[0].label")) << label;
+    st = create([&](auto* r) {
+      auto* b = r->mutable_parameters()->mutable_forces()->add_balloon();
+      b->set_label(static_cast<int32_t>(label));
+      b->set_speed(1);
+    });
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << label;
+    EXPECT_THAT(st.error_message(), HasSubstr("balloon[0].label")) << label;
+  }
+  st = create([](auto* r) { r->mutable_seeds(0)->set_label(engine::kMaxLabel); });
+  EXPECT_TRUE(st.ok()) << st.error_message();
+  EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
 TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
