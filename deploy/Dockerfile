@@ -31,6 +31,7 @@ RUN cmake --preset release \
        else cmake --build --preset release --target ddm-server ddm; fi
 COPY deploy deploy
 COPY .ci .ci
+COPY .dockerignore .dockerignore
 RUN if [ "$DDM_RUN_TESTS" = 1 ]; then ctest --preset release; fi \
     && strip build/release/server/ddm-server build/release/client/ddm
 
