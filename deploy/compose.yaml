@@ -52,7 +52,7 @@ services:
 
 secrets:
   ddm_tokens:
-    # "<token> <name>" lines; the demo's DDM_TOKEN must be one of them.
+    # "<token> <owner-id> [name]" lines; the demo's DDM_TOKEN must be one of them.
     file: ./tokens.example
 
 volumes:

@@ -1,5 +1,6 @@
 // ddm-server: hosts segmentation sessions behind gRPC. Flags: --listen, --data_dir, --workers,
-// limits, TLS, tokens. SIGTERM or SIGINT drains (checkpoints, streams end UNAVAILABLE), exit 0.
+// limits, TLS, tokens. SIGTERM or SIGINT drains (checkpoints, streams end UNAVAILABLE), exit 0;
+// SIGHUP reloads the tokens file.
 #include <signal.h>
 
 #include <cstdio>
@@ -31,7 +32,8 @@ ABSL_FLAG(double, max_session_seconds, 4 * 3600, "Per-session evolution wall-tim
 ABSL_FLAG(int, max_message_mib, 256, "Largest gRPC message sent or received, MiB");
 ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain (TLS); with --tls_key");
 ABSL_FLAG(std::string, tls_key, "", "PEM private key (TLS)");
-ABSL_FLAG(std::string, tokens_file, "", "Bearer tokens, '<token> <name>' per line");
+ABSL_FLAG(std::string, tokens_file, "",
+          "Bearer tokens, '<token> <owner-id> [name]' per line (SIGHUP reloads it)");
 ABSL_FLAG(bool, allow_unauthenticated_remote, false,
           "Listen on a non-loopback address without --tokens_file");
 ABSL_FLAG(std::string, port_file, "", "Write the port listened on to this file once serving");
@@ -46,6 +48,7 @@ int main(int argc, char** argv) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   ddm::server::ServerOptions o;
@@ -93,7 +96,17 @@ int main(int argc, char** argv) {
     }
   }
   int sig = 0;
-  sigwait(&signals, &sig);
+  // SIGHUP reloads the tokens file (a bad file keeps the old tokens); SIGTERM/SIGINT drain.
+  while (sigwait(&signals, &sig) == 0 && sig == SIGHUP) {
+    const auto n = (*server)->ReloadTokens();
+    if (n.ok()) {
+      std::fprintf(stderr, "ddm-server: SIGHUP: %d tokens loaded from %s\n", *n,
+                   o.tokens_file.c_str());
+    } else {
+      std::fprintf(stderr, "ddm-server: SIGHUP: %s; the previous tokens stay in force\n",
+                   std::string(n.status().message()).c_str());
+    }
+  }
   std::fprintf(stderr, "ddm-server: %s: draining (checkpointing sessions)\n",
                sig == SIGTERM ? "SIGTERM" : "SIGINT");
   (*server)->Shutdown();

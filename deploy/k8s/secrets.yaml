@@ -1,7 +1,7 @@
 # Examples only — create the real ones with kubectl, never commit them:
 #   kubectl -n ddm create secret tls ddm-tls --cert=server.pem --key=server.key
 #   kubectl -n ddm create secret generic ddm-tokens --from-file=tokens=./tokens
-# ddm-tls terminates TLS at the gateway; ddm-tokens ("<token> <name>" lines) is read by every
+# ddm-tls terminates TLS at the gateway; ddm-tokens ("<token> <owner-id> [name]" lines) is read by every
 # replica (--tokens_file).
 apiVersion: v1
 kind: Secret

@@ -1,6 +1,6 @@
-// Bearer-token authentication: a tokens file maps tokens to owner names; every call's
-// `authorization: Bearer <token>` metadata names its owner. Without a tokens file every caller
-// is the anonymous owner "".
+// Bearer-token authentication: a tokens file maps tokens to stable owner ids; every call's
+// `authorization: Bearer <token>` metadata names its owner, who sees only what that owner id
+// created. Without a tokens file every caller is the anonymous owner "".
 #ifndef DDM_SERVER_RPC_AUTH_H_
 #define DDM_SERVER_RPC_AUTH_H_
 
@@ -17,17 +17,21 @@ class TokenTable {
  public:
   // No tokens: authentication is off.
   TokenTable() = default;
-  // One token per line, "<token> <name>" (the name defaults to the token's line number);
-  // blank lines and lines starting with '#' are ignored. InvalidArgument names the file and line.
+  // One entry per line, "<token> <owner-id> [display name]": the token (>= 16 characters), the
+  // owner id that owns everything the token creates ([A-Za-z0-9._-], 1 to 64 characters, unique
+  // in the file: revoking a line never hands its data to anyone, and a new token for the same
+  // id gets it back) and an optional name. Blank lines and lines starting with '#' are ignored.
+  // InvalidArgument names the file and the line.
   static absl::StatusOr<TokenTable> Load(const std::string& path);
 
   bool enabled() const { return !tokens_.empty(); }
-  // The caller's owner name; UNAUTHENTICATED when tokens are on and the metadata is missing,
+  int size() const { return static_cast<int>(tokens_.size()); }
+  // The caller's owner id; UNAUTHENTICATED when tokens are on and the metadata is missing,
   // malformed or unknown.
   absl::StatusOr<std::string> Authenticate(const grpc::CallbackServerContext& context) const;
 
  private:
-  std::map<std::string, std::string> tokens_;  // Token → owner name.
+  std::map<std::string, std::string> tokens_;  // Token → owner id.
 };
 
 }  // namespace ddm::server

@@ -103,6 +103,17 @@ void DdmServer::SetServing(bool serving) {
   if (health_server_) health_server_->GetHealthCheckService()->SetServingStatus(serving);
 }
 
+absl::StatusOr<int> DdmServer::ReloadTokens() {
+  if (options_.tokens_file.empty()) {
+    return absl::FailedPreconditionError("no --tokens_file to reload");
+  }
+  auto t = TokenTable::Load(options_.tokens_file);
+  if (!t.ok()) return t.status();
+  const int n = t->size();
+  service_->SetTokens(*std::move(t));
+  return n;
+}
+
 void DdmServer::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;

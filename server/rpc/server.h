@@ -23,7 +23,7 @@ struct ServerOptions {
   // PEM certificate chain and private key for TLS; both empty: plaintext.
   std::string tls_cert_file;
   std::string tls_key_file;
-  // Tokens file ("<token> <name>" per line); empty: no authentication.
+  // Tokens file ("<token> <owner-id> [name]" per line); empty: no authentication.
   std::string tokens_file;
   // Without tokens the server refuses non-loopback addresses unless this is set.
   bool allow_unauthenticated_remote = false;
@@ -50,6 +50,9 @@ class DdmServer {
   // Health NOT_SERVING, sessions checkpointed, streams ended with UNAVAILABLE, then the gRPC
   // server shut down. Idempotent.
   void Shutdown();
+  // Reads --tokens_file again (SIGHUP) and returns how many tokens it has; on any error the
+  // old tokens stay in force. Sessions and streams are untouched.
+  absl::StatusOr<int> ReloadTokens();
 
  private:
   DdmServer() = default;

@@ -300,7 +300,13 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
 }  // namespace
 
 SegmentationServiceImpl::SegmentationServiceImpl(TokenTable tokens, int executor_threads)
-    : tokens_(std::move(tokens)), executor_(executor_threads) {}
+    : tokens_(std::make_shared<const TokenTable>(std::move(tokens))), executor_(executor_threads) {}
+
+void SegmentationServiceImpl::SetTokens(TokenTable tokens) {
+  auto table = std::make_shared<const TokenTable>(std::move(tokens));
+  absl::MutexLock lock(&tokens_mu_);
+  tokens_ = std::move(table);
+}
 
 SegmentationServiceImpl::~SegmentationServiceImpl() = default;
 
@@ -309,7 +315,12 @@ absl::StatusOr<std::string> SegmentationServiceImpl::Owner(
   if (manager_.load() == nullptr) {
     return absl::UnavailableError("the server is starting (recovering sessions); retry");
   }
-  return tokens_.Authenticate(*context);
+  std::shared_ptr<const TokenTable> tokens;
+  {
+    absl::MutexLock lock(&tokens_mu_);
+    tokens = tokens_;
+  }
+  return tokens->Authenticate(*context);
 }
 
 grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* SegmentationServiceImpl::UploadVolume(

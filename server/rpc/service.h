@@ -8,6 +8,8 @@
 #include <functional>
 #include <memory>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 #include "auth.h"
 #include "ddm/v1/segmentation.grpc.pb.h"
 #include "executor.h"
@@ -22,6 +24,8 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
 
   // Calls answer UNAVAILABLE until a manager is set (the server recovers it after listening).
   void set_manager(SessionManager* manager) { manager_.store(manager); }
+  // Replaces the token table (SIGHUP): calls already authenticated go on; sessions are untouched.
+  void SetTokens(TokenTable tokens);
 
   grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* UploadVolume(
       grpc::CallbackServerContext* context, ddm::v1::Volume* response) override;
@@ -66,7 +70,8 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
                                                       int64_t from_iteration,
                                                       const ddm::v1::SnapshotOptions& options);
 
-  const TokenTable tokens_;
+  mutable absl::Mutex tokens_mu_;
+  std::shared_ptr<const TokenTable> tokens_ ABSL_GUARDED_BY(tokens_mu_);
   std::atomic<SessionManager*> manager_{nullptr};
   Executor executor_;
 };

@@ -21,13 +21,15 @@ using namespace ::ddm::server::testing;  // NOLINT
 
 class ServerProcess {
  public:
-  ServerProcess(const std::string& data_dir, const std::string& port_file) : port_file_(port_file) {
+  ServerProcess(const std::string& data_dir, const std::string& port_file,
+                const std::string& extra = "--workers=2")
+      : port_file_(port_file) {
     std::filesystem::remove(port_file);
     pid_ = fork();
     if (pid_ == 0) {
       const std::string data = "--data_dir=" + data_dir, port = "--port_file=" + port_file;
       execl(DDM_SERVER_BINARY, DDM_SERVER_BINARY, "--listen=127.0.0.1:0", data.c_str(),
-            port.c_str(), "--workers=2", "--checkpoint_every=5", static_cast<char*>(nullptr));
+            port.c_str(), "--checkpoint_every=5", extra.c_str(), static_cast<char*>(nullptr));
       _exit(127);
     }
     for (int i = 0; i < 600 && port_ == 0; ++i) {
@@ -43,6 +45,7 @@ class ServerProcess {
     }
   }
   int port() const { return port_; }
+  void Signal(int sig) { kill(pid_, sig); }
   // Sends `sig` and returns the exit status (or -signal).
   int Stop(int sig) {
     kill(pid_, sig);
@@ -185,6 +188,37 @@ TEST_F(ServerProcessTest, SigtermDrainsAndTheSessionResumes) {
   ASSERT_TRUE(r.status.ok());
   EXPECT_EQ(r.snapshots.back().iteration(), 120);
   EXPECT_EQ(r.snapshots.back().state(), ddm::v1::SESSION_STATE_FINISHED);
+}
+
+// SIGHUP reloads the tokens file: the revoked token is refused, the new one accepted, the
+// process keeps serving; a broken file keeps the tokens that were in force.
+TEST_F(ServerProcessTest, SighupReloadsTheTokensFile) {
+  const std::string tokens = (dir_ / "tokens").string();
+  std::ofstream(tokens) << "alice-token-0123456789 alice\n";
+  ServerProcess p((dir_ / "data").string(), (dir_ / "port").string(), "--tokens_file=" + tokens);
+  ASSERT_GT(p.port(), 0);
+  auto stub = InsecureStub(p.port());
+  auto list = [&](const std::string& token) {
+    grpc::ClientContext ctx;
+    ctx.AddMetadata("authorization", "Bearer " + token);
+    ddm::v1::ListSessionsResponse r;
+    return stub->ListSessions(&ctx, {}, &r).error_code();
+  };
+  auto until = [&](const std::string& token, grpc::StatusCode code) {
+    for (int i = 0; i < 400 && list(token) != code; ++i) absl::SleepFor(absl::Milliseconds(25));
+    return list(token);
+  };
+  EXPECT_EQ(list("alice-token-0123456789"), grpc::StatusCode::OK);
+  EXPECT_EQ(list("bob-token-0123456789abc"), grpc::StatusCode::UNAUTHENTICATED);
+  std::ofstream(tokens) << "bob-token-0123456789abc bob\n";
+  p.Signal(SIGHUP);
+  EXPECT_EQ(until("bob-token-0123456789abc", grpc::StatusCode::OK), grpc::StatusCode::OK);
+  EXPECT_EQ(list("alice-token-0123456789"), grpc::StatusCode::UNAUTHENTICATED);
+  std::ofstream(tokens) << "bob-token-0123456789abc bob\nbroken-line-without-owner-id-0123\n";
+  p.Signal(SIGHUP);
+  absl::SleepFor(absl::Milliseconds(300));
+  EXPECT_EQ(list("bob-token-0123456789abc"), grpc::StatusCode::OK);
+  EXPECT_EQ(p.Stop(SIGTERM), 0);
 }
 
 }  // namespace

@@ -58,12 +58,13 @@ class ServiceTest : public ::testing::Test {
     EXPECT_TRUE(st.ok()) << st.error_message();
     return s.session_id();
   }
-  ddm::v1::Session Get(const std::string& id) {
+  ddm::v1::Session Get(const std::string& id, ddm::v1::SegmentationService::Stub* stub = nullptr) {
     grpc::ClientContext ctx;
     ddm::v1::GetSessionRequest req;
     req.set_session_id(id);
     ddm::v1::Session s;
-    EXPECT_TRUE(stub_->GetSession(&ctx, req, &s).ok());
+    const grpc::Status st = (stub != nullptr ? stub : stub_.get())->GetSession(&ctx, req, &s);
+    EXPECT_TRUE(st.ok()) << st.error_message();
     return s;
   }
   StreamResult Evolve(const std::string& id, uint32_t every = 0) {
@@ -788,6 +789,121 @@ TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
   const StreamResult r = Drain(reader);
   ASSERT_TRUE(r.status.ok()) << r.status.error_message();
   EXPECT_TRUE(r.snapshots.back().final());
+}
+
+// Ownership is the entry's owner id, not its line or its token: revoking a line (and reloading,
+// as SIGHUP does) locks that token out without handing its data to anyone; a new token for the
+// same owner id gets it back; running sessions are untouched.
+TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
+  const TestCertificate cert = MakeCertificate(dir_.string());
+  ASSERT_FALSE(cert.cert_pem.empty());
+  const std::string tokens = (dir_ / "tokens").string();
+  ASSERT_TRUE(AtomicWriteFile(tokens,
+                              "alice-token-0123456789 alice Alice A.\n"
+                              "bob-token-0123456789abc bob\n")
+                  .ok());
+  options_.tls_cert_file = cert.cert_file;
+  options_.tls_key_file = cert.key_file;
+  options_.tokens_file = tokens;
+  StartServer();
+  auto stub_for = [&](const std::string& token) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = cert.cert_pem;
+    auto creds = grpc::CompositeChannelCredentials(grpc::SslCredentials(ssl),
+                                                   grpc::AccessTokenCredentials(token));
+    return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
+        absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
+  };
+  auto count = [](ddm::v1::SegmentationService::Stub& stub, int* volumes, int* sessions) {
+    grpc::ClientContext c1, c2;
+    ddm::v1::ListVolumesResponse v;
+    ddm::v1::ListSessionsResponse l;
+    const grpc::Status a = stub.ListVolumes(&c1, {}, &v);
+    const grpc::Status b = stub.ListSessions(&c2, {}, &l);
+    *volumes = v.volumes_size();
+    *sessions = l.sessions_size();
+    return a.ok() && b.ok() ? grpc::Status::OK : (a.ok() ? b : a);
+  };
+  auto alice = stub_for("alice-token-0123456789");
+  auto up = UploadRaw(*alice, SpherePhantom(24).image);
+  ASSERT_TRUE(up.status.ok()) << up.status.error_message();
+  auto req = SeedRequest(up.volume.volume_id(), 12, 12, 12, 3);
+  NeverConverges(&req, 5000);
+  ddm::v1::Session s;
+  {
+    grpc::ClientContext ctx;
+    ASSERT_TRUE(alice->CreateSession(&ctx, req, &s).ok());
+  }
+  const std::string id = s.session_id();
+  grpc::ClientContext evolve_ctx;
+  ddm::v1::EvolveRequest e;
+  e.set_session_id(id);
+  auto stream = alice->Evolve(&evolve_ctx, e);
+  ddm::v1::Snapshot first;
+  ASSERT_TRUE(stream->Read(&first));
+  // Alice's line is revoked; a new line takes its place (the old tokens-by-line-number scheme
+  // gave the newcomer Alice's data).
+  ASSERT_TRUE(AtomicWriteFile(tokens,
+                              "carol-token-0123456789 carol\n"
+                              "bob-token-0123456789abc bob\n")
+                  .ok());
+  auto n = server_->ReloadTokens();
+  ASSERT_TRUE(n.ok()) << n.status();
+  EXPECT_EQ(*n, 2);
+  int volumes = -1, sessions = -1;
+  EXPECT_EQ(count(*alice, &volumes, &sessions).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  for (const char* other : {"carol-token-0123456789", "bob-token-0123456789abc"}) {
+    auto stub = stub_for(other);
+    ASSERT_TRUE(count(*stub, &volumes, &sessions).ok()) << other;
+    EXPECT_EQ(volumes, 0) << other;
+    EXPECT_EQ(sessions, 0) << other;
+  }
+  // The stream that was already open goes on: the session kept running.
+  ddm::v1::Snapshot later;
+  ASSERT_TRUE(stream->Read(&later));
+  EXPECT_GT(later.iteration(), first.iteration());
+  evolve_ctx.TryCancel();
+  while (stream->Read(&later)) {
+  }
+  stream->Finish().IgnoreError();
+  // A bad file keeps the tokens in force.
+  ASSERT_TRUE(AtomicWriteFile(tokens, "short alice\n").ok());
+  EXPECT_EQ(server_->ReloadTokens().status().code(), absl::StatusCode::kInvalidArgument);
+  auto carol = stub_for("carol-token-0123456789");
+  EXPECT_TRUE(count(*carol, &volumes, &sessions).ok());
+  // A new token for the owner id alice: her volume and session, still running.
+  ASSERT_TRUE(AtomicWriteFile(tokens, "alice-new-token-0123456 alice\n").ok());
+  ASSERT_TRUE(server_->ReloadTokens().ok());
+  auto alice2 = stub_for("alice-new-token-0123456");
+  ASSERT_TRUE(count(*alice2, &volumes, &sessions).ok());
+  EXPECT_EQ(volumes, 1);
+  EXPECT_EQ(sessions, 1);
+  EXPECT_EQ(Get(id, alice2.get()).state(), ddm::v1::SESSION_STATE_RUNNING);
+}
+
+TEST(TokenTableTest, EntriesNeedUniqueOwnerIds) {
+  const auto dir = ::ddm::server::testing::FreshTestDir("ddm_tokens_");
+  const std::string path = (dir / "tokens").string();
+  auto load = [&](const std::string& text) {
+    EXPECT_TRUE(AtomicWriteFile(path, text).ok());
+    return TokenTable::Load(path);
+  };
+  auto ok = load("# comment\n\n0123456789abcdef0 alice Alice Liddell\n0123456789abcdef1 bob\n");
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->size(), 2);
+  for (const auto& [text, says] :
+       {std::pair{"0123456789abcdef0\n", ":1: no owner id"},
+        std::pair{"0123456789abcdef0 alice\n0123456789abcdef1 alice\n",
+                  ":2: owner id 'alice' is already on line 1"},
+        std::pair{"0123456789abcdef0 a/b\n", ":1: owner ids are"},
+        std::pair{"short alice\n", ":1: tokens must have at least 16 characters"},
+        std::pair{"0123456789abcdef0 a\n0123456789abcdef0 b\n", ":2: duplicate token"},
+        std::pair{"# only a comment\n", "no tokens"}}) {
+    auto t = load(text);
+    EXPECT_EQ(t.status().code(), absl::StatusCode::kInvalidArgument) << text;
+    EXPECT_THAT(t.status().message(), HasSubstr(says)) << text;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST_F(ServiceTest, RemoteListenWithoutTokensIsRefused) {
