@@ -28,12 +28,13 @@ COPY client client
 COPY tests tests
 RUN cmake --preset release \
     && if [ "$DDM_RUN_TESTS" = 1 ]; then cmake --build --preset release; \
-       else cmake --build --preset release --target ddm-server ddm; fi
+       else cmake --build --preset release --target ddm-server ddm-decode ddm; fi
 COPY deploy deploy
 COPY .ci .ci
 COPY .dockerignore .dockerignore
 RUN if [ "$DDM_RUN_TESTS" = 1 ]; then ctest --preset release; fi \
-    && strip build/release/server/ddm-server build/release/client/ddm
+    && strip build/release/server/ddm-server build/release/server/ddm-decode \
+             build/release/client/ddm
 
 FROM debian:bookworm-slim
 # Where the image was built from (deploy/test-image.sh passes them).
@@ -49,8 +50,8 @@ RUN /tmp/install-deps.sh --runtime \
     && groupadd --system --gid 10001 ddm \
     && useradd --system --uid 10001 --gid ddm --home-dir /data --shell /usr/sbin/nologin ddm \
     && mkdir -p /data && chown ddm:ddm /data
-COPY --from=builder /src/build/release/server/ddm-server /src/build/release/client/ddm \
-     /usr/local/bin/
+COPY --from=builder /src/build/release/server/ddm-server /src/build/release/server/ddm-decode \
+     /src/build/release/client/ddm /usr/local/bin/
 USER 10001:10001
 VOLUME /data
 # 50051: the service (bearer tokens; TLS when configured); 50052: health only, plaintext (probes).

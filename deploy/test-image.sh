@@ -121,7 +121,9 @@ say "container limits: nofile=$nofile nproc=$nproc"
 
 # 2. The image.
 revision="$(git -C "$repo" rev-parse HEAD 2>/dev/null || echo unknown)"
-if [ -n "$(git -C "$repo" status --porcelain 2>/dev/null)" ]; then revision="$revision-dirty"; fi
+if [ -n "$(git -C "$repo" status --porcelain --untracked-files=no 2>/dev/null)" ]; then
+  revision="$revision-dirty"
+fi
 source_url="$(git -C "$repo" config --get remote.origin.url 2>/dev/null || echo "file://$repo")"
 # Only where the host has extra CA certificates (a TLS-intercepting proxy): npm in the build
 # trusts them through NODE_EXTRA_CA_CERTS, from a read-only mount; the image keeps neither.

@@ -2,6 +2,7 @@
 // limits, TLS, tokens. SIGTERM or SIGINT drains (checkpoints, streams end UNAVAILABLE), exit 0;
 // SIGHUP reloads the tokens file.
 #include <signal.h>
+#include <sys/resource.h>
 
 #include <cstdio>
 #include <string>
@@ -29,6 +30,11 @@ ABSL_FLAG(int, max_sessions, 64, "Sessions held by this replica");
 ABSL_FLAG(int, max_iterations, 20000, "Per-session iteration cap");
 ABSL_FLAG(int64_t, max_vertices, 2'000'000, "Per-session interface vertex cap");
 ABSL_FLAG(double, max_session_seconds, 4 * 3600, "Per-session evolution wall-time cap, s");
+ABSL_FLAG(std::string, decoder, "",
+          "The upload decoder executable (default: ddm-decode beside ddm-server)");
+ABSL_FLAG(int64_t, decode_memory_mib, 4096, "Address-space limit of one upload's decoder, MiB");
+ABSL_FLAG(int, decode_cpu_seconds, 120, "CPU-time limit of one upload's decoder, s");
+ABSL_FLAG(double, decode_wall_seconds, 300, "Wall-time limit of one upload's decoder, s");
 ABSL_FLAG(int, max_message_mib, 256, "Largest gRPC message sent or received, MiB");
 ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain (TLS); with --tls_key");
 ABSL_FLAG(std::string, tls_key, "", "PEM private key (TLS)");
@@ -67,6 +73,17 @@ int main(int argc, char** argv) {
   l.max_iterations = absl::GetFlag(FLAGS_max_iterations);
   l.max_vertices = absl::GetFlag(FLAGS_max_vertices);
   l.max_session_seconds = absl::GetFlag(FLAGS_max_session_seconds);
+  o.manager.decoder.binary = absl::GetFlag(FLAGS_decoder);
+  o.manager.decoder.memory_mib = absl::GetFlag(FLAGS_decode_memory_mib);
+  o.manager.decoder.cpu_seconds = absl::GetFlag(FLAGS_decode_cpu_seconds);
+  o.manager.decoder.wall_seconds = absl::GetFlag(FLAGS_decode_wall_seconds);
+  // Sockets, checkpoints and uploads all take descriptors: use the hard limit, not the soft
+  // 1024 (at which checkpoints failed and connections were refused).
+  struct rlimit nofile;
+  if (getrlimit(RLIMIT_NOFILE, &nofile) == 0 && nofile.rlim_cur < nofile.rlim_max) {
+    nofile.rlim_cur = nofile.rlim_max;
+    setrlimit(RLIMIT_NOFILE, &nofile);
+  }
   o.max_message_mib = absl::GetFlag(FLAGS_max_message_mib);
   o.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   o.tls_key_file = absl::GetFlag(FLAGS_tls_key);

@@ -66,7 +66,7 @@ void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage
 }  // namespace
 
 SessionManager::SessionManager(const ManagerOptions& options)
-    : options_(options), volumes_(options.data_dir, options.replica_id, options.limits) {}
+    : options_(options), volumes_(options.data_dir, options.replica_id, options.limits, options.decoder) {}
 
 absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
     const ManagerOptions& options) {

@@ -32,6 +32,8 @@ struct ManagerOptions {
   // Worker threads running evolutions (one session per worker at a time).
   int workers = 2;
   ServerLimits limits;
+  // How uploaded files are decoded (ddm-decode, its limits).
+  DecoderOptions decoder;
   // Iterations between checkpoints of a running session (also at its end and on shutdown).
   int checkpoint_every = 10;
   // A worker moves on to a waiting session after this much wall time on one, s.

@@ -13,9 +13,9 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
-#include "ddm/volume/format_check.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
+#include "decoder.h"
 #include "files.h"
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW payloads are read in place");
@@ -196,7 +196,8 @@ std::string PayloadExtension(const ddm::v1::UploadHeader& header, const std::str
 
 // Decodes a payload file (`path` must end with its PayloadExtension).
 absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const std::string& path,
-                                      const ServerLimits& limits) {
+                                      const ServerLimits& limits, const DecoderOptions& decoder,
+                                      const std::string& scratch) {
   volume::Volume image;
   if (header.format() == ddm::v1::VOLUME_FORMAT_RAW) {
     auto frame = wire::FrameFromGrid(header.grid(), "header.grid");
@@ -210,27 +211,16 @@ absl::StatusOr<volume::Volume> Decode(const ddm::v1::UploadHeader& header, const
     }
     return image;
   }
-  // The header first, by our own reading of the format: nothing but the uploaded bytes, dims
-  // within the limits, finite geometry, every voxel byte present. Only then does ITK see it.
+  // Everything that reads the file's bytes (ddm's header checks, then ITK) runs in ddm-decode,
+  // a process of its own under limits: a crash or an exhausted limit there is an error for this
+  // upload only.
   const volume::FileFormat format =
       header.format() == ddm::v1::VOLUME_FORMAT_NIFTI  ? volume::FileFormat::kNifti
       : header.format() == ddm::v1::VOLUME_FORMAT_NRRD ? volume::FileFormat::kNrrd
                                                        : volume::FileFormat::kMetaImage;
-  volume::FormatLimits format_limits;
-  format_limits.max_dim = limits.max_volume_dim;
-  format_limits.max_voxels = limits.max_volume_voxels;
-  format_limits.allow_external_data = false;
-  if (auto checked = volume::CheckImageFile(path, format, format_limits); !checked.ok()) {
-    const absl::Status& st = checked.status();
-    if (absl::IsResourceExhausted(st)) return st;
-    return absl::InvalidArgumentError(absl::StrCat("chunk: ", st.message()));
-  }
-  auto read = volume::ReadVolume(path);
-  if (!read.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("chunk: the payload is not a readable ",
-                                                   ddm::v1::VolumeFormat_Name(header.format()),
-                                                   " file (", read.status().message(), ")"));
-  }
+  auto read = DecodeIsolated(decoder, format, path, scratch, limits.max_volume_dim,
+                             limits.max_volume_voxels);
+  if (!read.ok()) return read.status();
   image = *std::move(read);
   if (auto s = CheckDims(image.frame, limits, "the decoded volume"); !s.ok()) return s;
   if (image.voxels.empty() || image.voxels.size() != image.frame.num_voxels()) {
@@ -311,8 +301,12 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
 
 // ---------------------------------------------------------------------------------------------
 
-VolumeStore::VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits)
-    : data_dir_(std::move(data_dir)), replica_id_(std::move(replica_id)), limits_(limits) {}
+VolumeStore::VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits,
+                         DecoderOptions decoder)
+    : data_dir_(std::move(data_dir)),
+      replica_id_(std::move(replica_id)),
+      limits_(limits),
+      decoder_(std::move(decoder)) {}
 
 std::string VolumeStore::VolumeDir(const std::string& id) const {
   return absl::StrCat(data_dir_, "/volumes/", id);
@@ -422,7 +416,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
     frame = *f;
     if (auto st = ScanRawFile(header, named, frame.num_voxels(), &lo, &hi); !st.ok()) return st;
   } else {
-    auto image = Decode(header, named, limits_);
+    auto image = Decode(header, named, limits_, decoder_, named + ".decoded");
     if (!image.ok()) return image.status();
     frame = image->frame;
     const auto [a, b] = std::minmax_element(image->voxels.begin(), image->voxels.end());
@@ -521,7 +515,8 @@ absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const st
     if (auto l = loaded_[id].lock()) return l;
     stored = it->second;
   }
-  auto image = Decode(stored.header(), VolumeDir(id) + "/" + stored.payload_file(), limits_);
+  auto image = Decode(stored.header(), VolumeDir(id) + "/" + stored.payload_file(), limits_,
+                      decoder_, absl::StrCat(data_dir_, "/tmp/decode-", RandomHex(8)));
   if (!image.ok()) {
     return absl::DataLossError(absl::StrCat("volume ", id, ": ", image.status().message()));
   }

@@ -20,6 +20,7 @@
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/image.h"
 #include "ddm/wire/sha256.h"
+#include "decoder.h"
 #include "server_limits.h"
 
 namespace ddm::server {
@@ -56,7 +57,8 @@ class VolumeStore {
  public:
   static constexpr size_t kMaxChunkBytes = size_t{1} << 20;
 
-  VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits);
+  VolumeStore(std::string data_dir, std::string replica_id, ServerLimits limits,
+              DecoderOptions decoder = {});
   // Loads the metadata of stored volumes and clears the temp directory.
   absl::Status Open();
 
@@ -85,6 +87,7 @@ class VolumeStore {
   const std::string data_dir_;
   const std::string replica_id_;
   const ServerLimits limits_;
+  const DecoderOptions decoder_;
   mutable absl::Mutex mu_;
   std::map<std::string, ddm::storage::v1::StoredVolume> volumes_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, std::weak_ptr<const volume::Volume>> loaded_ ABSL_GUARDED_BY(mu_);

@@ -122,7 +122,9 @@ def main():
                       re.S).group(1)
     packages = set(re.sub(r"#.*", "", block).split())
     libraries = set()
-    for binary in [server_bin, cli_bin]:
+    decoder_bin = os.path.join(os.path.dirname(server_bin), "ddm-decode")
+    check("/src/build/release/server/ddm-decode" in docker, "the image has ddm-decode")
+    for binary in [server_bin, decoder_bin, cli_bin]:
         for line in subprocess.run(["ldd", binary], capture_output=True, text=True,
                                    check=True).stdout.splitlines():
             m = re.search(r"=> (/\S+)", line)

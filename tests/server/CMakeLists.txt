@@ -9,6 +9,14 @@ endfunction()
 
 ddm_server_test(session_manager_test ddm::server_core)
 ddm_server_test(service_test ddm::server_rpc ddm::volume)
+# The in-process servers decode uploads with the real ddm-decode; one test swaps in a decoder
+# that aborts, segfaults and exhausts its limits on purpose.
+add_executable(misbehaving_decoder misbehaving_decoder.cc)
+foreach(t session_manager_test service_test)
+  target_compile_definitions(${t} PRIVATE DDM_DECODE_BINARY="$<TARGET_FILE:ddm-decode>"
+                             DDM_MISBEHAVING_DECODER="$<TARGET_FILE:misbehaving_decoder>")
+  add_dependencies(${t} ddm-decode misbehaving_decoder)
+endforeach()
 ddm_server_test(server_process_test ddm::proto ddm::server_core ddm::volume gRPC::grpc++)
 target_compile_definitions(server_process_test PRIVATE DDM_SERVER_BINARY="$<TARGET_FILE:ddm-server>")
 add_dependencies(server_process_test ddm-server)

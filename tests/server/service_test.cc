@@ -33,6 +33,7 @@ class ServiceTest : public ::testing::Test {
     options_.listen = "127.0.0.1:0";
     options_.manager.data_dir = (dir_ / "data").string();
     options_.manager.workers = 2;
+    options_.manager.decoder.binary = DDM_DECODE_BINARY;
   }
   void TearDown() override {
     server_.reset();
@@ -348,6 +349,45 @@ TEST_F(ServiceTest, HostileFileUploadsAreRefusedAndTheServerLives) {
     EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING) << c.what;
   }
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "volumes"));
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
+// Whatever the decoder does — abort, segfault, run out of memory, spin, hang, open too many
+// files, write without end — the upload gets INVALID_ARGUMENT saying so, the server stays up
+// and serves the next upload, and nothing is left on disk. (A decoder that misbehaves on
+// purpose stands in for ddm-decode; the limits are small to keep the test quick.)
+TEST_F(ServiceTest, ADecoderThatCrashesOrExhaustsItsLimitsFailsOnlyItsUpload) {
+  options_.manager.decoder.binary = DDM_MISBEHAVING_DECODER;
+  options_.manager.decoder.memory_mib = 256;
+  options_.manager.decoder.cpu_seconds = 1;
+  options_.manager.decoder.max_open_files = 16;
+  options_.manager.decoder.wall_seconds = 8;  // Above the CPU limit even on a loaded machine.
+  options_.manager.limits.max_volume_voxels = 1 << 20;  // Output limit: 4 MiB + 1 MiB.
+  StartServer();
+  struct Case {
+    const char* mode;
+    const char* says;
+  };
+  for (const Case& c :
+       {Case{"abort", "crashed on this file (signal 6 SIGABRT"},
+        Case{"segv", "crashed on this file (signal 11 SIGSEGV"},
+        Case{"memory", "ran out of memory (limit 256 MiB)"},
+        Case{"cpu", "exceeded its CPU limit of 1 s"}, Case{"hang", "took longer than 8 s"},
+        Case{"files", "Too many open files"}, Case{"output", "exceeded its output size limit"}}) {
+    const std::string body = absl::StrCat(c.mode, "\n", std::string(400, 'x'));
+    ddm::v1::UploadHeader h;
+    h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
+    h.set_total_bytes(body.size());
+    h.set_sha256(wire::Sha256::Of(body));
+    auto r = UploadPayload(*stub_, h, body);
+    EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+        << c.mode << ": " << r.status.error_message();
+    EXPECT_THAT(r.status.error_message(), HasSubstr("chunk: the NIfTI decoder")) << c.mode;
+    EXPECT_THAT(r.status.error_message(), HasSubstr(c.says)) << c.mode;
+    EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING) << c.mode;
+    // A RAW upload (no decoder) still works.
+    EXPECT_TRUE(UploadRaw(*stub_, SpherePhantom(12).image).status.ok()) << c.mode;
+  }
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
 }
 

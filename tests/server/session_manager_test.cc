@@ -25,6 +25,7 @@ class SessionManagerTest : public ::testing::Test {
     dir_ = ::ddm::server::testing::FreshTestDir("ddm_manager_");
     options_.data_dir = dir_.string();
     options_.workers = 2;
+    options_.decoder.binary = DDM_DECODE_BINARY;
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
 

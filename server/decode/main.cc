@@ -1,0 +1,81 @@
+// ddm-decode: decodes one uploaded image file, in a process of its own, for ddm-server (which
+// starts it under limits on memory, CPU time, open files and output size; see
+// server/core/decoder.h). It checks the header with ddm's own parsers, reads the file with ITK,
+// checks the voxels, and writes the decoded volume.
+//
+//   ddm-decode nifti|nrrd|metaimage INPUT OUTPUT MAX_DIM MAX_VOXELS
+//
+// Exit status: 0 written; 2 the input is invalid; 3 over MAX_DIM / MAX_VOXELS; 4 out of memory;
+// 1 usage or an internal error. The reason is the first line on stderr.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <new>
+#include <string>
+
+#include "absl/strings/numbers.h"
+#include "ddm/volume/format_check.h"
+#include "ddm/volume/volume_io.h"
+#include "decoded_volume.h"
+
+namespace {
+
+int Fail(int code, const absl::Status& s) {
+  std::fprintf(stderr, "%s\n", std::string(s.message()).c_str());
+  return code;
+}
+
+int Run(int argc, char** argv) {
+  using ddm::volume::FileFormat;
+  int64_t max_dim = 0, max_voxels = 0;
+  if (argc != 6 || !absl::SimpleAtoi(argv[4], &max_dim) ||
+      !absl::SimpleAtoi(argv[5], &max_voxels)) {
+    std::fprintf(stderr,
+                 "usage: ddm-decode nifti|nrrd|metaimage INPUT OUTPUT MAX_DIM MAX_VOXELS\n");
+    return 1;
+  }
+  const std::string kind = argv[1];
+  FileFormat format;
+  if (kind == "nifti") {
+    format = FileFormat::kNifti;
+  } else if (kind == "nrrd") {
+    format = FileFormat::kNrrd;
+  } else if (kind == "metaimage") {
+    format = FileFormat::kMetaImage;
+  } else {
+    std::fprintf(stderr, "unknown format %s\n", argv[1]);
+    return 1;
+  }
+  ddm::volume::FormatLimits limits;
+  limits.max_dim = max_dim;
+  limits.max_voxels = max_voxels;
+  limits.allow_external_data = false;
+  if (auto info = ddm::volume::CheckImageFile(argv[2], format, limits); !info.ok()) {
+    return Fail(absl::IsResourceExhausted(info.status()) ? 3 : 2, info.status());
+  }
+  auto image = ddm::volume::ReadVolume(argv[2]);
+  if (!image.ok()) return Fail(2, image.status());
+  if (image->voxels.empty() || image->voxels.size() != image->frame.num_voxels()) {
+    return Fail(2, absl::InvalidArgumentError("the decoded volume has no voxels"));
+  }
+  if (auto s = image->frame.Validate("the decoded volume"); !s.ok()) return Fail(2, s);
+  for (size_t i = 0; i < image->voxels.size(); ++i) {
+    if (!std::isfinite(image->voxels[i])) {
+      return Fail(2, absl::InvalidArgumentError("voxel " + std::to_string(i) +
+                                                " is not finite (NaN or infinite)"));
+    }
+  }
+  if (auto s = ddm::server::WriteDecodedVolume(argv[3], *image); !s.ok()) return Fail(1, s);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "out of memory\n");
+    return 4;
+  }
+}
