@@ -16,6 +16,7 @@
 #include "ddm/volume/image.h"
 #include "session_spec.h"
 #include "snapshot_buffer.h"
+#include "volume_store.h"
 
 namespace ddm::server {
 
@@ -62,6 +63,8 @@ class Session {
   const int64_t created_unix_ms_;
   const std::string replica_id_;
   const std::shared_ptr<const volume::Volume> volume_;  // The segmentation refers to it.
+  // The stored volumes it was made from, pinned against deletion for the session's lifetime.
+  std::vector<std::shared_ptr<const VolumePin>> pins_;
   SnapshotBuffer buffer_;
   std::atomic<bool> cancel_{false};
   std::atomic<bool> deleted_{false};

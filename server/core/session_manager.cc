@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/status_macros.h"
 #include "ddm/storage/v1/storage.pb.h"
+#include "echo.h"
 #include "files.h"
 #include "proto_convert.h"
 
@@ -66,7 +67,8 @@ void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage
 }  // namespace
 
 SessionManager::SessionManager(const ManagerOptions& options)
-    : options_(options), volumes_(options.data_dir, options.replica_id, options.limits, options.decoder) {}
+    : options_(options),
+      volumes_(options.data_dir, options.replica_id, options.limits, options.decoder) {}
 
 absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
     const ManagerOptions& options) {
@@ -100,6 +102,17 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
                                                                const std::string& owner,
                                                                SessionSpec spec,
                                                                int64_t created_unix_ms) {
+  // Pinned first: from here on the volumes cannot be deleted under the session.
+  std::vector<std::shared_ptr<const VolumePin>> pins;
+  for (const auto& [field, vid] : {std::pair{"volume_id", spec.volume_id},
+                                   std::pair{"initial_labels_volume_id", spec.labels_volume_id}}) {
+    if (vid.empty()) continue;
+    auto pin = volumes_.Pin(owner, vid);
+    if (!pin.ok()) {
+      return absl::Status(pin.status().code(), absl::StrCat(field, ": ", pin.status().message()));
+    }
+    pins.push_back(*std::move(pin));
+  }
   auto image = volumes_.Load(owner, spec.volume_id);
   if (!image.ok()) {
     return absl::Status(image.status().code(),
@@ -125,6 +138,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
   }
   auto session = std::make_shared<Session>(id, owner, std::move(spec), created_unix_ms,
                                            options_.replica_id, *image);
+  session->pins_ = std::move(pins);
   Adopt(*session, std::move(seg), false);
   return session;
 }
@@ -132,6 +146,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
     const ddm::storage::v1::StoredSession& stored, const SessionSpec& spec,
     const ddm::storage::v1::Checkpoint& cp) {
+  DDM_ASSIGN_OR_RETURN(std::shared_ptr<const VolumePin> pin,
+                       volumes_.Pin(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,
                        volumes_.Load(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(engine::SegmentationState state,
@@ -140,6 +156,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
                        engine::Segmentation::FromState(*image, spec.options, state));
   auto s = std::make_shared<Session>(stored.session_id(), stored.owner(), spec,
                                      stored.created_unix_ms(), options_.replica_id, image);
+  s->pins_.push_back(std::move(pin));
+  if (!spec.labels_volume_id.empty()) {
+    if (auto lp = volumes_.Pin(stored.owner(), spec.labels_volume_id); lp.ok()) {
+      s->pins_.push_back(*std::move(lp));
+    }
+  }
   // Queued and running sessions are queued again; the others keep their state.
   const bool active = IsActive(cp.state());
   s->SetState(active ? ddm::v1::SESSION_STATE_QUEUED : cp.state(), cp.error());
@@ -194,10 +216,11 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const std::string& owner,
                                                               const std::string& id) {
+  if (id.empty()) return absl::InvalidArgumentError("session_id is required");
   absl::MutexLock lock(&mu_);
   auto it = sessions_.find(id);
   if (it == sessions_.end() || it->second->owner() != owner) {
-    return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
+    return absl::NotFoundError(absl::StrCat("session ", Echo(id), " not found"));
   }
   it->second->Touch();
   return it->second;
@@ -292,10 +315,11 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
 absl::Status SessionManager::Delete(const std::string& owner, const std::string& id) {
   std::shared_ptr<Session> s;
   {
+    if (id.empty()) return absl::InvalidArgumentError("session_id is required");
     absl::MutexLock lock(&mu_);
     auto it = sessions_.find(id);
     if (it == sessions_.end() || it->second->owner() != owner) {
-      return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
+      return absl::NotFoundError(absl::StrCat("session ", Echo(id), " not found"));
     }
     s = it->second;
     sessions_.erase(it);
@@ -347,12 +371,13 @@ absl::StatusOr<SessionResult> SessionManager::Result(const std::string& owner,
 }
 
 absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::string& id) {
+  if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
   {
     absl::MutexLock lock(&mu_);
     for (const auto& [sid, s] : sessions_) {
       if (s->owner() == owner && (s->spec().volume_id == id || s->spec().labels_volume_id == id)) {
         return absl::FailedPreconditionError(
-            absl::StrCat("volume ", id, " is used by session ", sid, "; delete it first"));
+            absl::StrCat("volume ", Echo(id), " is used by session ", sid, "; delete it first"));
       }
     }
   }

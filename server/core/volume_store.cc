@@ -16,6 +16,7 @@
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
 #include "decoder.h"
+#include "echo.h"
 #include "files.h"
 
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "RAW payloads are read in place");
@@ -496,9 +497,10 @@ std::vector<ddm::v1::Volume> VolumeStore::List(const std::string& owner) const {
 absl::StatusOr<ddm::v1::Volume> VolumeStore::Get(const std::string& owner,
                                                  const std::string& id) const {
   absl::MutexLock lock(&mu_);
+  if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
   auto it = volumes_.find(id);
   if (it == volumes_.end() || it->second.owner() != owner) {
-    return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+    return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
   }
   return it->second.volume();
 }
@@ -508,9 +510,10 @@ absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const st
   ddm::storage::v1::StoredVolume stored;
   {
     absl::MutexLock lock(&mu_);
+    if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
     auto it = volumes_.find(id);
     if (it == volumes_.end() || it->second.owner() != owner) {
-      return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+      return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
     }
     if (auto l = loaded_[id].lock()) return l;
     stored = it->second;
@@ -527,13 +530,37 @@ absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const st
   return shared;
 }
 
+VolumePin::~VolumePin() {
+  absl::MutexLock lock(&counts_->mu);
+  if (--counts_->by_id[id_] == 0) counts_->by_id.erase(id_);
+}
+
+absl::StatusOr<std::shared_ptr<const VolumePin>> VolumeStore::Pin(const std::string& owner,
+                                                                  const std::string& id) {
+  absl::MutexLock lock(&mu_);
+  if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
+  auto it = volumes_.find(id);
+  if (it == volumes_.end() || it->second.owner() != owner) {
+    return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
+  }
+  absl::MutexLock pins(&pins_->mu);
+  ++pins_->by_id[id];
+  return std::shared_ptr<const VolumePin>(new VolumePin(pins_, id));
+}
+
 absl::Status VolumeStore::Delete(const std::string& owner, const std::string& id) {
   int64_t bytes = 0;
   {
     absl::MutexLock lock(&mu_);
+    if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
     auto it = volumes_.find(id);
     if (it == volumes_.end() || it->second.owner() != owner) {
-      return absl::NotFoundError(absl::StrCat("volume ", id, " not found"));
+      return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
+    }
+    absl::MutexLock pins(&pins_->mu);
+    if (pins_->by_id.count(id) != 0) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("volume ", id, " is used by a session; delete the session first"));
     }
     bytes = static_cast<int64_t>(it->second.volume().uploaded_bytes());
     volumes_.erase(it);

@@ -53,6 +53,28 @@ class Upload {
   wire::Sha256 hash_;
 };
 
+// A volume in use (by a session, or by a session being created): while any pin of it lives,
+// Delete refuses it. Pins are taken under the store's lock, so a volume is never deleted between
+// the check and the use.
+class VolumePin {
+ public:
+  ~VolumePin();
+  VolumePin(const VolumePin&) = delete;
+  VolumePin& operator=(const VolumePin&) = delete;
+
+ private:
+  friend class VolumeStore;
+  struct Counts {
+    absl::Mutex mu;
+    std::map<std::string, int> by_id ABSL_GUARDED_BY(mu);  // Volume id → live pins.
+  };
+  // The counts outlive the store if a pin does (a session held by a late stream).
+  VolumePin(std::shared_ptr<Counts> counts, std::string id)
+      : counts_(std::move(counts)), id_(std::move(id)) {}
+  std::shared_ptr<Counts> counts_;
+  std::string id_;
+};
+
 class VolumeStore {
  public:
   static constexpr size_t kMaxChunkBytes = size_t{1} << 20;
@@ -73,6 +95,10 @@ class VolumeStore {
   // The decoded voxels (loaded once while someone holds them).
   absl::StatusOr<std::shared_ptr<const volume::Volume>> Load(const std::string& owner,
                                                              const std::string& id);
+  // Pins the owner's volume `id` (NOT_FOUND as Get); the store must outlive the pin.
+  absl::StatusOr<std::shared_ptr<const VolumePin>> Pin(const std::string& owner,
+                                                       const std::string& id);
+  // FAILED_PRECONDITION while the volume is pinned.
   absl::Status Delete(const std::string& owner, const std::string& id);
   int64_t stored_bytes() const;
 
@@ -91,6 +117,7 @@ class VolumeStore {
   mutable absl::Mutex mu_;
   std::map<std::string, ddm::storage::v1::StoredVolume> volumes_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, std::weak_ptr<const volume::Volume>> loaded_ ABSL_GUARDED_BY(mu_);
+  const std::shared_ptr<VolumePin::Counts> pins_ = std::make_shared<VolumePin::Counts>();
   // The last decoded uploads, kept for the CreateSession that usually follows.
   std::deque<std::pair<std::string, std::shared_ptr<const volume::Volume>>> recent_
       ABSL_GUARDED_BY(mu_);

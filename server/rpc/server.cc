@@ -3,13 +3,18 @@
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/impl/server_builder_plugin.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 
+#include <atomic>
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/v1/segmentation.grpc.pb.h"
 #include "files.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 
 namespace ddm::server {
 
@@ -21,6 +26,45 @@ bool IsLoopback(const std::string& listen) {
   }
   return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
 }
+
+namespace {
+
+// Drops the builder plugins that every ServerBuilder gets (server reflection).
+class NoPlugins : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments*) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
+    plugins->clear();
+  }
+};
+
+}  // namespace
+
+// grpc.health.v1 Check alone, for the plaintext health port: the server's status for "" and
+// for the service's name, NOT_FOUND for other names; Watch is not served.
+class PlainHealthService final : public grpc::health::v1::Health::CallbackService {
+ public:
+  void Set(bool serving) { serving_ = serving; }
+  grpc::ServerUnaryReactor* Check(grpc::CallbackServerContext* context,
+                                  const grpc::health::v1::HealthCheckRequest* request,
+                                  grpc::health::v1::HealthCheckResponse* response) override {
+    auto* reactor = context->DefaultReactor();
+    if (!request->service().empty() &&
+        request->service() != ddm::v1::SegmentationService::service_full_name()) {
+      reactor->Finish(grpc::Status(grpc::StatusCode::NOT_FOUND, "unknown service"));
+      return reactor;
+    }
+    response->set_status(serving_ ? grpc::health::v1::HealthCheckResponse::SERVING
+                                  : grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+    reactor->Finish(grpc::Status::OK);
+    return reactor;
+  }
+
+ private:
+  std::atomic<bool> serving_{false};
+};
+
+namespace {}  // namespace
 
 absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions& options) {
   TokenTable tokens;
@@ -76,9 +120,16 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
   }
   if (!options.health_listen.empty()) {
     grpc::ServerBuilder health;
+    health.SetOption(std::make_unique<NoPlugins>());  // No reflection here: health alone.
+    s->plain_health_ = std::make_unique<PlainHealthService>();
+    health.RegisterService(s->plain_health_.get());
     health.AddListeningPort(options.health_listen, grpc::InsecureServerCredentials(),
                             &s->health_port_);
-    s->health_server_ = health.BuildAndStart();  // The default health service only.
+    // Our Check alone (the default health service is a process-wide switch: off for this
+    // builder only).
+    grpc::EnableDefaultHealthCheckService(false);
+    s->health_server_ = health.BuildAndStart();
+    grpc::EnableDefaultHealthCheckService(true);
     if (s->health_server_ == nullptr || s->health_port_ == 0) {
       s->server_->Shutdown();
       return absl::UnavailableError(
@@ -100,7 +151,7 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
 
 void DdmServer::SetServing(bool serving) {
   server_->GetHealthCheckService()->SetServingStatus(serving);
-  if (health_server_) health_server_->GetHealthCheckService()->SetServingStatus(serving);
+  if (plain_health_) plain_health_->Set(serving);
 }
 
 absl::StatusOr<int> DdmServer::ReloadTokens() {

@@ -15,6 +15,8 @@
 
 namespace ddm::server {
 
+class PlainHealthService;
+
 struct ServerOptions {
   // host:port to listen on; port 0 picks a free one (see DdmServer::port()).
   std::string listen = "127.0.0.1:50051";
@@ -59,7 +61,8 @@ class DdmServer {
   ServerOptions options_;
   std::unique_ptr<SegmentationServiceImpl> service_;
   std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<grpc::Server> health_server_;  // --health_listen.
+  std::unique_ptr<PlainHealthService> plain_health_;  // What --health_listen serves.
+  std::unique_ptr<grpc::Server> health_server_;       // --health_listen.
   int health_port_ = 0;
   std::unique_ptr<SessionManager> manager_;
   int port_ = 0;

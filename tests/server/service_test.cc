@@ -1,6 +1,7 @@
 // The gRPC service against a real server on a real port (in-process DdmServer on port 0, real
 // channels): uploads, errors by status code, streaming, slow and vanished clients, cancel,
 // results, limits, concurrency, big snapshots, TLS with bearer tokens.
+#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
 
@@ -134,6 +135,30 @@ TEST_F(ServiceTest, PlaintextHealthPortAnswersWithoutTokensAndServesNothingElse)
   // The main port still wants a token.
   grpc::ClientContext ctx3;
   EXPECT_EQ(stub_->ListSessions(&ctx3, {}, &list).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  // Server reflection is on the main port only: the health port lists nothing.
+  auto reflection = [](const std::shared_ptr<grpc::Channel>& ch) {
+    grpc::GenericStub generic(ch);
+    grpc::ClientContext c;
+    c.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    grpc::CompletionQueue cq;
+    auto call = generic.PrepareCall(
+        &c, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+    call->StartCall(reinterpret_cast<void*>(1));
+    void* tag;
+    bool ok;
+    cq.Next(&tag, &ok);
+    call->WritesDone(reinterpret_cast<void*>(2));
+    cq.Next(&tag, &ok);
+    grpc::Status st;
+    call->Finish(&st, reinterpret_cast<void*>(3));
+    while (cq.Next(&tag, &ok) && tag != reinterpret_cast<void*>(3)) {
+    }
+    return st.error_code();
+  };
+  EXPECT_EQ(reflection(channel), grpc::StatusCode::UNIMPLEMENTED);
+  EXPECT_NE(reflection(grpc::CreateChannel(absl::StrCat("127.0.0.1:", server_->port()),
+                                           grpc::InsecureChannelCredentials())),
+            grpc::StatusCode::UNIMPLEMENTED);
 }
 
 TEST_F(ServiceTest, HealthTurnsNotServingWhileDraining) {
@@ -436,6 +461,31 @@ TEST_F(ServiceTest, UnknownIdsAreNotFound) {
   const grpc::Status st = stub_->CreateSession(&c5, req, &s);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND);
   EXPECT_THAT(st.error_message(), HasSubstr("volume_id"));
+  // A 16 KiB id is NOT_FOUND with a short message (it was echoed whole, and the client then saw
+  // RESOURCE_EXHAUSTED for the oversized trailer); an empty id is INVALID_ARGUMENT.
+  const std::string huge(16 << 10, 'x');
+  for (const std::string& bad : {huge, std::string("../../../etc/passwd")}) {
+    grpc::ClientContext ctx;
+    ddm::v1::GetSessionRequest big;
+    big.set_session_id(bad);
+    const grpc::Status g = stub_->GetSession(&ctx, big, &s);
+    EXPECT_EQ(g.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_LT(g.error_message().size(), 100u);
+    grpc::ClientContext ctx2;
+    ddm::v1::DeleteVolumeRequest bv;
+    bv.set_volume_id(bad);
+    const grpc::Status v = stub_->DeleteVolume(&ctx2, bv, &dvr);
+    EXPECT_EQ(v.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_LT(v.error_message().size(), 100u);
+  }
+  grpc::ClientContext c6;
+  ddm::v1::DeleteVolumeRequest empty;
+  const grpc::Status e = stub_->DeleteVolume(&c6, empty, &dvr);
+  EXPECT_EQ(e.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(e.error_message(), HasSubstr("volume_id is required"));
+  grpc::ClientContext c7;
+  ddm::v1::GetSessionRequest no_id;
+  EXPECT_EQ(stub_->GetSession(&c7, no_id, &s).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 TEST_F(ServiceTest, BadSessionParametersNameTheField) {

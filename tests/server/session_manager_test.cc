@@ -3,6 +3,7 @@
 #include "session_manager.h"
 
 #include <filesystem>
+#include <thread>
 
 #include "ddm/engine/metrics.h"
 #include "gmock/gmock.h"
@@ -203,6 +204,39 @@ TEST_F(SessionManagerTest, OtherOwnersSeeNothing) {
   EXPECT_TRUE(m->DeleteVolume("alice", vid).ok());
   EXPECT_FALSE(std::filesystem::exists(dir_ / "volumes" / vid));
   EXPECT_FALSE(std::filesystem::exists(dir_ / "sessions" / sid));
+}
+
+// CreateSession(V) racing DeleteVolume(V): never both succeed (an acknowledged session whose
+// volume is gone was FAILED after a restart); once the session is deleted, so can the volume be.
+TEST_F(SessionManagerTest, AVolumeInUseCannotBeDeleted) {
+  auto m = OpenManager();
+  const volume::Volume image = SpherePhantom(32).image;
+  int created = 0, deleted = 0;
+  for (int round = 0; round < 12; ++round) {
+    const std::string vid = Upload(*m, image);
+    auto spec = SpecFromRequest(SeedRequest(vid, 16, 16, 16, 4), options_.limits);
+    ASSERT_TRUE(spec.ok());
+    absl::StatusOr<ddm::v1::Session> session;
+    std::thread create([&] { session = m->Create("", *spec); });
+    absl::Status del;
+    // Delete at some point during the creation (the later rounds wait longer).
+    absl::SleepFor(absl::Milliseconds(round * 3));
+    del = m->DeleteVolume("", vid);
+    create.join();
+    EXPECT_FALSE(session.ok() && del.ok()) << "round " << round;
+    if (session.ok()) {
+      ++created;
+      EXPECT_EQ(del.code(), absl::StatusCode::kFailedPrecondition) << del;
+      EXPECT_TRUE(m->volumes().Get("", vid).ok());
+      ASSERT_TRUE(m->Delete("", session->session_id()).ok());
+      EXPECT_TRUE(m->DeleteVolume("", vid).ok());
+    } else {
+      ++deleted;
+      EXPECT_TRUE(del.ok()) << del;
+      EXPECT_EQ(session.status().code(), absl::StatusCode::kNotFound) << session.status();
+    }
+  }
+  EXPECT_GT(created, 0);
 }
 
 TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
