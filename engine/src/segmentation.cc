@@ -8,6 +8,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "ddm/engine/status_macros.h"
 
 namespace ddm::engine {
@@ -147,6 +148,31 @@ ModelOptions ModelOptionsFor(const SegmentationOptions& o, const volume::Volume&
   return m;
 }
 
+// The smallest edge length the model starts with, mm (the first level, and the regions that
+// refine it).
+double InitialEdgeLength(const SegmentationOptions& o, const ModelOptions& m,
+                         const std::vector<double>& levels) {
+  double h = m.edge_length;
+  for (const SizingRegion& r : o.sizing_regions) {
+    h = std::min(h, r.edge_length * levels.front() / levels.back());
+  }
+  return h;
+}
+
+// Refuses, before anything is built, a start whose interface (of area `area` mm², sampled at
+// edge length `h`) would already exceed the vertex cap: a tiny edge length on a large seed once
+// kept a thread busy past every deadline.
+absl::Status CheckInitialVertices(const char* what, double area, double h, int64_t max_vertices) {
+  const double estimate = area / (std::sqrt(3.0) / 2 * h * h);
+  if (!(estimate <= static_cast<double>(max_vertices))) {
+    return absl::ResourceExhaustedError(absl::StrFormat(
+        "%s: the initial interface (%.3g mm² at an edge length of %.3g mm) needs about %.3g "
+        "vertices, over convergence.max_vertices (%d); use a larger edge length or smaller seeds",
+        what, area, h, estimate, max_vertices));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 const char* StopReasonName(StopReason reason) {
@@ -189,8 +215,18 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
+  // centres are inside): the clamp keeps the sampling bounded.
+  std::vector<SphereSeed> clamped = seeds;
+  double area = 0;
+  for (SphereSeed& seed : clamped) {
+    seed.radius = std::min(seed.radius, m.domain.Diagonal());
+    area += 4 * M_PI * seed.radius * seed.radius;
+  }
+  DDM_RETURN_IF_ERROR(CheckInitialVertices("seeds", area, InitialEdgeLength(options, m, s->levels_),
+                                           options.convergence.max_vertices));
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
-                       DeformableModel::FromSpheres(m, seeds));
+                       DeformableModel::FromSpheres(m, clamped));
   DDM_RETURN_IF_ERROR(s->Init(std::move(model)));
   return s;
 }
@@ -209,6 +245,27 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  if (initial.voxels.size() == initial.frame.num_voxels()) {
+    // The label boundary's area: voxel faces between different labels (an overestimate of the
+    // smooth surface, by at most √3).
+    const auto& f = initial.frame;
+    const double face[3] = {f.spacing[1] * f.spacing[2], f.spacing[0] * f.spacing[2],
+                            f.spacing[0] * f.spacing[1]};
+    double area = 0;
+    for (int k = 0; k < f.size[2]; ++k) {
+      for (int j = 0; j < f.size[1]; ++j) {
+        for (int i = 0; i < f.size[0]; ++i) {
+          const int32_t l = initial.At(i, j, k);
+          if (i + 1 < f.size[0] && initial.At(i + 1, j, k) != l) area += face[0];
+          if (j + 1 < f.size[1] && initial.At(i, j + 1, k) != l) area += face[1];
+          if (k + 1 < f.size[2] && initial.At(i, j, k + 1) != l) area += face[2];
+        }
+      }
+    }
+    DDM_RETURN_IF_ERROR(CheckInitialVertices("initial_labels", area / std::sqrt(3.0),
+                                             InitialEdgeLength(options, m, s->levels_),
+                                             options.convergence.max_vertices));
+  }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromLabelImage(m, initial));
   DDM_RETURN_IF_ERROR(s->Init(std::move(model)));

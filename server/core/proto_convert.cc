@@ -134,6 +134,24 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
                                             const ServerLimits& limits) {
   SessionSpec spec;
   spec.request = request;
+  if (request.name().size() > kMaxNameBytes) {
+    return InvalidArgumentError(
+        StrCat("name: ", request.name().size(), " bytes, at most ", kMaxNameBytes));
+  }
+  if (request.seeds_size() > kMaxSeeds) {
+    return InvalidArgumentError(
+        StrCat("seeds: ", request.seeds_size(), " seeds, at most ", kMaxSeeds));
+  }
+  const auto& params = request.parameters();
+  for (const auto& [field, n] :
+       {std::pair{"parameters.sizing_regions", params.sizing_regions_size()},
+        std::pair{"parameters.forces.intensity_models", params.forces().intensity_models_size()},
+        std::pair{"parameters.forces.balloon", params.forces().balloon_size()}}) {
+    if (n > kMaxListedParameters) {
+      return InvalidArgumentError(
+          StrCat(field, ": ", n, " entries, at most ", kMaxListedParameters));
+    }
+  }
   spec.name = request.name();
   spec.volume_id = request.volume_id();
   spec.labels_volume_id = request.initial_labels_volume_id();

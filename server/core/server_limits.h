@@ -3,9 +3,15 @@
 #ifndef DDM_SERVER_CORE_SERVER_LIMITS_H_
 #define DDM_SERVER_CORE_SERVER_LIMITS_H_
 
+#include <cstddef>
 #include <cstdint>
 
 namespace ddm::server {
+
+// Sizes of one request's parts (not flags: no honest request comes near them).
+inline constexpr size_t kMaxNameBytes = 256;      // Session and volume names.
+inline constexpr int kMaxSeeds = 4096;            // Seeds of one session.
+inline constexpr int kMaxListedParameters = 256;  // Sizing regions, intensity models, balloons.
 
 struct ServerLimits {
   // Largest upload payload, bytes.

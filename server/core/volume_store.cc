@@ -251,6 +251,7 @@ Upload::Upload(VolumeStore* store, std::string owner, ddm::v1::UploadHeader head
       fd_(fd) {}
 
 Upload::~Upload() {
+  if (reserved_ > 0) store_->Unreserve(reserved_);
   if (fd_ >= 0) ::close(fd_);
   if (!path_.empty()) ::unlink(path_.c_str());
 }
@@ -296,7 +297,8 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
   ::close(fd_);
   fd_ = -1;
   auto volume = store_->Store(owner_, header_, path_, bytes_, digest);
-  path_.clear();  // Moved into the store, or removed by it.
+  path_.clear();                   // Moved into the store, or removed by it.
+  if (volume.ok()) reserved_ = 0;  // Now stored bytes.
   return volume;
 }
 
@@ -349,7 +351,12 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     return absl::InvalidArgumentError(
         absl::StrCat("header.sha256 must be 32 bytes (got ", header.sha256().size(), ")"));
   }
-  if (static_cast<int64_t>(header.total_bytes()) > limits_.max_volume_bytes) {
+  if (header.name().size() > kMaxNameBytes) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("header.name: ", header.name().size(), " bytes, at most ", kMaxNameBytes));
+  }
+  // Compared unsigned: 2^64 - 1 must not pass as -1.
+  if (header.total_bytes() > static_cast<uint64_t>(limits_.max_volume_bytes)) {
     return absl::ResourceExhaustedError(absl::StrCat("header.total_bytes (", header.total_bytes(),
                                                      ") exceeds the server's max_volume_bytes (",
                                                      limits_.max_volume_bytes, ")"));
@@ -373,21 +380,32 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
                                                      expect, " bytes"));
     }
   }
+  // The announced bytes are reserved while the upload is in progress: uploads in tmp/ count
+  // against max_storage_bytes like stored volumes.
   const int64_t need = static_cast<int64_t>(header.total_bytes());
   {
     absl::MutexLock lock(&mu_);
     if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("the server's volume storage is full (max_storage_bytes ",
-                       limits_.max_storage_bytes, "); delete volumes first"));
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "the server's volume storage is full (max_storage_bytes ", limits_.max_storage_bytes,
+          ", with uploads in progress); delete volumes first"));
     }
+    reserved_bytes_ += need;
   }
   const std::string path = absl::StrCat(data_dir_, "/tmp/upload-", RandomHex(8));
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
   if (fd < 0) {
+    Unreserve(need);
     return absl::InternalError(absl::StrCat("cannot create ", path, ": ", std::strerror(errno)));
   }
-  return std::unique_ptr<Upload>(new Upload(this, owner, header, path, fd));
+  auto upload = std::unique_ptr<Upload>(new Upload(this, owner, header, path, fd));
+  upload->reserved_ = need;
+  return upload;
+}
+
+void VolumeStore::Unreserve(int64_t bytes) {
+  absl::MutexLock lock(&mu_);
+  reserved_bytes_ -= bytes;
 }
 
 absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
@@ -425,20 +443,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
     hi = *b;
     decoded = std::make_shared<const volume::Volume>(*std::move(image));
   }
-  const int64_t need = static_cast<int64_t>(bytes);
-  {
-    absl::MutexLock lock(&mu_);
-    if (stored_bytes_ + reserved_bytes_ + need > limits_.max_storage_bytes) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          "storing this volume (", need, " bytes) would exceed the server's max_storage_bytes (",
-          limits_.max_storage_bytes, ")"));
-    }
-    reserved_bytes_ += need;
-  }
-  auto release = [&] {
-    absl::MutexLock lock(&mu_);
-    reserved_bytes_ -= need;
-  };
+  const int64_t need = static_cast<int64_t>(bytes);  // Reserved by BeginUpload.
   ddm::storage::v1::StoredVolume stored;
   ddm::v1::Volume* v = stored.mutable_volume();
   const std::string id = absl::StrCat(replica_id_, "-v-", RandomHex(8));
@@ -467,7 +472,6 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   if (s.ok()) s = AtomicRename(tmp_dir, VolumeDir(id));
   if (!s.ok()) {
     RemoveAll(tmp_dir).IgnoreError();
-    release();
     return s;
   }
   absl::MutexLock lock(&mu_);

@@ -50,6 +50,7 @@ class Upload {
   std::string path_;  // The temp file.
   int fd_ = -1;
   uint64_t bytes_ = 0;
+  int64_t reserved_ = 0;  // Storage reserved for it (released unless committed).
   wire::Sha256 hash_;
 };
 
@@ -104,6 +105,7 @@ class VolumeStore {
 
  private:
   friend class Upload;
+  void Unreserve(int64_t bytes);
   absl::StatusOr<ddm::v1::Volume> Store(const std::string& owner,
                                         const ddm::v1::UploadHeader& header,
                                         const std::string& payload_path, uint64_t bytes,

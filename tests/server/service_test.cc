@@ -542,6 +542,21 @@ TEST_F(ServiceTest, BadSessionParametersNameTheField) {
   }
   st = create([](auto* r) { r->mutable_seeds(0)->set_label(engine::kMaxLabel); });
   EXPECT_TRUE(st.ok()) << st.error_message();
+  // Costs bounded before work starts: a tiny edge length on a seed (it built for minutes at
+  // 1.4 GiB) is refused at once; a seed of radius 1e6 mm (it kept a thread busy past every
+  // deadline) labels what one covering the volume labels, and is quick.
+  auto timed = [&](const std::function<void(ddm::v1::CreateSessionRequest*)>& edit) {
+    const absl::Time t0 = absl::Now();
+    const grpc::Status r = create(edit);
+    return std::pair{r, absl::ToDoubleSeconds(absl::Now() - t0)};
+  };
+  auto [tiny, tiny_s] = timed([](auto* r) { r->mutable_parameters()->set_edge_length(0.002); });
+  EXPECT_EQ(tiny.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << tiny.error_message();
+  EXPECT_THAT(tiny.error_message(), HasSubstr("convergence.max_vertices"));
+  EXPECT_LT(tiny_s, 5.0);
+  auto [huge, huge_s] = timed([](auto* r) { r->mutable_seeds(0)->set_radius(1e6); });
+  EXPECT_TRUE(huge.ok()) << huge.error_message();
+  EXPECT_LT(huge_s, 5.0);
   EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 

@@ -291,10 +291,40 @@ TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
   }
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "tmp"));
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "volumes"));
+  // Uploads in progress count against the storage limit: a second concurrent one is refused
+  // (they reached 2.4× the limit in tmp/); the first, finished, fits; an abandoned one frees
+  // its share.
+  {
+    auto first = begin(header);
+    ASSERT_TRUE(first.ok());
+    auto second = begin(header);
+    EXPECT_EQ(second.status().code(), absl::StatusCode::kResourceExhausted);
+    EXPECT_THAT(second.status().message(), HasSubstr("uploads in progress"));
+  }
+  {  // A file-format upload announcing 2^64 - 1 bytes is over max_volume_bytes, not -1 bytes.
+    ddm::v1::UploadHeader h;
+    h.set_format(ddm::v1::VOLUME_FORMAT_NIFTI);
+    h.set_total_bytes(~uint64_t{0});
+    h.set_sha256(std::string(32, 'x'));
+    auto up = begin(h);
+    EXPECT_EQ(up.status().code(), absl::StatusCode::kResourceExhausted);
+    EXPECT_THAT(up.status().message(), HasSubstr("max_volume_bytes"));
+  }
+  {  // Names have a size limit.
+    auto h = header;
+    h.set_name(std::string(kMaxNameBytes + 1, 'n'));
+    EXPECT_THAT(begin(h).status().message(), HasSubstr("header.name"));
+    auto req = SeedRequest("r0-v-00", 1, 1, 1, 1);
+    req.set_name(std::string(50 << 20, 'n'));
+    auto spec = SpecFromRequest(req, options_.limits);
+    EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(spec.status().message(), HasSubstr("name"));
+  }
   // One volume fits; the second exceeds the storage limit.
   EXPECT_FALSE(Upload(*m, v).empty());
   auto up = begin(header);
   EXPECT_EQ(up.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "tmp"));
 }
 
 TEST_F(SessionManagerTest, SessionLimitAndIdleEviction) {
