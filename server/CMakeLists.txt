@@ -29,6 +29,7 @@ target_compile_options(ddm_server_core PRIVATE -Wall -Wextra -Wno-unused-paramet
 
 add_library(ddm_server_rpc
   rpc/auth.cc
+  rpc/call_limits.cc
   rpc/executor.cc
   rpc/server.cc
   rpc/service.cc

@@ -19,6 +19,16 @@ ABSL_FLAG(std::string, data_dir, "./ddm-data", "Directory of volumes, sessions a
 ABSL_FLAG(std::string, replica_id, "r0", "This replica's id (prefix of its volume/session ids)");
 ABSL_FLAG(int, workers, 2, "Worker threads running evolutions");
 ABSL_FLAG(int, rpc_threads, 4, "Threads for slow RPC work (decoding, model building, results)");
+ABSL_FLAG(int, max_uploads, 16, "Uploads in progress, all tokens together");
+ABSL_FLAG(int, max_uploads_per_owner, 4, "Uploads in progress per token entry");
+ABSL_FLAG(int, max_streams, 256, "Open snapshot streams, all tokens together");
+ABSL_FLAG(int, max_streams_per_owner, 32, "Open snapshot streams per token entry");
+ABSL_FLAG(int, max_streams_per_session, 8, "Open snapshot streams per session");
+ABSL_FLAG(double, upload_idle_seconds, 60,
+          "An upload that sends nothing this long is cancelled, s");
+ABSL_FLAG(int, max_sessions_per_owner, 16, "Sessions held per token entry");
+ABSL_FLAG(int64_t, max_storage_bytes_per_owner, int64_t{4} << 30,
+          "Stored and uploading volume bytes per token entry");
 ABSL_FLAG(int, checkpoint_every, 10, "Iterations between checkpoints of a running session");
 ABSL_FLAG(double, idle_ttl, 7 * 24 * 3600, "Unused sessions are deleted after this long, s");
 ABSL_FLAG(int64_t, max_volume_bytes, int64_t{2} << 30, "Largest upload payload, bytes");
@@ -90,6 +100,14 @@ int main(int argc, char** argv) {
   o.tokens_file = absl::GetFlag(FLAGS_tokens_file);
   o.allow_unauthenticated_remote = absl::GetFlag(FLAGS_allow_unauthenticated_remote);
   o.rpc_threads = absl::GetFlag(FLAGS_rpc_threads);
+  o.calls.max_uploads = absl::GetFlag(FLAGS_max_uploads);
+  o.calls.max_uploads_per_owner = absl::GetFlag(FLAGS_max_uploads_per_owner);
+  o.calls.max_streams = absl::GetFlag(FLAGS_max_streams);
+  o.calls.max_streams_per_owner = absl::GetFlag(FLAGS_max_streams_per_owner);
+  o.calls.max_streams_per_session = absl::GetFlag(FLAGS_max_streams_per_session);
+  o.calls.upload_idle_seconds = absl::GetFlag(FLAGS_upload_idle_seconds);
+  l.max_sessions_per_owner = absl::GetFlag(FLAGS_max_sessions_per_owner);
+  l.max_storage_bytes_per_owner = absl::GetFlag(FLAGS_max_storage_bytes_per_owner);
   o.health_listen = absl::GetFlag(FLAGS_health_listen);
 
   auto server = ddm::server::DdmServer::Start(o);

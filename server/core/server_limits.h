@@ -24,6 +24,10 @@ struct ServerLimits {
   int64_t max_storage_bytes = int64_t{16} << 30;
   // Sessions held by the replica, in any state.
   int max_sessions = 64;
+  // Per owner (token entry): sessions held, and stored plus uploading volume bytes, so that one
+  // token cannot lock the others out.
+  int max_sessions_per_owner = 16;
+  int64_t max_storage_bytes_per_owner = int64_t{4} << 30;
   // Per-session caps: iterations, interface vertices, evolution wall time (s).
   int max_iterations = 20000;
   int64_t max_vertices = 2'000'000;

@@ -188,6 +188,13 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner
           absl::StrCat("the server holds its maximum of ", options_.limits.max_sessions,
                        " sessions (max_sessions); delete finished sessions first"));
     }
+    int mine = 0;
+    for (const auto& [sid, s] : sessions_) mine += s->owner() == owner;
+    if (mine >= options_.limits.max_sessions_per_owner) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("this token holds its maximum of ", options_.limits.max_sessions_per_owner,
+                       " sessions (max_sessions_per_owner); delete finished sessions first"));
+    }
     return absl::OkStatus();
   };
   {

@@ -251,7 +251,7 @@ Upload::Upload(VolumeStore* store, std::string owner, ddm::v1::UploadHeader head
       fd_(fd) {}
 
 Upload::~Upload() {
-  if (reserved_ > 0) store_->Unreserve(reserved_);
+  if (reserved_ > 0) store_->Unreserve(owner_, reserved_);
   if (fd_ >= 0) ::close(fd_);
   if (!path_.empty()) ::unlink(path_.c_str());
 }
@@ -390,12 +390,23 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
           "the server's volume storage is full (max_storage_bytes ", limits_.max_storage_bytes,
           ", with uploads in progress); delete volumes first"));
     }
+    int64_t mine = reserved_by_owner_[owner];
+    for (const auto& [vid, v] : volumes_) {
+      if (v.owner() == owner) mine += static_cast<int64_t>(v.volume().uploaded_bytes());
+    }
+    if (mine + need > limits_.max_storage_bytes_per_owner) {
+      if (reserved_by_owner_[owner] == 0) reserved_by_owner_.erase(owner);
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "this token's volumes and uploads would exceed max_storage_bytes_per_owner (",
+          limits_.max_storage_bytes_per_owner, " bytes); delete volumes first"));
+    }
     reserved_bytes_ += need;
+    reserved_by_owner_[owner] += need;
   }
   const std::string path = absl::StrCat(data_dir_, "/tmp/upload-", RandomHex(8));
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
   if (fd < 0) {
-    Unreserve(need);
+    Unreserve(owner, need);
     return absl::InternalError(absl::StrCat("cannot create ", path, ": ", std::strerror(errno)));
   }
   auto upload = std::unique_ptr<Upload>(new Upload(this, owner, header, path, fd));
@@ -403,9 +414,10 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
   return upload;
 }
 
-void VolumeStore::Unreserve(int64_t bytes) {
+void VolumeStore::Unreserve(const std::string& owner, int64_t bytes) {
   absl::MutexLock lock(&mu_);
   reserved_bytes_ -= bytes;
+  if ((reserved_by_owner_[owner] -= bytes) <= 0) reserved_by_owner_.erase(owner);
 }
 
 absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
@@ -476,6 +488,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   }
   absl::MutexLock lock(&mu_);
   reserved_bytes_ -= need;
+  if ((reserved_by_owner_[owner] -= need) <= 0) reserved_by_owner_.erase(owner);
   stored_bytes_ += need;
   volumes_[id] = stored;
   if (decoded) {

@@ -105,7 +105,7 @@ class VolumeStore {
 
  private:
   friend class Upload;
-  void Unreserve(int64_t bytes);
+  void Unreserve(const std::string& owner, int64_t bytes);
   absl::StatusOr<ddm::v1::Volume> Store(const std::string& owner,
                                         const ddm::v1::UploadHeader& header,
                                         const std::string& payload_path, uint64_t bytes,
@@ -124,7 +124,8 @@ class VolumeStore {
   std::deque<std::pair<std::string, std::shared_ptr<const volume::Volume>>> recent_
       ABSL_GUARDED_BY(mu_);
   int64_t stored_bytes_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Uploads being committed.
+  int64_t reserved_bytes_ ABSL_GUARDED_BY(mu_) = 0;  // Uploads in progress.
+  std::map<std::string, int64_t> reserved_by_owner_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace ddm::server

@@ -101,7 +101,8 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
 
   std::unique_ptr<DdmServer> s(new DdmServer());
   s->options_ = options;
-  s->service_ = std::make_unique<SegmentationServiceImpl>(std::move(tokens), options.rpc_threads);
+  s->service_ = std::make_unique<SegmentationServiceImpl>(std::move(tokens), options.rpc_threads,
+                                                          options.calls);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

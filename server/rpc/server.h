@@ -35,6 +35,8 @@ struct ServerOptions {
   int rpc_threads = 4;
   // Longest wait for in-flight calls at shutdown, s.
   double drain_seconds = 5;
+  // Caps on concurrent uploads and snapshot streams, and the idle-upload timeout.
+  CallLimitOptions calls;
   // Optional second host:port serving only grpc.health.v1, plaintext and without tokens (for
   // kubelet gRPC probes, which send no token and do not verify TLS); empty: none.
   std::string health_listen;

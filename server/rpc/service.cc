@@ -29,21 +29,25 @@ class FailedWriter final : public grpc::ServerWriteReactor<T> {
 class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest> {
  public:
   UploadReactor(grpc::CallbackServerContext* context, SessionManager* manager, std::string owner,
-                Executor* executor, ddm::v1::Volume* response)
+                Executor* executor, ddm::v1::Volume* response,
+                std::unique_ptr<CallLimits::Slot> slot)
       : context_(context),
         manager_(manager),
         owner_(std::move(owner)),
         executor_(executor),
-        response_(response) {
+        response_(response),
+        slot_(std::move(slot)) {
     StartRead(&request_);
   }
 
   void OnReadDone(bool ok) override {
+    if (ok) slot_->Touch();
     if (!ok) {
       if (context_->IsCancelled()) return FinishOnce(absl::CancelledError("upload cancelled"));
       if (upload_ == nullptr) {
         return FinishOnce(absl::InvalidArgumentError("header: the upload stream was empty"));
       }
+      slot_->StopIdleWatch();
       executor_->Submit([this] {
         auto volume = upload_->Commit();
         if (volume.ok()) *response_ = *volume;
@@ -74,6 +78,7 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
 
   void OnDone() override {
     upload_.reset();  // Removes the temp file unless it was committed.
+    slot_.reset();    // Before the context goes: the idle watchdog may cancel it until then.
     delete this;
   }
 
@@ -96,6 +101,7 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
   ddm::v1::Volume* response_;
   ddm::v1::UploadVolumeRequest request_;
   std::unique_ptr<Upload> upload_;
+  std::unique_ptr<CallLimits::Slot> slot_;
   absl::Mutex mu_;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
 };
@@ -106,9 +112,10 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
 class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
  public:
   static SnapshotStream* Start(std::shared_ptr<Session> session, int64_t from,
-                               ddm::v1::SnapshotOptions options) {
+                               ddm::v1::SnapshotOptions options,
+                               std::unique_ptr<CallLimits::Slot> slot) {
     auto stream = std::shared_ptr<SnapshotStream>(
-        new SnapshotStream(std::move(session), from, std::move(options)));
+        new SnapshotStream(std::move(session), from, std::move(options), std::move(slot)));
     stream->self_ = stream;
     std::weak_ptr<SnapshotStream> weak = stream;
     const uint64_t handle = stream->session_->buffer().Subscribe(
@@ -170,8 +177,12 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
     grpc::Status status;
   };
 
-  SnapshotStream(std::shared_ptr<Session> session, int64_t from, ddm::v1::SnapshotOptions options)
-      : session_(std::move(session)), from_(from), options_(std::move(options)) {}
+  SnapshotStream(std::shared_ptr<Session> session, int64_t from, ddm::v1::SnapshotOptions options,
+                 std::unique_ptr<CallLimits::Slot> slot)
+      : session_(std::move(session)),
+        from_(from),
+        options_(std::move(options)),
+        slot_(std::move(slot)) {}
 
   void OnWake(const std::shared_ptr<const SnapshotEntry>& latest, bool closed) {
     Action a;
@@ -224,6 +235,7 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   const std::shared_ptr<Session> session_;
   const int64_t from_;
   const ddm::v1::SnapshotOptions options_;
+  const std::unique_ptr<CallLimits::Slot> slot_;  // Released with the stream.
   absl::Mutex mu_;
   std::shared_ptr<SnapshotStream> self_ ABSL_GUARDED_BY(mu_);
   uint64_t handle_ ABSL_GUARDED_BY(mu_) = 0;
@@ -299,8 +311,11 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
 
 }  // namespace
 
-SegmentationServiceImpl::SegmentationServiceImpl(TokenTable tokens, int executor_threads)
-    : tokens_(std::make_shared<const TokenTable>(std::move(tokens))), executor_(executor_threads) {}
+SegmentationServiceImpl::SegmentationServiceImpl(TokenTable tokens, int executor_threads,
+                                                 CallLimitOptions call_limits)
+    : tokens_(std::make_shared<const TokenTable>(std::move(tokens))),
+      executor_(executor_threads),
+      call_limits_(call_limits) {}
 
 void SegmentationServiceImpl::SetTokens(TokenTable tokens) {
   auto table = std::make_shared<const TokenTable>(std::move(tokens));
@@ -325,16 +340,17 @@ absl::StatusOr<std::string> SegmentationServiceImpl::Owner(
 
 grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* SegmentationServiceImpl::UploadVolume(
     grpc::CallbackServerContext* context, ddm::v1::Volume* response) {
+  class Failed final : public grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest> {
+   public:
+    explicit Failed(const absl::Status& s) { Finish(wire::ToGrpcStatus(s)); }
+    void OnDone() override { delete this; }
+  };
   auto owner = Owner(context);
-  if (!owner.ok()) {
-    class Failed final : public grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest> {
-     public:
-      explicit Failed(const absl::Status& s) { Finish(wire::ToGrpcStatus(s)); }
-      void OnDone() override { delete this; }
-    };
-    return new Failed(owner.status());
-  }
-  return new UploadReactor(context, manager_.load(), *owner, &executor_, response);
+  if (!owner.ok()) return new Failed(owner.status());
+  auto slot = call_limits_.AcquireUpload(*owner, context);
+  if (!slot.ok()) return new Failed(slot.status());
+  return new UploadReactor(context, manager_.load(), *owner, &executor_, response,
+                           *std::move(slot));
 }
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::Unary(
@@ -405,7 +421,9 @@ grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::Stream(
   }
   auto session = m->Find(*owner, session_id);
   if (!session.ok()) return new FailedWriter<Snapshot>(session.status());
-  return SnapshotStream::Start(*std::move(session), from_iteration, options);
+  auto slot = call_limits_.AcquireStream(*owner, session_id);
+  if (!slot.ok()) return new FailedWriter<Snapshot>(slot.status());
+  return SnapshotStream::Start(*std::move(session), from_iteration, options, *std::move(slot));
 }
 
 grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::Evolve(

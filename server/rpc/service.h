@@ -11,6 +11,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "auth.h"
+#include "call_limits.h"
 #include "ddm/v1/segmentation.grpc.pb.h"
 #include "executor.h"
 #include "session_manager.h"
@@ -19,7 +20,8 @@ namespace ddm::server {
 
 class SegmentationServiceImpl final : public ddm::v1::SegmentationService::CallbackService {
  public:
-  explicit SegmentationServiceImpl(TokenTable tokens, int executor_threads = 4);
+  explicit SegmentationServiceImpl(TokenTable tokens, int executor_threads = 4,
+                                   CallLimitOptions call_limits = {});
   ~SegmentationServiceImpl() override;
 
   // Calls answer UNAVAILABLE until a manager is set (the server recovers it after listening).
@@ -74,6 +76,7 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
   std::shared_ptr<const TokenTable> tokens_ ABSL_GUARDED_BY(tokens_mu_);
   std::atomic<SessionManager*> manager_{nullptr};
   Executor executor_;
+  CallLimits call_limits_;
 };
 
 }  // namespace ddm::server

@@ -416,6 +416,79 @@ TEST_F(ServiceTest, ADecoderThatCrashesOrExhaustsItsLimitsFailsOnlyItsUpload) {
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
 }
 
+// Calls that hold resources are capped: a second concurrent upload of one token, a third stream
+// of one session, are RESOURCE_EXHAUSTED naming the cap; an upload that stops sending is
+// cancelled by the server (its temp file and reservation go with it).
+TEST_F(ServiceTest, ConcurrentUploadsStreamsAndIdleUploadsAreCapped) {
+  options_.calls.max_uploads_per_owner = 1;
+  options_.calls.max_streams_per_session = 2;
+  options_.calls.upload_idle_seconds = 2;
+  StartServer();
+  const volume::Volume v = SpherePhantom(16).image;
+  const std::string payload = Int16Payload(v);
+  // An upload that sends its header, then nothing.
+  grpc::ClientContext idle_ctx;
+  ddm::v1::Volume idle_volume;
+  auto idle = stub_->UploadVolume(&idle_ctx, &idle_volume);
+  ddm::v1::UploadVolumeRequest header;
+  *header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+  ASSERT_TRUE(idle->Write(header));
+  // Once the server has the idle upload (it may take a moment on a busy machine; until then
+  // other uploads simply succeed), another is refused.
+  grpc::Status second;
+  for (int i = 0; i < 60; ++i) {
+    second = UploadRaw(*stub_, v).status;
+    if (!second.ok()) break;
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.error_message();
+  EXPECT_THAT(second.error_message(), HasSubstr("max_uploads_per_owner"));
+  // The idle one is cancelled within a few watchdog periods; then uploads work again.
+  const grpc::Status idle_status = idle->Finish();
+  EXPECT_EQ(idle_status.error_code(), grpc::StatusCode::CANCELLED) << idle_status.error_message();
+  grpc::Status again;
+  for (int i = 0; i < 100; ++i) {  // The server releases the slot right after the cancel.
+    again = UploadRaw(*stub_, v).status;
+    if (again.ok()) break;
+    absl::SleepFor(absl::Milliseconds(50));
+  }
+  EXPECT_TRUE(again.ok()) << again.error_message();
+  // Streams per session.
+  const std::string id = NewSession(24, nullptr, [](auto* r) { NeverConverges(r, 5000); });
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  std::vector<std::unique_ptr<grpc::ClientReader<ddm::v1::Snapshot>>> readers;
+  for (int i = 0; i < 2; ++i) {
+    contexts.push_back(std::make_unique<grpc::ClientContext>());
+    ddm::v1::WatchSessionRequest w;
+    w.set_session_id(id);
+    readers.push_back(stub_->WatchSession(contexts.back().get(), w));
+    ddm::v1::Snapshot first;
+    ASSERT_TRUE(readers.back()->Read(&first));  // Open on the server.
+  }
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::WatchSessionRequest w;
+    w.set_session_id(id);
+    auto third = stub_->WatchSession(&ctx, w);
+    const StreamResult r = Drain(third);
+    EXPECT_EQ(r.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(r.status.error_message(), HasSubstr("max_streams_per_session"));
+  }
+  for (size_t i = 0; i < readers.size(); ++i) {
+    contexts[i]->TryCancel();
+    ddm::v1::Snapshot s;
+    while (readers[i]->Read(&s)) {
+    }
+    readers[i]->Finish().IgnoreError();
+  }
+  grpc::ClientContext cancel_ctx;
+  ddm::v1::CancelSessionRequest c;
+  c.set_session_id(id);
+  ddm::v1::Session s;
+  EXPECT_TRUE(stub_->CancelSession(&cancel_ctx, c, &s).ok());
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
 TEST_F(ServiceTest, UnknownIdsAreNotFound) {
   StartServer();
   const std::string id = "r0-s-0123456789abcdef";

@@ -327,6 +327,30 @@ TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "tmp"));
 }
 
+// Per-owner quotas beside the global caps: one token at its quota does not lock others out.
+TEST_F(SessionManagerTest, PerOwnerQuotasLeaveRoomForOthers) {
+  options_.limits.max_sessions_per_owner = 2;
+  options_.limits.max_storage_bytes_per_owner = 2 * 24 * 24 * 24 * 2 + 100;  // Two 24³ int16.
+  auto m = OpenManager();
+  const volume::Volume v = SpherePhantom(24).image;
+  const std::string a1 = Upload(*m, v, "alice");
+  ASSERT_FALSE(Upload(*m, v, "alice").empty());
+  const std::string payload = Int16Payload(v);
+  auto third =
+      m->volumes().BeginUpload("alice", RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload));
+  EXPECT_EQ(third.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(third.status().message(), HasSubstr("max_storage_bytes_per_owner"));
+  const std::string b1 = Upload(*m, v, "bob");
+  EXPECT_FALSE(b1.empty());
+  for (int i = 0; i < 2; ++i) EXPECT_FALSE(CreateSession(*m, a1, "alice").empty());
+  auto spec = SpecFromRequest(SeedRequest(a1, 12, 12, 12, 3), options_.limits);
+  ASSERT_TRUE(spec.ok());
+  auto over = m->Create("alice", *spec);
+  EXPECT_EQ(over.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_THAT(over.status().message(), HasSubstr("max_sessions_per_owner"));
+  EXPECT_FALSE(CreateSession(*m, b1, "bob").empty());
+}
+
 TEST_F(SessionManagerTest, SessionLimitAndIdleEviction) {
   options_.limits.max_sessions = 2;
   options_.idle_ttl_seconds = 0.3;
