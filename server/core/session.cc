@@ -57,6 +57,8 @@ ddm::v1::Session Session::Info() const {
     out.set_state(state_);
     out.set_error(error_);
     out.set_checkpoint_iteration(checkpoint_iteration_);
+    out.set_checkpoint_failures(checkpoint_failures_);
+    out.set_checkpoint_error(checkpoint_error_);
     latest = buffer_.Latest();
   }
   if (latest) {

@@ -73,6 +73,9 @@ class Session {
   ddm::v1::SessionState state_ ABSL_GUARDED_BY(mu_) = ddm::v1::SESSION_STATE_CREATED;
   std::string error_ ABSL_GUARDED_BY(mu_);
   int64_t checkpoint_iteration_ ABSL_GUARDED_BY(mu_) = -1;
+  int64_t checkpoint_failures_ ABSL_GUARDED_BY(mu_) = 0;
+  std::string checkpoint_error_ ABSL_GUARDED_BY(mu_);  // Empty once a checkpoint succeeds.
+  absl::Time checkpoint_logged_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   absl::Time last_used_ ABSL_GUARDED_BY(mu_);
 
   // Held by the worker during an iteration, and by readers of the model (results).

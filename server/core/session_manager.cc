@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <optional>
@@ -251,13 +252,32 @@ absl::Status SessionManager::Checkpoint(Session& s, const EndState* ending) {
     cp.set_error(s.error_);
   }
   if (s.deleted_) return absl::OkStatus();
-  if (auto st = AtomicWriteFile(SessionDir(s.id()) + "/checkpoint.pb", cp.SerializeAsString());
-      !st.ok()) {
-    return st;
-  }
+  const absl::Status st =
+      AtomicWriteFile(SessionDir(s.id()) + "/checkpoint.pb", cp.SerializeAsString());
   absl::MutexLock lock(&s.mu_);
-  s.checkpoint_iteration_ = iteration;
-  return absl::OkStatus();
+  if (st.ok()) {
+    if (!s.checkpoint_error_.empty()) {
+      std::fprintf(stderr, "ddm-server: session %s: checkpoints work again (iteration %lld)\n",
+                   s.id().c_str(), static_cast<long long>(iteration));
+    }
+    s.checkpoint_iteration_ = iteration;
+    s.checkpoint_error_.clear();
+  } else {
+    {
+      ++s.checkpoint_failures_;
+      s.checkpoint_error_ = std::string(st.message());
+      // Said on stderr at once, then at most every 10 s per session while it goes on.
+      if (absl::Now() - s.checkpoint_logged_ > absl::Seconds(10)) {
+        s.checkpoint_logged_ = absl::Now();
+        std::fprintf(
+            stderr,
+            "ddm-server: session %s: checkpoint at iteration %lld failed (%lld so far): %s\n",
+            s.id().c_str(), static_cast<long long>(iteration),
+            static_cast<long long>(s.checkpoint_failures_), s.checkpoint_error_.c_str());
+      }
+    }
+  }
+  return st;
 }
 
 void SessionManager::Enqueue(std::shared_ptr<Session> s) {
@@ -391,6 +411,16 @@ absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::s
   return volumes_.Delete(owner, id);
 }
 
+int SessionManager::FailingCheckpoints() {
+  absl::MutexLock lock(&mu_);
+  int n = 0;
+  for (const auto& [id, s] : sessions_) {
+    absl::MutexLock session(&s->mu_);
+    n += !s->checkpoint_error_.empty();
+  }
+  return n;
+}
+
 int SessionManager::active_sessions() {
   absl::MutexLock lock(&mu_);
   return static_cast<int>(queue_.size()) + running_;
@@ -456,7 +486,12 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
       iteration = s->segmentation_->model().iteration();
     }
     if (ending) return End(*s, *ending);
-    if (iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
+    bool retry;
+    {
+      absl::MutexLock lock(&s->mu_);
+      retry = !s->checkpoint_error_.empty();  // A failed checkpoint is retried every iteration.
+    }
+    if (retry || iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
   }
 }
 

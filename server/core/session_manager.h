@@ -56,6 +56,8 @@ class SessionManager {
   ~SessionManager();
 
   VolumeStore& volumes() { return volumes_; }
+  // Sessions whose last checkpoint failed (the server's health is NOT_SERVING while any is).
+  int FailingCheckpoints();
   const ManagerOptions& options() const { return options_; }
 
   // Builds the session's model at iteration 0 (slow: call it off RPC threads). NOT_FOUND for an

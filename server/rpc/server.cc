@@ -10,6 +10,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdio>
 
 #include "absl/strings/str_cat.h"
 #include "ddm/v1/segmentation.grpc.pb.h"
@@ -147,6 +148,8 @@ absl::StatusOr<std::unique_ptr<DdmServer>> DdmServer::Start(const ServerOptions&
   s->manager_ = *std::move(manager);
   s->service_->set_manager(s->manager_.get());
   s->SetServing(true);
+  // Health follows durability: NOT_SERVING while any session cannot checkpoint.
+  s->watch_ = std::thread([server = s.get()] { server->WatchDurability(); });
   return s;
 }
 
@@ -166,9 +169,33 @@ absl::StatusOr<int> DdmServer::ReloadTokens() {
   return n;
 }
 
+void DdmServer::WatchDurability() {
+  bool durable = true;
+  absl::MutexLock lock(&watch_mu_);
+  while (true) {
+    auto stop = [this]() ABSL_SHARED_LOCKS_REQUIRED(watch_mu_) { return stop_watch_; };
+    if (watch_mu_.AwaitWithTimeout(absl::Condition(&stop),
+                                   absl::Seconds(options_.health_period_seconds))) {
+      return;
+    }
+    const int failing = manager_->FailingCheckpoints();
+    if ((failing == 0) != durable) {
+      durable = failing == 0;
+      std::fprintf(stderr, "ddm-server: health %s: %d sessions cannot checkpoint\n",
+                   durable ? "SERVING again" : "NOT_SERVING", failing);
+      SetServing(durable);
+    }
+  }
+}
+
 void DdmServer::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
+  {
+    absl::MutexLock lock(&watch_mu_);
+    stop_watch_ = true;
+  }
+  if (watch_.joinable()) watch_.join();
   SetServing(false);
   // Workers stop after their iteration and checkpoint; buffers close, so every snapshot stream
   // ends with UNAVAILABLE before the server itself shuts down.

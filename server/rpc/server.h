@@ -8,6 +8,10 @@
 
 #include <memory>
 #include <string>
+#include <thread>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 
 #include "absl/status/statusor.h"
 #include "service.h"
@@ -35,6 +39,8 @@ struct ServerOptions {
   int rpc_threads = 4;
   // Longest wait for in-flight calls at shutdown, s.
   double drain_seconds = 5;
+  // How often health re-checks that sessions can checkpoint, s.
+  double health_period_seconds = 1;
   // Caps on concurrent uploads and snapshot streams, and the idle-upload timeout.
   CallLimitOptions calls;
   // Optional second host:port serving only grpc.health.v1, plaintext and without tokens (for
@@ -70,6 +76,10 @@ class DdmServer {
   int port_ = 0;
   bool shut_down_ = false;
   void SetServing(bool serving);
+  void WatchDurability();
+  absl::Mutex watch_mu_;
+  bool stop_watch_ ABSL_GUARDED_BY(watch_mu_) = false;
+  std::thread watch_;
 };
 
 // Whether `listen` (host:port) names a loopback address.

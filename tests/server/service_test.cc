@@ -489,6 +489,53 @@ TEST_F(ServiceTest, ConcurrentUploadsStreamsAndIdleUploadsAreCapped) {
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
 }
 
+// A checkpoint that cannot be written is counted and shown on the session, said on stderr,
+// retried every iteration, and turns health NOT_SERVING until checkpoints work again (they
+// once stopped silently at the fd limit, and a kill -9 then lost 1285 iterations).
+TEST_F(ServiceTest, CheckpointFailuresAreShownAndTurnHealthNotServing) {
+  options_.manager.checkpoint_every = 2;
+  options_.health_period_seconds = 0.05;
+  StartServer();
+  const std::string id = NewSession(32, nullptr, [](auto* r) { NeverConverges(r, 5000); });
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest e;
+  e.set_session_id(id);
+  auto stream = stub_->Evolve(&ctx, e);
+  ddm::v1::Snapshot snap;
+  auto until = [&](const std::function<bool()>& done) {
+    for (int i = 0; i < 600 && !done(); ++i) {
+      ASSERT_TRUE(stream->Read(&snap));  // Keeps the stream drained while waiting.
+    }
+  };
+  until([&] { return Get(id).checkpoint_iteration() >= 2; });
+  // The session's directory becomes a file: writes into it fail (ENOTDIR), even as root.
+  const auto dir = dir_ / "data" / "sessions" / id;
+  const auto saved = dir_ / "saved";
+  std::filesystem::rename(dir, saved);
+  std::ofstream(dir.string()) << "not a directory";
+  until([&] { return Get(id).checkpoint_failures() >= 2; });
+  ddm::v1::Session s = Get(id);
+  EXPECT_FALSE(s.checkpoint_error().empty());
+  EXPECT_EQ(s.state(), ddm::v1::SESSION_STATE_RUNNING);
+  until([&] { return Health() == grpc::health::v1::HealthCheckResponse::NOT_SERVING; });
+  EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
+  // Fixed: the next iteration's retry succeeds, the error clears, health comes back.
+  const int64_t stuck_at = Get(id).checkpoint_iteration();
+  std::filesystem::remove(dir);
+  std::filesystem::rename(saved, dir);
+  until([&] { return Get(id).checkpoint_error().empty(); });
+  until([&] { return Health() == grpc::health::v1::HealthCheckResponse::SERVING; });
+  s = Get(id);
+  EXPECT_TRUE(s.checkpoint_error().empty());
+  EXPECT_GT(s.checkpoint_iteration(), stuck_at);
+  EXPECT_GE(s.checkpoint_failures(), 2);
+  EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING);
+  ctx.TryCancel();
+  while (stream->Read(&snap)) {
+  }
+  stream->Finish().IgnoreError();
+}
+
 TEST_F(ServiceTest, UnknownIdsAreNotFound) {
   StartServer();
   const std::string id = "r0-s-0123456789abcdef";
