@@ -89,8 +89,10 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
       if (finished_) return;
       finished_ = true;
     }
-    // A failed upload's temp file goes before the client hears of the failure.
+    // A failed upload's temp file, and the upload's place under the caps, go before the client
+    // hears of the end (a client's next upload must find the place free).
     if (!status.ok()) upload_.reset();
+    slot_.reset();
     Finish(wire::ToGrpcStatus(status));
   }
 
@@ -175,6 +177,7 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   struct Action {
     enum Kind { kNone, kWrite, kFinish } kind = kNone;
     grpc::Status status;
+    std::unique_ptr<CallLimits::Slot> slot;  // Released just before Finish.
   };
 
   SnapshotStream(std::shared_ptr<Session> session, int64_t from, ddm::v1::SnapshotOptions options,
@@ -198,7 +201,7 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   Action FinishLocked(const absl::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (finished_) return {};
     finished_ = true;
-    return {Action::kFinish, wire::ToGrpcStatus(status)};
+    return {Action::kFinish, wire::ToGrpcStatus(status), std::move(slot_)};
   }
 
   // What to do next when no write is in flight.
@@ -227,15 +230,18 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
     return {Action::kWrite, {}};
   }
 
-  void Run(const Action& a) {
+  void Run(Action& a) {
     if (a.kind == Action::kWrite) StartWrite(&message_);
-    if (a.kind == Action::kFinish) Finish(a.status);
+    if (a.kind == Action::kFinish) {
+      a.slot.reset();  // The stream's place under the caps is free before the client hears.
+      Finish(a.status);
+    }
   }
 
   const std::shared_ptr<Session> session_;
   const int64_t from_;
   const ddm::v1::SnapshotOptions options_;
-  const std::unique_ptr<CallLimits::Slot> slot_;  // Released with the stream.
+  std::unique_ptr<CallLimits::Slot> slot_ ABSL_GUARDED_BY(mu_);  // Released at Finish.
   absl::Mutex mu_;
   std::shared_ptr<SnapshotStream> self_ ABSL_GUARDED_BY(mu_);
   uint64_t handle_ ABSL_GUARDED_BY(mu_) = 0;
