@@ -52,6 +52,8 @@ ABSL_FLAG(std::string, truth, "", "Ground-truth label image: report Dice per lab
 ABSL_FLAG(std::vector<std::string>, mesh_format, {}, "Extra final-mesh formats: stl,ply,obj");
 ABSL_FLAG(bool, quiet, false, "No progress output");
 ABSL_FLAG(bool, detach, false, "Ctrl-C leaves the session running (default: cancels it)");
+ABSL_FLAG(double, reconnect_seconds, 300,
+          "When the server goes away mid-run, keep re-attaching for this long, s (0: never)");
 ABSL_FLAG(int64_t, from, 0, "watch: first iteration wanted");
 ABSL_FLAG(std::string, name, "", "Session name");
 // Snapshots.
@@ -359,6 +361,32 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   const ddm::v1::SnapshotOptions so = SnapshotOptionsFromFlags();
   absl::Status st = start ? client.Evolve(session_id, so, on_snapshot)
                           : client.Watch(session_id, from, so, on_snapshot);
+  // The server went away (killed, restarting, draining): its sessions survive on disk, so keep
+  // re-attaching, with a growing pause, until it answers again or the time is up.
+  auto reconnect = [&](absl::Status& status, const std::function<absl::Status()>& again) {
+    const double budget = absl::GetFlag(FLAGS_reconnect_seconds);
+    const auto t_lost = std::chrono::steady_clock::now();
+    double pause = 0.25;
+    for (int attempt = 1; absl::IsUnavailable(status) && !interrupts.interrupted(); ++attempt) {
+      const double lost =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_lost).count();
+      if (lost + pause > budget) break;
+      progress.Say(
+          absl::StrFormat("ddm: the server is unavailable (%s); re-attaching in %.1f s "
+                          "(attempt %d, %.0f s of %.0f s)",
+                          status.message(), pause, attempt, lost, budget));
+      for (double waited = 0; waited < pause && !interrupts.interrupted(); waited += 0.05) {
+        absl::SleepFor(absl::Milliseconds(50));
+      }
+      if (interrupts.interrupted()) break;
+      status = again();
+      pause = std::min(pause * 2, 8.0);
+    }
+  };
+  reconnect(st, [&] {
+    return client.Watch(session_id, last.iteration() > 0 ? last.iteration() + 1 : from, so,
+                        on_snapshot);
+  });
   interrupts.Unfollow();
   progress.Done();
   if (!write_error.ok()) return Fail(write_error);
@@ -372,6 +400,11 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   }
   if (!st.ok()) return Fail(Explain(st));
   auto result = client.GetResult(session_id);
+  absl::Status result_status = result.status();
+  reconnect(result_status, [&] {
+    result = client.GetResult(session_id);
+    return result.status();
+  });
   if (!result.ok()) return Fail(Explain(result.status()));
   RunInfo info;
   info.server = absl::GetFlag(FLAGS_server);

@@ -56,14 +56,15 @@ Outcome Shell(const std::string& cmd, const fs::path& dir) {
 
 class Server {
  public:
-  Server(const fs::path& dir, const std::string& extra = "") {
+  Server(const fs::path& dir, const std::string& extra = "", int port = 0) {
     const fs::path port_file = dir / "port";
     fs::remove(port_file);
     pid_ = fork();
     if (pid_ == 0) {
-      const std::string cmd = absl::StrCat(
-          "exec ", DDM_SERVER_BINARY, " --listen=127.0.0.1:0 --data_dir=", (dir / "data").string(),
-          " --port_file=", port_file.string(), " ", extra, " 2>", (dir / "server.log").string());
+      const std::string cmd =
+          absl::StrCat("exec ", DDM_SERVER_BINARY, " --listen=127.0.0.1:", port,
+                       " --data_dir=", (dir / "data").string(), " --port_file=", port_file.string(),
+                       " ", extra, " 2>", (dir / "server.log").string());
       execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
       _exit(127);
     }
@@ -74,8 +75,15 @@ class Server {
     }
   }
   ~Server() {
-    kill(pid_, SIGTERM);
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  void Kill() {
+    kill(pid_, SIGKILL);
     waitpid(pid_, nullptr, 0);
+    pid_ = -1;
   }
   std::string address() const { return absl::StrCat("127.0.0.1:", port_); }
   int port() const { return port_; }
@@ -288,6 +296,33 @@ TEST_F(CliTest, WatchAfterAKilledClientContinues) {
   ASSERT_TRUE(dice.ok() && dice->size() == 1);
   EXPECT_THAT(Slurp(result_dir / "summary.json"),
               HasSubstr(absl::StrFormat("\"dice\": {\"1\": %.4f}", (*dice)[0].dice)));
+}
+
+// The server is killed mid-run and comes back on the same port: `ddm segment` says so,
+// re-attaches by itself and finishes the run (the session resumes from its checkpoint).
+TEST_F(CliTest, SegmentReattachesWhenTheServerComesBack) {
+  auto server = std::make_unique<Server>(dir_, "--checkpoint_every=5");
+  const int port = server->port();
+  ASSERT_GT(port, 0);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "out";
+  const fs::path err = dir_ / "client.err";
+  const pid_t client = Background(LongSegment(server->address(), input, 150, out), err,
+                                  out / "mesh" / "iter_00012.vtp");
+  server->Kill();
+  absl::SleepFor(absl::Milliseconds(700));  // The client notices and waits.
+  server = std::make_unique<Server>(dir_, "--checkpoint_every=5", port);
+  ASSERT_EQ(server->port(), port);
+  int status = 0;
+  waitpid(client, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << Slurp(err);
+  EXPECT_THAT(Slurp(err), HasSubstr("re-attaching"));
+  const std::string summary = Slurp(out / "summary.json");
+  EXPECT_THAT(summary, HasSubstr("\"iterations\": 150"));
+  EXPECT_THAT(summary, HasSubstr("\"stop_reason\": \"max_iterations\""));
 }
 
 TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
