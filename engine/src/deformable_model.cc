@@ -1,6 +1,7 @@
 // The Delaunay deformable model: initialisation, one iteration (paper §3.2, Fig. 4 a–f),
 // snapshots and validity checks.
 #include "ddm/engine/deformable_model.h"
+#include "ddm/engine/internal/fault_injection.h"
 
 #include <CGAL/Spatial_sort_traits_adapter_3.h>
 #include <CGAL/Triangulation_utils_3.h>
@@ -9,10 +10,12 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <iterator>
 #include <numeric>
+#include <stdexcept>
 #include <unordered_set>
 #include <utility>
 
@@ -87,7 +90,20 @@ absl::Status ValidateOptions(const ModelOptions& o) {
   return absl::OkStatus();
 }
 
+std::atomic<internal::StepStage> g_fail_at{internal::StepStage::kNone};
+
+// Throws at `stage` when a test asked for it (internal/fault_injection.h).
+void MaybeFail(internal::StepStage stage) {
+  if (g_fail_at.load(std::memory_order_relaxed) == stage) {
+    throw std::runtime_error(absl::StrCat("injected fault at stage ", static_cast<int>(stage)));
+  }
+}
+
 }  // namespace
+
+namespace internal {
+void FailStepAtForTesting(StepStage stage) { g_fail_at.store(stage); }
+}  // namespace internal
 
 struct DeformableModel::Impl {
   ModelOptions options;
@@ -117,6 +133,10 @@ struct DeformableModel::Impl {
   std::vector<VertexHandle> useless;
   std::vector<std::pair<Point, CellHandle>> queries;
   std::vector<uint8_t> on_interface;  // By slot.
+  // Reindex's spare buffers (swapped with verts, attributes, mesh).
+  std::vector<VertexHandle> next_verts;
+  std::vector<float> next_attributes;
+  InterfaceMesh next_mesh;
 
   explicit Impl(const ModelOptions& o) : options(o) {
     sizing = o.sizing ? o.sizing : std::make_shared<UniformSizing>(o.edge_length);
@@ -254,8 +274,14 @@ struct DeformableModel::Impl {
 
   // Renumbers slots (frame, then non-frame vertices by id), permutes the attributes (given by
   // the old slot of each vertex) and extracts the interface mesh.
+  // Builds the new mesh, attributes and vertex handles in spare buffers and swaps them in at the
+  // end: until then the current ones are untouched (Step's strong guarantee), and the buffers
+  // keep their capacity from one iteration to the next.
   void Reindex(const std::vector<float>& attributes_by_slot) {
     const int dim = options.attribute_dim;
+    InterfaceMesh& mesh = next_mesh;
+    std::vector<float>& attributes = next_attributes;
+    std::vector<VertexHandle>& verts = next_verts;
     verts.assign(num_frame, VertexHandle());
     std::vector<VertexHandle> others;
     others.reserve(tr.number_of_vertices());
@@ -299,6 +325,10 @@ struct DeformableModel::Impl {
         mesh.triangle_labels.push_back({ln, lc});
       }
     }
+    MaybeFail(internal::StepStage::kInReindex);
+    std::swap(this->mesh, next_mesh);
+    std::swap(this->attributes, next_attributes);
+    std::swap(this->verts, next_verts);
   }
 
   absl::Status Initialize(const std::vector<Vec3>& points,
@@ -412,9 +442,12 @@ struct DeformableModel::Impl {
     }
     const auto t2 = Clock::now();
     // (3) Resample interface edges.
+    const uint64_t next_id_before = next_id;
     resampler.Run(mesh, moved_mesh, attributes, *sizing, options, &next_id, &sample, &counters);
     for (Vec3& p : sample.positions) p = options.domain.Clamp(p);  // Curved splits may bulge.
     const auto t3 = Clock::now();
+    Delaunay next;
+    bool swapped = false;
     try {
       // (4) Ω_{n+1}: the moved cells, without the inverted ones. The old triangulation is
       // discarded after this iteration, so its vertices simply take their moved positions.
@@ -422,20 +455,25 @@ struct DeformableModel::Impl {
         verts[num_frame + i]->set_point(moved[num_frame + i]);
       }
       omega.Build(tr, &counters);
+      MaybeFail(internal::StepStage::kAfterOmega);
       const auto t4 = Clock::now();
       // (5) The Delaunay triangulation of E_{n+1}, labelled by Ω_{n+1} at circumcentres.
-      Delaunay next;
       Triangulate(sample, &next);
+      MaybeFail(internal::StepStage::kAfterDelaunay);
       const auto t5 = Clock::now();
       LabelByMovedDomain(&next);
+      MaybeFail(internal::StepStage::kAfterLabelling);
       const auto t6 = Clock::now();
-      // (6) Remove useless vertices.
+      // (6) Remove useless vertices. The old triangulation stays in `next` (and verts, mesh
+      // and attributes describe it) until the new one is complete.
       tr.swap(next);
-      next.clear();
-      verts.clear();
+      swapped = true;
+      MaybeFail(internal::StepStage::kAfterSwap);
       RemoveUselessVertices();
+      MaybeFail(internal::StepStage::kAfterCleanup);
       const auto t7 = Clock::now();
-      Reindex(sample.attributes);
+      Reindex(sample.attributes);  // Commits mesh, attributes and verts at its very end.
+      next.clear();
       const auto t8 = Clock::now();
       timings.omega = Seconds(t3, t4);
       timings.delaunay = Seconds(t4, t5);
@@ -443,11 +481,14 @@ struct DeformableModel::Impl {
       timings.cleanup = Seconds(t6, t7);
       timings.interface = Seconds(t7, t8);
     } catch (const std::exception& e) {
-      if (!verts.empty()) {  // Still the old triangulation: put its points back.
-        for (size_t i = 0; i < mesh.num_vertices(); ++i) {
-          verts[num_frame + i]->set_point(ToPoint(mesh.positions[i]));
-        }
+      // The strong guarantee: the old triangulation back, its points where they were, the ids
+      // the failed resampling took given back. The model is as before the call.
+      if (swapped) tr.swap(next);
+      next.clear();
+      for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+        verts[num_frame + i]->set_point(ToPoint(mesh.positions[i]));
       }
+      next_id = next_id_before;
       return absl::InternalError(absl::StrCat("iteration ", iteration + 1, ": ", e.what()));
     }
     timings.velocity = Seconds(t0, t1);

@@ -13,6 +13,7 @@ ddm_engine_test(degenerate_input_test)
 ddm_engine_test(validation_test)
 ddm_engine_test(determinism_test)
 ddm_engine_test(checkpoint_test)
+ddm_engine_test(step_guarantee_test)
 target_link_libraries(validation_test PRIVATE GTest::gmock)
 
 # The demo's output parses back with a real VTK reader (Debian's python3-vtk9).
