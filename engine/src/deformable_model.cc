@@ -732,7 +732,9 @@ Snapshot DeformableModel::TakeSnapshot() const {
   s.timings = im.timings;
   s.counters = im.counters;
 
-  // Labels present, densely indexed: nothing below is sized by a label's value.
+  // Labels present, densely indexed: nothing below is sized by a label's value. Every labelled
+  // region meets another label somewhere (the frame cells around the domain are background), so
+  // the interface's facets name every label; the cells need no pass of their own.
   std::vector<int32_t> present;
   {
     std::unordered_set<int32_t> seen;
@@ -742,7 +744,6 @@ Snapshot DeformableModel::TakeSnapshot() const {
       previous = l;
       if (seen.insert(l).second) present.push_back(l);
     };
-    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) note(c->info().label);
     for (const auto& lab : im.mesh.triangle_labels) {
       note(lab[0]);
       note(lab[1]);
@@ -752,11 +753,14 @@ Snapshot DeformableModel::TakeSnapshot() const {
   const size_t num_labels = present.size();
   int32_t last_label = 0;
   size_t last_index = 0;
-  auto index_of = [&](int32_t l) {  // l != 0 and present; consecutive lookups repeat a lot.
+  // The index of label l != 0; num_labels (a sink slot, never reported) for a label that has
+  // cells but no interface, which cannot happen. Consecutive lookups repeat a lot.
+  auto index_of = [&](int32_t l) {
     if (l != last_label) {
       last_label = l;
-      last_index = static_cast<size_t>(std::lower_bound(present.begin(), present.end(), l) -
-                                       present.begin());
+      const auto it = std::lower_bound(present.begin(), present.end(), l);
+      last_index =
+          it != present.end() && *it == l ? static_cast<size_t>(it - present.begin()) : num_labels;
     }
     return last_index;
   };
@@ -774,7 +778,7 @@ Snapshot DeformableModel::TakeSnapshot() const {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];
     return x;
   };
-  std::vector<double> volume(num_labels, 0.0);
+  std::vector<double> volume(num_labels + 1, 0.0);
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
     if (l == 0) continue;
@@ -787,7 +791,7 @@ Snapshot DeformableModel::TakeSnapshot() const {
       if (a != b) parent[std::max(a, b)] = std::min(a, b);
     }
   }
-  std::vector<int> components(num_labels, 0);
+  std::vector<int> components(num_labels + 1, 0);
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
     if (l != 0 && find(c->info().index) == c->info().index) ++components[index_of(l)];
