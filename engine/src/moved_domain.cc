@@ -94,14 +94,40 @@ bool MovedDomain::Contains(CellHandle c, const Point& x) const {
   return c->info().moved > 0 ? inside == 4 : inside == -4;
 }
 
+namespace {
+
+// How deep `x` lies inside the positive cell `c`: its smallest barycentric coordinate (0 on the
+// boundary, 1/4 at the centroid). Used only to break ties between labels, so plain doubles do.
+double Depth(CellHandle c, const Point& x) {
+  const Point* p[4];
+  for (int i = 0; i < 4; ++i) p[i] = &c->vertex(i)->point();
+  auto vol = [](const Point& a, const Point& b, const Point& c, const Point& d) {
+    const double bx = b.x() - a.x(), by = b.y() - a.y(), bz = b.z() - a.z();
+    const double cx = c.x() - a.x(), cy = c.y() - a.y(), cz = c.z() - a.z();
+    const double dx = d.x() - a.x(), dy = d.y() - a.y(), dz = d.z() - a.z();
+    return bx * (cy * dz - cz * dy) - by * (cx * dz - cz * dx) + bz * (cx * dy - cy * dx);
+  };
+  const double total = vol(*p[0], *p[1], *p[2], *p[3]);
+  if (!(total > 0)) return 0;
+  double depth = 1;
+  for (int i = 0; i < 4; ++i) {
+    const Point* q[4] = {p[0], p[1], p[2], p[3]};
+    q[i] = &x;
+    depth = std::min(depth, vol(*q[0], *q[1], *q[2], *q[3]) / total);
+  }
+  return depth;
+}
+
+}  // namespace
+
 int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
                                        StepCounters* counters) const {
-  // Count the positive labelled cells containing x, per label.
-  int32_t best = 0;
-  int best_count = 0;
-  int distinct = 0;
+  // Count the positive labelled cells containing x, per label; the label covering x most often
+  // wins. A tie goes to the label whose cell holds x deepest: a rule of geometry that favours no
+  // label and no side (ties to the smaller label made label 1 win every symmetric collision).
   int32_t labels[8];
   int counts[8];
+  double depths[8];
   int n = 0;
   for (const CellHandle c : candidates) {
     if (c->info().label == 0 || c->info().moved <= 0 || !Contains(c, x)) continue;
@@ -111,19 +137,22 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
     if (k == n) {
       if (n == 8) continue;  // More than eight labels over one point: keep the first eight.
       labels[n] = l;
-      counts[n++] = 0;
-      ++distinct;
+      counts[n] = 0;
+      depths[n++] = -1;
     }
     ++counts[k];
+    depths[k] = std::max(depths[k], Depth(c, x));
   }
+  int best = -1;
   for (int k = 0; k < n; ++k) {
-    if (counts[k] > best_count || (counts[k] == best_count && labels[k] < best)) {
-      best = labels[k];
-      best_count = counts[k];
+    if (best < 0 || counts[k] > counts[best] ||
+        (counts[k] == counts[best] &&
+         (depths[k] > depths[best] || (depths[k] == depths[best] && labels[k] < labels[best])))) {
+      best = k;
     }
   }
-  if (distinct > 1) ++counters->collisions;
-  return best;
+  if (n > 1) ++counters->collisions;
+  return best < 0 ? 0 : labels[best];
 }
 
 int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* counters) {

@@ -17,7 +17,8 @@ namespace ddm::engine::internal {
 // moved cell: a walk through the moved cells finds it. Points inside inverted cells lie in
 // 1 + m positive cells (overlaps, e.g. two objects pushed into each other); they are answered
 // from a grid of the positive labelled cells near inverted ones, with the rule: the label
-// covering x most often, ties to the smaller label. Points on facets are decided by a symbolic
+// covering x most often; ties to the label whose cell holds x deepest (geometry: no label and
+// no side is preferred). Points on facets are decided by a symbolic
 // perturbation (predicates.h), so every answer is exact and deterministic.
 class MovedDomain {
  public:

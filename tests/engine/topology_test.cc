@@ -3,6 +3,7 @@
 #include <map>
 #include <set>
 
+#include "absl/strings/str_cat.h"
 #include "ddm/engine/deformable_model.h"
 #include "ddm/engine/velocity_fields.h"
 #include "gtest/gtest.h"
@@ -32,6 +33,41 @@ TEST(TopologyTest, TwoSpheresDrivenIntoEachOtherMerge) {
   EXPECT_GT(s.counters.removed_vertices + s.counters.merges, 0);
   ExpectWatertight(s);
   EXPECT_TRUE((*model)->IsValid());
+}
+
+// Two equal balls of different labels driven symmetrically into each other: where their moved
+// cells overlap, no label is preferred. Swapping the labels gives the same shapes (with ties to
+// the smaller label, the left ball's volume differed by 0.14 % between the two orders and label 1
+// ended up to 0.6 % larger), and the two volumes stay equal within 0.5 % (what differs is the
+// sampling, not the labels).
+TEST(TopologyTest, EqualBallsCollidingSymmetricallyKeepEqualVolumes) {
+  double left_volume[2], right_volume[2];
+  int run = 0;
+  for (const auto& [left, right] : {std::pair{1, 2}, std::pair{2, 1}}) {
+    SCOPED_TRACE(absl::StrCat("left ", left, ", right ", right));
+    auto model = DeformableModel::FromSpheres(
+        UnitCube(0.02), {{{0.3, 0.5, 0.5}, 0.15, left}, {{0.7, 0.5, 0.5}, 0.15, right}});
+    ASSERT_TRUE(model.ok()) << model.status();
+    const Snapshot s0 = (*model)->TakeSnapshot();
+    const double start_diff = s0.Find(left)->volume - s0.Find(right)->volume;
+    const testing::ConvergingField field(0.5, 1.0);
+    int64_t collisions = 0;
+    for (int i = 0; i < 40; ++i) {  // 0.2 each way: the gap of 0.1, then deep into each other.
+      ASSERT_TRUE((*model)->Step(field, 0.005).ok());
+      collisions += (*model)->TakeSnapshot().counters.collisions;
+    }
+    const Snapshot s = (*model)->TakeSnapshot();
+    const double vl = s.Find(left)->volume, vr = s.Find(right)->volume;
+    EXPECT_GT(collisions, 100);  // They did collide.
+    EXPECT_LT(vl + vr, 0.9 * (s0.Find(left)->volume + s0.Find(right)->volume));  // Squeezed.
+    EXPECT_LT(std::abs((vl - vr) - start_diff), 0.005 * 0.5 * (vl + vr))
+        << "left " << vl << " right " << vr << " (start difference " << start_diff << ")";
+    EXPECT_TRUE((*model)->IsValid());
+    left_volume[run] = vl;
+    right_volume[run++] = vr;
+  }
+  EXPECT_NEAR(left_volume[0], left_volume[1], 1e-4 * left_volume[0]);
+  EXPECT_NEAR(right_volume[0], right_volume[1], 1e-4 * right_volume[0]);
 }
 
 TEST(TopologyTest, PinchedDumbbellSplits) {
