@@ -67,6 +67,29 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (!std::isfinite(o.edge_length) || o.edge_length < 0) {
     return absl::InvalidArgumentError("edge_length must be finite and >= 0");
   }
+  // No edge shorter than 1/10 of a voxel: finer sampling sees nothing more of the image and
+  // only costs memory (an adaptive min_edge of 1e-6 mm filled 14 GB in one iteration; 1/100 of
+  // a voxel still grew a 3 mm seed to millions of vertices).
+  const auto& sp = image.frame.spacing;
+  const double floor = 0.1 * std::min({sp[0], sp[1], sp[2]});
+  auto check_floor = [&](double h, const std::string& field) {
+    if (h > 0 && h < floor) {
+      return absl::InvalidArgumentError(
+          absl::StrFormat("%s (%g mm) must be at least 1/10 of the smallest voxel spacing (%g mm)",
+                          field, h, floor));
+    }
+    return absl::OkStatus();
+  };
+  DDM_RETURN_IF_ERROR(check_floor(o.edge_length, "edge_length"));
+  for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
+    DDM_RETURN_IF_ERROR(check_floor(o.coarse_levels[i], absl::StrCat("coarse_levels[", i, "]")));
+  }
+  for (size_t i = 0; i < o.sizing_regions.size(); ++i) {
+    DDM_RETURN_IF_ERROR(check_floor(o.sizing_regions[i].edge_length,
+                                    absl::StrCat("sizing_regions[", i, "].edge_length")));
+  }
+  if (o.adaptive.enabled)
+    DDM_RETURN_IF_ERROR(check_floor(o.adaptive.min_edge, "adaptive.min_edge"));
   for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
     if (!std::isfinite(o.coarse_levels[i]) || o.coarse_levels[i] <= 0) {
       return absl::InvalidArgumentError(absl::StrCat("coarse_levels[", i, "] must be > 0"));
@@ -164,6 +187,11 @@ double InitialEdgeLength(const SegmentationOptions& o, const ModelOptions& m,
 // kept a thread busy past every deadline.
 absl::Status CheckInitialVertices(const char* what, double area, double h, int64_t max_vertices) {
   const double estimate = area / (std::sqrt(3.0) / 2 * h * h);
+  if (!std::isfinite(estimate)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "%s: the interface (%.3g mm² at an edge length of %.3g mm) gives no usable sampling", what,
+        area, h));
+  }
   if (!(estimate <= static_cast<double>(max_vertices))) {
     return absl::ResourceExhaustedError(absl::StrFormat(
         "%s: the initial interface (%.3g mm² at an edge length of %.3g mm) needs about %.3g "
@@ -225,6 +253,11 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   }
   DDM_RETURN_IF_ERROR(CheckInitialVertices("seeds", area, InitialEdgeLength(options, m, s->levels_),
                                            options.convergence.max_vertices));
+  if (options.adaptive.enabled) {
+    // Adaptive sizing may refine all of the seeds' surface down to min_edge at the last level.
+    DDM_RETURN_IF_ERROR(CheckInitialVertices("adaptive.min_edge", area, options.adaptive.min_edge,
+                                             options.convergence.max_vertices));
+  }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromSpheres(m, clamped));
   DDM_RETURN_IF_ERROR(s->Init(std::move(model)));

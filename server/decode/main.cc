@@ -14,14 +14,19 @@
 #include <string>
 
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_replace.h"
 #include "ddm/volume/format_check.h"
 #include "ddm/volume/volume_io.h"
 #include "decoded_volume.h"
 
 namespace {
 
+// The reason, without the server's file names (the input's temp path says nothing to a client).
+std::string input_path;
 int Fail(int code, const absl::Status& s) {
-  std::fprintf(stderr, "%s\n", std::string(s.message()).c_str());
+  std::string message(s.message());
+  if (!input_path.empty()) message = absl::StrReplaceAll(message, {{input_path, "the upload"}});
+  std::fprintf(stderr, "%s\n", message.c_str());
   return code;
 }
 
@@ -46,6 +51,7 @@ int Run(int argc, char** argv) {
     std::fprintf(stderr, "unknown format %s\n", argv[1]);
     return 1;
   }
+  input_path = argv[2];
   ddm::volume::FormatLimits limits;
   limits.max_dim = max_dim;
   limits.max_voxels = max_voxels;

@@ -270,6 +270,9 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   h.set_sha256(wire::Sha256::Of("something else"));
   expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.sha256");
   h = good;
+  h.mutable_grid()->set_spacing(1, 1e-300);  // Accepted before; then "needs about -nan vertices".
+  expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "spacing[1]");
+  h = good;
   h.mutable_grid()->set_size(0, -3);
   expect(h, payload, grpc::StatusCode::INVALID_ARGUMENT, "header.grid.size[0]");
   h = good;
@@ -670,13 +673,27 @@ TEST_F(ServiceTest, BadSessionParametersNameTheField) {
     const grpc::Status r = create(edit);
     return std::pair{r, absl::ToDoubleSeconds(absl::Now() - t0)};
   };
-  auto [tiny, tiny_s] = timed([](auto* r) { r->mutable_parameters()->set_edge_length(0.002); });
+  st = create([](auto* r) { r->mutable_parameters()->set_edge_length(0.002); });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_THAT(st.error_message(), HasSubstr("edge_length"));
+  auto [tiny, tiny_s] = timed([](auto* r) {
+    r->mutable_parameters()->set_edge_length(0.2);  // 3 mm seed: about 3300 vertices.
+    r->mutable_parameters()->mutable_convergence()->set_max_vertices(1000);
+  });
   EXPECT_EQ(tiny.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << tiny.error_message();
   EXPECT_THAT(tiny.error_message(), HasSubstr("convergence.max_vertices"));
   EXPECT_LT(tiny_s, 5.0);
   auto [huge, huge_s] = timed([](auto* r) { r->mutable_seeds(0)->set_radius(1e6); });
   EXPECT_TRUE(huge.ok()) << huge.error_message();
   EXPECT_LT(huge_s, 5.0);
+  // Adaptive sizing down to 1e-6 mm (it filled 14 GB in one iteration): no edge under 1/10 of
+  // a voxel.
+  st = create([](auto* r) {
+    r->mutable_parameters()->mutable_adaptive()->set_min_edge(1e-6);
+    r->mutable_parameters()->mutable_adaptive()->set_max_edge(1e-6);
+  });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_THAT(st.error_message(), HasSubstr("adaptive.min_edge"));
   EXPECT_EQ(Health(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 

@@ -503,6 +503,18 @@ int NrrdBytesPerVoxel(std::string type) {
   return it == kTypes.end() ? 0 : it->second;
 }
 
+// A carriage return that does not end a line ("\r\n") is refused: readers that end lines at a
+// lone '\r' would see a second line where we see one (a comment hiding a `data file` field).
+absl::Status CheckCarriageReturns(FileFormat f, absl::string_view header) {
+  for (size_t i = header.find('\r'); i != absl::string_view::npos; i = header.find('\r', i + 1)) {
+    if (i + 1 >= header.size() || header[i + 1] != '\n') {
+      return Invalid(f, absl::StrCat("header: a carriage return at byte ", i,
+                                     " does not end a line (only \"\\r\\n\" is allowed)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<FormatInfo> CheckNrrd(File* file, const FormatLimits& limits) {
   constexpr FileFormat f = FileFormat::kNrrd;
   const std::string text = file->Read(0, kMaxTextHeader);
@@ -543,6 +555,11 @@ absl::StatusOr<FormatInfo> CheckNrrd(File* file, const FormatLimits& limits) {
     if (!fields.emplace(key, value).second) {
       return Invalid(f, absl::StrCat("header: field '", Echo(key), "' appears twice"));
     }
+  }
+  if (auto s = CheckCarriageReturns(
+          f, absl::string_view(text).substr(0, data_offset < 0 ? text.size() : data_offset));
+      !s.ok()) {
+    return s;
   }
   FormatInfo info;
   if (fields.count("datafile")) {
@@ -681,7 +698,10 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
     if (absl::StripAsciiWhitespace(line).empty()) continue;
     const size_t eq = line.find('=');
-    if (eq == absl::string_view::npos) {
+    // MetaIO also takes ':' between a key and its value: a line whose key ends at a ':' is
+    // refused, so that every key is read the same way here and there.
+    const size_t colon = line.find(':');
+    if (eq == absl::string_view::npos || (colon != absl::string_view::npos && colon < eq)) {
       return Invalid(f, absl::StrCat("header: line ", line_number, " ('", Echo(line),
                                      "') is not a 'Key = Value' line"));
     }
@@ -695,6 +715,11 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
       data_offset = static_cast<int64_t>(std::min(at, text.size()));
       break;
     }
+  }
+  if (auto s = CheckCarriageReturns(
+          f, absl::string_view(text).substr(0, data_offset < 0 ? text.size() : data_offset));
+      !s.ok()) {
+    return s;
   }
   FormatInfo info;
   auto lookup = [&](const char* key) -> const std::string* {

@@ -56,12 +56,15 @@ absl::Status ImageFrame::Validate(const char* what) const {
       return absl::InvalidArgumentError(
           absl::StrCat(what, ".size[", a, "] must be > 0 (got ", size[a], ")"));
     }
-    if (!std::isfinite(spacing[a]) || spacing[a] <= 0) {
+    // Physical sizes a scanner or microscope can have: 1 nm to 1 km voxels, origins within
+    // 1e9 mm (beyond, the geometry's arithmetic loses its meaning).
+    if (!std::isfinite(spacing[a]) || !(spacing[a] >= 1e-6 && spacing[a] <= 1e6)) {
       return absl::InvalidArgumentError(
-          absl::StrCat(what, ".spacing[", a, "] must be > 0 (got ", spacing[a], ")"));
+          absl::StrCat(what, ".spacing[", a, "] must be in [1e-6, 1e6] mm (got ", spacing[a], ")"));
     }
-    if (!std::isfinite(origin[a])) {
-      return absl::InvalidArgumentError(absl::StrCat(what, ".origin[", a, "] must be finite"));
+    if (!std::isfinite(origin[a]) || std::fabs(origin[a]) > 1e9) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(what, ".origin[", a, "] must be finite, within 1e9 mm"));
     }
   }
   const auto& d = direction;

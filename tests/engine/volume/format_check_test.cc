@@ -140,6 +140,41 @@ TEST(FormatCheckTest, MetaImageNamingAnotherFileIsRefused) {
   ExpectInvalid(Check(skip, FileFormat::kMetaImage), "HeaderSize");
 }
 
+// Found by a hostile-tenant test: readers that end a line at a lone '\r' (NRRD) or take ':'
+// for '=' (MetaImage) saw a data file where the check saw a comment or nothing.
+TEST(FormatCheckTest, LineEndingsAndSeparatorsCannotHideADataFile) {
+  const std::string secret = Write("secret.txt", "SECRET-CONTENT\n");
+  const std::string nrrd = "NRRD0004\n# c\rdata file: " + secret +
+                           "\ntype: uchar\ndimension: 3\nsizes: 1 1 1\nencoding: raw\n"
+                           "byte skip: 3\n\n" +
+                           std::string(64, '\0');
+  const std::string nrrd_path = Write("cr.nrrd", nrrd);
+  ExpectInvalid(Check(nrrd_path, FileFormat::kNrrd), "carriage return");
+  ExpectInvalid(ReadVolume(nrrd_path).status(), "carriage return");
+  const std::string base =
+      "ObjectType = Image\nNDims = 3\nDimSize = 1 1 1\n"
+      "ElementType = MET_UCHAR\nBinaryData = True\n";
+  for (const std::string& line :
+       {"ElementDataFile: " + secret + "%.0d 0 = 1\n", std::string("ElementDataFile: LIST =\n"),
+        "ElementDataFile: " + secret + "%.0d 0 0 1 =\n"}) {
+    const std::string mha_path =
+        Write("colon.mha", base + line + "ElementDataFile = LOCAL\n" + std::string(64, '\0'));
+    ExpectInvalid(Check(mha_path, FileFormat::kMetaImage), "is not a 'Key = Value' line");
+    ExpectInvalid(ReadVolume(mha_path).status(), "is not a 'Key = Value' line");
+  }
+  // CR LF line ends stay fine.
+  std::string crlf = Slurp(Written("crlf.nrrd"));
+  const size_t end = crlf.find("\n\n");
+  std::string header = crlf.substr(0, end);
+  std::string fixed;
+  for (char c : header) {
+    if (c == '\n') fixed += '\r';
+    fixed += c;
+  }
+  crlf = fixed + "\r\n\r\n" + crlf.substr(end + 2);
+  EXPECT_TRUE(Check(Write("crlf.nrrd", crlf), FileFormat::kNrrd).ok());
+}
+
 TEST(FormatCheckTest, TwoFileNiftiIsRefused) {
   std::string bytes = Slurp(Written("pair.nii"));
   std::memcpy(bytes.data() + 344, "ni1\0", 4);
