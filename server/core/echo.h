@@ -21,6 +21,14 @@ inline std::string Echo(absl::string_view s) {
   return out;
 }
 
+// Whether a client's name has control characters (terminal escapes, newlines in logs).
+inline bool HasControlCharacters(absl::string_view s) {
+  for (const char c : s) {
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return true;
+  }
+  return false;
+}
+
 }  // namespace ddm::server
 
 #endif  // DDM_SERVER_CORE_ECHO_H_

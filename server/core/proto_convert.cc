@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/mesh_decimation.h"
+#include "echo.h"
 
 namespace ddm::server {
 namespace {
@@ -134,6 +135,9 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
                                             const ServerLimits& limits) {
   SessionSpec spec;
   spec.request = request;
+  if (HasControlCharacters(request.name())) {
+    return InvalidArgumentError("name: control characters are not allowed");
+  }
   if (request.name().size() > kMaxNameBytes) {
     return InvalidArgumentError(
         StrCat("name: ", request.name().size(), " bytes, at most ", kMaxNameBytes));

@@ -351,6 +351,9 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     return absl::InvalidArgumentError(
         absl::StrCat("header.sha256 must be 32 bytes (got ", header.sha256().size(), ")"));
   }
+  if (HasControlCharacters(header.name())) {
+    return absl::InvalidArgumentError("header.name: control characters are not allowed");
+  }
   if (header.name().size() > kMaxNameBytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("header.name: ", header.name().size(), " bytes, at most ", kMaxNameBytes));

@@ -319,6 +319,11 @@ TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
     auto spec = SpecFromRequest(req, options_.limits);
     EXPECT_EQ(spec.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(spec.status().message(), HasSubstr("name"));
+    req.set_name(std::string("\x1b[31m../etc\n", 12));
+    EXPECT_THAT(SpecFromRequest(req, options_.limits).status().message(),
+                HasSubstr("control characters"));
+    h.set_name("ok\r\nforged log line");
+    EXPECT_THAT(begin(h).status().message(), HasSubstr("control characters"));
   }
   // One volume fits; the second exceeds the storage limit.
   EXPECT_FALSE(Upload(*m, v).empty());
