@@ -13,6 +13,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/engine/status_macros.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
 #include "decoder.h"
@@ -514,14 +515,20 @@ std::vector<ddm::v1::Volume> VolumeStore::List(const std::string& owner) const {
   return out;
 }
 
-absl::StatusOr<ddm::v1::Volume> VolumeStore::Get(const std::string& owner,
-                                                 const std::string& id) const {
-  absl::MutexLock lock(&mu_);
+absl::StatusOr<VolumeStore::VolumeMap::const_iterator> VolumeStore::FindLocked(
+    const std::string& owner, const std::string& id) const {
   if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
   auto it = volumes_.find(id);
   if (it == volumes_.end() || it->second.owner() != owner) {
     return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
   }
+  return it;
+}
+
+absl::StatusOr<ddm::v1::Volume> VolumeStore::Get(const std::string& owner,
+                                                 const std::string& id) const {
+  absl::MutexLock lock(&mu_);
+  DDM_ASSIGN_OR_RETURN(auto it, FindLocked(owner, id));
   return it->second.volume();
 }
 
@@ -530,11 +537,7 @@ absl::StatusOr<std::shared_ptr<const volume::Volume>> VolumeStore::Load(const st
   ddm::storage::v1::StoredVolume stored;
   {
     absl::MutexLock lock(&mu_);
-    if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
-    auto it = volumes_.find(id);
-    if (it == volumes_.end() || it->second.owner() != owner) {
-      return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
-    }
+    DDM_ASSIGN_OR_RETURN(auto it, FindLocked(owner, id));
     if (auto l = loaded_[id].lock()) return l;
     stored = it->second;
   }
@@ -558,11 +561,7 @@ VolumePin::~VolumePin() {
 absl::StatusOr<std::shared_ptr<const VolumePin>> VolumeStore::Pin(const std::string& owner,
                                                                   const std::string& id) {
   absl::MutexLock lock(&mu_);
-  if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
-  auto it = volumes_.find(id);
-  if (it == volumes_.end() || it->second.owner() != owner) {
-    return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
-  }
+  DDM_ASSIGN_OR_RETURN(auto it, FindLocked(owner, id));
   absl::MutexLock pins(&pins_->mu);
   ++pins_->by_id[id];
   return std::shared_ptr<const VolumePin>(new VolumePin(pins_, id));
@@ -572,11 +571,7 @@ absl::Status VolumeStore::Delete(const std::string& owner, const std::string& id
   int64_t bytes = 0;
   {
     absl::MutexLock lock(&mu_);
-    if (id.empty()) return absl::InvalidArgumentError("volume_id is required");
-    auto it = volumes_.find(id);
-    if (it == volumes_.end() || it->second.owner() != owner) {
-      return absl::NotFoundError(absl::StrCat("volume ", Echo(id), " not found"));
-    }
+    DDM_ASSIGN_OR_RETURN(auto it, FindLocked(owner, id));
     absl::MutexLock pins(&pins_->mu);
     if (pins_->by_id.count(id) != 0) {
       return absl::FailedPreconditionError(

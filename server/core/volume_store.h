@@ -117,7 +117,12 @@ class VolumeStore {
   const ServerLimits limits_;
   const DecoderOptions decoder_;
   mutable absl::Mutex mu_;
-  std::map<std::string, ddm::storage::v1::StoredVolume> volumes_ ABSL_GUARDED_BY(mu_);
+  using VolumeMap = std::map<std::string, ddm::storage::v1::StoredVolume>;
+  // The owner's volume `id`: INVALID_ARGUMENT when empty, NOT_FOUND when unknown or another's.
+  absl::StatusOr<VolumeMap::const_iterator> FindLocked(const std::string& owner,
+                                                       const std::string& id) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  VolumeMap volumes_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, std::weak_ptr<const volume::Volume>> loaded_ ABSL_GUARDED_BY(mu_);
   const std::shared_ptr<VolumePin::Counts> pins_ = std::make_shared<VolumePin::Counts>();
   // The last decoded uploads, kept for the CreateSession that usually follows.

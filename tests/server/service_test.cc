@@ -81,6 +81,30 @@ class ServiceTest : public ::testing::Test {
   std::filesystem::path dir_;
   ServerOptions options_;
   std::unique_ptr<DdmServer> server_;
+  // Starts the server with TLS (a fresh self-signed certificate) and `tokens` as its tokens
+  // file; TlsStub(token) then talks to it with that bearer token (none when empty).
+  void StartWithTlsAndTokens(const std::string& tokens) {
+    cert_ = MakeCertificate(dir_.string());
+    ASSERT_FALSE(cert_.cert_pem.empty()) << "openssl could not make a test certificate";
+    tokens_file_ = (dir_ / "tokens").string();
+    ASSERT_TRUE(AtomicWriteFile(tokens_file_, tokens).ok());
+    options_.tls_cert_file = cert_.cert_file;
+    options_.tls_key_file = cert_.key_file;
+    options_.tokens_file = tokens_file_;
+    StartServer();
+  }
+  std::unique_ptr<ddm::v1::SegmentationService::Stub> TlsStub(const std::string& token) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = cert_.cert_pem;
+    auto creds = grpc::SslCredentials(ssl);
+    if (!token.empty()) {
+      creds = grpc::CompositeChannelCredentials(creds, grpc::AccessTokenCredentials(token));
+    }
+    return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
+        absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
+  }
+  TestCertificate cert_;
+  std::string tokens_file_;
   // The server's health as a client sees it.
   grpc::health::v1::HealthCheckResponse::ServingStatus Health() {
     auto health = grpc::health::v1::Health::NewStub(grpc::CreateChannel(
@@ -938,27 +962,9 @@ TEST_F(ServiceTest, SnapshotOfTwoHundredThousandVerticesIsDelivered) {
 
 // TLS with bearer tokens: each token sees only its own volumes and sessions.
 TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
-  const TestCertificate cert = MakeCertificate(dir_.string());
-  ASSERT_FALSE(cert.cert_pem.empty()) << "openssl could not make a test certificate";
-  const std::string tokens = (dir_ / "tokens").string();
-  ASSERT_TRUE(AtomicWriteFile(tokens,
-                              "# test tokens\nalice-token-0123456789 alice\n"
-                              "bob-token-0123456789abc bob\n")
-                  .ok());
-  options_.tls_cert_file = cert.cert_file;
-  options_.tls_key_file = cert.key_file;
-  options_.tokens_file = tokens;
-  StartServer();
-  auto stub_for = [&](const std::string& token) {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = cert.cert_pem;
-    auto creds = grpc::SslCredentials(ssl);
-    if (!token.empty()) {
-      creds = grpc::CompositeChannelCredentials(creds, grpc::AccessTokenCredentials(token));
-    }
-    return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
-        absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
-  };
+  StartWithTlsAndTokens(
+      "# test tokens\nalice-token-0123456789 alice\nbob-token-0123456789abc bob\n");
+  auto stub_for = [&](const std::string& token) { return TlsStub(token); };
   auto alice = stub_for("alice-token-0123456789");
   auto bob = stub_for("bob-token-0123456789abc");
   auto up = UploadRaw(*alice, SpherePhantom(24).image);
@@ -1037,25 +1043,9 @@ TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
 // as SIGHUP does) locks that token out without handing its data to anyone; a new token for the
 // same owner id gets it back; running sessions are untouched.
 TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
-  const TestCertificate cert = MakeCertificate(dir_.string());
-  ASSERT_FALSE(cert.cert_pem.empty());
-  const std::string tokens = (dir_ / "tokens").string();
-  ASSERT_TRUE(AtomicWriteFile(tokens,
-                              "alice-token-0123456789 alice Alice A.\n"
-                              "bob-token-0123456789abc bob\n")
-                  .ok());
-  options_.tls_cert_file = cert.cert_file;
-  options_.tls_key_file = cert.key_file;
-  options_.tokens_file = tokens;
-  StartServer();
-  auto stub_for = [&](const std::string& token) {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = cert.cert_pem;
-    auto creds = grpc::CompositeChannelCredentials(grpc::SslCredentials(ssl),
-                                                   grpc::AccessTokenCredentials(token));
-    return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
-        absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
-  };
+  StartWithTlsAndTokens("alice-token-0123456789 alice Alice A.\nbob-token-0123456789abc bob\n");
+  const std::string& tokens = tokens_file_;
+  auto stub_for = [&](const std::string& token) { return TlsStub(token); };
   auto count = [](ddm::v1::SegmentationService::Stub& stub, int* volumes, int* sessions) {
     grpc::ClientContext c1, c2;
     ddm::v1::ListVolumesResponse v;
