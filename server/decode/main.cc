@@ -26,6 +26,12 @@ std::string input_path;
 int Fail(int code, const absl::Status& s) {
   std::string message(s.message());
   if (!input_path.empty()) message = absl::StrReplaceAll(message, {{input_path, "the upload"}});
+  // ITK names its objects by address ("NiftiImageIO(0x5646d1a92710)"): not for clients.
+  for (size_t at = message.find("(0x"); at != std::string::npos; at = message.find("(0x", at)) {
+    const size_t end = message.find(')', at);
+    if (end == std::string::npos) break;
+    message.erase(at, end + 1 - at);
+  }
   std::fprintf(stderr, "%s\n", message.c_str());
   return code;
 }

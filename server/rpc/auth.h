@@ -26,6 +26,13 @@ class TokenTable {
 
   bool enabled() const { return !tokens_.empty(); }
   int size() const { return static_cast<int>(tokens_.size()); }
+  // Whether some entry has this owner id.
+  bool HasOwner(const std::string& owner) const {
+    for (const auto& [token, id] : tokens_) {
+      if (id == owner) return true;
+    }
+    return false;
+  }
   // The caller's owner id; UNAUTHENTICATED when tokens are on and the metadata is missing,
   // malformed or unknown.
   absl::StatusOr<std::string> Authenticate(const grpc::CallbackServerContext& context) const;

@@ -66,7 +66,7 @@ absl::StatusOr<std::unique_ptr<CallLimits::Slot>> CallLimits::AcquireUpload(
 }
 
 absl::StatusOr<std::unique_ptr<CallLimits::Slot>> CallLimits::AcquireStream(
-    const std::string& owner, const std::string& session_id) {
+    const std::string& owner, const std::string& session_id, grpc::CallbackServerContext* context) {
   absl::MutexLock lock(&mu_);
   if (streams_ >= options_.max_streams) {
     return absl::ResourceExhaustedError(absl::StrCat("the server has its maximum of ",
@@ -88,7 +88,30 @@ absl::StatusOr<std::unique_ptr<CallLimits::Slot>> CallLimits::AcquireStream(
   ++streams_;
   ++mine;
   ++of_session;
-  return std::unique_ptr<Slot>(new Slot(this, kStream, owner, session_id, nullptr));
+  auto slot = std::unique_ptr<Slot>(new Slot(this, kStream, owner, session_id, context));
+  active_streams_[slot.get()] = true;
+  return slot;
+}
+
+int CallLimits::CancelOwners(const std::function<bool(const std::string& owner)>& keep) {
+  absl::MutexLock lock(&mu_);
+  int n = 0;
+  // A slot is released (under mu_) before its call's reactor goes: each context is alive here.
+  for (const auto* calls : {&active_uploads_}) {
+    for (const auto& [slot, last] : *calls) {
+      if (slot->context_ != nullptr && !keep(slot->owner_)) {
+        slot->context_->TryCancel();
+        ++n;
+      }
+    }
+  }
+  for (const auto& [slot, unused] : active_streams_) {
+    if (slot->context_ != nullptr && !keep(slot->owner_)) {
+      slot->context_->TryCancel();
+      ++n;
+    }
+  }
+  return n;
 }
 
 void CallLimits::Release(const Slot& slot) {
@@ -104,6 +127,7 @@ void CallLimits::Release(const Slot& slot) {
     --streams_;
     drop(streams_by_owner_, slot.owner_);
     drop(streams_by_session_, slot.session_);
+    active_streams_.erase(&slot);
   }
 }
 

@@ -6,6 +6,7 @@
 
 #include <grpcpp/server_context.h>
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -62,7 +63,11 @@ class CallLimits {
   absl::StatusOr<std::unique_ptr<Slot>> AcquireUpload(const std::string& owner,
                                                       grpc::CallbackServerContext* context);
   absl::StatusOr<std::unique_ptr<Slot>> AcquireStream(const std::string& owner,
-                                                      const std::string& session_id);
+                                                      const std::string& session_id,
+                                                      grpc::CallbackServerContext* context);
+  // Cancels the open uploads and streams of every owner for which `keep` is false (a tokens
+  // reload that revoked them). Returns how many calls were cancelled.
+  int CancelOwners(const std::function<bool(const std::string& owner)>& keep);
 
  private:
   void Release(const Slot& slot);
@@ -76,6 +81,7 @@ class CallLimits {
   std::map<std::string, int> streams_by_owner_ ABSL_GUARDED_BY(mu_);
   std::map<std::string, int> streams_by_session_ ABSL_GUARDED_BY(mu_);
   std::map<const Slot*, absl::Time> active_uploads_ ABSL_GUARDED_BY(mu_);  // Last activity.
+  std::map<const Slot*, bool> active_streams_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::thread watchdog_;
 };

@@ -165,7 +165,11 @@ absl::StatusOr<int> DdmServer::ReloadTokens() {
   auto t = TokenTable::Load(options_.tokens_file);
   if (!t.ok()) return t.status();
   const int n = t->size();
-  service_->SetTokens(*std::move(t));
+  const int cancelled = service_->SetTokens(*std::move(t));
+  if (cancelled > 0) {
+    std::fprintf(stderr, "ddm-server: tokens reloaded: %d open calls of revoked tokens cancelled\n",
+                 cancelled);
+  }
   return n;
 }
 

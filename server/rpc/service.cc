@@ -26,6 +26,10 @@ class FailedWriter final : public grpc::ServerWriteReactor<T> {
 
 // ---------------------------------------------------------------------------------------------
 // UploadVolume: header, then chunks to a temp file; commit (decode, store) on the executor.
+
+// A chunk at least this large counts as upload activity for the idle watchdog, bytes.
+constexpr size_t kMinActiveChunkBytes = 64 << 10;
+
 class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest> {
  public:
   UploadReactor(grpc::CallbackServerContext* context, SessionManager* manager, std::string owner,
@@ -41,7 +45,13 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
   }
 
   void OnReadDone(bool ok) override {
-    if (ok) slot_->Touch();
+    // Activity is the header or a real chunk: empty or tiny chunks trickled in would otherwise
+    // hold an upload slot and its storage reservation for ever. (Only the last chunk of an
+    // upload may be small, and the end of the stream follows it.)
+    if (ok && (request_.part_case() != ddm::v1::UploadVolumeRequest::kChunk ||
+               request_.chunk().size() >= kMinActiveChunkBytes)) {
+      slot_->Touch();
+    }
     if (!ok) {
       if (context_->IsCancelled()) return FinishOnce(absl::CancelledError("upload cancelled"));
       if (upload_ == nullptr) {
@@ -323,10 +333,17 @@ SegmentationServiceImpl::SegmentationServiceImpl(TokenTable tokens, int executor
       executor_(executor_threads),
       call_limits_(call_limits) {}
 
-void SegmentationServiceImpl::SetTokens(TokenTable tokens) {
+int SegmentationServiceImpl::SetTokens(TokenTable tokens) {
   auto table = std::make_shared<const TokenTable>(std::move(tokens));
-  absl::MutexLock lock(&tokens_mu_);
-  tokens_ = std::move(table);
+  {
+    absl::MutexLock lock(&tokens_mu_);
+    tokens_ = table;
+  }
+  if (!table->enabled()) return 0;
+  // Calls already open for an owner the new table no longer has are cancelled: a revoked token
+  // must not finish its upload or keep watching.
+  return call_limits_.CancelOwners(
+      [&](const std::string& owner) { return table->HasOwner(owner); });
 }
 
 SegmentationServiceImpl::~SegmentationServiceImpl() = default;
@@ -427,7 +444,7 @@ grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::Stream(
   }
   auto session = m->Find(*owner, session_id);
   if (!session.ok()) return new FailedWriter<Snapshot>(session.status());
-  auto slot = call_limits_.AcquireStream(*owner, session_id);
+  auto slot = call_limits_.AcquireStream(*owner, session_id, context);
   if (!slot.ok()) return new FailedWriter<Snapshot>(slot.status());
   return SnapshotStream::Start(*std::move(session), from_iteration, options, *std::move(slot));
 }

@@ -26,8 +26,9 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
 
   // Calls answer UNAVAILABLE until a manager is set (the server recovers it after listening).
   void set_manager(SessionManager* manager) { manager_.store(manager); }
-  // Replaces the token table (SIGHUP): calls already authenticated go on; sessions are untouched.
-  void SetTokens(TokenTable tokens);
+  // Replaces the token table (SIGHUP); open uploads and streams of owners it no longer has are
+  // cancelled (returns how many); sessions are untouched.
+  int SetTokens(TokenTable tokens);
 
   grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* UploadVolume(
       grpc::CallbackServerContext* context, ddm::v1::Volume* response) override;

@@ -480,6 +480,21 @@ TEST_F(ServiceTest, ConcurrentUploadsStreamsAndIdleUploadsAreCapped) {
     absl::SleepFor(absl::Milliseconds(50));
   }
   EXPECT_TRUE(again.ok()) << again.error_message();
+  {  // Trickling empty or 1-byte chunks is not activity (it held a slot for ever).
+    grpc::ClientContext ctx;
+    ddm::v1::Volume unused;
+    auto trickle = stub_->UploadVolume(&ctx, &unused);
+    ASSERT_TRUE(trickle->Write(header));
+    ddm::v1::UploadVolumeRequest tiny;
+    int writes = 0;
+    for (; writes < 40; ++writes) {  // 40 × 0.25 s: five times the idle limit.
+      tiny.set_chunk(writes % 2 ? std::string(1, 'x') : std::string());
+      if (!trickle->Write(tiny)) break;
+      absl::SleepFor(absl::Milliseconds(250));
+    }
+    EXPECT_LT(writes, 40) << "the trickling upload was never cancelled";
+    EXPECT_EQ(trickle->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
   // Streams per session.
   const std::string id = NewSession(24, nullptr, [](auto* r) { NeverConverges(r, 5000); });
   std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
@@ -1043,6 +1058,7 @@ TEST_F(ServiceTest, TokensIsolateOwnersOverTls) {
 // as SIGHUP does) locks that token out without handing its data to anyone; a new token for the
 // same owner id gets it back; running sessions are untouched.
 TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
+  options_.calls.max_uploads_per_owner = 1;
   StartWithTlsAndTokens("alice-token-0123456789 alice Alice A.\nbob-token-0123456789abc bob\n");
   const std::string& tokens = tokens_file_;
   auto stub_for = [&](const std::string& token) { return TlsStub(token); };
@@ -1073,6 +1089,21 @@ TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
   auto stream = alice->Evolve(&evolve_ctx, e);
   ddm::v1::Snapshot first;
   ASSERT_TRUE(stream->Read(&first));
+  // An upload of Alice's in progress (header sent, more to come).
+  const volume::Volume small = SpherePhantom(16).image;
+  const std::string small_payload = Int16Payload(small);
+  grpc::ClientContext upload_ctx;
+  ddm::v1::Volume uploaded;
+  auto open_upload = alice->UploadVolume(&upload_ctx, &uploaded);
+  ddm::v1::UploadVolumeRequest header_msg;
+  *header_msg.mutable_header() = RawHeader(small.frame, ddm::v1::PIXEL_TYPE_INT16, small_payload);
+  ASSERT_TRUE(open_upload->Write(header_msg));
+  int extra_volumes = 0;  // Until the server holds it, other uploads of Alice's succeed.
+  for (int i = 0; i < 200; ++i) {
+    if (!UploadRaw(*alice, small).status.ok()) break;  // Now it does: one upload per owner.
+    ++extra_volumes;
+    absl::SleepFor(absl::Milliseconds(10));
+  }
   // Alice's line is revoked; a new line takes its place (the old tokens-by-line-number scheme
   // gave the newcomer Alice's data).
   ASSERT_TRUE(AtomicWriteFile(tokens,
@@ -1082,6 +1113,10 @@ TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
   auto n = server_->ReloadTokens();
   ASSERT_TRUE(n.ok()) << n.status();
   EXPECT_EQ(*n, 2);
+  ddm::v1::UploadVolumeRequest rest;
+  rest.set_chunk(small_payload);
+  open_upload->Write(rest);  // Too late: the call is cancelled.
+  open_upload->WritesDone();
   int volumes = -1, sessions = -1;
   EXPECT_EQ(count(*alice, &volumes, &sessions).error_code(), grpc::StatusCode::UNAUTHENTICATED);
   for (const char* other : {"carol-token-0123456789", "bob-token-0123456789abc"}) {
@@ -1090,14 +1125,14 @@ TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
     EXPECT_EQ(volumes, 0) << other;
     EXPECT_EQ(sessions, 0) << other;
   }
-  // The stream that was already open goes on: the session kept running.
+  // Calls that were open for the revoked token are cancelled: its stream ends, its upload in
+  // progress cannot be finished (a second hostile-tenant run completed one after revocation).
   ddm::v1::Snapshot later;
-  ASSERT_TRUE(stream->Read(&later));
-  EXPECT_GT(later.iteration(), first.iteration());
-  evolve_ctx.TryCancel();
   while (stream->Read(&later)) {
   }
-  stream->Finish().IgnoreError();
+  EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  const grpc::Status revoked_upload = open_upload->Finish();
+  EXPECT_NE(revoked_upload.error_code(), grpc::StatusCode::OK) << "stored after revocation";
   // A bad file keeps the tokens in force.
   ASSERT_TRUE(AtomicWriteFile(tokens, "short alice\n").ok());
   EXPECT_EQ(server_->ReloadTokens().status().code(), absl::StatusCode::kInvalidArgument);
@@ -1108,7 +1143,7 @@ TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
   ASSERT_TRUE(server_->ReloadTokens().ok());
   auto alice2 = stub_for("alice-new-token-0123456");
   ASSERT_TRUE(count(*alice2, &volumes, &sessions).ok());
-  EXPECT_EQ(volumes, 1);
+  EXPECT_EQ(volumes, 1 + extra_volumes);
   EXPECT_EQ(sessions, 1);
   EXPECT_EQ(Get(id, alice2.get()).state(), ddm::v1::SESSION_STATE_RUNNING);
 }
