@@ -77,6 +77,61 @@ class File {
   int64_t size_ = 0;
 };
 
+// Scans float voxels as their bytes stream by: ITK turns NaN into 0 on some paths, so
+// non-finite values are found in the file's own bytes. No-op for integer types.
+class FiniteScan {
+ public:
+  FiniteScan() = default;
+  FiniteScan(int bytes_per_voxel, bool is_float, bool swap)
+      : bpv_(is_float ? bytes_per_voxel : 0), swap_(swap) {}
+  void Feed(const char* data, size_t n) {
+    if (bpv_ == 0 || bad_ >= 0) return;
+    for (size_t i = 0; i < n; ++i) {
+      carry_[have_++] = data[i];
+      if (have_ < bpv_) continue;
+      have_ = 0;
+      if (swap_) std::reverse(carry_, carry_ + bpv_);
+      bool finite;
+      if (bpv_ == 4) {
+        float v;
+        std::memcpy(&v, carry_, 4);
+        finite = std::isfinite(v);
+      } else {
+        double v;
+        std::memcpy(&v, carry_, 8);
+        finite = std::isfinite(v);
+      }
+      if (!finite) {
+        bad_ = index_;
+        return;
+      }
+      ++index_;
+    }
+  }
+  absl::Status Result(FileFormat f) const {
+    if (bad_ < 0) return absl::OkStatus();
+    return Invalid(f, absl::StrCat("data: voxel ", bad_, " is not finite (NaN or infinite)"));
+  }
+
+ private:
+  int bpv_ = 0;
+  bool swap_ = false;
+  char carry_[8];
+  int have_ = 0;
+  int64_t index_ = 0;
+  int64_t bad_ = -1;
+};
+
+// Feeds `n` bytes of a file from `offset` to the scan.
+void ScanFileBytes(File* file, int64_t offset, int64_t n, FiniteScan* scan) {
+  constexpr int64_t kBlock = 1 << 20;
+  for (int64_t at = 0; at < n; at += kBlock) {
+    const std::string block = file->Read(offset + at, std::min(kBlock, n - at));
+    scan->Feed(block.data(), block.size());
+    if (static_cast<int64_t>(block.size()) < std::min(kBlock, n - at)) break;
+  }
+}
+
 // The decompressed bytes of a zlib or gzip stream that starts at `offset` in a file.
 class Inflater {
  public:
@@ -97,7 +152,8 @@ class Inflater {
   }
   // Decompresses up to `n` more bytes, appended to `out` (or counted only, when null). Returns
   // how many; fewer than `n` means the stream (or the file) ended.
-  absl::StatusOr<int64_t> Read(int64_t n, std::string* out, FileFormat f) {
+  absl::StatusOr<int64_t> Read(int64_t n, std::string* out, FileFormat f,
+                               FiniteScan* scan = nullptr) {
     if (!ok_) return absl::InternalError("zlib: inflateInit2 failed");
     int64_t done = 0;
     std::vector<unsigned char> buf(256 << 10);
@@ -116,6 +172,7 @@ class Inflater {
       const int rc = inflate(&zs_, Z_NO_FLUSH);
       const int64_t produced = want - zs_.avail_out;
       if (out != nullptr) out->append(reinterpret_cast<const char*>(buf.data()), produced);
+      if (scan != nullptr) scan->Feed(reinterpret_cast<const char*>(buf.data()), produced);
       done += produced;
       if (rc == Z_STREAM_END) {
         ended_ = true;
@@ -179,11 +236,15 @@ absl::Status CheckDataBytes(FileFormat f, int64_t available, int64_t needed) {
 
 // Counts the decompressed bytes from `offset` (at most `needed`).
 absl::Status CheckCompressedData(FileFormat f, File* file, int64_t offset, int64_t skip,
-                                 int64_t needed) {
+                                 int64_t needed, FiniteScan scan) {
   Inflater z(file, offset);
-  auto got = z.Read(skip + needed, nullptr, f);
+  auto skipped = z.Read(skip, nullptr, f);
+  if (!skipped.ok()) return skipped.status();
+  if (*skipped < skip) return CheckDataBytes(f, 0, needed);
+  auto got = z.Read(needed, nullptr, f, &scan);
   if (!got.ok()) return got.status();
-  if (auto s = CheckDataBytes(f, *got - skip, needed); !s.ok()) return s;
+  if (auto s = CheckDataBytes(f, *got, needed); !s.ok()) return s;
+  if (auto s = scan.Result(f); !s.ok()) return s;
   return z.Finish(f);
 }
 
@@ -383,6 +444,7 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
   const bool has_ext = hdr.size() >= ext_at + 4 && hdr[ext_at] != 0;
   std::string region;  // Bytes [0, vox_offset) when there are extensions.
   int64_t available = 0;
+  FiniteScan scan(bpv, datatype == 16 || datatype == 64, swap);
   if (gz) {
     info.compressed = true;
     const int64_t have = static_cast<int64_t>(hdr.size());  // Inflated so far.
@@ -391,19 +453,22 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
       auto got = z->Read(offset - have, has_ext ? &region : nullptr, f);
       if (!got.ok()) return got.status();
       if (*got < offset - have) return CheckDataBytes(f, 0, info.data_bytes);
-      auto data = z->Read(info.data_bytes, nullptr, f);
+      auto data = z->Read(info.data_bytes, nullptr, f, &scan);
       if (!data.ok()) return data.status();
       available = *data;
     } else {
       if (has_ext) region = hdr.substr(0, static_cast<size_t>(offset));
-      const int64_t already = have - offset;  // Voxel bytes inflated with the header.
-      auto data = z->Read(std::max<int64_t>(0, info.data_bytes - already), nullptr, f);
+      const int64_t already =
+          std::min(have - offset, info.data_bytes);  // Inflated with the header.
+      scan.Feed(hdr.data() + offset, static_cast<size_t>(already));
+      auto data = z->Read(std::max<int64_t>(0, info.data_bytes - already), nullptr, f, &scan);
       if (!data.ok()) return data.status();
       available = already + *data;
     }
   } else {
     if (has_ext) region = file->Read(0, offset);
     available = file->size() - offset;
+    ScanFileBytes(file, offset, std::min(available, info.data_bytes), &scan);
   }
   if (gz && available >= info.data_bytes) {
     if (auto s = z->Finish(f); !s.ok()) return s;
@@ -422,6 +487,7 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
     }
   }
   if (auto s = CheckDataBytes(f, available, info.data_bytes); !s.ok()) return s;
+  if (auto s = scan.Result(f); !s.ok()) return s;
   return info;
 }
 
@@ -654,15 +720,24 @@ absl::StatusOr<FormatInfo> CheckNrrd(File* file, const FormatLimits& limits) {
     }
   }
   if (info.external_data) return info;
+  const std::string lower_type = absl::AsciiStrToLower(*type);
+  const auto endian_it = fields.find("endian");
+  FiniteScan scan(bpv, lower_type == "float" || lower_type == "double",
+                  endian_it != fields.end() && endian_it->second == "big");
   if (enc == "raw") {
     const int64_t available =
         byte_skip == -1 ? file->size() - data_offset : file->size() - data_offset - byte_skip;
     if (auto s = CheckDataBytes(f, available, info.data_bytes); !s.ok()) return s;
+    const int64_t start =
+        byte_skip == -1 ? file->size() - info.data_bytes : data_offset + byte_skip;
+    ScanFileBytes(file, start, info.data_bytes, &scan);
+    if (auto s = scan.Result(f); !s.ok()) return s;
     return info;
   }
   info.compressed = true;
   // gzip: the stream starts after the header; byte skip applies to the decompressed bytes.
-  if (auto s = CheckCompressedData(f, file, data_offset, byte_skip, info.data_bytes); !s.ok()) {
+  if (auto s = CheckCompressedData(f, file, data_offset, byte_skip, info.data_bytes, scan);
+      !s.ok()) {
     return s;
   }
   return info;
@@ -807,9 +882,15 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
   }
   if (info.external_data) return info;
   const int64_t remaining = file->size() - data_offset;
+  const std::string* msb = lookup("ElementByteOrderMSB");
+  if (msb == nullptr) msb = lookup("BinaryDataByteOrderMSB");
+  FiniteScan scan(bpv, *type == "MET_FLOAT" || *type == "MET_DOUBLE",
+                  msb != nullptr && MetaTrue(*msb));
   const std::string* compressed = lookup("CompressedData");
   if (compressed == nullptr || !MetaTrue(*compressed)) {
     if (auto s = CheckDataBytes(f, remaining, info.data_bytes); !s.ok()) return s;
+    ScanFileBytes(file, data_offset, info.data_bytes, &scan);
+    if (auto s = scan.Result(f); !s.ok()) return s;
     return info;
   }
   info.compressed = true;
@@ -824,7 +905,9 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
                                      " bytes follow the header (truncated)"));
     }
   }
-  if (auto s = CheckCompressedData(f, file, data_offset, 0, info.data_bytes); !s.ok()) return s;
+  if (auto s = CheckCompressedData(f, file, data_offset, 0, info.data_bytes, scan); !s.ok()) {
+    return s;
+  }
   return info;
 }
 

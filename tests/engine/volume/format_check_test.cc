@@ -332,6 +332,28 @@ TEST(FormatCheckTest, CorruptCompressedDataIsRefused) {
   ExpectInvalid(Check(Write("crc.nii.gz", gz), FileFormat::kNifti), "corrupt");
 }
 
+// NaN and infinite voxels are found in the files' own bytes (ITK turned them into 0: a second
+// hostile-tenant run uploaded an all-NaN float NIfTI as an all-zero volume).
+TEST(FormatCheckTest, NonFiniteVoxelsAreRefused) {
+  for (const std::string ext : {".nii", ".nii.gz", ".nrrd", ".mha"}) {
+    Volume v;
+    v.frame.size = {5, 4, 3};
+    v.voxels.assign(60, 2.5f);
+    v.voxels[7] = std::numeric_limits<float>::quiet_NaN();
+    v.voxels[9] = std::numeric_limits<float>::infinity();
+    const std::string path = TempPath("nan" + ext);
+    ASSERT_TRUE(WriteVolume(path, v).ok()) << ext;
+    const FileFormat f = ext == ".nrrd"  ? FileFormat::kNrrd
+                         : ext == ".mha" ? FileFormat::kMetaImage
+                                         : FileFormat::kNifti;
+    ExpectInvalid(Check(path, f), "voxel 7 is not finite");
+    ExpectInvalid(ReadVolume(path).status(), "voxel 7 is not finite");
+    v.voxels[7] = v.voxels[9] = 1.0f;  // And without them, fine.
+    ASSERT_TRUE(WriteVolume(path, v).ok());
+    EXPECT_TRUE(Check(path, f).ok()) << ext;
+  }
+}
+
 TEST(FormatCheckTest, GarbageIsNotAnImage) {
   ExpectInvalid(Check(Write("junk.nii", std::string(400, 'x')), FileFormat::kNifti), "sizeof_hdr");
   ExpectInvalid(Check(Write("junk.nrrd", "NRRD0004\nno colon here\n\n"), FileFormat::kNrrd),
