@@ -254,6 +254,7 @@ absl::Status SessionManager::Checkpoint(Session& s, const EndState* ending) {
   if (s.deleted_) return absl::OkStatus();
   const absl::Status st =
       AtomicWriteFile(SessionDir(s.id()) + "/checkpoint.pb", cp.SerializeAsString());
+  if (!st.ok() && s.deleted_) return absl::OkStatus();  // Deleted meanwhile: nothing to keep.
   absl::MutexLock lock(&s.mu_);
   if (st.ok()) {
     if (!s.checkpoint_error_.empty()) {
