@@ -41,6 +41,8 @@ class Session {
   ddm::v1::Session Info() const;
   ddm::v1::SessionState state() const;
   bool ended() const;
+  // Deleted (by DeleteSession or idle eviction): its buffer is closed for good.
+  bool deleted() const { return deleted_; }
   // Marks the session as used now (idle eviction counts from the last use).
   void Touch();
   absl::Time last_used() const;

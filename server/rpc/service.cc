@@ -220,8 +220,13 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
     const std::shared_ptr<const SnapshotEntry> e = pending_;
     if (e && e->final && !sent_final_) return WriteLocked(*e);
     if (closed_) {
+      // Deleted: there is nothing to re-attach to. Otherwise the server is going down.
+      if (session_->deleted()) {
+        return FinishLocked(
+            absl::NotFoundError(absl::StrCat("session ", session_->id(), " was deleted")));
+      }
       return FinishLocked(absl::UnavailableError(
-          "the server is shutting down or the session was deleted; re-attach with WatchSession"));
+          "the server is shutting down; re-attach with WatchSession when it is back"));
     }
     if (!e || e->final) return {};
     const int64_t it = e->iteration();

@@ -905,6 +905,29 @@ TEST_F(ServiceTest, ClientDisconnectKeepsTheSession) {
   EXPECT_EQ(Get(id).state(), ddm::v1::SESSION_STATE_FINISHED);
 }
 
+// A stream whose session is deleted ends with NOT_FOUND (not UNAVAILABLE, which tells clients
+// to re-attach — to nothing).
+TEST_F(ServiceTest, DeletingASessionEndsItsStreamsWithNotFound) {
+  StartServer();
+  const std::string id = NewSession(32, nullptr, [](auto* r) { NeverConverges(r, 5000); });
+  grpc::ClientContext ctx;
+  ddm::v1::EvolveRequest e;
+  e.set_session_id(id);
+  auto stream = stub_->Evolve(&ctx, e);
+  ddm::v1::Snapshot snap;
+  ASSERT_TRUE(stream->Read(&snap));
+  grpc::ClientContext dctx;
+  ddm::v1::DeleteSessionRequest d;
+  d.set_session_id(id);
+  ddm::v1::DeleteSessionResponse dr;
+  ASSERT_TRUE(stub_->DeleteSession(&dctx, d, &dr).ok());
+  while (stream->Read(&snap)) {
+  }
+  const grpc::Status st = stream->Finish();
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND) << st.error_message();
+  EXPECT_THAT(st.error_message(), HasSubstr("was deleted"));
+}
+
 TEST_F(ServiceTest, EightConcurrentSessionsOnTwoWorkersAllFinish) {
   options_.manager.slice_seconds = 0.2;
   StartServer();
