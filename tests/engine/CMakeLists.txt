@@ -14,6 +14,9 @@ ddm_engine_test(validation_test)
 ddm_engine_test(determinism_test)
 ddm_engine_test(checkpoint_test)
 ddm_engine_test(step_guarantee_test)
+# The engine's internal predicates, tested directly (their header lives in engine/src).
+ddm_engine_test(predicates_test)
+target_include_directories(predicates_test PRIVATE ${PROJECT_SOURCE_DIR}/engine/src)
 target_link_libraries(validation_test PRIVATE GTest::gmock)
 
 # The demo's output parses back with a real VTK reader (Debian's python3-vtk9).
