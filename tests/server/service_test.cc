@@ -103,6 +103,32 @@ class ServiceTest : public ::testing::Test {
     return ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
         absl::StrCat("localhost:", server_->port()), creds, ChannelArgs()));
   }
+  // An upload that has sent its header and holds its place (under a per-owner cap of 1): until
+  // the server has it, other uploads of the same token succeed (counted in `extra`); then the
+  // next one is refused, with `refused` its status.
+  struct OpenUpload {
+    grpc::ClientContext ctx;
+    ddm::v1::Volume volume;
+    std::unique_ptr<grpc::ClientWriter<ddm::v1::UploadVolumeRequest>> writer;
+    ddm::v1::UploadVolumeRequest header;
+    int extra = 0;
+    grpc::Status refused;
+  };
+  std::unique_ptr<OpenUpload> OpenAndHoldUpload(ddm::v1::SegmentationService::Stub& stub,
+                                                const volume::Volume& v) {
+    auto u = std::make_unique<OpenUpload>();
+    const std::string payload = Int16Payload(v);
+    u->writer = stub.UploadVolume(&u->ctx, &u->volume);
+    *u->header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+    EXPECT_TRUE(u->writer->Write(u->header));
+    for (int i = 0; i < 100; ++i) {
+      u->refused = UploadRaw(stub, v).status;
+      if (!u->refused.ok()) break;
+      ++u->extra;
+      absl::SleepFor(absl::Milliseconds(20));
+    }
+    return u;
+  }
   TestCertificate cert_;
   std::string tokens_file_;
   // The server's health as a client sees it.
@@ -452,26 +478,14 @@ TEST_F(ServiceTest, ConcurrentUploadsStreamsAndIdleUploadsAreCapped) {
   options_.calls.upload_idle_seconds = 2;
   StartServer();
   const volume::Volume v = SpherePhantom(16).image;
-  const std::string payload = Int16Payload(v);
-  // An upload that sends its header, then nothing.
-  grpc::ClientContext idle_ctx;
-  ddm::v1::Volume idle_volume;
-  auto idle = stub_->UploadVolume(&idle_ctx, &idle_volume);
-  ddm::v1::UploadVolumeRequest header;
-  *header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
-  ASSERT_TRUE(idle->Write(header));
-  // Once the server has the idle upload (it may take a moment on a busy machine; until then
-  // other uploads simply succeed), another is refused.
-  grpc::Status second;
-  for (int i = 0; i < 60; ++i) {
-    second = UploadRaw(*stub_, v).status;
-    if (!second.ok()) break;
-    absl::SleepFor(absl::Milliseconds(20));
-  }
+  // An upload that sends its header, then nothing: once the server has it, another is refused.
+  auto idle = OpenAndHoldUpload(*stub_, v);
+  const grpc::Status& second = idle->refused;
+  const ddm::v1::UploadVolumeRequest& header = idle->header;
   EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << second.error_message();
   EXPECT_THAT(second.error_message(), HasSubstr("max_uploads_per_owner"));
   // The idle one is cancelled within a few watchdog periods; then uploads work again.
-  const grpc::Status idle_status = idle->Finish();
+  const grpc::Status idle_status = idle->writer->Finish();
   EXPECT_EQ(idle_status.error_code(), grpc::StatusCode::CANCELLED) << idle_status.error_message();
   grpc::Status again;
   for (int i = 0; i < 100; ++i) {  // The server releases the slot right after the cancel.
@@ -1115,18 +1129,10 @@ TEST_F(ServiceTest, RevokingATokenNeverMovesItsDataAndReloadKeepsSessions) {
   // An upload of Alice's in progress (header sent, more to come).
   const volume::Volume small = SpherePhantom(16).image;
   const std::string small_payload = Int16Payload(small);
-  grpc::ClientContext upload_ctx;
-  ddm::v1::Volume uploaded;
-  auto open_upload = alice->UploadVolume(&upload_ctx, &uploaded);
-  ddm::v1::UploadVolumeRequest header_msg;
-  *header_msg.mutable_header() = RawHeader(small.frame, ddm::v1::PIXEL_TYPE_INT16, small_payload);
-  ASSERT_TRUE(open_upload->Write(header_msg));
-  int extra_volumes = 0;  // Until the server holds it, other uploads of Alice's succeed.
-  for (int i = 0; i < 200; ++i) {
-    if (!UploadRaw(*alice, small).status.ok()) break;  // Now it does: one upload per owner.
-    ++extra_volumes;
-    absl::SleepFor(absl::Milliseconds(10));
-  }
+  auto held = OpenAndHoldUpload(*alice, small);
+  auto& open_upload = held->writer;
+  const int extra_volumes = held->extra;
+  ASSERT_FALSE(held->refused.ok());
   // Alice's line is revoked; a new line takes its place (the old tokens-by-line-number scheme
   // gave the newcomer Alice's data).
   ASSERT_TRUE(AtomicWriteFile(tokens,
