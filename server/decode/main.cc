@@ -62,11 +62,9 @@ int Run(int argc, char** argv) {
   limits.max_dim = max_dim;
   limits.max_voxels = max_voxels;
   limits.allow_external_data = false;
-  if (auto info = ddm::volume::CheckImageFile(argv[2], format, limits); !info.ok()) {
-    return Fail(absl::IsResourceExhausted(info.status()) ? 3 : 2, info.status());
-  }
-  auto image = ddm::volume::ReadVolume(argv[2]);
-  if (!image.ok()) return Fail(2, image.status());
+  // One pass: ReadVolume checks the header against the limits, then ITK reads the file.
+  auto image = ddm::volume::ReadVolume(argv[2], format, limits);
+  if (!image.ok()) return Fail(absl::IsResourceExhausted(image.status()) ? 3 : 2, image.status());
   if (image->voxels.empty() || image->voxels.size() != image->frame.num_voxels()) {
     return Fail(2, absl::InvalidArgumentError("the decoded volume has no voxels"));
   }

@@ -114,7 +114,20 @@ absl::Status Inspect(const std::string& path) {
 // Our own check of the header before ITK reads it (ITK aborts on some corrupt headers and
 // zero-fills truncated data). Separate data files (.nhdr, .mhd, .hdr/.img) are the user's own
 // files here and allowed; everything else about them is checked.
-absl::Status CheckHeader(const std::string& path) {
+// With `given`, the caller's format and limits (an upload: no data file, the server's caps).
+struct Given {
+  FileFormat format;
+  FormatLimits limits;
+};
+
+absl::Status CheckHeader(const std::string& path, const Given* given) {
+  if (given != nullptr) {
+    auto info = CheckImageFile(path, given->format, given->limits);
+    if (!info.ok()) {
+      return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
+    }
+    return absl::OkStatus();
+  }
   const std::string name = absl::AsciiStrToLower(std::filesystem::path(path).filename().string());
   FormatLimits limits;
   // Only the two-file spellings may name a data file; a .nrrd or .mha that does is refused.
@@ -139,7 +152,7 @@ absl::Status CheckHeader(const std::string& path) {
 }
 
 template <typename T>
-absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
+absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nullptr) {
   RegisterItkImageIo();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
@@ -164,7 +177,7 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path) {
       reader->Update();
       return FromItk<T>(reader->GetOutput());
     }
-    if (absl::Status s = CheckHeader(path); !s.ok()) return s;
+    if (absl::Status s = CheckHeader(path, given); !s.ok()) return s;
     if (absl::Status s = Inspect(path); !s.ok()) return s;
     auto reader = itk::ImageFileReader<ItkImage<T>>::New();
     reader->SetFileName(path);
@@ -210,6 +223,12 @@ absl::Status WriteAs(const std::string& path, const Image<T>& image) {
 }  // namespace
 
 absl::StatusOr<Volume> ReadVolume(const std::string& path) { return ReadAs<float>(path); }
+
+absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
+                                  const FormatLimits& limits) {
+  const Given given{format, limits};
+  return ReadAs<float>(path, &given);
+}
 
 absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path) {
   // Read as float to check that every value is a non-negative integer.

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "ddm/volume/format_check.h"
 #include "ddm/volume/image.h"
 
 namespace ddm::volume {
@@ -18,6 +19,10 @@ void RegisterItkImageIo();
 // one DICOM series. Errors name the file and the reason: NotFound (no such file),
 // InvalidArgument (unreadable or unsupported format, vector pixels, not 3-D).
 absl::StatusOr<Volume> ReadVolume(const std::string& path);
+// The same for a file that must be of `format`, its header checked against `limits` (over them:
+// ResourceExhausted) — an upload, with no data file allowed.
+absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
+                                  const FormatLimits& limits);
 
 // Reads a 3D scalar image as integer labels (values must be integers >= 0).
 absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path);
