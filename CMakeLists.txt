@@ -13,6 +13,8 @@ endif()
 
 option(DDM_BUILD_TESTS "Build the tests" ON)
 option(DDM_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# Set by the asan and tsan presets (CMakePresets.json), which also set the compiler flags.
+set(DDM_SANITIZER "" CACHE STRING "Sanitizer build: empty, asan (ASan + UBSan) or tsan")
 
 find_package(absl CONFIG REQUIRED)
 # CGAL is header-only; keep its includes inside engine/src (a compile firewall).
@@ -29,6 +31,12 @@ find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
 # zlib: the upload checks inflate compressed payloads (bounded) before ITK reads them.
 find_package(ZLIB REQUIRED)
+
+if(DDM_SANITIZER STREQUAL "tsan")
+  # Makes Debian's (uninstrumented) absl::Mutex visible to ThreadSanitizer in every executable.
+  add_subdirectory(tests/tsan)
+  link_libraries(ddm_tsan_annotations)
+endif()
 
 add_subdirectory(engine)
 add_subdirectory(proto)

@@ -90,9 +90,18 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   }
   if (o.adaptive.enabled)
     DDM_RETURN_IF_ERROR(check_floor(o.adaptive.min_edge, "adaptive.min_edge"));
+  // Levels run coarsest first, each coarser than the next and than the final edge length.
+  const double final_h = o.edge_length > 0 ? o.edge_length : 2 * std::min({sp[0], sp[1], sp[2]});
   for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
     if (!std::isfinite(o.coarse_levels[i]) || o.coarse_levels[i] <= 0) {
       return absl::InvalidArgumentError(absl::StrCat("coarse_levels[", i, "] must be > 0"));
+    }
+    const double next = i + 1 < o.coarse_levels.size() ? o.coarse_levels[i + 1] : final_h;
+    if (!(o.coarse_levels[i] > next)) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "coarse_levels[%d] (%g mm) must be coarser than the next level (%g mm): levels run "
+          "coarsest first, down to edge_length",
+          i, o.coarse_levels[i], next));
     }
   }
   for (size_t i = 0; i < o.sizing_regions.size(); ++i) {

@@ -1,5 +1,6 @@
 // Runs ddm-decode under rlimits (fork, setrlimit, exec: only async-signal-safe calls between
-// fork and exec) and turns every way it can end into a status.
+// fork and exec) and turns every way it can end into a status. A decoder built with ASan or TSan
+// (the sanitizer presets) gets its memory limit as the sanitizer's RSS limit instead of RLIMIT_AS.
 #include "decoder.h"
 
 #include <fcntl.h>
@@ -13,14 +14,65 @@
 #include <chrono>
 #include <climits>
 #include <cstring>
+#include <fstream>
+#include <map>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/synchronization/mutex.h"
 #include "decoded_volume.h"
+
+extern char** environ;
 
 namespace ddm::server {
 namespace {
+
+// Whether `binary` is built with AddressSanitizer or ThreadSanitizer (it imports their runtime's
+// init function). Such a decoder cannot run under RLIMIT_AS: the sanitizers reserve terabytes of
+// address space for their shadow memory. Cached per path (a server has one decoder).
+bool IsSanitizedBinary(const std::string& binary) {
+  static absl::Mutex mu(absl::kConstInit);
+  static auto* cache = new std::map<std::string, bool>();
+  absl::MutexLock lock(&mu);
+  if (auto it = cache->find(binary); it != cache->end()) return it->second;
+  bool found = false;
+  std::ifstream in(binary, std::ios::binary);
+  static constexpr const char* kNeedles[] = {"__asan_init", "__tsan_init"};
+  std::string window, block(1 << 20, '\0');
+  while (!found && in.read(block.data(), static_cast<std::streamsize>(block.size())).gcount() > 0) {
+    window.append(block.data(), static_cast<size_t>(in.gcount()));
+    for (const char* n : kNeedles) found = found || window.find(n) != std::string::npos;
+    window.erase(0, window.size() > 16 ? window.size() - 16 : 0);  // Keeps a needle's overlap.
+  }
+  (*cache)[binary] = found;
+  return found;
+}
+
+// The decoder's environment: the server's, and for a sanitized decoder the memory limit as the
+// sanitizers' RSS limits: soft, where allocations start failing, and hard at twice it, where the
+// process stops (appended to any ASAN_OPTIONS / TSAN_OPTIONS already set).
+std::vector<std::string> DecoderEnvironment(int64_t memory_mib, bool sanitized) {
+  std::vector<std::string> env;
+  bool asan = false, tsan = false;
+  const std::string limit =
+      absl::StrCat("soft_rss_limit_mb=", memory_mib, ":hard_rss_limit_mb=", 2 * memory_mib,
+                   ":allocator_may_return_null=1");
+  for (char** e = environ; e != nullptr && *e != nullptr; ++e) {
+    std::string var = *e;
+    if (sanitized && var.rfind("ASAN_OPTIONS=", 0) == 0) {
+      absl::StrAppend(&var, ":", limit);
+      asan = true;
+    } else if (sanitized && var.rfind("TSAN_OPTIONS=", 0) == 0) {
+      absl::StrAppend(&var, ":", limit);
+      tsan = true;
+    }
+    env.push_back(std::move(var));
+  }
+  if (sanitized && !asan) env.push_back(absl::StrCat("ASAN_OPTIONS=", limit));
+  if (sanitized && !tsan) env.push_back(absl::StrCat("TSAN_OPTIONS=", limit));
+  return env;
+}
 
 std::string BesideExecutable(const std::string& name) {
   char self[PATH_MAX];
@@ -76,6 +128,11 @@ absl::StatusOr<volume::Volume> DecodeIsolated(const DecoderOptions& options,
                                    scratch.c_str(), dim.c_str(),       voxels.c_str(),
                                    nullptr};
   // Everything the child needs, prepared before fork (no allocation after it).
+  const bool sanitized = IsSanitizedBinary(binary);
+  const std::vector<std::string> env_strings = DecoderEnvironment(options.memory_mib, sanitized);
+  std::vector<const char*> envp;
+  for (const std::string& e : env_strings) envp.push_back(e.c_str());
+  envp.push_back(nullptr);
   const rlim_t memory = static_cast<rlim_t>(options.memory_mib) << 20;
   const rlim_t cpu = static_cast<rlim_t>(options.cpu_seconds);
   const rlim_t files = static_cast<rlim_t>(options.max_open_files);
@@ -96,7 +153,7 @@ absl::StatusOr<volume::Volume> DecodeIsolated(const DecoderOptions& options,
     const struct rlimit as {
       memory, memory
     }, cpu_limit{cpu, cpu + 2}, nofile{files, files}, fsize{output, output}, core{0, 0};
-    ::setrlimit(RLIMIT_AS, &as);
+    if (!sanitized) ::setrlimit(RLIMIT_AS, &as);
     ::setrlimit(RLIMIT_CPU, &cpu_limit);
     ::setrlimit(RLIMIT_NOFILE, &nofile);
     ::setrlimit(RLIMIT_FSIZE, &fsize);
@@ -110,7 +167,7 @@ absl::StatusOr<volume::Volume> DecodeIsolated(const DecoderOptions& options,
     sigset_t none;
     sigemptyset(&none);
     ::sigprocmask(SIG_SETMASK, &none, nullptr);
-    ::execv(argv[0], const_cast<char* const*>(argv.data()));
+    ::execve(argv[0], const_cast<char* const*>(argv.data()), const_cast<char* const*>(envp.data()));
     _exit(127);
   }
   ::close(pipe_fds[1]);
@@ -179,8 +236,10 @@ absl::StatusOr<volume::Volume> DecodeIsolated(const DecoderOptions& options,
       break;
     case 2:
       return absl::InvalidArgumentError(absl::StrCat("chunk: ", reason));
-    case 3:
-      return absl::ResourceExhaustedError(reason);
+    case 3:  // Over the limits the server passed (its max_volume_dim and max_volume_voxels).
+      return absl::ResourceExhaustedError(absl::StrCat(reason, " (the server's max_volume_dim ",
+                                                       max_dim, ", max_volume_voxels ", max_voxels,
+                                                       ")"));
     case 4:
       return absl::InvalidArgumentError(
           absl::StrCat(what, " ran out of memory (limit ", options.memory_mib, " MiB)"));

@@ -17,7 +17,7 @@ namespace ddm::server {
 struct DecoderOptions {
   // The decoder executable; empty: `ddm-decode` beside the running executable.
   std::string binary;
-  // Address-space limit of the decoder process (RLIMIT_AS), MiB.
+  // Address-space limit of the decoder process (RLIMIT_AS; its RSS limit in sanitizer builds), MiB.
   int64_t memory_mib = 4096;
   // CPU time limit of the decoder process (RLIMIT_CPU), s.
   int cpu_seconds = 120;

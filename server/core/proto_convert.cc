@@ -147,13 +147,19 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
         StrCat("seeds: ", request.seeds_size(), " seeds, at most ", kMaxSeeds));
   }
   const auto& params = request.parameters();
-  for (const auto& [field, n] :
-       {std::pair{"parameters.sizing_regions", params.sizing_regions_size()},
-        std::pair{"parameters.forces.intensity_models", params.forces().intensity_models_size()},
-        std::pair{"parameters.forces.balloon", params.forces().balloon_size()}}) {
-    if (n > kMaxListedParameters) {
-      return InvalidArgumentError(
-          StrCat(field, ": ", n, " entries, at most ", kMaxListedParameters));
+  struct Listed {
+    const char* field;
+    int entries;
+    int most;
+  };
+  for (const Listed& l :
+       {Listed{"parameters.sizing_regions", params.sizing_regions_size(), kMaxListedParameters},
+        Listed{"parameters.forces.intensity_models", params.forces().intensity_models_size(),
+               kMaxListedParameters},
+        Listed{"parameters.forces.balloon", params.forces().balloon_size(), kMaxListedParameters},
+        Listed{"parameters.coarse_levels", params.coarse_levels_size(), kMaxCoarseLevels}}) {
+    if (l.entries > l.most) {
+      return InvalidArgumentError(StrCat(l.field, ": ", l.entries, " entries, at most ", l.most));
     }
   }
   spec.name = request.name();

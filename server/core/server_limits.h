@@ -12,6 +12,7 @@ namespace ddm::server {
 inline constexpr size_t kMaxNameBytes = 256;      // Session and volume names.
 inline constexpr int kMaxSeeds = 4096;            // Seeds of one session.
 inline constexpr int kMaxListedParameters = 256;  // Sizing regions, intensity models, balloons.
+inline constexpr int kMaxCoarseLevels = 16;       // Coarse-to-fine levels before the final one.
 
 struct ServerLimits {
   // Largest upload payload, bytes.

@@ -7,7 +7,6 @@
 //
 // Exit status: 0 written; 2 the input is invalid; 3 over MAX_DIM / MAX_VOXELS; 4 out of memory;
 // 1 usage or an internal error. The reason is the first line on stderr.
-#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <new>
@@ -15,8 +14,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_replace.h"
-#include "ddm/volume/format_check.h"
-#include "ddm/volume/volume_io.h"
+#include "decode_upload.h"
 #include "decoded_volume.h"
 
 namespace {
@@ -61,20 +59,8 @@ int Run(int argc, char** argv) {
   ddm::volume::FormatLimits limits;
   limits.max_dim = max_dim;
   limits.max_voxels = max_voxels;
-  limits.allow_external_data = false;
-  // One pass: ReadVolume checks the header against the limits, then ITK reads the file.
-  auto image = ddm::volume::ReadVolume(argv[2], format, limits);
+  auto image = ddm::server::DecodeUpload(argv[2], format, limits);
   if (!image.ok()) return Fail(absl::IsResourceExhausted(image.status()) ? 3 : 2, image.status());
-  if (image->voxels.empty() || image->voxels.size() != image->frame.num_voxels()) {
-    return Fail(2, absl::InvalidArgumentError("the decoded volume has no voxels"));
-  }
-  if (auto s = image->frame.Validate("the decoded volume"); !s.ok()) return Fail(2, s);
-  for (size_t i = 0; i < image->voxels.size(); ++i) {
-    if (!std::isfinite(image->voxels[i])) {
-      return Fail(2, absl::InvalidArgumentError("voxel " + std::to_string(i) +
-                                                " is not finite (NaN or infinite)"));
-    }
-  }
   if (auto s = ddm::server::WriteDecodedVolume(argv[3], *image); !s.ok()) return Fail(1, s);
   return 0;
 }

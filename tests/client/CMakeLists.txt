@@ -18,11 +18,14 @@ add_test(NAME python_example_segments_a_phantom
                  ${PROJECT_BINARY_DIR}/client/python ${CMAKE_CURRENT_BINARY_DIR}/python_example)
 set_tests_properties(python_example_segments_a_phantom PROPERTIES TIMEOUT 300)
 
-# The README's main job, deploy/demo.sh, end to end.
-add_test(NAME readme_demo_segments_the_tori
-         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
-                 ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
-set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
+# The README's main job, deploy/demo.sh, end to end (it runs build/release's binaries, so not in
+# the sanitizer builds).
+if(NOT DDM_SANITIZER)
+  add_test(NAME readme_demo_segments_the_tori
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
+                   ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
+  set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
+endif()
 
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE ddm::client GTest::gmock GTest::gtest_main)

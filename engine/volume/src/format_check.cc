@@ -200,17 +200,20 @@ bool IsGzip(absl::string_view head) {
          static_cast<unsigned char>(head[1]) == 0x8b;
 }
 
+// `field` is the header field the sizes come from ("dim" names NIfTI's dim[1..3]).
 absl::Status CheckSize(FileFormat f, const std::array<int64_t, 3>& size, int bytes_per_voxel,
-                       const FormatLimits& limits, FormatInfo* info) {
+                       const FormatLimits& limits, absl::string_view field, FormatInfo* info) {
   int64_t n = 1;
   for (int a = 0; a < 3; ++a) {
+    const std::string from = field == "dim" ? absl::StrCat("dim[", a + 1, "]") : std::string(field);
     if (size[a] < 1) {
-      return Invalid(f, absl::StrCat("header: size[", a, "] = ", size[a], " (must be >= 1)"));
+      return Invalid(
+          f, absl::StrCat("header: size[", a, "] = ", size[a], " (", from, "; must be >= 1)"));
     }
     if (size[a] > limits.max_dim) {
-      return absl::ResourceExhaustedError(absl::StrCat(FileFormatName(f), " header: size[", a,
-                                                       "] = ", size[a], " exceeds the limit of ",
-                                                       limits.max_dim, " voxels per axis"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat(FileFormatName(f), " header: size[", a, "] = ", size[a], " (", from,
+                       ") exceeds the limit of ", limits.max_dim, " voxels per axis"));
     }
     n *= size[a];  // <= max_dim^3: no overflow for max_dim < 2^21.
   }
@@ -383,7 +386,9 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
     return Invalid(f, absl::StrCat("header: bitpix ", bitpix, " does not match datatype ", datatype,
                                    " (", 8 * bpv, ")"));
   }
-  if (auto s = CheckSize(f, {dim(1), dim(2), dim(3)}, bpv, limits, &info); !s.ok()) return s;
+  if (auto s = CheckSize(f, {dim(1), dim(2), dim(3)}, bpv, limits, "dim", &info); !s.ok()) {
+    return s;
+  }
   for (int k = 0; k <= 3; ++k) {
     const double p = pixdim(k);
     if (!std::isfinite(p)) return Invalid(f, absl::StrCat("header: pixdim[", k, "] is not finite"));
@@ -660,7 +665,8 @@ absl::StatusOr<FormatInfo> CheckNrrd(File* file, const FormatLimits& limits) {
   const auto sizes = Integers(*sizes_text, 3);
   if (!sizes)
     return Invalid(f, absl::StrCat("header: sizes '", Echo(*sizes_text), "' are not 3 integers"));
-  if (auto s = CheckSize(f, {(*sizes)[0], (*sizes)[1], (*sizes)[2]}, bpv, limits, &info); !s.ok()) {
+  if (auto s = CheckSize(f, {(*sizes)[0], (*sizes)[1], (*sizes)[2]}, bpv, limits, "sizes", &info);
+      !s.ok()) {
     return s;
   }
   auto encoding = need("encoding");
@@ -839,7 +845,8 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
   const auto sizes = Integers(*dim_size, 3);
   if (!sizes)
     return Invalid(f, absl::StrCat("header: DimSize '", Echo(*dim_size), "' is not 3 integers"));
-  if (auto s = CheckSize(f, {(*sizes)[0], (*sizes)[1], (*sizes)[2]}, bpv, limits, &info); !s.ok()) {
+  if (auto s = CheckSize(f, {(*sizes)[0], (*sizes)[1], (*sizes)[2]}, bpv, limits, "DimSize", &info);
+      !s.ok()) {
     return s;
   }
   if (const std::string* b = lookup("BinaryData"); b == nullptr || !MetaTrue(*b)) {

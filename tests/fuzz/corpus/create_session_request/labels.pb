@@ -1,0 +1,2 @@
+
+vol-0123456789abcdefvol-fedcba9876543210
