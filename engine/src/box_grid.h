@@ -19,15 +19,23 @@ class BoxGrid {
   // Empties the grid and covers `extent` with about `target_buckets` cubic-ish buckets.
   void Reset(const Box3& extent, size_t target_buckets) {
     extent_ = extent;
-    const Vec3 e = extent.Extent();
-    const double volume = std::max(e.x, 1e-300) * std::max(e.y, 1e-300) * std::max(e.z, 1e-300);
+    Vec3 e = extent.Extent();
+    // An empty extent (no cells: lo = +inf, hi = -inf) or a flat one gets one bucket per axis.
+    for (double* x : {&e.x, &e.y, &e.z}) {
+      if (!(*x > 0) || !std::isfinite(*x)) *x = 0;
+    }
+    const double volume = std::max(e.x, 1e-100) * std::max(e.y, 1e-100) * std::max(e.z, 1e-100);
     const double side = std::cbrt(volume / std::max<size_t>(target_buckets, 1));
-    dims_[0] = std::clamp(static_cast<int>(std::ceil(e.x / side)), 1, 1024);
-    dims_[1] = std::clamp(static_cast<int>(std::ceil(e.y / side)), 1, 1024);
-    dims_[2] = std::clamp(static_cast<int>(std::ceil(e.z / side)), 1, 1024);
-    inv_[0] = dims_[0] / std::max(e.x, 1e-300);
-    inv_[1] = dims_[1] / std::max(e.y, 1e-300);
-    inv_[2] = dims_[2] / std::max(e.z, 1e-300);
+    // Buckets along an axis: ceil(q) within [1, 1024], NaN and infinities included.
+    auto buckets = [](double q) {
+      return q >= 1024 ? 1024 : q > 1 ? static_cast<int>(std::ceil(q)) : 1;
+    };
+    dims_[0] = buckets(e.x / side);
+    dims_[1] = buckets(e.y / side);
+    dims_[2] = buckets(e.z / side);
+    inv_[0] = e.x > 0 ? dims_[0] / e.x : 0;
+    inv_[1] = e.y > 0 ? dims_[1] / e.y : 0;
+    inv_[2] = e.z > 0 ? dims_[2] / e.z : 0;
     pairs_.clear();
     offsets_.clear();
     items_.clear();
@@ -98,8 +106,11 @@ class BoxGrid {
  private:
   int Coord(double v, int axis) const {
     const double lo = axis == 0 ? extent_.lo.x : axis == 1 ? extent_.lo.y : extent_.lo.z;
-    const int c = static_cast<int>((v - lo) * inv_[axis]);
-    return std::clamp(c, 0, dims_[axis] - 1);
+    // Clamped as a double: a point far outside (or NaN, for an empty extent) casts no
+    // out-of-range value to int.
+    const double q = (v - lo) * inv_[axis];
+    if (!(q > 0)) return 0;
+    return q >= dims_[axis] - 1 ? dims_[axis] - 1 : static_cast<int>(q);
   }
   uint32_t Index(int i, int j, int k) const {
     return static_cast<uint32_t>((k * dims_[1] + j) * dims_[0] + i);

@@ -824,7 +824,8 @@ Snapshot DeformableModel::TakeSnapshot() const {
     }
   }
   std::vector<int64_t> stamp(nv, -1);
-  std::vector<uint32_t> local(nv), start, fill, next;
+  std::vector<uint32_t> local(nv), start, fill, next, vstart, vtris, link_parent, link_stamp;
+  std::vector<uint8_t> pinched;
   for (size_t k = 0; k < num_labels; ++k) {
     const int64_t facets = first[k + 1] - first[k];
     if (components[k] == 0 && facets == 0) continue;
@@ -852,12 +853,69 @@ Snapshot DeformableModel::TakeSnapshot() const {
         next[fill[std::min(a, b)]++] = std::max(a, b);
       }
     }
-    int64_t unique_edges = 0;
+    // Edges with their multiplicity among the label's triangles: a closed manifold surface has
+    // two triangles on every edge; other counts are non-manifold edges (their ends are
+    // non-manifold vertices).
+    int64_t unique_edges = 0, bad_edges = 0;
+    pinched.assign(unique_vertices, 0);
     for (uint32_t v = 0; v < unique_vertices; ++v) {
       auto lo = next.begin() + start[v], hi = next.begin() + start[v + 1];
       std::sort(lo, hi);  // A few entries: the edges from v to higher vertices.
-      unique_edges += std::unique(lo, hi) - lo;
+      for (auto run = lo; run != hi;) {
+        auto end = run;
+        while (end != hi && *end == *run) ++end;
+        ++unique_edges;
+        if (end - run != 2) {
+          ++bad_edges;
+          pinched[v] = pinched[*run] = 1;
+        }
+        run = end;
+      }
     }
+    // Vertices whose triangles form more than one fan (two sheets touching at a point): the
+    // link of a vertex (the opposite edges of its triangles) has more than one component.
+    vstart.assign(unique_vertices + 1, 0);
+    for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
+      for (const uint32_t v : m.triangles[tris[i]]) ++vstart[local[v] + 1];
+    }
+    for (uint32_t v = 0; v < unique_vertices; ++v) vstart[v + 1] += vstart[v];
+    vtris.assign(vstart[unique_vertices], 0);
+    fill.assign(vstart.begin(), vstart.end() - 1);
+    for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
+      for (const uint32_t v : m.triangles[tris[i]]) vtris[fill[local[v]]++] = tris[i];
+    }
+    link_parent.resize(unique_vertices);
+    link_stamp.assign(unique_vertices, UINT32_MAX);
+    auto link_root = [&](uint32_t x) {
+      while (link_parent[x] != x) x = link_parent[x] = link_parent[link_parent[x]];
+      return x;
+    };
+    for (uint32_t v = 0; v < unique_vertices; ++v) {
+      if (pinched[v]) continue;
+      int link_vertices = 0, unions = 0;
+      for (uint32_t j = vstart[v]; j < vstart[v + 1]; ++j) {
+        std::array<uint32_t, 2> ab;
+        int n = 0;
+        for (const uint32_t w : m.triangles[vtris[j]]) {
+          if (local[w] != v) ab[n++] = local[w];
+        }
+        for (const uint32_t w : ab) {
+          if (link_stamp[w] != v) {
+            link_stamp[w] = v;
+            link_parent[w] = w;
+            ++link_vertices;
+          }
+        }
+        const uint32_t ra = link_root(ab[0]), rb = link_root(ab[1]);
+        if (ra != rb) {
+          link_parent[ra] = rb;
+          ++unions;
+        }
+      }
+      if (link_vertices - unions > 1) pinched[v] = 1;
+    }
+    int64_t bad_vertices = 0;
+    for (uint32_t v = 0; v < unique_vertices; ++v) bad_vertices += pinched[v];
     LabelStats ls;
     ls.label = present[k];
     ls.volume = volume[k];
@@ -865,6 +923,8 @@ Snapshot DeformableModel::TakeSnapshot() const {
     ls.components = components[k];
     ls.boundary_facets = facets;
     ls.euler_characteristic = static_cast<int>(unique_vertices - unique_edges + facets);
+    ls.non_manifold_edges = bad_edges;
+    ls.non_manifold_vertices = bad_vertices;
     s.labels.push_back(ls);
   }
   return s;

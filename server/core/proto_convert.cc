@@ -293,6 +293,8 @@ void LabelStatsToProto(const engine::LabelStats& s, ddm::v1::LabelStats* out) {
   out->set_components(s.components);
   out->set_euler_characteristic(s.euler_characteristic);
   out->set_boundary_facets(s.boundary_facets);
+  out->set_non_manifold_edges(s.non_manifold_edges);
+  out->set_non_manifold_vertices(s.non_manifold_vertices);
 }
 
 engine::LabelStats LabelStatsFromProto(const ddm::v1::LabelStats& s) {
@@ -303,6 +305,8 @@ engine::LabelStats LabelStatsFromProto(const ddm::v1::LabelStats& s) {
   out.components = s.components();
   out.euler_characteristic = s.euler_characteristic();
   out.boundary_facets = s.boundary_facets();
+  out.non_manifold_edges = s.non_manifold_edges();
+  out.non_manifold_vertices = s.non_manifold_vertices();
   return out;
 }
 

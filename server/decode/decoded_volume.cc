@@ -2,6 +2,7 @@
 // direction[9], then float32 voxels (i fastest).
 #include "decoded_volume.h"
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <memory>
@@ -70,6 +71,13 @@ absl::StatusOr<volume::Volume> ReadDecodedVolume(const std::string& path, int64_
     return absl::InvalidArgumentError("the decoder's output has the wrong size");
   }
   if (auto s = v.frame.Validate("the decoded volume"); !s.ok()) return s;
+  // The decoder checked its voxels; the server does not take its word for it.
+  for (size_t i = 0; i < v.voxels.size(); ++i) {
+    if (!std::isfinite(v.voxels[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("the decoded volume: voxel ", i, " is not finite (NaN or infinite)"));
+    }
+  }
   return v;
 }
 

@@ -12,7 +12,8 @@ add_test(NAME shellcheck_scripts
          COMMAND shellcheck ${PROJECT_SOURCE_DIR}/deploy/install-deps.sh
                  ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${PROJECT_SOURCE_DIR}/.ci/run
                  ${PROJECT_SOURCE_DIR}/deploy/fresh-debian-check.sh
-                 ${PROJECT_SOURCE_DIR}/deploy/test-image.sh)
+                 ${PROJECT_SOURCE_DIR}/deploy/test-image.sh
+                 ${PROJECT_SOURCE_DIR}/tests/fuzz/run_fuzzers.sh)
 
 add_test(NAME deploy_manifests_dockerfile_compose
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/manifests_test.py ${PROJECT_SOURCE_DIR}

@@ -45,6 +45,8 @@ TEST(DegenerateInputTest, CoSphericalGridPoints) {
   ASSERT_EQ(s.labels.size(), 1u);
   EXPECT_NEAR(s.labels[0].volume, 0.064, 1e-12);  // Exactly the cube.
   EXPECT_EQ(s.labels[0].euler_characteristic, 2);
+  EXPECT_EQ(s.labels[0].non_manifold_edges, 0);
+  EXPECT_EQ(s.labels[0].non_manifold_vertices, 0);
   ExpectConsistent(**model);
   // Translate by whole lattice steps: the points stay on a (moved) lattice.
   const TranslationField field({1, 0, 0});
@@ -113,6 +115,61 @@ TEST(DegenerateInputTest, ObjectPushedOutOfTheBox) {
   }
   // Pushed 0.8 to the right: everything was flattened against the face x = 1.
   EXPECT_LT(previous, 0.05 * v0);
+}
+
+// Every point of a 0.1 lattice over [0.2, 0.8]³: each lattice cube is labelled as a whole (its
+// tetrahedra share the cube's circumcentre).
+std::vector<Vec3> FullLattice() {
+  std::vector<Vec3> points;
+  for (int i = 0; i <= 6; ++i) {
+    for (int j = 0; j <= 6; ++j) {
+      for (int k = 0; k <= 6; ++k) points.push_back({0.2 + 0.1 * i, 0.2 + 0.1 * j, 0.2 + 0.1 * k});
+    }
+  }
+  return points;
+}
+
+bool InBox(const Vec3& p, const Vec3& lo, const Vec3& hi) {
+  return p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y && p.z > lo.z && p.z < hi.z;
+}
+
+// Two cubes of one label touching along an edge (x = y = 0.5, z in [0.2, 0.5]: three lattice
+// edges, four lattice points), then at a corner only: the snapshot reports where the label's
+// boundary stops being a 2-manifold.
+TEST(DegenerateInputTest, RegionsTouchingAlongAnEdgeOrAtAPointAreNonManifold) {
+  auto edge = DeformableModel::FromPoints(UnitCube(0.1), FullLattice(), [](const Vec3& p) {
+    return InBox(p, {0.2, 0.2, 0.2}, {0.5, 0.5, 0.5}) || InBox(p, {0.5, 0.5, 0.2}, {0.8, 0.8, 0.5})
+               ? 1
+               : 0;
+  });
+  ASSERT_TRUE(edge.ok()) << edge.status();
+  Snapshot s = (*edge)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  EXPECT_NEAR(s.labels[0].volume, 2 * 0.027, 1e-12);
+  EXPECT_EQ(s.labels[0].non_manifold_edges, 3);
+  EXPECT_EQ(s.labels[0].non_manifold_vertices, 4);
+  auto corner = DeformableModel::FromPoints(UnitCube(0.1), FullLattice(), [](const Vec3& p) {
+    return InBox(p, {0.2, 0.2, 0.2}, {0.5, 0.5, 0.5}) || InBox(p, {0.5, 0.5, 0.5}, {0.8, 0.8, 0.8})
+               ? 1
+               : 0;
+  });
+  ASSERT_TRUE(corner.ok()) << corner.status();
+  s = (*corner)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  EXPECT_EQ(s.labels[0].non_manifold_edges, 0);
+  EXPECT_EQ(s.labels[0].non_manifold_vertices, 1);
+  // Apart, the same cubes are two closed surfaces.
+  auto apart = DeformableModel::FromPoints(UnitCube(0.1), FullLattice(), [](const Vec3& p) {
+    return InBox(p, {0.2, 0.2, 0.2}, {0.4, 0.4, 0.4}) || InBox(p, {0.5, 0.5, 0.5}, {0.8, 0.8, 0.8})
+               ? 1
+               : 0;
+  });
+  ASSERT_TRUE(apart.ok()) << apart.status();
+  s = (*apart)->TakeSnapshot();
+  ASSERT_EQ(s.labels.size(), 1u);
+  EXPECT_EQ(s.labels[0].components, 2);
+  EXPECT_EQ(s.labels[0].non_manifold_edges, 0);
+  EXPECT_EQ(s.labels[0].non_manifold_vertices, 0);
 }
 
 TEST(DegenerateInputTest, EmptyModel) {

@@ -18,6 +18,11 @@ struct LabelStats {
   int components = 0;            // Connected components of the region (cells joined by facets).
   int euler_characteristic = 0;  // V − E + F of the label's boundary surface.
   int64_t boundary_facets = 0;   // Interface facets with this label on one side.
+  // Where the label's boundary is not a 2-manifold: edges not on exactly two of its triangles,
+  // and vertices whose triangles form more than one fan (or that end such an edge). Both 0 for
+  // a region bounded by closed surfaces.
+  int64_t non_manifold_edges = 0;
+  int64_t non_manifold_vertices = 0;
 };
 
 // Wall time of each step of the last iteration, seconds.
