@@ -54,6 +54,9 @@ ABSL_FLAG(bool, quiet, false, "No progress output");
 ABSL_FLAG(bool, detach, false, "Ctrl-C leaves the session running (default: cancels it)");
 ABSL_FLAG(double, reconnect_seconds, 300,
           "When the server goes away mid-run, keep re-attaching for this long, s (0: never)");
+ABSL_FLAG(double, wait_seconds, 30,
+          "At start, wait this long for a server that is not up yet (starting, restarting), s "
+          "(0: fail at once)");
 ABSL_FLAG(int64_t, from, 0, "watch: first iteration wanted");
 ABSL_FLAG(std::string, name, "", "Session name");
 // Snapshots.
@@ -131,7 +134,9 @@ absl::Status Explain(const absl::Status& s) {
   return s;
 }
 
-absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags() {
+// A client of --server; unless `wait` is false, it first waits (--wait_seconds) for a server that
+// does not answer yet.
+absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags(bool wait = true) {
   ClientOptions o;
   o.target = absl::GetFlag(FLAGS_server);
   o.tls = absl::GetFlag(FLAGS_tls);
@@ -153,7 +158,17 @@ absl::StatusOr<std::unique_ptr<Client>> ConnectFromFlags() {
   if (o.token.empty()) {
     if (const char* env = std::getenv("DDM_TOKEN")) o.token = env;
   }
-  return Client::Connect(o);
+  auto client = Client::Connect(o);
+  if (!client.ok() || !wait) return client;
+  const bool quiet = absl::GetFlag(FLAGS_quiet);
+  if (auto st = (*client)->WaitForServer(absl::GetFlag(FLAGS_wait_seconds),
+                                         [quiet](const std::string& line) {
+                                           if (!quiet) std::fprintf(stderr, "%s\n", line.c_str());
+                                         });
+      !st.ok()) {
+    return Explain(st);
+  }
+  return client;
 }
 
 absl::StatusOr<std::vector<double>> Numbers(const std::vector<std::string>& parts,
@@ -649,7 +664,7 @@ int Volumes(const std::vector<char*>& args) {
 }
 
 int Health() {
-  auto client = ConnectFromFlags();
+  auto client = ConnectFromFlags(/*wait=*/false);
   if (!client.ok()) return Fail(client.status());
   auto ok = (*client)->Healthy();
   if (!ok.ok()) return Fail(Explain(ok.status()));

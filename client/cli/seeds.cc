@@ -16,6 +16,15 @@
 namespace ddm::client {
 namespace {
 
+// A label given as a number: an integer in [1, 2^31 - 1] (the server applies its own maximum).
+// Checked before the conversion, which is undefined for values out of int32's range.
+absl::StatusOr<int32_t> LabelOf(double v, const std::string& where) {
+  if (!(v >= 1 && v <= 2147483647.0) || v != std::floor(v)) {
+    return absl::InvalidArgumentError(where + ": label must be an integer from 1 to 2147483647");
+  }
+  return static_cast<int32_t>(v);
+}
+
 absl::Status Check(const SeedSpec& s, const std::string& where) {
   for (const double c : s.center) {
     if (!std::isfinite(c))
@@ -139,7 +148,11 @@ absl::StatusOr<SeedSpec> SeedFromJson(const Json::Value& v, const std::string& w
     }
     s.center = {v.items[0].number, v.items[1].number, v.items[2].number};
     s.radius = v.items[3].number;
-    if (v.items.size() == 5) s.label = static_cast<int32_t>(v.items[4].number);
+    if (v.items.size() == 5) {
+      auto label = LabelOf(v.items[4].number, where);
+      if (!label.ok()) return label.status();
+      s.label = *label;
+    }
   } else if (v.kind == Json::Value::kObject) {
     bool center = false, radius = false;
     for (const auto& [key, m] : v.members) {
@@ -150,7 +163,9 @@ absl::StatusOr<SeedSpec> SeedFromJson(const Json::Value& v, const std::string& w
         s.radius = m.number;
         radius = true;
       } else if (key == "label" && m.kind == Json::Value::kNumber) {
-        s.label = static_cast<int32_t>(m.number);
+        auto label = LabelOf(m.number, where);
+        if (!label.ok()) return label.status();
+        s.label = *label;
       }
     }
     if (!center || !radius) {
@@ -180,9 +195,9 @@ absl::StatusOr<SeedSpec> ParseSeed(const std::string& text) {
   }
   s.center = {v[0], v[1], v[2]};
   s.radius = v[3];
-  if (v[4] != std::floor(v[4]))
-    return absl::InvalidArgumentError(where + ": label must be an integer");
-  s.label = static_cast<int32_t>(v[4]);
+  auto label = LabelOf(v[4], where);
+  if (!label.ok()) return label.status();
+  s.label = *label;
   if (auto st = Check(s, where); !st.ok()) return st;
   return s;
 }

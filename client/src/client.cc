@@ -12,6 +12,8 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/clock.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
 #include "ddm/wire/sha256.h"
@@ -310,6 +312,26 @@ absl::StatusOr<bool> Client::Healthy() {
   grpc::health::v1::HealthCheckResponse resp;
   if (auto st = wire::FromGrpcStatus(health->Check(&ctx, {}, &resp)); !st.ok()) return st;
   return resp.status() == grpc::health::v1::HealthCheckResponse::SERVING;
+}
+
+absl::Status Client::WaitForServer(double budget_seconds,
+                                   const std::function<void(const std::string&)>& say) {
+  const auto t0 = std::chrono::steady_clock::now();
+  double pause = 0.25;
+  for (int attempt = 1;; ++attempt) {
+    auto healthy = Healthy();
+    if (healthy.ok() || !absl::IsUnavailable(healthy.status())) return absl::OkStatus();
+    const double waited =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (waited + pause > budget_seconds) return healthy.status();
+    if (say) {
+      say(absl::StrFormat("ddm: waiting for the server at %s (%s); attempt %d, %.0f s of %.0f s",
+                          options_.target, healthy.status().message(), attempt, waited,
+                          budget_seconds));
+    }
+    absl::SleepFor(absl::Seconds(pause));
+    pause = std::min(pause * 2, 4.0);
+  }
 }
 
 }  // namespace ddm::client

@@ -325,6 +325,43 @@ TEST_F(CliTest, SegmentReattachesWhenTheServerComesBack) {
   EXPECT_THAT(summary, HasSubstr("\"stop_reason\": \"max_iterations\""));
 }
 
+// `ddm segment` started before its server waits for it (a server starting up, a container
+// scheduled after its client) and then runs normally; with --wait_seconds 0 it fails at once.
+TEST_F(CliTest, SegmentWaitsForAServerThatIsStarting) {
+  int port = 0;
+  {
+    Server probe(dir_, "");  // A port that was free a moment ago.
+    port = probe.port();
+    ASSERT_GT(port, 0);
+    probe.Kill();
+  }
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 24 --out ", input.string())), dir_).code,
+            0);
+  const std::string address = absl::StrCat("127.0.0.1:", port);
+  const Outcome at_once = Shell(
+      Ddm(absl::StrCat("segment --wait_seconds 0 --server ", address, " --volume ", input.string(),
+                       " --seed 12,12,12,3,1 --out ", (dir_ / "none").string())),
+      dir_);
+  EXPECT_NE(at_once.code, 0);
+  EXPECT_THAT(at_once.err, HasSubstr("cannot reach ddm-server at " + address));
+  const fs::path out = dir_ / "out";
+  const fs::path err = dir_ / "client.err";
+  const pid_t client =
+      Background(Ddm(absl::StrCat("segment --wait_seconds 60 --server ", address, " --volume ",
+                                  input.string(), " --seed 12,12,12,3,1 --out ", out.string())),
+                 err, err);
+  absl::SleepFor(absl::Milliseconds(1500));
+  Server server(dir_, "", port);
+  ASSERT_EQ(server.port(), port);
+  int status = 0;
+  waitpid(client, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0) << Slurp(err);
+  EXPECT_THAT(Slurp(err), HasSubstr("waiting for the server at " + address));
+  EXPECT_THAT(Slurp(out / "summary.json"), HasSubstr("\"state\": \"finished\""));
+}
+
 TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
   Server server(dir_, "");
   const fs::path input = dir_ / "sphere.nii.gz";
@@ -345,7 +382,8 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
                  "--seed 1,2,x,4");
   expect_failure("segment" + srv + " --volume " + input.string() + " --seeds /nonexistent.csv",
                  "/nonexistent.csv");
-  expect_failure("segment --server 127.0.0.1:1 --volume " + input.string() + " --seed 12,12,12,3",
+  expect_failure("segment --wait_seconds 0 --server 127.0.0.1:1 --volume " + input.string() +
+                     " --seed 12,12,12,3",
                  "cannot reach ddm-server at 127.0.0.1:1");
   expect_failure("segment" + srv + " --volume " + input.string() + " --seed 500,12,12,3",
                  "is outside the volume");

@@ -44,16 +44,17 @@ run_one() {
 }
 
 status=0
-pids=()
-names=()
+running=0
 for name in "${fuzzers[@]}"; do
   run_one "${name}" &
-  pids+=($!)
-  names+=("${name}")
-  if [ ${#pids[@]} -eq 2 ]; then
-    wait "${pids[0]}" || status=1
-    pids=("${pids[@]:1}")
+  running=$((running + 1))
+  if [ "${running}" -ge 2 ]; then
+    wait -n || status=1
+    running=$((running - 1))
   fi
 done
-for p in "${pids[@]}"; do wait "${p}" || status=1; done
+while [ "${running}" -gt 0 ]; do
+  wait -n || status=1
+  running=$((running - 1))
+done
 exit "${status}"

@@ -562,6 +562,9 @@ std::vector<Case> FormatCases() {
   text("MetaImageCompressedSizeWrong", kMha,
        Mha({"CompressedData = True", "CompressedDataSize = 99999"}, std::string(40, 'z')),
        Code::INVALID_ARGUMENT, "CompressedDataSize");
+  // (ITK's MetaIO looped for ever inflating it: found by fuzz_upload_metaimage.)
+  text("MetaImageCompressedWithoutSize", kMha, Mha({"CompressedData = True"}, std::string(40, 'z')),
+       Code::INVALID_ARGUMENT, "CompressedDataSize");
   c.push_back(
       {"Formats", "MetaImageCorruptZlib", Code::INVALID_ARGUMENT, "corrupt", [kMha](Env& e) {
          std::string mha = FileOf(e.dir, ".mha");

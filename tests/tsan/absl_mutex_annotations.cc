@@ -3,7 +3,8 @@
 // that TSan can see and every access it guards is reported as a race. This file interposes the
 // public lock entry points (an executable's definitions win over libabsl_synchronization.so's),
 // calls the library's own function through dlsym(RTLD_NEXT) and adds __tsan_acquire after a lock
-// is taken and __tsan_release before it is given up. Locking itself is unchanged.
+// is taken and __tsan_release before it is given up; conditions (evaluated by whichever thread
+// holds the mutex) acquire and release around their evaluation. Locking itself is unchanged.
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
 #endif
@@ -42,6 +43,20 @@ void* Next(const char* tail) {
 
 void Acquire(absl::Mutex* mu) { __tsan_acquire(mu); }
 void Release(absl::Mutex* mu) { __tsan_release(mu); }
+
+// A condition evaluated under `mu` by whichever thread holds it (the waiter, or a thread that is
+// unlocking): the evaluation acquires what the previous holder released.
+struct Annotated {
+  const absl::Condition* cond;
+  absl::Mutex* mu;
+  static bool Eval(void* self) {
+    auto* a = static_cast<Annotated*>(self);
+    Acquire(a->mu);
+    const bool met = a->cond->Eval();
+    Release(a->mu);
+    return met;
+  }
+};
 
 }  // namespace
 
@@ -85,61 +100,79 @@ void Mutex::ReaderUnlock() {
 }
 void Mutex::LockWhen(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex8LockWhenERKNS0_9ConditionE");
-  next(this, cond);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  next(this, annotated_cond);
   Acquire(this);
 }
 void Mutex::ReaderLockWhen(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex14ReaderLockWhenERKNS0_9ConditionE");
-  next(this, cond);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  next(this, annotated_cond);
   Acquire(this);
 }
 bool Mutex::LockWhenWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex19LockWhenWithTimeoutERKNS0_9ConditionENS0_8DurationE");
-  const bool met = next(this, cond, timeout);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  const bool met = next(this, annotated_cond, timeout);
   Acquire(this);  // held on return either way
   return met;
 }
 bool Mutex::ReaderLockWhenWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex25ReaderLockWhenWithTimeoutERKNS0_9ConditionENS0_8DurationE");
-  const bool met = next(this, cond, timeout);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  const bool met = next(this, annotated_cond, timeout);
   Acquire(this);
   return met;
 }
 bool Mutex::LockWhenWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex20LockWhenWithDeadlineERKNS0_9ConditionENS0_4TimeE");
-  const bool met = next(this, cond, deadline);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  const bool met = next(this, annotated_cond, deadline);
   Acquire(this);
   return met;
 }
 bool Mutex::ReaderLockWhenWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex26ReaderLockWhenWithDeadlineERKNS0_9ConditionENS0_4TimeE");
-  const bool met = next(this, cond, deadline);
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
+  const bool met = next(this, annotated_cond, deadline);
   Acquire(this);
   return met;
 }
 void Mutex::Await(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex5AwaitERKNS0_9ConditionE");
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
-  next(this, cond);
+  next(this, annotated_cond);
   Acquire(this);
 }
 bool Mutex::AwaitWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex16AwaitWithTimeoutERKNS0_9ConditionENS0_8DurationE");
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
-  const bool met = next(this, cond, timeout);
+  const bool met = next(this, annotated_cond, timeout);
   Acquire(this);
   return met;
 }
 bool Mutex::AwaitWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex17AwaitWithDeadlineERKNS0_9ConditionENS0_4TimeE");
+  Annotated a{&cond, this};
+  const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
-  const bool met = next(this, cond, deadline);
+  const bool met = next(this, annotated_cond, deadline);
   Acquire(this);
   return met;
 }

@@ -252,6 +252,9 @@ absl::Status CheckCompressedData(FileFormat f, File* file, int64_t offset, int64
 }
 
 // |det| of a 3x3 matrix (rows) against the product of its row norms: 0 = degenerate.
+// What ImageFrame::Validate accepts: voxel sizes and distances of the origin from 0, mm.
+constexpr double kMinSpacingMm = 1e-6, kMaxSpacingMm = 1e6, kMaxOriginMm = 1e9;
+
 bool NonDegenerate(const double m[9]) {
   const double det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) +
                      m[2] * (m[3] * m[7] - m[4] * m[6]);
@@ -393,6 +396,12 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
     const double p = pixdim(k);
     if (!std::isfinite(p)) return Invalid(f, absl::StrCat("header: pixdim[", k, "] is not finite"));
     if (k > 0 && p == 0) return Invalid(f, absl::StrCat("header: pixdim[", k, "] is 0"));
+    // The voxel sizes a volume may have (ImageFrame::Validate); ITK's orientation code gets only
+    // sane numbers (an SVD of a header with 1e38 and denormal entries never returned).
+    if (k > 0 && !(std::abs(p) >= kMinSpacingMm && std::abs(p) <= kMaxSpacingMm)) {
+      return Invalid(f, absl::StrCat("header: pixdim[", k, "] = ", p, " mm is outside [",
+                                     kMinSpacingMm, ", ", kMaxSpacingMm, "]"));
+    }
   }
   const double vox_offset = v2 ? static_cast<double>(h.Get<int64_t>(168)) : h.Get<float>(108);
   const int64_t min_offset = v2 ? 544 : 352;
@@ -423,6 +432,10 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
       q[k] = real(256 + 4 * k, 352 + 8 * k);
       if (!std::isfinite(q[k]))
         return Invalid(f, absl::StrCat("header: ", names[k], " is not finite"));
+      if (k >= 3 && std::abs(q[k]) > kMaxOriginMm) {
+        return Invalid(
+            f, absl::StrCat("header: ", names[k], " = ", q[k], " mm is beyond ±", kMaxOriginMm));
+      }
     }
     if (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] > 1.0 + 1e-4) {
       return Invalid(f, "header: quatern_b² + quatern_c² + quatern_d² > 1 (not a rotation)");
@@ -438,6 +451,18 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
           return Invalid(f, absl::StrCat("header: ", rows[r], "[", c, "] is not finite"));
         }
         if (c < 3) m[3 * r + c] = v;
+        if (c == 3 && std::abs(v) > kMaxOriginMm) {
+          return Invalid(
+              f, absl::StrCat("header: ", rows[r], "[3] = ", v, " mm is beyond ±", kMaxOriginMm));
+        }
+      }
+    }
+    for (int c = 0; c < 3; ++c) {  // The voxel size along each axis.
+      const double n = std::sqrt(m[c] * m[c] + m[3 + c] * m[3 + c] + m[6 + c] * m[6 + c]);
+      if (!(n >= kMinSpacingMm && n <= kMaxSpacingMm)) {
+        return Invalid(f, absl::StrCat("header: sform column ", c, " (srow_x/y/z[", c,
+                                       "]) is a voxel size of ", n, " mm, outside [", kMinSpacingMm,
+                                       ", ", kMaxSpacingMm, "]"));
       }
     }
     if (!NonDegenerate(m)) return Invalid(f, "header: the sform matrix is singular");
@@ -901,16 +926,24 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
     return info;
   }
   info.compressed = true;
-  if (const std::string* cds = lookup("CompressedDataSize")) {
-    int64_t n;
-    if (!absl::SimpleAtoi(*cds, &n) || n <= 0) {
-      return Invalid(
-          f, absl::StrCat("header: CompressedDataSize '", Echo(*cds), "' is not a positive size"));
-    }
-    if (n > remaining) {
-      return Invalid(f, absl::StrCat("data: CompressedDataSize is ", n, " but ", remaining,
-                                     " bytes follow the header (truncated)"));
-    }
+  // ITK's MetaIO inflates CompressedDataSize bytes and loops for ever on a stream that does not
+  // end there (a fuzzer found it), so the size must be given and be what follows the header.
+  const std::string* cds = lookup("CompressedDataSize");
+  if (cds == nullptr) {
+    return Invalid(f, "header: CompressedData = True needs CompressedDataSize");
+  }
+  int64_t n;
+  if (!absl::SimpleAtoi(*cds, &n) || n <= 0) {
+    return Invalid(
+        f, absl::StrCat("header: CompressedDataSize '", Echo(*cds), "' is not a positive size"));
+  }
+  if (n > remaining) {
+    return Invalid(f, absl::StrCat("data: CompressedDataSize is ", n, " but ", remaining,
+                                   " bytes follow the header (truncated)"));
+  }
+  if (n < remaining) {
+    return Invalid(f, absl::StrCat("data: CompressedDataSize is ", n, " but ", remaining,
+                                   " bytes follow the header"));
   }
   if (auto s = CheckCompressedData(f, file, data_offset, 0, info.data_bytes, scan); !s.ok()) {
     return s;

@@ -95,6 +95,12 @@ class Client {
   absl::StatusOr<Result> GetResult(const std::string& session_id);
   // Whether the server's health service answers SERVING (within the unary deadline).
   absl::StatusOr<bool> Healthy();
+  // Waits for a server that is not up yet: retries the health check with a growing pause
+  // (0.25 s to 4 s) while it is UNAVAILABLE, for up to `budget_seconds`; `say` (optional) hears
+  // each retry. OK once the server answers at all (SERVING or not: the calls report the rest);
+  // the last UNAVAILABLE when the time is up.
+  absl::Status WaitForServer(double budget_seconds,
+                             const std::function<void(const std::string&)>& say = {});
 
  private:
   // Deadline (unary), token metadata, and the x-ddm-route `route` (empty: options.replica;
