@@ -1,4 +1,5 @@
 // Topology changes: merges, splits, genus and triple junctions.
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -68,6 +69,33 @@ TEST(TopologyTest, EqualBallsCollidingSymmetricallyKeepEqualVolumes) {
   }
   EXPECT_NEAR(left_volume[0], left_volume[1], 1e-4 * left_volume[0]);
   EXPECT_NEAR(right_volume[0], right_volume[1], 1e-4 * right_volume[0]);
+}
+
+// Two balls touching at x = 0.5 each move one edge length into the other
+// (the segmentation caps steps at 0.3 of one), so a lens 2·h thick is covered by moved cells of
+// both labels. The overlap rule (coverage, then depth) splits it at the plane of symmetry.
+TEST(TopologyTest, OneDeepCollisionStepSplitsTheLensAtThePlane) {
+  const double h = 0.02;
+  auto model = DeformableModel::FromSpheres(
+      UnitCube(h), {{{0.35, 0.5, 0.5}, 0.15, 1}, {{0.65, 0.5, 0.5}, 0.15, 2}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const testing::ConvergingField field(0.5, 1.0);
+  ASSERT_TRUE((*model)->Step(field, h).ok());
+  const Snapshot s = (*model)->TakeSnapshot();
+  EXPECT_GT(s.counters.ambiguous_queries, 20);
+  double worst = 0;
+  size_t between = 0;
+  for (size_t t = 0; t < s.mesh.num_triangles(); ++t) {
+    const auto& l = s.mesh.triangle_labels[t];
+    if (std::min(l[0], l[1]) != 1 || std::max(l[0], l[1]) != 2) continue;
+    ++between;
+    for (const uint32_t v : s.mesh.triangles[t]) {
+      worst = std::max(worst, std::abs(s.mesh.positions[v].x - 0.5));
+    }
+  }
+  EXPECT_GT(between, 20u);
+  EXPECT_LT(worst, 1.5 * h) << "the 1|2 interface strays " << worst << " from x = 0.5";
+  EXPECT_NEAR(s.Find(1)->volume, s.Find(2)->volume, 0.005 * s.Find(1)->volume);
 }
 
 TEST(TopologyTest, PinchedDumbbellSplits) {
