@@ -2,7 +2,7 @@
 # conversion unit (plain C++ and protobuf messages, no gRPC). rpc/: the thin gRPC layer.
 # ddm-decode: decodes one uploaded file in a process of its own (ddm-server runs it under
 # limits); decoded_volume is the file it hands back.
-add_library(ddm_decoded_volume decode/decode_upload.cc decode/decoded_volume.cc)
+add_library(ddm_decoded_volume decode/decode_upload.cc decode/decoded_volume.cc decode/sandbox.cc)
 target_include_directories(ddm_decoded_volume PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/decode)
 target_link_libraries(ddm_decoded_volume PUBLIC ddm::volume absl::status absl::statusor
                                                 absl::strings)

@@ -12,6 +12,7 @@
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "files.h"
+#include "sandbox.h"
 #include "server.h"
 
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051", "host:port to listen on (port 0: any free)");
@@ -117,6 +118,17 @@ int main(int argc, char** argv) {
   }
   const int port = (*server)->port();
   const auto sessions = (*server)->manager().active_sessions();
+  // ddm-decode confines itself with Landlock where the kernel has it; say which it is.
+  if (auto abi = ddm::server::LandlockAbi(); abi.ok()) {
+    std::fprintf(stderr,
+                 "ddm-server: upload decoders are confined to their files (Landlock ABI %d)\n",
+                 *abi);
+  } else {
+    std::fprintf(stderr,
+                 "ddm-server: WARNING: %s: upload decoders run under rlimits only, without "
+                 "filesystem isolation\n",
+                 std::string(abi.status().message()).c_str());
+  }
   std::fprintf(stderr,
                "ddm-server: serving on port %d (replica %s, %d workers, %s, %s, data in %s); "
                "%d sessions resumed\n",

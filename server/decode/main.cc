@@ -1,12 +1,16 @@
 // ddm-decode: decodes one uploaded image file, in a process of its own, for ddm-server (which
 // starts it under limits on memory, CPU time, open files and output size; see
-// server/core/decoder.h). It checks the header with ddm's own parsers, reads the file with ITK,
-// checks the voxels, and writes the decoded volume.
+// server/core/decoder.h). It confines itself to its two files (Landlock, sandbox.h), checks the
+// header with ddm's own parsers, reads the file with ITK, checks the voxels, and writes the
+// decoded volume.
 //
 //   ddm-decode nifti|nrrd|metaimage INPUT OUTPUT MAX_DIM MAX_VOXELS
 //
 // Exit status: 0 written; 2 the input is invalid; 3 over MAX_DIM / MAX_VOXELS; 4 out of memory;
 // 1 usage or an internal error. The reason is the first line on stderr.
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <new>
@@ -16,6 +20,7 @@
 #include "absl/strings/str_replace.h"
 #include "decode_upload.h"
 #include "decoded_volume.h"
+#include "sandbox.h"
 
 namespace {
 
@@ -56,6 +61,13 @@ int Run(int argc, char** argv) {
     return 1;
   }
   input_path = argv[2];
+  // From here on, the input and the output are the only files this process can open.
+  const int out = ::open(argv[3], O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (out < 0) return Fail(1, absl::InternalError("cannot create the output file"));
+  ::close(out);
+  if (auto s = ddm::server::RestrictToFiles(argv[2], argv[3]); !s.ok() && !absl::IsUnavailable(s)) {
+    return Fail(1, s);
+  }
   ddm::volume::FormatLimits limits;
   limits.max_dim = max_dim;
   limits.max_voxels = max_voxels;

@@ -9,6 +9,8 @@ endfunction()
 
 ddm_server_test(session_manager_test ddm::server_core)
 ddm_server_test(service_test ddm::server_rpc ddm::volume)
+# The decoder's Landlock confinement, in a forked child.
+ddm_server_test(sandbox_test ddm::server_core)
 # One ctest case per hostile request (code, field named, server alive, nothing left on disk).
 ddm_server_test(hostile_battery_test ddm::server_rpc ddm::volume)
 # The in-process servers decode uploads with the real ddm-decode; one test swaps in a decoder
