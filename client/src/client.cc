@@ -5,6 +5,7 @@
 #include <grpcpp/security/credentials.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -72,6 +73,11 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, static_cast<int>(options.keepalive_seconds * 1000));
   args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
   args.SetInt(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  // Reconnect quickly to a server that is starting or coming back (gRPC's default backoff grows
+  // to 26 s and more, and a call made in between fails without a new attempt).
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 250);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 250);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 4000);
   auto channel = grpc::CreateCustomChannel(options.target, creds, args);
   return std::make_unique<Client>(ddm::v1::SegmentationService::NewStub(channel), channel, options);
 }
@@ -316,6 +322,7 @@ absl::StatusOr<bool> Client::Healthy() {
 
 absl::Status Client::WaitForServer(double budget_seconds,
                                    const std::function<void(const std::string&)>& say) {
+  if (!std::isfinite(budget_seconds) || budget_seconds < 0) budget_seconds = 0;
   const auto t0 = std::chrono::steady_clock::now();
   double pause = 0.25;
   for (int attempt = 1;; ++attempt) {

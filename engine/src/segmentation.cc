@@ -90,18 +90,9 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   }
   if (o.adaptive.enabled)
     DDM_RETURN_IF_ERROR(check_floor(o.adaptive.min_edge, "adaptive.min_edge"));
-  // Levels run coarsest first, each coarser than the next and than the final edge length.
-  const double final_h = o.edge_length > 0 ? o.edge_length : 2 * std::min({sp[0], sp[1], sp[2]});
   for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
     if (!std::isfinite(o.coarse_levels[i]) || o.coarse_levels[i] <= 0) {
       return absl::InvalidArgumentError(absl::StrCat("coarse_levels[", i, "] must be > 0"));
-    }
-    const double next = i + 1 < o.coarse_levels.size() ? o.coarse_levels[i + 1] : final_h;
-    if (!(o.coarse_levels[i] > next)) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "coarse_levels[%d] (%g mm) must be coarser than the next level (%g mm): levels run "
-          "coarsest first, down to edge_length",
-          i, o.coarse_levels[i], next));
     }
   }
   for (size_t i = 0; i < o.sizing_regions.size(); ++i) {
@@ -210,6 +201,23 @@ absl::Status CheckInitialVertices(const char* what, double area, double h, int64
   return absl::OkStatus();
 }
 
+// For new segmentations only (a checkpoint taken before this rule still resumes): levels run
+// coarsest first, each coarser than the next and than the final edge length.
+absl::Status ValidateLevels(const SegmentationOptions& o, const volume::Volume& image) {
+  const auto& sp = image.frame.spacing;
+  const double final_h = o.edge_length > 0 ? o.edge_length : 2 * std::min({sp[0], sp[1], sp[2]});
+  for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
+    const double next = i + 1 < o.coarse_levels.size() ? o.coarse_levels[i + 1] : final_h;
+    if (!(o.coarse_levels[i] > next)) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "coarse_levels[%d] (%g mm) must be coarser than the next level (%g mm): levels run "
+          "coarsest first, down to edge_length",
+          i, o.coarse_levels[i], next));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 const char* StopReasonName(StopReason reason) {
@@ -235,6 +243,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
     const volume::Volume& image, const std::vector<SphereSeed>& seeds,
     const SegmentationOptions& options) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
+  DDM_RETURN_IF_ERROR(ValidateLevels(options, image));
   if (seeds.empty()) return absl::InvalidArgumentError("seeds: at least one seed is needed");
   const Box3 bounds = BoundsOf(image.frame);
   std::set<int32_t> labels;
@@ -277,6 +286,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
     const volume::Volume& image, const volume::LabelImage& initial,
     const SegmentationOptions& options) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
+  DDM_RETURN_IF_ERROR(ValidateLevels(options, image));
   std::set<int32_t> labels;
   for (const int32_t l : initial.voxels) {
     if (l > 0) labels.insert(l);

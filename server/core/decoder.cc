@@ -18,6 +18,7 @@
 #include <map>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/mutex.h"
@@ -236,10 +237,10 @@ absl::StatusOr<volume::Volume> DecodeIsolated(const DecoderOptions& options,
       break;
     case 2:
       return absl::InvalidArgumentError(absl::StrCat("chunk: ", reason));
-    case 3:  // Over the limits the server passed (its max_volume_dim and max_volume_voxels).
-      return absl::ResourceExhaustedError(absl::StrCat(reason, " (the server's max_volume_dim ",
-                                                       max_dim, ", max_volume_voxels ", max_voxels,
-                                                       ")"));
+    case 3:  // Over a limit the server passed: per axis (max_volume_dim) or in all.
+      return absl::ResourceExhaustedError(absl::StrCat(
+          reason, absl::StrContains(reason, "per axis") ? " (the server's max_volume_dim)"
+                                                        : " (the server's max_volume_voxels)"));
     case 4:
       return absl::InvalidArgumentError(
           absl::StrCat(what, " ran out of memory (limit ", options.memory_mib, " MiB)"));

@@ -1,5 +1,6 @@
-// RestrictToFiles: a Landlock ruleset that handles every filesystem right of ABI 1 and 2 and
-// grants two: READ_FILE beneath the input file and WRITE_FILE beneath the output file.
+// RestrictToFiles: a Landlock ruleset that handles every right and scope the kernel's ABI has
+// (filesystem, TCP, signals, abstract sockets) and grants two: reading the input file and
+// writing (and truncating) the output file.
 #include "sandbox.h"
 
 #include <fcntl.h>
@@ -16,9 +17,21 @@
 namespace ddm::server {
 namespace {
 
-#ifndef LANDLOCK_ACCESS_FS_REFER
-#define LANDLOCK_ACCESS_FS_REFER (1ULL << 13)
-#endif
+// Rights and scopes of later ABIs than Debian 12's headers (6.1) know; the kernel may have them.
+constexpr uint64_t kFsRefer = 1ULL << 13;     // ABI 2: link or rename across directories.
+constexpr uint64_t kFsTruncate = 1ULL << 14;  // ABI 3: truncate(2), open(O_TRUNC).
+constexpr uint64_t kFsIoctlDev = 1ULL << 15;  // ABI 5: ioctl on devices.
+constexpr uint64_t kNetBindTcp = 1ULL << 0;   // ABI 4.
+constexpr uint64_t kNetConnectTcp = 1ULL << 1;
+constexpr uint64_t kScopeAbstractUnixSocket = 1ULL << 0;  // ABI 6.
+constexpr uint64_t kScopeSignal = 1ULL << 1;
+
+// struct landlock_ruleset_attr as of ABI 6; the kernel is given the prefix its ABI knows.
+struct RulesetAttr {
+  uint64_t handled_access_fs = 0;
+  uint64_t handled_access_net = 0;  // ABI 4.
+  uint64_t scoped = 0;              // ABI 6.
+};
 
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 constexpr bool kSanitizerBuild = true;  // Their runtimes read /proc/self (maps, at exit).
@@ -72,12 +85,31 @@ absl::StatusOr<int> LandlockAbi() {
 absl::Status RestrictToFiles(const std::string& read_file, const std::string& write_file) {
   auto abi = LandlockAbi();
   if (!abi.ok()) return abi.status();
-  struct landlock_ruleset_attr attr = {};
-  attr.handled_access_fs = kAbi1Rights | (*abi >= 2 ? LANDLOCK_ACCESS_FS_REFER : 0);
-  Fd ruleset{static_cast<int>(::syscall(__NR_landlock_create_ruleset, &attr, sizeof(attr), 0))};
+  // Everything the kernel can restrict, granted back only for the two files: no other file
+  // read, written, truncated, created, removed, listed or executed; no TCP bind or connect
+  // (ABI 4); no signals to processes outside the sandbox, the server included, and no abstract
+  // Unix sockets (ABI 6).
+  RulesetAttr attr;
+  attr.handled_access_fs = kAbi1Rights | (*abi >= 2 ? kFsRefer : 0) |
+                           (*abi >= 3 ? kFsTruncate : 0) | (*abi >= 5 ? kFsIoctlDev : 0);
+  size_t size = sizeof(uint64_t);
+  if (*abi >= 4) {
+    attr.handled_access_net = kNetBindTcp | kNetConnectTcp;
+    size = 2 * sizeof(uint64_t);
+  }
+  if (*abi >= 6) {
+    attr.scoped = kScopeAbstractUnixSocket | kScopeSignal;
+    size = 3 * sizeof(uint64_t);
+  }
+  Fd ruleset{static_cast<int>(::syscall(__NR_landlock_create_ruleset, &attr, size, 0))};
   if (ruleset.fd < 0) return Errno("create ruleset");
   if (auto s = Allow(ruleset.fd, read_file, LANDLOCK_ACCESS_FS_READ_FILE); !s.ok()) return s;
-  if (auto s = Allow(ruleset.fd, write_file, LANDLOCK_ACCESS_FS_WRITE_FILE); !s.ok()) return s;
+  // The output is written with fopen("wb"): O_TRUNC needs the truncate right from ABI 3.
+  if (auto s = Allow(ruleset.fd, write_file,
+                     LANDLOCK_ACCESS_FS_WRITE_FILE | (*abi >= 3 ? kFsTruncate : 0));
+      !s.ok()) {
+    return s;
+  }
   if (kSanitizerBuild) {
     if (auto s = Allow(ruleset.fd, "/proc/self",
                        LANDLOCK_ACCESS_FS_READ_FILE | LANDLOCK_ACCESS_FS_READ_DIR);

@@ -1,7 +1,8 @@
-// Filesystem isolation of ddm-decode (Landlock): after it, the process can read its input file and
-// write its output file and nothing else on any filesystem (no other reads, no new files, no
-// exec). ITK then parses hostile bytes in a process that could not reach the server's files even
-// if a parser bug let it try.
+// Isolation of ddm-decode (Landlock): after it, the process can read its input file and write its
+// output file and nothing else on any filesystem (no other reads, writes, truncations, new
+// files, listings or exec), and, where the kernel's Landlock has them, no TCP and no signals to
+// the server. Not covered by Landlock (a seccomp filter would be next): chmod/chown/utimes and
+// xattrs of files the server's user owns, and connecting to existing named Unix sockets.
 #ifndef DDM_SERVER_DECODE_SANDBOX_H_
 #define DDM_SERVER_DECODE_SANDBOX_H_
 

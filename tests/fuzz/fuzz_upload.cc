@@ -39,7 +39,11 @@ const std::string& InputPath() {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::string& path = InputPath();
+  // Gzip NIfTI goes to a .nii.gz name, as the server names it (ITK's reader decides by it).
+  static const std::string gz_path = InputPath() + ".gz";
+  const bool gzip =
+      kFormat == FileFormat::kNifti && size >= 2 && data[0] == 0x1f && data[1] == 0x8b;
+  const std::string& path = gzip ? gz_path : InputPath();
   FILE* f = std::fopen(path.c_str(), "wb");
   if (f == nullptr) std::abort();
   if (size > 0 && std::fwrite(data, 1, size, f) != size) std::abort();

@@ -11,11 +11,14 @@
 #include <fstream>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "ddm/engine/seeds.h"
 #include "ddm/volume/volume_io.h"
@@ -481,7 +484,7 @@ std::vector<Case> FormatCases() {
                  return e.UploadFile(kNii, gz.substr(0, gz.size() / 2));
                }});
   c.push_back({"Formats", "NiftiGzipBombOverMaxVoxels", Code::RESOURCE_EXHAUSTED,
-               "max_volume_voxels",
+               "voxels exceed the limit of 134217728 (the server's max_volume_voxels",
                [kNii](Env& e) {
                  // A header saying 2048³ (8 GiB of float32) in a few kilobytes of gzip: refused
                  // from the header, before inflating.
@@ -950,6 +953,33 @@ std::vector<Case> TenantCases() {
   return c;
 }
 
+// Starts `n` calls of `call` at once (each on its own thread and context) and returns the status
+// of the first to end, within 30 s; then cancels the others and waits for them.
+grpc::Status FirstToEnd(int n, const std::function<grpc::Status(grpc::ClientContext*)>& call) {
+  std::vector<std::unique_ptr<grpc::ClientContext>> contexts;
+  for (int i = 0; i < n; ++i) contexts.push_back(std::make_unique<grpc::ClientContext>());
+  absl::Mutex mu;
+  std::optional<grpc::Status> first;
+  std::vector<std::thread> threads;
+  for (int i = 0; i < n; ++i) {
+    threads.emplace_back([&, i] {
+      const grpc::Status st = call(contexts[i].get());
+      absl::MutexLock lock(&mu);
+      if (!first) first = st;
+    });
+  }
+  {
+    absl::MutexLock lock(&mu);
+    mu.AwaitWithTimeout(absl::Condition(
+                            +[](std::optional<grpc::Status>* f) { return f->has_value(); }, &first),
+                        absl::Seconds(30));
+  }
+  for (auto& ctx : contexts) ctx->TryCancel();
+  for (auto& t : threads) t.join();
+  absl::MutexLock lock(&mu);
+  return first.value_or(grpc::Status(Code::DEADLINE_EXCEEDED, "no call ended within 30 s"));
+}
+
 std::vector<Case> LimitCases() {
   std::vector<Case> c;
   c.push_back({"Limits", "MaxVolumeBytes", Code::RESOURCE_EXHAUSTED, "max_volume_bytes",
@@ -974,7 +1004,8 @@ std::vector<Case> LimitCases() {
                },
                [](ServerOptions& o) { o.manager.limits.max_volume_voxels = 30000; }});
   c.push_back(
-      {"Limits", "MaxVolumeVoxelsOfAFile", Code::RESOURCE_EXHAUSTED, "max_volume_voxels",
+      {"Limits", "MaxVolumeVoxelsOfAFile", Code::RESOURCE_EXHAUSTED,
+       "voxels exceed the limit of 4000 (the server's max_volume_voxels",
        [](Env& e) { return e.UploadFile(ddm::v1::VOLUME_FORMAT_NIFTI, FileOf(e.dir, ".nii.gz")); },
        [](ServerOptions& o) { o.manager.limits.max_volume_voxels = 4000; }});
   c.push_back({"Limits", "MaxStorageBytes", Code::RESOURCE_EXHAUSTED, "max_storage_bytes",
@@ -1004,46 +1035,36 @@ std::vector<Case> LimitCases() {
                },
                [](ServerOptions& o) { o.manager.limits.max_vertices = 500; },
                [](Env& e) { e.volume = e.UploadPhantom(); }});
+  // Two calls that hold a slot each (an upload that sent its header only, a stream of a session
+  // that does not run) against a cap of one: whichever the server takes second is refused at
+  // once, while the other stays open until cancelled. Neither order can flake.
   c.push_back({"Limits", "ConcurrentUploadsPerOwner", Code::RESOURCE_EXHAUSTED,
                "max_uploads_per_owner",
                [](Env& e) {
-                 // One upload holds the only slot (header sent, nothing else); the next waits
-                 // for the server to have it, then is refused.
                  const volume::Volume v = SpherePhantom(16).image;
                  const std::string p = Int16Payload(v);
-                 grpc::ClientContext ctx;
-                 ddm::v1::Volume out;
-                 auto w = e.stub().UploadVolume(&ctx, &out);
                  ddm::v1::UploadVolumeRequest h;
                  *h.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, p);
-                 w->Write(h);
-                 grpc::Status refused;
-                 for (int i = 0; i < 200; ++i) {
-                   refused = e.Upload(RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, p), p);
-                   if (!refused.ok()) break;
-                   absl::SleepFor(absl::Milliseconds(20));
-                 }
-                 ctx.TryCancel();
-                 w->Finish();
-                 return refused;
+                 return FirstToEnd(2, [&](grpc::ClientContext* ctx) {
+                   ddm::v1::Volume out;
+                   auto w = e.stub().UploadVolume(ctx, &out);
+                   w->Write(h);
+                   return w->Finish();
+                 });
                },
                [](ServerOptions& o) { o.calls.max_uploads_per_owner = 1; },
                [](Env& e) { e.volume = e.UploadPhantom(); }});
   c.push_back({"Limits", "StreamsPerSession", Code::RESOURCE_EXHAUSTED, "max_streams_per_session",
                [](Env& e) {
-                 grpc::ClientContext ctx;
                  ddm::v1::WatchSessionRequest w;
                  w.set_session_id(e.session);
-                 auto held = e.stub().WatchSession(&ctx, w);
-                 grpc::Status refused;
-                 for (int i = 0; i < 100; ++i) {  // Until the server holds the first one.
-                   refused = e.Watch(e.session, 0, 1);
-                   if (refused.error_code() == Code::RESOURCE_EXHAUSTED) break;
-                   absl::SleepFor(absl::Milliseconds(20));
-                 }
-                 ctx.TryCancel();
-                 held->Finish();
-                 return refused;
+                 return FirstToEnd(2, [&](grpc::ClientContext* ctx) {
+                   auto reader = e.stub().WatchSession(ctx, w);
+                   ddm::v1::Snapshot snapshot;
+                   while (reader->Read(&snapshot)) {
+                   }
+                   return reader->Finish();
+                 });
                },
                [](ServerOptions& o) { o.calls.max_streams_per_session = 1; },
                [](Env& e) { e.session = e.NewSession(); }});

@@ -1,7 +1,11 @@
 // The decoder's filesystem isolation (server/decode/sandbox.h), in a forked child that confines
 // itself exactly as ddm-decode does: it reads its input and writes its output, and every other
 // open, create, list or exec fails, including the server's tokens file next to the input.
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -67,6 +71,31 @@ TEST(SandboxTest, TheDecoderReachesItsTwoFilesAndNothingElse) {
             42);
   EXPECT_FALSE(std::filesystem::exists(created));
   EXPECT_TRUE(std::filesystem::exists(input));
+  // Truncating another file (ABI 3), connecting to a local TCP port (ABI 4), signalling the
+  // parent, i.e. the server (ABI 6): refused where the kernel's Landlock has them.
+  const int abi = *LandlockAbi();
+  const int listener = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr = {};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t len = sizeof(addr);
+  ASSERT_EQ(::bind(listener, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  ASSERT_EQ(::listen(listener, 1), 0);
+  ASSERT_EQ(::getsockname(listener, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  EXPECT_EQ(InSandbox(input, output,
+                      [&] {
+                        if (abi >= 3 && ::truncate(tokens.c_str(), 0) == 0) return 1;
+                        if (abi >= 4) {
+                          const int s = ::socket(AF_INET, SOCK_STREAM, 0);
+                          if (::connect(s, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0)
+                            return 2;
+                        }
+                        if (abi >= 6 && ::kill(::getppid(), 0) == 0) return 3;
+                        return 0;
+                      }),
+            0);
+  ::close(listener);
+  EXPECT_GT(std::filesystem::file_size(tokens), 0u);
   std::filesystem::remove_all(dir);
 }
 
