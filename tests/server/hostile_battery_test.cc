@@ -234,80 +234,63 @@ std::string Patched(std::string bytes, size_t at, T value) {
 constexpr size_t kDim = 40, kDatatype = 70, kBitpix = 72, kPixdim = 76, kVoxOffset = 108,
                  kQformCode = 252, kSformCode = 254, kQuaternB = 256, kQoffsetX = 268, kSrowX = 280;
 
-// A 2×2×2 float32 NRRD with `fields` in place of the usual ones (a field given as "key: value"
-// replaces the one with that key; "-key" drops it).
-std::string Nrrd(const std::vector<std::string>& fields, const std::string& data = "") {
-  std::vector<std::pair<std::string, std::string>> h = {{"type", "float"},
-                                                        {"dimension", "3"},
-                                                        {"sizes", "2 2 2"},
-                                                        {"encoding", "raw"},
-                                                        {"endian", "little"}};
-  for (const std::string& f : fields) {
+// Header lines `key<sep>value`: `defaults`, with each edit "key<sep>value" replacing the line of
+// that key (or appended) and each "-key" dropping it.
+std::string HeaderLines(std::vector<std::pair<std::string, std::string>> lines,
+                        const std::vector<std::string>& edits, const std::string& sep) {
+  for (const std::string& f : edits) {
     if (f[0] == '-') {
-      for (auto it = h.begin(); it != h.end(); ++it) {
-        if (it->first == f.substr(1)) {
-          h.erase(it);
-          break;
-        }
-      }
+      lines.erase(std::remove_if(lines.begin(), lines.end(),
+                                 [&](const auto& kv) { return kv.first == f.substr(1); }),
+                  lines.end());
       continue;
     }
-    const std::string key = f.substr(0, f.find(':'));
-    bool replaced = false;
-    for (auto& [k, v] : h) {
-      if (k == key) {
-        v = f.substr(f.find(':') + 2);
-        replaced = true;
-      }
+    const std::string key = f.substr(0, f.find(sep)), value = f.substr(f.find(sep) + sep.size());
+    auto it =
+        std::find_if(lines.begin(), lines.end(), [&](const auto& kv) { return kv.first == key; });
+    if (it != lines.end()) {
+      it->second = value;
+    } else {
+      lines.push_back({key, value});
     }
-    if (!replaced) h.push_back({key, f.substr(f.find(':') + 2)});
-  }
-  std::string out = "NRRD0004\n";
-  for (const auto& [k, v] : h) absl::StrAppend(&out, k, ": ", v, "\n");
-  out += "\n";
-  if (data.empty()) {
-    std::string voxels(32, '\0');
-    for (int i = 0; i < 8; ++i) {
-      const float x = static_cast<float>(i);
-      std::memcpy(&voxels[4 * i], &x, 4);
-    }
-    return out + voxels;
-  }
-  return out + data;
-}
-
-// A 2×2×2 MET_FLOAT MetaImage, fields replaced or dropped as for Nrrd ("key = value", "-key").
-std::string Mha(const std::vector<std::string>& fields, const std::string& data = "") {
-  std::vector<std::pair<std::string, std::string>> h = {
-      {"ObjectType", "Image"},     {"NDims", "3"},
-      {"BinaryData", "True"},      {"BinaryDataByteOrderMSB", "False"},
-      {"DimSize", "2 2 2"},        {"ElementSpacing", "1 1 1"},
-      {"ElementType", "MET_FLOAT"}};
-  for (const std::string& f : fields) {
-    if (f[0] == '-') {
-      for (auto it = h.begin(); it != h.end(); ++it) {
-        if (it->first == f.substr(1)) {
-          h.erase(it);
-          break;
-        }
-      }
-      continue;
-    }
-    const std::string key = f.substr(0, f.find(" = "));
-    bool replaced = false;
-    for (auto& [k, v] : h) {
-      if (k == key) {
-        v = f.substr(f.find(" = ") + 3);
-        replaced = true;
-      }
-    }
-    if (!replaced) h.push_back({key, f.substr(f.find(" = ") + 3)});
   }
   std::string out;
-  for (const auto& [k, v] : h) absl::StrAppend(&out, k, " = ", v, "\n");
-  out += "ElementDataFile = LOCAL\n";
-  if (data.empty()) return out + std::string(32, '\0');
-  return out + data;
+  for (const auto& [k, v] : lines) absl::StrAppend(&out, k, sep, v, "\n");
+  return out;
+}
+
+// A 2×2×2 float32 NRRD (voxels 0..7) with `fields` edited as for HeaderLines ("key: value",
+// "-key"); `data` replaces the voxels when given.
+std::string Nrrd(const std::vector<std::string>& fields, const std::string& data = "") {
+  std::string out = "NRRD0004\n" +
+                    HeaderLines({{"type", "float"},
+                                 {"dimension", "3"},
+                                 {"sizes", "2 2 2"},
+                                 {"encoding", "raw"},
+                                 {"endian", "little"}},
+                                fields, ": ") +
+                    "\n";
+  if (!data.empty()) return out + data;
+  std::string voxels(32, '\0');
+  for (int i = 0; i < 8; ++i) {
+    const float x = static_cast<float>(i);
+    std::memcpy(&voxels[4 * i], &x, 4);
+  }
+  return out + voxels;
+}
+
+// A 2×2×2 MET_FLOAT MetaImage, fields edited as for Nrrd ("key = value", "-key").
+std::string Mha(const std::vector<std::string>& fields, const std::string& data = "") {
+  const std::string out = HeaderLines({{"ObjectType", "Image"},
+                                       {"NDims", "3"},
+                                       {"BinaryData", "True"},
+                                       {"BinaryDataByteOrderMSB", "False"},
+                                       {"DimSize", "2 2 2"},
+                                       {"ElementSpacing", "1 1 1"},
+                                       {"ElementType", "MET_FLOAT"}},
+                                      fields, " = ") +
+                          "ElementDataFile = LOCAL\n";
+  return out + (data.empty() ? std::string(32, '\0') : data);
 }
 
 // ---- The cases -------------------------------------------------------------------------------
