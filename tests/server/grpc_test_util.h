@@ -6,6 +6,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -37,11 +38,14 @@ struct UploadResult {
   ddm::v1::Volume volume;
 };
 
-// Streams the header and the payload in chunks of `chunk` bytes.
+// Streams the header and the payload in chunks of `chunk` bytes; `prepare` (optional) sets the
+// call's deadline or metadata.
 inline UploadResult UploadPayload(ddm::v1::SegmentationService::StubInterface& stub,
                                   const ddm::v1::UploadHeader& header, const std::string& payload,
-                                  size_t chunk = size_t{1} << 20) {
+                                  size_t chunk = size_t{1} << 20,
+                                  const std::function<void(grpc::ClientContext*)>& prepare = {}) {
   grpc::ClientContext ctx;
+  if (prepare) prepare(&ctx);
   UploadResult r;
   auto writer = stub.UploadVolume(&ctx, &r.volume);
   ddm::v1::UploadVolumeRequest req;

@@ -67,31 +67,24 @@ class Env {
   // A context calling as tenant `who` (0: A, 1: B, 2: no token) with a deadline.
   std::unique_ptr<grpc::ClientContext> Ctx(int who = 0, int deadline_seconds = 60) {
     auto ctx = std::make_unique<grpc::ClientContext>();
+    Prepare(ctx.get(), who, deadline_seconds);
+    return ctx;
+  }
+  void Prepare(grpc::ClientContext* ctx, int who, int deadline_seconds = 60) const {
     ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(deadline_seconds));
     if (tokens_ && who < 2) {
       ctx->AddMetadata("authorization", absl::StrCat("Bearer ", who == 0 ? kTokenA : kTokenB));
     }
-    return ctx;
   }
   ddm::v1::SegmentationService::Stub& stub() { return *stub_; }
 
   // An upload of `header` then `body` in `chunk`-byte messages.
   grpc::Status Upload(const ddm::v1::UploadHeader& header, const std::string& body, int who = 0,
                       size_t chunk = size_t{1} << 20, ddm::v1::Volume* out = nullptr) {
-    auto ctx = Ctx(who);
-    ddm::v1::Volume v;
-    auto writer = stub_->UploadVolume(ctx.get(), &v);
-    ddm::v1::UploadVolumeRequest req;
-    *req.mutable_header() = header;
-    bool ok = writer->Write(req);
-    for (size_t at = 0; ok && at < body.size(); at += chunk) {
-      req.set_chunk(body.substr(at, chunk));
-      ok = writer->Write(req);
-    }
-    writer->WritesDone();
-    const grpc::Status st = writer->Finish();
-    if (out != nullptr) *out = v;
-    return st;
+    UploadResult r = UploadPayload(*stub_, header, body, chunk,
+                                   [&](grpc::ClientContext* ctx) { Prepare(ctx, who); });
+    if (out != nullptr) *out = r.volume;
+    return r.status;
   }
   // A file upload of `format` (the header says only format, size and digest).
   grpc::Status UploadFile(ddm::v1::VolumeFormat format, const std::string& body, int who = 0) {
