@@ -27,6 +27,7 @@
 #include "predicates.h"
 #include "resampler.h"
 #include "seeding.h"
+#include "tet_voxels.h"
 
 namespace ddm::engine {
 
@@ -632,37 +633,24 @@ volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) c
     const int32_t label = c->info().label;
     if (label == 0) continue;
     const Point* p[4];
-    for (int i = 0; i < 4; ++i) p[i] = &c->vertex(i)->point();
-    // The cell's box in continuous index space.
-    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    std::array<std::array<double, 3>, 4> q;  // The cell in continuous index space.
     for (int i = 0; i < 4; ++i) {
-      const volume::Point3 q = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
-      for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], q[a]);
-        hi[a] = std::max(hi[a], q[a]);
-      }
+      p[i] = &c->vertex(i)->point();
+      q[i] = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
     }
-    int from[3], to[3];
-    for (int a = 0; a < 3; ++a) {
-      from[a] = std::max(0, static_cast<int>(std::ceil(lo[a])));
-      to[a] = std::min(frame.size[a] - 1, static_cast<int>(std::floor(hi[a])));
-    }
-    for (int k = from[2]; k <= to[2]; ++k) {
-      for (int j = from[1]; j <= to[1]; ++j) {
-        for (int i = from[0]; i <= to[0]; ++i) {
-          const volume::Point3 x = frame.IndexToPhysical(i, j, k);
-          const Point xp(x[0], x[1], x[2]);
-          bool inside = true;
-          for (int f = 0; f < 4 && inside; ++f) {
-            inside = internal::OrientPerturbed(
-                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
-                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
-                         *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)], xp) > 0;
-          }
-          if (inside) out.voxels[frame.Offset(i, j, k)] = label;
+    internal::ForEachTetCandidate(q, frame.size, [&](int i, int j, int k) {
+      const volume::Point3 x = frame.IndexToPhysical(i, j, k);
+      const Point xp(x[0], x[1], x[2]);
+      for (int f = 0; f < 4; ++f) {
+        if (internal::OrientPerturbed(*p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
+                                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
+                                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)],
+                                      xp) <= 0) {
+          return;
         }
       }
-    }
+      out.voxels[frame.Offset(i, j, k)] = label;
+    });
   }
   return out;
 }

@@ -34,40 +34,28 @@ void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   inverted_boxes_.clear();
   overlap_.clear();
   labelled_.clear();
-  Box3 inverted_box{{1e300, 1e300, 1e300}, {-1e300, -1e300, -1e300}};
+  overlap_boxes_.clear();
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
     const CGAL::Orientation o = CGAL::orientation(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
     c->info().moved = o == CGAL::POSITIVE ? 1 : (o == CGAL::NEGATIVE ? -1 : 0);
     if (o == CGAL::NEGATIVE) {
       inverted_.push_back(c);
-      const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
-      inverted_boxes_.push_back(b);
-      inverted_box.lo = {std::min(inverted_box.lo.x, b.lo.x), std::min(inverted_box.lo.y, b.lo.y),
-                         std::min(inverted_box.lo.z, b.lo.z)};
-      inverted_box.hi = {std::max(inverted_box.hi.x, b.hi.x), std::max(inverted_box.hi.y, b.hi.y),
-                         std::max(inverted_box.hi.z, b.hi.z)};
+      inverted_boxes_.push_back(CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3)));
     }
     if (o != CGAL::POSITIVE) ++counters->inverted_cells;
   }
-  inverted_grid_.Reset(inverted_box, 0);
-  overlap_grid_.Reset(inverted_box, 0);
-  if (inverted_.empty()) return;
-
-  inverted_grid_.Reset(inverted_box, 8 * inverted_.size() + 64);
-  for (uint32_t i = 0; i < inverted_.size(); ++i) inverted_grid_.Add(inverted_boxes_[i], i);
-  inverted_grid_.Finish();
+  inverted_tree_.Build(inverted_boxes_);
   // Positive labelled cells that may overlap an inverted one.
-  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
-    if (c->info().label == 0 || c->info().moved <= 0) continue;
-    const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
-    if (inverted_grid_.Overlaps(b)) overlap_.push_back(c);
+  if (!inverted_.empty()) {
+    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+      if (c->info().label == 0 || c->info().moved <= 0) continue;
+      const Box3 b = CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
+      if (!inverted_tree_.Overlaps(b)) continue;
+      overlap_.push_back(c);
+      overlap_boxes_.push_back(b);
+    }
   }
-  overlap_grid_.Reset(inverted_box, 2 * overlap_.size() + 64);
-  for (uint32_t i = 0; i < overlap_.size(); ++i) {
-    const CellHandle c = overlap_[i];
-    overlap_grid_.Add(CellBox(P(c, 0), P(c, 1), P(c, 2), P(c, 3)), i);
-  }
-  overlap_grid_.Finish();
+  overlap_tree_.Build(overlap_boxes_);
 }
 
 int MovedDomain::Separating(CellHandle c, const Point& x, unsigned first) const {
@@ -157,15 +145,19 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
 
 int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* counters) {
   // Inside an inverted cell: several positive cells overlap here.
-  if (!inverted_grid_.empty()) {
-    const Vec3 xv = ToVec(x);
-    auto [begin, end] = inverted_grid_.At(xv);
-    for (const uint32_t* it = begin; it != end; ++it) {
-      if (!inverted_boxes_[*it].Contains(xv) || !Contains(inverted_[*it], x)) continue;
+  if (!inverted_tree_.empty()) {
+    bool ambiguous = false;
+    inverted_tree_.ForEachContaining(ToVec(x), [&](uint32_t i) {
+      ambiguous = Contains(inverted_[i], x);
+      return !ambiguous;
+    });
+    if (ambiguous) {
       ++counters->ambiguous_queries;
-      auto [ob, oe] = overlap_grid_.At(xv);
       scratch_.clear();
-      for (const uint32_t* o = ob; o != oe; ++o) scratch_.push_back(overlap_[*o]);
+      overlap_tree_.ForEachContaining(ToVec(x), [this](uint32_t i) {
+        scratch_.push_back(overlap_[i]);
+        return true;
+      });
       return LabelFromOverlaps(x, scratch_, counters);
     }
   }

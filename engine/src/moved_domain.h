@@ -6,7 +6,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "box_grid.h"
+#include "box_tree.h"
 #include "cgal_types.h"
 #include "ddm/engine/snapshot.h"
 
@@ -16,7 +16,7 @@ namespace ddm::engine::internal {
 // with degree one, so a point inside no inverted cell lies in exactly one positively oriented
 // moved cell: a walk through the moved cells finds it. Points inside inverted cells lie in
 // 1 + m positive cells (overlaps, e.g. two objects pushed into each other); they are answered
-// from a grid of the positive labelled cells near inverted ones, with the rule: the label
+// from a box tree of the positive labelled cells near inverted ones, with the rule: the label
 // covering x most often; ties to the label whose cell holds x deepest (geometry: no label and
 // no side is preferred). Points on facets are decided by a symbolic
 // perturbation (predicates.h), so every answer is exact and deterministic.
@@ -42,9 +42,10 @@ class MovedDomain {
   const Delaunay* tr_ = nullptr;
   std::vector<CellHandle> inverted_;  // Inverted moved cells.
   std::vector<Box3> inverted_boxes_;  // Their bounding boxes (a cheap reject before Contains).
-  BoxGrid inverted_grid_;             // Over inverted_.
-  std::vector<CellHandle> overlap_;   // Positive labelled cells overlapping inverted buckets.
-  BoxGrid overlap_grid_;              // Over overlap_.
+  BoxTree inverted_tree_;             // Over inverted_boxes_.
+  std::vector<CellHandle> overlap_;   // Positive labelled cells whose boxes meet inverted ones.
+  std::vector<Box3> overlap_boxes_;   // Their bounding boxes.
+  BoxTree overlap_tree_;              // Over overlap_boxes_.
   std::vector<CellHandle> labelled_;  // All positive labelled cells (for walk fallbacks).
   std::vector<CellHandle> scratch_;
   uint64_t rng_ = 0x9E3779B97F4A7C15ull;
