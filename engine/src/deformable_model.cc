@@ -7,6 +7,7 @@
 #include <CGAL/Triangulation_utils_3.h>
 #include <CGAL/hilbert_sort.h>
 #include <CGAL/property_map.h>
+#include <CGAL/spatial_sort.h>
 
 #include <algorithm>
 #include <array>
@@ -43,6 +44,11 @@ using internal::VertexInfo;
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// Points inserted or cells labelled between two polls of a construction's ShouldStop.
+constexpr size_t kPollEvery = 16384;
+
+absl::Status Stopped() { return absl::CancelledError("model construction stopped"); }
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -129,7 +135,9 @@ struct DeformableModel::Impl {
   internal::PointSample sample;
   internal::Resampler resampler;
   internal::MovedDomain omega;
-  std::vector<std::pair<Point, VertexInfo>> insert_buffer;
+  std::vector<Point> insert_points;  // Triangulate()'s input, reused across iterations.
+  std::vector<VertexInfo> insert_infos;
+  std::vector<size_t> insert_order;
   std::vector<CellHandle> cells;
   std::vector<VertexHandle> useless;
   std::vector<std::pair<Point, CellHandle>> queries;
@@ -187,23 +195,46 @@ struct DeformableModel::Impl {
 
   // The Delaunay triangulation of the frame and `s` into `out`; vertex slots index the sample
   // (num_frame + i), origins are slots of the current triangulation.
-  void Triangulate(const internal::PointSample& s, Delaunay* out) {
-    insert_buffer.clear();
-    for (uint32_t c = 0; c < num_frame; ++c) insert_buffer.push_back({frame[c], {c, c, c}});
-    for (size_t i = 0; i < s.positions.size(); ++i) {
-      insert_buffer.push_back({ToPoint(s.positions[i]),
-                               {s.ids[i], static_cast<uint32_t>(num_frame + i),
-                                s.origins[i] == kNoSlot ? kNoSlot : num_frame + s.origins[i]}});
+  // The Delaunay triangulation of the frame and `s` into the empty `out`, as CGAL's range
+  // insertion builds it (spatial sort, then each point located from the previous one), polling
+  // `stop` every kPollEvery points. False when stopped (`out` then holds part of the points).
+  bool Triangulate(const internal::PointSample& s, Delaunay* out, const ShouldStop& stop = {}) {
+    insert_points.clear();
+    insert_infos.clear();
+    for (uint32_t c = 0; c < num_frame; ++c) {
+      insert_points.push_back(frame[c]);
+      insert_infos.push_back({c, c, c});
     }
-    out->insert(insert_buffer.begin(), insert_buffer.end());
+    for (size_t i = 0; i < s.positions.size(); ++i) {
+      insert_points.push_back(ToPoint(s.positions[i]));
+      insert_infos.push_back({s.ids[i], static_cast<uint32_t>(num_frame + i),
+                              s.origins[i] == kNoSlot ? kNoSlot : num_frame + s.origins[i]});
+    }
+    insert_order.resize(insert_points.size());
+    std::iota(insert_order.begin(), insert_order.end(), size_t{0});
+    using Map = CGAL::Pointer_property_map<Point>::type;
+    CGAL::spatial_sort<CGAL::Sequential_tag>(
+        insert_order.begin(), insert_order.end(),
+        CGAL::Spatial_sort_traits_adapter_3<internal::Kernel, Map>(
+            CGAL::make_property_map(insert_points), out->geom_traits()));
+    VertexHandle hint;
+    for (size_t k = 0; k < insert_order.size(); ++k) {
+      if (k % kPollEvery == kPollEvery - 1 && StopNow(stop)) return false;
+      const size_t i = insert_order[k];
+      hint = out->insert(insert_points[i], hint);
+      if (hint != VertexHandle()) hint->info() = insert_infos[i];
+    }
+    return true;
   }
 
   // Cells with a frame vertex are background; the others get `label_at(x, cell)` where x is
   // their circumcentre projected onto the domain (cells near the box's faces have theirs
   // outside it, and the box's faces cut the objects that touch them).
   template <typename LabelFn>
-  void LabelCells(Delaunay* t, LabelFn&& label_at) {
+  bool LabelCells(Delaunay* t, LabelFn&& label_at, const ShouldStop& stop = {}) {
+    size_t n = 0;
     for (auto c = t->finite_cells_begin(); c != t->finite_cells_end(); ++c) {
+      if (++n % kPollEvery == 0 && StopNow(stop)) return false;
       int32_t label = 0;
       bool frame_cell = false;
       for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < num_frame;
@@ -214,6 +245,7 @@ struct DeformableModel::Impl {
       }
       c->info().label = label;
     }
+    return true;
   }
 
   // Labels the cells of `next` by Ω_{n+1} at their circumcentres (projected onto the domain).
@@ -333,8 +365,10 @@ struct DeformableModel::Impl {
   }
 
   absl::Status Initialize(const std::vector<Vec3>& points,
-                          const std::function<int32_t(const Vec3&)>& label_at) {
+                          const std::function<int32_t(const Vec3&)>& label_at,
+                          const ShouldStop& stop = {}) {
     const auto t0 = Clock::now();
+    if (StopNow(stop)) return Stopped();
     sample.Clear();
     for (const Vec3& p : points) {
       sample.positions.push_back(p);
@@ -343,12 +377,17 @@ struct DeformableModel::Impl {
       for (int k = 0; k < options.attribute_dim; ++k) sample.attributes.push_back(0.0f);
     }
     try {
-      Triangulate(sample, &tr);
-      LabelCells(&tr, [&](const Point& cc, CellHandle) { return label_at(ToVec(cc)); });
+      if (!Triangulate(sample, &tr, stop)) return Stopped();
+      if (!LabelCells(
+              &tr, [&](const Point& cc, CellHandle) { return label_at(ToVec(cc)); }, stop)) {
+        return Stopped();
+      }
+      if (StopNow(stop)) return Stopped();
       RemoveUselessVertices();
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("triangulation failed: ", e.what()));
     }
+    if (StopNow(stop)) return Stopped();
     Reindex(sample.attributes);
     timings = StepTimings{};
     timings.total = Seconds(t0, Clock::now());
@@ -506,7 +545,7 @@ DeformableModel::DeformableModel(std::unique_ptr<Impl> impl) : impl_(std::move(i
 DeformableModel::~DeformableModel() = default;
 
 absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromSpheres(
-    const ModelOptions& options, const std::vector<SphereSeed>& seeds) {
+    const ModelOptions& options, const std::vector<SphereSeed>& seeds, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options));
   for (size_t i = 0; i < seeds.size(); ++i) {
     const SphereSeed& s = seeds[i];
@@ -524,15 +563,16 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromSpheres(
     }
   }
   auto impl = std::make_unique<Impl>(options);
-  const std::vector<Vec3> points =
-      internal::SampleSpheres(seeds, *impl->sizing, options.domain, options.seed_jitter);
+  DDM_ASSIGN_OR_RETURN(
+      const std::vector<Vec3> points,
+      internal::SampleSpheres(seeds, *impl->sizing, options.domain, options.seed_jitter, stop));
   DDM_RETURN_IF_ERROR(impl->Initialize(
-      points, [&seeds](const Vec3& p) { return internal::SeedLabelAt(seeds, p); }));
+      points, [&seeds](const Vec3& p) { return internal::SeedLabelAt(seeds, p); }, stop));
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
 }
 
 absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelImage(
-    const ModelOptions& options, const volume::LabelImage& image) {
+    const ModelOptions& options, const volume::LabelImage& image, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options));
   DDM_RETURN_IF_ERROR(image.frame.Validate("image"));
   if (image.voxels.size() != image.frame.num_voxels()) {
@@ -547,10 +587,10 @@ absl::StatusOr<std::unique_ptr<DeformableModel>> DeformableModel::FromLabelImage
     }
   }
   auto impl = std::make_unique<Impl>(options);
-  const std::vector<Vec3> points =
-      internal::SampleLabelBoundaries(image, *impl->sizing, options.domain);
+  DDM_ASSIGN_OR_RETURN(const std::vector<Vec3> points,
+                       internal::SampleLabelBoundaries(image, *impl->sizing, options.domain, stop));
   DDM_RETURN_IF_ERROR(impl->Initialize(
-      points, [&image](const Vec3& p) { return volume::NearestLabel(image, ToPoint3(p)); }));
+      points, [&image](const Vec3& p) { return volume::NearestLabel(image, ToPoint3(p)); }, stop));
   return std::unique_ptr<DeformableModel>(new DeformableModel(std::move(impl)));
 }
 

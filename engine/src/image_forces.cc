@@ -24,7 +24,8 @@ ImageForces::ImageForces(const volume::Volume& image, const ImageForceOptions& o
     : image_(image), options_(options) {}
 
 absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::Volume& image,
-                                                                 const ImageForceOptions& o) {
+                                                                 const ImageForceOptions& o,
+                                                                 const ShouldStop& stop) {
   if (absl::Status s = image.frame.Validate("volume"); !s.ok()) return s;
   if (image.voxels.size() != image.frame.num_voxels()) {
     return absl::InvalidArgumentError("volume: voxel count does not match its size");
@@ -73,12 +74,12 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
     f->given_.push_back(1);
   }
   if (o.region_sigma > 0) {
-    absl::StatusOr<volume::Volume> smooth = volume::GaussianSmooth(image, o.region_sigma);
+    absl::StatusOr<volume::Volume> smooth = volume::GaussianSmooth(image, o.region_sigma, stop);
     if (!smooth.ok()) return smooth.status();
     f->smoothed_ = std::move(*smooth);
   }
   if (o.edge_weight > 0) {
-    absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma);
+    absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma, stop);
     if (!grad.ok()) return grad.status();
     double k = o.edge_contrast;
     if (k == 0) {

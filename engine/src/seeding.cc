@@ -3,7 +3,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <unordered_map>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
 
 namespace ddm::engine::internal {
 namespace {
@@ -19,7 +21,8 @@ double DistanceToSphere(const SphereSeed& s, const Vec3& p) {
   return Norm(p - s.center) - s.radius;
 }
 
-// A hash grid that rejects points closer than `radius` to an accepted one.
+// A hash grid that rejects points closer than `radius` to an accepted one. Each cell is a list
+// threaded through one array of the accepted points (no allocation per cell).
 class PoissonFilter {
  public:
   explicit PoissonFilter(double radius) : r_(radius), inv_(1.0 / radius) {}
@@ -28,15 +31,18 @@ class PoissonFilter {
     for (int64_t dz = -1; dz <= 1; ++dz) {
       for (int64_t dy = -1; dy <= 1; ++dy) {
         for (int64_t dx = -1; dx <= 1; ++dx) {
-          auto it = cells_.find(Key(cx + dx, cy + dy, cz + dz));
-          if (it == cells_.end()) continue;
-          for (const Vec3& q : it->second) {
-            if (Norm(q - p) < r_) return false;
+          auto it = heads_.find(Key(cx + dx, cy + dy, cz + dz));
+          if (it == heads_.end()) continue;
+          for (uint32_t q = it->second; q != kNone; q = next_[q]) {
+            if (Norm(points_[q] - p) < r_) return false;
           }
         }
       }
     }
-    cells_[Key(cx, cy, cz)].push_back(p);
+    auto [it, inserted] = heads_.try_emplace(Key(cx, cy, cz), kNone);
+    next_.push_back(it->second);
+    it->second = static_cast<uint32_t>(points_.size());
+    points_.push_back(p);
     return true;
   }
 
@@ -46,9 +52,17 @@ class PoissonFilter {
     return (static_cast<uint64_t>(x & 0x1fffff) << 42) |
            (static_cast<uint64_t>(y & 0x1fffff) << 21) | static_cast<uint64_t>(z & 0x1fffff);
   }
+  static constexpr uint32_t kNone = 0xffffffffu;
   double r_, inv_;
-  std::unordered_map<uint64_t, std::vector<Vec3>> cells_;
+  absl::flat_hash_map<uint64_t, uint32_t> heads_;  // Cell -> its latest point.
+  std::vector<Vec3> points_;                       // Accepted points.
+  std::vector<uint32_t> next_;                     // Per point: the previous one of its cell.
 };
+
+// Samples between two polls of the caller's ShouldStop.
+constexpr int64_t kPollEvery = 16384;
+
+absl::Status Stopped() { return absl::CancelledError("model construction stopped"); }
 
 }  // namespace
 
@@ -61,8 +75,9 @@ int32_t SeedLabelAt(const std::vector<SphereSeed>& seeds, const Vec3& p) {
   return 0;
 }
 
-std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds, const SizingField& sizing,
-                                const Box3& domain, double jitter) {
+absl::StatusOr<std::vector<Vec3>> SampleSpheres(const std::vector<SphereSeed>& all_seeds,
+                                                const SizingField& sizing, const Box3& domain,
+                                                double jitter, const ShouldStop& stop) {
   // Exact duplicates add nothing (and would hide each other's samples).
   std::vector<SphereSeed> seeds;
   for (const SphereSeed& s : all_seeds) {
@@ -83,6 +98,7 @@ std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds, const 
     const double area = 4 * M_PI * seed.radius * seed.radius;
     const int64_t count = std::max<int64_t>(8, std::llround(area / (std::sqrt(3.0) / 2 * h * h)));
     for (int64_t i = 0; i < count; ++i) {
+      if (i % kPollEvery == kPollEvery - 1 && StopNow(stop)) return Stopped();
       const double z = 1.0 - (2.0 * i + 1.0) / count;
       const double rho = std::sqrt(std::max(0.0, 1.0 - z * z));
       const double phi = golden * i;
@@ -103,13 +119,16 @@ std::vector<Vec3> SampleSpheres(const std::vector<SphereSeed>& all_seeds, const 
   return points;
 }
 
-std::vector<Vec3> SampleLabelBoundaries(const volume::LabelImage& image, const SizingField& sizing,
-                                        const Box3& domain) {
+absl::StatusOr<std::vector<Vec3>> SampleLabelBoundaries(const volume::LabelImage& image,
+                                                        const SizingField& sizing,
+                                                        const Box3& domain,
+                                                        const ShouldStop& stop) {
   std::vector<Vec3> points;
   PoissonFilter filter(0.6 * sizing.MinEdgeLength());
   const int nx = image.frame.size[0], ny = image.frame.size[1], nz = image.frame.size[2];
   uint64_t key = 0;
   for (int k = 0; k < nz; ++k) {
+    if (StopNow(stop)) return Stopped();
     for (int j = 0; j < ny; ++j) {
       for (int i = 0; i < nx; ++i) {
         const int32_t l = image.At(i, j, k);

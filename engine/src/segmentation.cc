@@ -241,7 +241,7 @@ Segmentation::Segmentation(const volume::Volume& image, const SegmentationOption
 
 absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
     const volume::Volume& image, const std::vector<SphereSeed>& seeds,
-    const SegmentationOptions& options) {
+    const SegmentationOptions& options, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
   DDM_RETURN_IF_ERROR(ValidateLevels(options, image));
   if (seeds.empty()) return absl::InvalidArgumentError("seeds: at least one seed is needed");
@@ -277,14 +277,14 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
                                              options.convergence.max_vertices));
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
-                       DeformableModel::FromSpheres(m, clamped));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model)));
+                       DeformableModel::FromSpheres(m, clamped, stop));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop));
   return s;
 }
 
 absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
     const volume::Volume& image, const volume::LabelImage& initial,
-    const SegmentationOptions& options) {
+    const SegmentationOptions& options, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
   DDM_RETURN_IF_ERROR(ValidateLevels(options, image));
   std::set<int32_t> labels;
@@ -318,22 +318,26 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
                                              InitialEdgeLength(options, m, s->levels_),
                                              options.convergence.max_vertices));
   }
+  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
-                       DeformableModel::FromLabelImage(m, initial));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model)));
+                       DeformableModel::FromLabelImage(m, initial, stop));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop));
   return s;
 }
 
-absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model) {
-  DDM_RETURN_IF_ERROR(Attach(std::move(model), 0));
+absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop) {
+  DDM_RETURN_IF_ERROR(Attach(std::move(model), 0, stop));
+  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
   forces_->EstimateModels(model_->Rasterize(estimation_grid_));
+  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
   window_start_ = model_->TakeSnapshot().labels;
   return absl::OkStatus();
 }
 
-absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int level) {
+absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int level,
+                                  const ShouldStop& stop) {
   model_ = std::move(model);
-  DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces));
+  DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
   level_ = level;
   ApplyLevel();
   // Intensity statistics from about 2^18 voxels: a sub-grid with one stride along every axis.

@@ -102,7 +102,8 @@ std::string SessionManager::SessionDir(const std::string& id) const {
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string& id,
                                                                const std::string& owner,
                                                                SessionSpec spec,
-                                                               int64_t created_unix_ms) {
+                                                               int64_t created_unix_ms,
+                                                               const engine::ShouldStop& stop) {
   // Pinned first: from here on the volumes cannot be deleted under the session.
   std::vector<std::shared_ptr<const VolumePin>> pins;
   for (const auto& [field, vid] : {std::pair{"volume_id", spec.volume_id},
@@ -129,11 +130,11 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
     auto labels = ToLabels(**lv);
     if (!labels.ok()) return labels.status();
     PaintSeeds(spec.seeds, &*labels);
-    auto s = engine::Segmentation::FromLabels(**image, *labels, spec.options);
+    auto s = engine::Segmentation::FromLabels(**image, *labels, spec.options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
   } else {
-    auto s = engine::Segmentation::FromSeeds(**image, spec.seeds, spec.options);
+    auto s = engine::Segmentation::FromSeeds(**image, spec.seeds, spec.options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
   }
@@ -180,8 +181,8 @@ void SessionManager::Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg
   s.PublishLocked(ended);
 }
 
-absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner,
-                                                        SessionSpec spec) {
+absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner, SessionSpec spec,
+                                                        const std::function<bool()>& abandoned) {
   auto full = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) -> absl::Status {
     if (shut_down_ || stopping_) return absl::UnavailableError("the server is shutting down");
     if (static_cast<int>(sessions_.size()) >= options_.limits.max_sessions) {
@@ -208,8 +209,27 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner
   stored.set_owner(owner);
   *stored.mutable_request() = spec.request;
   stored.set_created_unix_ms(NowMs());
-  auto session = Build(id, owner, std::move(spec), stored.created_unix_ms());
-  if (!session.ok()) return session.status();
+  // The build polls this (an atomic load, and the call's cancellation flag) while it works.
+  bool by_caller = false;
+  const engine::ShouldStop stop = [this, &abandoned, &by_caller] {
+    if (stop_builds_.load(std::memory_order_relaxed)) return true;
+    by_caller = abandoned && abandoned();
+    return by_caller;
+  };
+  auto session = Build(id, owner, std::move(spec), stored.created_unix_ms(), stop);
+  if (!session.ok()) {
+    if (session.status().code() != absl::StatusCode::kCancelled) return session.status();
+    ++builds_stopped_;
+    if (!by_caller) return absl::UnavailableError("the server is shutting down");
+    return absl::CancelledError(
+        "the call ended (cancelled or past its deadline) before the model was built");
+  }
+  // A caller that went away during the build would never learn the session's id: not kept.
+  if (abandoned && abandoned()) {
+    ++builds_stopped_;
+    return absl::CancelledError(
+        "the call ended (cancelled or past its deadline) as the model was built");
+  }
   absl::MutexLock lock(&mu_);
   if (auto s = full(); !s.ok()) return s;
   if (auto s = MakeDirs(SessionDir(id)); !s.ok()) return s;
@@ -539,6 +559,7 @@ int SessionManager::EvictIdle() {
 }
 
 void SessionManager::Shutdown() {
+  stop_builds_ = true;
   {
     absl::MutexLock lock(&mu_);
     if (shut_down_) return;
@@ -577,7 +598,7 @@ absl::Status SessionManager::Recover() {
     absl::StatusOr<std::shared_ptr<Session>> session =
         !spec.ok() ? absl::StatusOr<std::shared_ptr<Session>>(spec.status())
         : have_cp  ? Restore(stored, *spec, cp)
-                   : Build(id, stored.owner(), *spec, stored.created_unix_ms());
+                   : Build(id, stored.owner(), *spec, stored.created_unix_ms(), {});
     if (!session.ok()) {
       // Listed as FAILED (its files are kept for inspection until it is deleted).
       SessionSpec failed;

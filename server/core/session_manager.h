@@ -4,7 +4,10 @@
 #ifndef DDM_SERVER_CORE_SESSION_MANAGER_H_
 #define DDM_SERVER_CORE_SESSION_MANAGER_H_
 
+#include <atomic>
+#include <cstdint>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -15,6 +18,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "ddm/engine/interrupt.h"
 #include "ddm/storage/v1/storage.pb.h"
 #include "ddm/volume/image.h"
 #include "server_limits.h"
@@ -61,8 +65,11 @@ class SessionManager {
   const ManagerOptions& options() const { return options_; }
 
   // Builds the session's model at iteration 0 (slow: call it off RPC threads). NOT_FOUND for an
-  // unknown volume; RESOURCE_EXHAUSTED at max_sessions; InvalidArgument from the engine.
-  absl::StatusOr<ddm::v1::Session> Create(const std::string& owner, SessionSpec spec);
+  // unknown volume; RESOURCE_EXHAUSTED at max_sessions; InvalidArgument from the engine. The
+  // build stops early, with CANCELLED, once `abandoned` (optional: the caller went away) returns
+  // true, and with UNAVAILABLE when the manager shuts down.
+  absl::StatusOr<ddm::v1::Session> Create(const std::string& owner, SessionSpec spec,
+                                          const std::function<bool()>& abandoned = {});
   // NOT_FOUND when unknown or owned by another token.
   absl::StatusOr<std::shared_ptr<Session>> Find(const std::string& owner, const std::string& id);
   // Queues a CREATED session for evolution; other states are left as they are.
@@ -83,12 +90,15 @@ class SessionManager {
   void Shutdown();
   // Sessions waiting for or running on a worker.
   int active_sessions();
+  // Model builds that stopped before their end (the caller went away, or shutdown).
+  int64_t builds_stopped() const { return builds_stopped_.load(); }
 
  private:
   explicit SessionManager(const ManagerOptions& options);
   absl::Status Recover();
   absl::StatusOr<std::shared_ptr<Session>> Build(const std::string& id, const std::string& owner,
-                                                 SessionSpec spec, int64_t created_unix_ms);
+                                                 SessionSpec spec, int64_t created_unix_ms,
+                                                 const engine::ShouldStop& stop);
   // A stored session rebuilt from its checkpoint.
   absl::StatusOr<std::shared_ptr<Session>> Restore(const ddm::storage::v1::StoredSession& stored,
                                                    const SessionSpec& spec,
@@ -119,6 +129,8 @@ class SessionManager {
   bool shut_down_ ABSL_GUARDED_BY(mu_) = false;
   std::vector<std::thread> workers_;
   std::thread janitor_;
+  std::atomic<bool> stop_builds_{false};  // Set first by Shutdown(): model builds end early.
+  std::atomic<int64_t> builds_stopped_{0};
 };
 
 }  // namespace ddm::server

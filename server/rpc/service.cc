@@ -423,14 +423,17 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::DeleteVolume(
 grpc::ServerUnaryReactor* SegmentationServiceImpl::CreateSession(
     grpc::CallbackServerContext* context, const ddm::v1::CreateSessionRequest* request,
     ddm::v1::Session* response) {
-  // Building the model (smoothing, seeding, the first triangulation) is slow.
-  return Unary(context, true, [request, response](SessionManager& m, const std::string& owner) {
-    auto spec = SpecFromRequest(*request, m.options().limits);
-    if (!spec.ok()) return spec.status();
-    auto session = m.Create(owner, *std::move(spec));
-    if (session.ok()) *response = *std::move(session);
-    return session.status();
-  });
+  // Building the model (smoothing, seeding, the first triangulation) is slow; it stops when the
+  // call ends first (the client cancelled, its deadline passed, the server drains).
+  return Unary(
+      context, true, [context, request, response](SessionManager& m, const std::string& owner) {
+        auto spec = SpecFromRequest(*request, m.options().limits);
+        if (!spec.ok()) return spec.status();
+        auto session =
+            m.Create(owner, *std::move(spec), [context] { return context->IsCancelled(); });
+        if (session.ok()) *response = *std::move(session);
+        return session.status();
+      });
 }
 
 grpc::ServerWriteReactor<Snapshot>* SegmentationServiceImpl::Stream(

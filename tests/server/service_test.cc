@@ -979,6 +979,38 @@ TEST_F(ServiceTest, SessionLimitIsResourceExhausted) {
   EXPECT_THAT(st.error_message(), HasSubstr("max_sessions"));
 }
 
+TEST_F(ServiceTest, AModelBuildOutlivedByItsCallStopsAndFreesItsThread) {
+  options_.rpc_threads = 1;  // One thread for slow work: a build that ran on would hold it.
+  StartServer();
+  auto up = UploadRaw(*stub_, SpherePhantom(48).image);
+  ASSERT_TRUE(up.status.ok());
+  // About 400 000 interface points (seconds to build, a minute under ASan), within max_vertices.
+  auto heavy = SeedRequest(up.volume.volume_id(), 24, 24, 24, 16);
+  heavy.mutable_parameters()->set_edge_length(0.1);
+  {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+    ddm::v1::Session s;
+    const grpc::Status st = stub_->CreateSession(&ctx, heavy, &s);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << st.error_message();
+  }
+  // The build sees its call end and stops (not after the whole model).
+  for (int i = 0; i < 600 && server_->manager().builds_stopped() == 0; ++i) {
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  EXPECT_EQ(server_->manager().builds_stopped(), 1);
+  // The thread is free again, and no session was left behind.
+  grpc::ClientContext ctx;
+  ddm::v1::Session s;
+  const grpc::Status st =
+      stub_->CreateSession(&ctx, SeedRequest(up.volume.volume_id(), 24, 24, 24, 6), &s);
+  EXPECT_TRUE(st.ok()) << st.error_message();
+  grpc::ClientContext lc;
+  ddm::v1::ListSessionsResponse list;
+  ASSERT_TRUE(stub_->ListSessions(&lc, {}, &list).ok());
+  EXPECT_EQ(list.sessions_size(), 1);
+}
+
 TEST_F(ServiceTest, SnapshotOfTwoHundredThousandVerticesIsDelivered) {
   StartServer();
   // A 28 mm ball sampled at 0.21 mm: ~250k interface vertices, a ~15 MB snapshot.

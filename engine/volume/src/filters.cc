@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "absl/strings/str_cat.h"
 
@@ -40,7 +41,8 @@ itk::ImportImageFilter<float, 3>::Pointer Import(const Volume& image) {
 }
 
 template <typename Filter>
-absl::StatusOr<Volume> Apply(const Volume& image, double sigma_mm, const char* what) {
+absl::StatusOr<Volume> Apply(const Volume& image, double sigma_mm, const char* what,
+                             const std::function<bool()>& stop) {
   if (!std::isfinite(sigma_mm) || sigma_mm <= 0) {
     return absl::InvalidArgumentError(
         absl::StrCat(what, ": sigma must be > 0 mm (got ", sigma_mm, ")"));
@@ -54,9 +56,18 @@ absl::StatusOr<Volume> Apply(const Volume& image, double sigma_mm, const char* w
   filter->SetInput(import->GetOutput());
   filter->SetSigma(sigma_mm);
   filter->SetNumberOfWorkUnits(1);
+  if (stop) {
+    Filter* raw = filter.GetPointer();
+    filter->AddObserver(itk::ProgressEvent(), [raw, &stop](const itk::EventObject&) {
+      if (stop()) raw->AbortGenerateDataOn();  // ITK throws ProcessAborted at its next report.
+    });
+  }
   try {
     filter->Update();
+  } catch (const itk::ProcessAborted&) {
+    return absl::CancelledError(absl::StrCat(what, ": stopped"));
   } catch (const itk::ExceptionObject& e) {
+    if (stop && stop()) return absl::CancelledError(absl::StrCat(what, ": stopped"));
     return absl::InternalError(absl::StrCat(what, ": ", e.GetDescription()));
   }
   Volume out;
@@ -68,14 +79,16 @@ absl::StatusOr<Volume> Apply(const Volume& image, double sigma_mm, const char* w
 
 }  // namespace
 
-absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm) {
+absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm,
+                                         const std::function<bool()>& stop) {
   return Apply<itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>>(
-      image, sigma_mm, "gradient magnitude");
+      image, sigma_mm, "gradient magnitude", stop);
 }
 
-absl::StatusOr<Volume> GaussianSmooth(const Volume& image, double sigma_mm) {
+absl::StatusOr<Volume> GaussianSmooth(const Volume& image, double sigma_mm,
+                                      const std::function<bool()>& stop) {
   return Apply<itk::SmoothingRecursiveGaussianImageFilter<ItkImage, ItkImage>>(
-      image, sigma_mm, "gaussian smoothing");
+      image, sigma_mm, "gaussian smoothing", stop);
 }
 
 }  // namespace ddm::volume

@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "ddm/engine/geometry.h"
+#include "ddm/engine/interrupt.h"
 #include "ddm/engine/model_options.h"
 #include "ddm/engine/model_state.h"
 #include "ddm/engine/seeds.h"
@@ -23,13 +24,15 @@ namespace ddm::engine {
 
 class DeformableModel {
  public:
-  // A model whose materials are the given balls. InvalidArgument names the bad parameter.
+  // A model whose materials are the given balls. InvalidArgument names the bad parameter. The
+  // constructors poll `stop` (optional) while they build: Cancelled once it returns true.
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromSpheres(
-      const ModelOptions& options, const std::vector<SphereSeed>& seeds);
+      const ModelOptions& options, const std::vector<SphereSeed>& seeds,
+      const ShouldStop& stop = {});
   // A model whose materials are the labelled regions of `image` (its label boundaries are
   // sampled at the target edge length, cells are labelled by the voxel at their circumcentre).
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromLabelImage(
-      const ModelOptions& options, const volume::LabelImage& image);
+      const ModelOptions& options, const volume::LabelImage& image, const ShouldStop& stop = {});
   // A model from explicit points (interface samples) labelled by `label_at` at each cell's
   // circumcentre; points must lie inside the domain. For tests of degenerate inputs.
   static absl::StatusOr<std::unique_ptr<DeformableModel>> FromPoints(

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "ddm/engine/interrupt.h"
 #include "ddm/engine/sizing_field.h"
 #include "ddm/engine/velocity.h"
 #include "ddm/volume/image.h"
@@ -57,9 +58,11 @@ struct ImageForceOptions {
 
 class ImageForces final : public VelocityModel {
  public:
-  // InvalidArgument names the bad field (forces.<name>).
+  // InvalidArgument names the bad field (forces.<name>); Cancelled once `stop` returns true
+  // (polled while the image is filtered).
   static absl::StatusOr<std::unique_ptr<ImageForces>> Create(const volume::Volume& image,
-                                                             const ImageForceOptions& options);
+                                                             const ImageForceOptions& options,
+                                                             const ShouldStop& stop = {});
 
   // `dt` is the step: the largest data-driven displacement is dt·h (h: the local target edge
   // length from the sizing field). Curvature smoothing adds curvature_weight·dt·h²·Δx.

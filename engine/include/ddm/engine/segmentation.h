@@ -15,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "ddm/engine/deformable_model.h"
 #include "ddm/engine/image_forces.h"
+#include "ddm/engine/interrupt.h"
 #include "ddm/engine/model_state.h"
 #include "ddm/engine/seeds.h"
 #include "ddm/engine/sizing_field.h"
@@ -77,14 +78,15 @@ class Segmentation {
  public:
   // Seeds in physical mm; labels > 0. InvalidArgument names the bad field: seeds[i].center
   // outside the volume, an empty seed list, an intensity model for a label no seed has, NaN
-  // parameters.
+  // parameters. Both constructors poll `stop` (optional) while they filter the image and build
+  // the model, and return Cancelled once it returns true.
   static absl::StatusOr<std::unique_ptr<Segmentation>> FromSeeds(
       const volume::Volume& image, const std::vector<SphereSeed>& seeds,
-      const SegmentationOptions& options);
+      const SegmentationOptions& options, const ShouldStop& stop = {});
   // From an initial label image on any grid (sampled in physical space).
   static absl::StatusOr<std::unique_ptr<Segmentation>> FromLabels(
       const volume::Volume& image, const volume::LabelImage& initial,
-      const SegmentationOptions& options);
+      const SegmentationOptions& options, const ShouldStop& stop = {});
 
   // A segmentation saved by ExportState(), rebuilt exactly: the same image and options give
   // the same iterations from there on. DataLoss when the state does not fit them.
@@ -112,9 +114,10 @@ class Segmentation {
 
  private:
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
-  absl::Status Init(std::unique_ptr<DeformableModel> model);
+  absl::Status Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop);
   // Takes the model, creates the forces and applies `level` (no model estimation).
-  absl::Status Attach(std::unique_ptr<DeformableModel> model, int level);
+  absl::Status Attach(std::unique_ptr<DeformableModel> model, int level,
+                      const ShouldStop& stop = {});
   void ApplyLevel();
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.
