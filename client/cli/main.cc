@@ -317,9 +317,17 @@ class Interrupts {
     session_ = session;
     detach_ = detach;
   }
+  // After this, a signal ends the process. Waits for a cancel call in flight: it uses the
+  // client, which the caller may destroy next (a detached thread once raced with that: the call
+  // ran on a freed channel). The call's deadline bounds the wait; a second Ctrl-C ends it.
   void Unfollow() {
-    absl::MutexLock lock(&mu_);
-    client_ = nullptr;
+    std::thread cancel;
+    {
+      absl::MutexLock lock(&mu_);
+      client_ = nullptr;
+      cancel = std::move(cancel_);
+    }
+    if (cancel.joinable()) cancel.join();
   }
   bool interrupted() const { return interrupted_; }
 
@@ -337,7 +345,9 @@ class Interrupts {
       std::fprintf(stderr, "\nddm: cancelling session %s (Ctrl-C again to stop waiting)\n",
                    session_.c_str());
       // Off this thread: the cancel call waits for the session's current iteration.
-      std::thread([c = client_, id = session_] { c->CancelSession(id).IgnoreError(); }).detach();
+      if (!cancel_.joinable()) {
+        cancel_ = std::thread([c = client_, id = session_] { c->CancelSession(id).IgnoreError(); });
+      }
     }
   }
   sigset_t set_;
@@ -346,6 +356,7 @@ class Interrupts {
   std::string session_ ABSL_GUARDED_BY(mu_);
   bool detach_ ABSL_GUARDED_BY(mu_) = false;
   int count_ ABSL_GUARDED_BY(mu_) = 0;
+  std::thread cancel_ ABSL_GUARDED_BY(mu_);  // The cancel call, joined by Unfollow().
   std::atomic<bool> interrupted_{false};
 };
 
