@@ -5,6 +5,7 @@ add_subdirectory(mesh_io)
 add_library(ddm_engine
   src/deformable_model.cc
   src/image_forces.cc
+  src/intensity_model.cc
   src/mesh_decimation.cc
   src/metrics.cc
   src/moved_domain.cc

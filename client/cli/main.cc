@@ -70,7 +70,9 @@ ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge l
 ABSL_FLAG(double, coarse_step, 0, "Step at coarse levels (0: --step)");
 ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");
 ABSL_FLAG(double, region_weight, 1, "Weight of region competition");
-ABSL_FLAG(double, region_saturation, 8, "Energy difference at which region speed saturates");
+ABSL_FLAG(double, region_saturation, 0,
+          "Energy difference at which region speed saturates (0: 8 for gaussian models, 4.6 "
+          "for mixtures)");
 ABSL_FLAG(double, region_sigma, 1, "Smoothing of the image read by the region term, mm");
 ABSL_FLAG(double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
 ABSL_FLAG(double, edge_weight, 0, "Weight of geodesic-active-contour edge attraction");
@@ -78,6 +80,9 @@ ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
 ABSL_FLAG(double, edge_contrast, 0, "Edge-stopping contrast (0: 90th gradient percentile)");
 ABSL_FLAG(std::vector<std::string>, balloon, {}, "Balloon speeds, label:speed,...");
 ABSL_FLAG(std::vector<std::string>, intensity, {}, "Fixed intensity models, label:mean:sigma,...");
+ABSL_FLAG(std::string, intensity_model, "gaussian",
+          "How re-estimated intensity models are fitted: mixture (the image's tissue classes, "
+          "reweighted per region), parzen (smoothed histograms) or gaussian");
 ABSL_FLAG(std::string, adaptive, "", "Curvature-adaptive sizing min_edge:max_edge[:accuracy], mm");
 ABSL_FLAG(std::vector<std::string>, sizing_region, {},
           "Regions with their own edge length: box:x0:y0:z0:x1:y1:z1:h or half:nx:ny:nz:offset:h");
@@ -211,6 +216,16 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     x->set_label(static_cast<int32_t>((*v)[0]));
     x->set_mean((*v)[1]);
     x->set_sigma((*v)[2]);
+  }
+  if (const std::string kind = absl::GetFlag(FLAGS_intensity_model); kind == "mixture") {
+    f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_MIXTURE);
+  } else if (kind == "gaussian") {
+    f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_GAUSSIAN);
+  } else if (kind == "parzen") {
+    f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_PARZEN);
+  } else {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--intensity_model: expected mixture, parzen or gaussian, got \"", kind, "\""));
   }
   if (Given("edge_length")) p.set_edge_length(absl::GetFlag(FLAGS_edge_length));
   auto levels = Numbers(absl::GetFlag(FLAGS_coarse_levels), "coarse_levels");

@@ -42,7 +42,7 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
         {o.curvature_weight, "curvature_weight", false},
         {o.edge_weight, "edge_weight", false},
         {o.region_sigma, "region_sigma", false},
-        {o.region_saturation, "region_saturation", true},
+        {o.region_saturation, "region_saturation", false},
         {o.edge_sigma, "edge_sigma", true},
         {o.edge_contrast, "edge_contrast", false}}) {
     if (absl::Status s = check(v, name, positive); !s.ok()) return s;
@@ -78,6 +78,16 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
     if (!smooth.ok()) return smooth.status();
     f->smoothed_ = std::move(*smooth);
   }
+  f->saturation_ = o.region_saturation > 0 ? o.region_saturation
+                   : o.intensity_model == IntensityModelKind::kGaussian
+                       ? 8.0
+                       : std::log(1.0 / kMinClassWeight);
+  if (o.intensity_model != IntensityModelKind::kGaussian) {
+    f->noise_ =
+        NoiseSigma(o.intensity_model == IntensityModelKind::kParzen && !f->smoothed_.voxels.empty()
+                       ? f->smoothed_
+                       : image);
+  }
   if (o.edge_weight > 0) {
     absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma, stop);
     if (!grad.ok()) return grad.status();
@@ -95,10 +105,7 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
 
 double ImageForces::Energy(int32_t label, double intensity) const {
   for (const IntensityModel& m : models_) {
-    if (m.label == label) {
-      const double z = (intensity - m.mean) / m.sigma;
-      return 0.5 * z * z + std::log(m.sigma);
-    }
+    if (m.label == label) return m.Energy(intensity);
   }
   return kInf;  // No model: fits nothing.
 }
@@ -115,53 +122,129 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // region that overshoots its boundary a little do not drag the model towards the neighbour.
   // `regions` is on the image's grid or on a sub-grid of it (the statistics do not need every
   // voxel); each of its voxels reads the image voxel at its centre.
+  // Densities are fitted to the image the region term reads; Gaussians to the raw image.
+  const bool density = options_.intensity_model != IntensityModelKind::kGaussian;
+  const volume::Volume& source =
+      options_.intensity_model == IntensityModelKind::kParzen && !smoothed_.voxels.empty()
+          ? smoothed_
+          : image_;
   const volume::ImageFrame& f = regions.frame;
   std::map<int32_t, std::vector<float>> values;
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   if (regions.voxels.size() != f.num_voxels()) return;
   const bool same = f.SameGrid(image_.frame);
+  // Multi-modal models learn from the regions' interiors only: the partial-volume and smoothing
+  // band along the interface (2·region_sigma plus a voxel) would otherwise become a component of
+  // whichever label holds it, and that label would then take the band and beyond.
+  const auto& sp = image_.frame.spacing;
+  const double band = 2 * options_.region_sigma + std::max({sp[0], sp[1], sp[2]});
+  const int reach =
+      density ? std::max(1, static_cast<int>(std::ceil(
+                                band / std::min({f.spacing[0], f.spacing[1], f.spacing[2]}))))
+              : 0;
+  auto interior = [&](int i, int j, int k) {
+    const int32_t l = regions.At(i, j, k);
+    for (int d = 1; d <= reach; ++d) {
+      if ((i >= d && regions.At(i - d, j, k) != l) ||
+          (i + d < f.size[0] && regions.At(i + d, j, k) != l) ||
+          (j >= d && regions.At(i, j - d, k) != l) ||
+          (j + d < f.size[1] && regions.At(i, j + d, k) != l) ||
+          (k >= d && regions.At(i, j, k - d) != l) ||
+          (k + d < f.size[2] && regions.At(i, j, k + d) != l)) {
+        return false;
+      }
+    }
+    return true;
+  };
+  std::map<int32_t, std::vector<float>> band_values;  // Used for labels with no interior.
+  // For the tissue classes (fitted once): each sample with its gradient magnitude, so that the
+  // classes come from homogeneous voxels (edge voxels blend two classes into false ones).
+  const bool fit_classes =
+      options_.intensity_model == IntensityModelKind::kMixture && classes_.empty();
+  std::vector<std::pair<float, float>> graded;  // (|∇I|, I)
+  auto gradient = [&source](int a, int b, int d) {
+    const auto& sf = source.frame;
+    const int at[3] = {a, b, d};
+    double g2 = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+      int lo[3] = {a, b, d}, hi[3] = {a, b, d};
+      lo[axis] = std::max(0, at[axis] - 1);
+      hi[axis] = std::min(sf.size[axis] - 1, at[axis] + 1);
+      if (hi[axis] == lo[axis]) continue;
+      const double diff = source.At(hi[0], hi[1], hi[2]) - source.At(lo[0], lo[1], lo[2]);
+      const double dx = (hi[axis] - lo[axis]) * sf.spacing[axis];
+      g2 += (diff / dx) * (diff / dx);
+    }
+    return static_cast<float>(std::sqrt(g2));
+  };
   for (int k = 0; k < f.size[2]; ++k) {
     for (int j = 0; j < f.size[1]; ++j) {
       for (int i = 0; i < f.size[0]; ++i) {
         const size_t o = f.Offset(i, j, k);
         float v;
+        int a = i, b = j, d = k;
         if (same) {
-          v = image_.voxels[o];
+          v = source.voxels[o];
         } else {
           const volume::Point3 c = image_.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
-          const int a = static_cast<int>(std::lround(c[0])),
-                    b = static_cast<int>(std::lround(c[1])),
-                    d = static_cast<int>(std::lround(c[2]));
+          a = static_cast<int>(std::lround(c[0]));
+          b = static_cast<int>(std::lround(c[1]));
+          d = static_cast<int>(std::lround(c[2]));
           if (a < 0 || b < 0 || d < 0 || a >= image_.frame.size[0] || b >= image_.frame.size[1] ||
               d >= image_.frame.size[2]) {
             continue;
           }
-          v = image_.At(a, b, d);
+          v = source.At(a, b, d);
         }
-        values[regions.voxels[o]].push_back(v);
+        (reach == 0 || interior(i, j, k) ? values : band_values)[regions.voxels[o]].push_back(v);
+        if (fit_classes) graded.push_back({gradient(a, b, d), v});
         lo = std::min(lo, v);
         hi = std::max(hi, v);
       }
     }
   }
-  const double floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
-  auto median = [](std::vector<float>* v) {
-    auto mid = v->begin() + v->size() / 2;
-    std::nth_element(v->begin(), mid, v->end());
-    return static_cast<double>(*mid);
-  };
+  for (auto& [label, v] : band_values) {
+    auto& in = values[label];
+    if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
+  }
+  double floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
+  if (density) {
+    // No density narrower than the noise, nor than 1 % of the robust intensity range: a region
+    // of air (constant but for noise) must not make every other intensity infinitely unlikely.
+    std::vector<float> all;
+    for (const auto& [label, v] : values) all.insert(all.end(), v.begin(), v.end());
+    for (const auto& [label, v] : band_values) all.insert(all.end(), v.begin(), v.end());
+    const auto at = [&all](double q) {
+      const size_t k = static_cast<size_t>(q * (all.size() - 1));
+      std::nth_element(all.begin(), all.begin() + k, all.end());
+      return static_cast<double>(all[k]);
+    };
+    const double range = all.empty() ? 0.0 : at(0.995) - at(0.005);
+    floor = std::max({floor, noise_, 0.01 * range});
+    // The tissue classes, once: the sub-grid samples the same image every time.
+    if (fit_classes && hi > lo && !graded.empty()) {
+      // The flatter half of the samples.
+      const size_t keep = std::max<size_t>(1, graded.size() / 2);
+      std::nth_element(graded.begin(), graded.begin() + (keep - 1), graded.end());
+      std::vector<float> flat;
+      for (size_t s = 0; s < keep; ++s) flat.push_back(graded[s].second);
+      classes_ = FitGaussianMixture(flat, lo, hi, floor, kMaxClasses);
+    }
+  }
   for (auto& [label, v] : values) {
-    const double med = median(&v);
-    for (float& x : v) x = std::fabs(x - static_cast<float>(med));
-    const double sigma = std::max(floor, 1.4826 * median(&v));
+    const IntensityModel fitted =
+        !density || !(hi > lo) ? FitGaussian(label, &v, floor)
+        : options_.intensity_model == IntensityModelKind::kParzen
+            ? FitDensity(label, &v, lo, hi, floor)
+            : TabulateMixture(label, ReweightClasses(classes_, v, kMinClassWeight), lo, hi);
     bool found = false;
     for (size_t m = 0; m < models_.size(); ++m) {
       if (models_[m].label != label) continue;
       found = true;
-      if (!given_[m]) models_[m] = {label, med, sigma};
+      if (!given_[m]) models_[m] = fitted;
     }
     if (!found) {
-      models_.push_back({label, med, sigma});
+      models_.push_back(fitted);
       given_.push_back(0);
     }
   }
@@ -243,8 +326,7 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
         const double eb = Energy(back, intensity[v]), ef = Energy(front, intensity[v]);
         double diff = ef - eb;  // > 0: the back label fits better, the facet moves to the front.
         if (std::isnan(diff)) diff = 0;  // Neither label has a model.
-        f += options_.region_weight *
-             std::tanh(std::clamp(diff / options_.region_saturation, -20.0, 20.0));
+        f += options_.region_weight * std::tanh(std::clamp(diff / saturation_, -20.0, 20.0));
       }
       f += balloon * g[v];
       speed[v] += nrm * f;

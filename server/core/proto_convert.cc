@@ -41,7 +41,9 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
   for (const auto& [v, name] : values) {
     if (auto s = CheckFinite(v, f + name); !s.ok()) return s;
   }
-  if (o->region_saturation <= 0) return InvalidArgumentError(f + "region_saturation must be > 0");
+  if (o->region_saturation < 0) {
+    return InvalidArgumentError(f + "region_saturation must be >= 0 (0: by the model kind)");
+  }
   if (o->region_sigma < 0) return InvalidArgumentError(f + "region_sigma must be >= 0");
   if (o->edge_sigma <= 0) return InvalidArgumentError(f + "edge_sigma must be > 0");
   if (o->edge_contrast < 0) return InvalidArgumentError(f + "edge_contrast must be >= 0");
@@ -68,7 +70,26 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
     if (!std::isfinite(m.sigma()) || m.sigma() <= 0) {
       return InvalidArgumentError(StrCat(f, "intensity_models[", i, "].sigma must be > 0"));
     }
-    o->intensity_models.push_back({m.label(), m.mean(), m.sigma()});
+    engine::IntensityModel model;
+    model.label = m.label();
+    model.mean = m.mean();
+    model.sigma = m.sigma();
+    o->intensity_models.push_back(std::move(model));
+  }
+  switch (p.intensity_model()) {
+    case ddm::v1::INTENSITY_MODEL_KIND_MIXTURE:
+      o->intensity_model = engine::IntensityModelKind::kMixture;
+      break;
+    case ddm::v1::INTENSITY_MODEL_KIND_PARZEN:
+      o->intensity_model = engine::IntensityModelKind::kParzen;
+      break;
+    case ddm::v1::INTENSITY_MODEL_KIND_UNSPECIFIED:
+    case ddm::v1::INTENSITY_MODEL_KIND_GAUSSIAN:
+      o->intensity_model = engine::IntensityModelKind::kGaussian;
+      break;
+    default:
+      return InvalidArgumentError(
+          StrCat(f, "intensity_model: unknown kind ", static_cast<int>(p.intensity_model())));
   }
   return absl::OkStatus();
 }
@@ -402,6 +423,11 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
     p->set_label(im.label);
     p->set_mean(im.mean);
     p->set_sigma(im.sigma);
+    ddm::storage::v1::IntensityDensity* d = out->add_densities();
+    if (im.energy.empty()) continue;
+    d->set_lo(im.lo);
+    d->set_hi(im.hi);
+    d->mutable_energy()->Add(im.energy.begin(), im.energy.end());
   }
   out->set_stop(StopReasonToProto(s.stop));
   out->set_seconds(s.seconds);
@@ -435,7 +461,32 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
     s.moved.push_back({p.moved_ids(i), {p.moved(3 * i), p.moved(3 * i + 1), p.moved(3 * i + 2)}});
   }
   for (const auto& l : p.window_start()) s.window_start.push_back(LabelStatsFromProto(l));
-  for (const auto& im : p.models()) s.models.push_back({im.label(), im.mean(), im.sigma()});
+  if (p.densities_size() != 0 && p.densities_size() != p.models_size()) {
+    return absl::DataLossError("checkpoint: densities do not match the models");
+  }
+  for (int i = 0; i < p.models_size(); ++i) {
+    const auto& im = p.models(i);
+    engine::IntensityModel model;
+    model.label = im.label();
+    model.mean = im.mean();
+    model.sigma = im.sigma();
+    if (!std::isfinite(model.mean) || !(model.sigma > 0) || !std::isfinite(model.sigma)) {
+      return absl::DataLossError(absl::StrCat("checkpoint: models[", i, "] is not a model"));
+    }
+    if (i < p.densities_size() && p.densities(i).energy_size() > 0) {
+      const auto& d = p.densities(i);
+      model.lo = d.lo();
+      model.hi = d.hi();
+      model.energy.assign(d.energy().begin(), d.energy().end());
+      bool finite = std::isfinite(model.lo) && std::isfinite(model.hi) && model.lo < model.hi &&
+                    d.energy_size() >= 2 && d.energy_size() <= 65536;
+      for (const float e : model.energy) finite = finite && std::isfinite(e);
+      if (!finite) {
+        return absl::DataLossError(absl::StrCat("checkpoint: densities[", i, "] is not a density"));
+      }
+    }
+    s.models.push_back(std::move(model));
+  }
   s.stop = StopReasonFromProto(p.stop());
   s.seconds = p.seconds();
   return s;

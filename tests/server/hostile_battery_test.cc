@@ -693,6 +693,11 @@ std::vector<Case> ParamCases() {
           m->set_mean(1);
           m->set_sigma(0);
         });
+  param("IntensityModelKindUnknown", Code::INVALID_ARGUMENT, "forces.intensity_model", [](auto* p) {
+    p->mutable_forces()->set_intensity_model(static_cast<ddm::v1::IntensityModelKind>(77));
+  });
+  param("RegionSaturationNegative", Code::INVALID_ARGUMENT, "forces.region_saturation",
+        [](auto* p) { p->mutable_forces()->set_region_saturation(-1); });
   param("BalloonLabelNegative", Code::INVALID_ARGUMENT, "balloon[0].label", [](auto* p) {
     auto* b = p->mutable_forces()->add_balloon();
     b->set_label(-3);

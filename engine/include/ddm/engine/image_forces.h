@@ -10,19 +10,13 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "ddm/engine/intensity_model.h"
 #include "ddm/engine/interrupt.h"
 #include "ddm/engine/sizing_field.h"
 #include "ddm/engine/velocity.h"
 #include "ddm/volume/image.h"
 
 namespace ddm::engine {
-
-// Gaussian intensity model of one material.
-struct IntensityModel {
-  int32_t label = 0;   // Material; 0 is the background.
-  double mean = 0.0;   // Mean intensity, image units.
-  double sigma = 1.0;  // Standard deviation, image units; > 0.
-};
 
 struct ImageForceOptions {
   // Weight of region competition (dimensionless). Across a facet between labels a (behind) and b
@@ -31,9 +25,11 @@ struct ImageForceOptions {
   // labels: Chan–Vese.
   double region_weight = 1.0;
   // Energy difference s at which the region speed reaches tanh(1) ≈ 0.76 of its maximum
-  // (dimensionless, > 0): larger values slow vertices near the boundary, where noise flips
-  // the sign of e_b − e_a, and so damp their jitter.
-  double region_saturation = 8.0;
+  // (dimensionless, >= 0): larger values slow vertices near the boundary, where noise flips
+  // the sign of e_b − e_a, and so damp their jitter. 0: by the models' kind — 8 for Gaussians,
+  // whose energies span tens of units across a boundary; ln(1/kMinClassWeight) ≈ 4.6 for
+  // mixtures and densities, whose log-likelihood ratios a class's weight floor bounds by that.
+  double region_saturation = 0.0;
   // The region term reads I from the image smoothed by a Gaussian of this σ, mm (0: the raw
   // image); it tames the noise that makes vertices jitter around the boundary.
   double region_sigma = 1.0;
@@ -51,9 +47,15 @@ struct ImageForceOptions {
   // Per-label inflation speeds (label, speed), dimensionless: a label's region grows (speed > 0)
   // or shrinks into its neighbours.
   std::vector<std::pair<int32_t, double>> balloon;
-  // Given intensity models. Labels without one (the background included) are estimated from the
-  // current regions by EstimateModels().
+  // Given intensity models (Gaussians). Labels without one (the background included) are
+  // estimated from the current regions by EstimateModels().
   std::vector<IntensityModel> intensity_models;
+  // How the estimated models are fitted: robust Gaussians (from the raw image, spread at least
+  // 0.1 % of the range), the image's tissue classes reweighted per region (kMixture), or Parzen
+  // densities of the smoothed image; the multi-modal kinds' spreads are at least the noise level
+  // and 1 % of the robust intensity range. (kMixture is not the default yet: see
+  // tests/bench/README.md, "Intensity models".)
+  IntensityModelKind intensity_model = IntensityModelKind::kGaussian;
 };
 
 class ImageForces final : public VelocityModel {
@@ -91,6 +93,12 @@ class ImageForces final : public VelocityModel {
   ImageForceOptions options_;
   volume::Volume smoothed_;  // G_σ ∗ I for the region term (empty: use image_).
   volume::Volume g_;         // Edge-stopping function on the image grid (when edge terms are on).
+  // Tissue classes of kMixture: at most this many; a region holds each with at least this weight.
+  static constexpr int kMaxClasses = 6;
+  static constexpr double kMinClassWeight = 0.01;
+  double saturation_ = 8.0;  // region_saturation resolved.
+  double noise_ = 0;         // NoiseSigma() of the image the region term reads (densities' floor).
+  std::vector<GaussianComponent> classes_;  // kMixture: fitted to the whole image, once.
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
   const SizingField* sizing_ = nullptr;
