@@ -130,9 +130,16 @@ std::vector<GaussianComponent> FitGaussianMixture(const std::vector<float>& valu
       comp.push_back({1.0, mean, std::max(floor, sd)});
     } else {
       comp = previous;
-      int worst = 0;
-      double gap = -std::numeric_limits<double>::infinity();
+      int worst = -1;
+      double gap = 0;
       for (int b = 0; b < bins; ++b) {
+        // Not at a mode held at its σ floor (like air, a spike): it always shows an excess at
+        // its own centre, and a new component there adds nothing.
+        bool covered = false;
+        for (const GaussianComponent& c : comp) {
+          covered |= c.sigma <= 1.05 * floor && std::fabs(x[b] - c.mean) < 2 * c.sigma;
+        }
+        if (covered) continue;
         double p = 0;
         for (const GaussianComponent& c : comp) p += c.weight * std::exp(LogNormal(x[b], c));
         // The bin's standardised excess (Poisson counts): a small peak the fit blurs outweighs
@@ -144,6 +151,7 @@ std::vector<GaussianComponent> FitGaussianMixture(const std::vector<float>& valu
           worst = b;
         }
       }
+      if (worst < 0) break;  // Nothing unexplained: no more to add.
       for (GaussianComponent& c : comp) c.weight *= 0.9;
       comp.push_back({0.1, x[worst], std::max(floor, 2 * width)});
     }
