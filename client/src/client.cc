@@ -195,7 +195,17 @@ absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& sessio
   ddm::v1::CancelSessionRequest req;
   req.set_session_id(session_id);
   ddm::v1::Session s;
-  if (auto st = wire::FromGrpcStatus(stub_->CancelSession(&ctx, req, &s)); !st.ok()) return st;
+  {
+    absl::MutexLock lock(&mu_);
+    if (stop_) return absl::CancelledError("stopped");
+    cancel_ = &ctx;  // StopStream() ends it too: the caller stopped waiting.
+  }
+  const grpc::Status status = stub_->CancelSession(&ctx, req, &s);
+  {
+    absl::MutexLock lock(&mu_);
+    cancel_ = nullptr;
+  }
+  if (auto st = wire::FromGrpcStatus(status); !st.ok()) return st;
   return s;
 }
 
@@ -267,6 +277,7 @@ void Client::StopStream() {
   absl::MutexLock lock(&mu_);
   stop_ = true;
   if (stream_ != nullptr) stream_->TryCancel();
+  if (cancel_ != nullptr) cancel_->TryCancel();
 }
 
 absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {

@@ -15,6 +15,11 @@ namespace ddm::engine::internal {
 
 class BoxTree {
  public:
+  BoxTree() = default;
+  // It points at the caller's boxes: a copy would point at the original's.
+  BoxTree(const BoxTree&) = delete;
+  BoxTree& operator=(const BoxTree&) = delete;
+
   // Replaces the contents: item i has the box boxes[i]. O(n log n); reuses its buffers.
   void Build(const std::vector<Box3>& boxes) {
     nodes_.clear();

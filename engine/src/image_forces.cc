@@ -122,7 +122,8 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // region that overshoots its boundary a little do not drag the model towards the neighbour.
   // `regions` is on the image's grid or on a sub-grid of it (the statistics do not need every
   // voxel); each of its voxels reads the image voxel at its centre.
-  // Densities are fitted to the image the region term reads; Gaussians to the raw image.
+  // Parzen densities are fitted to the image the region term reads (smoothed); mixtures and
+  // Gaussians to the raw image (their spreads then cover the noise the smoothing removes).
   const bool density = options_.intensity_model != IntensityModelKind::kGaussian;
   const volume::Volume& source =
       options_.intensity_model == IntensityModelKind::kParzen && !smoothed_.voxels.empty()
@@ -136,20 +137,31 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // Multi-modal models learn from the regions' interiors only: the partial-volume and smoothing
   // band along the interface (2·region_sigma plus a voxel) would otherwise become a component of
   // whichever label holds it, and that label would then take the band and beyond.
+  // Per axis, in sub-grid steps, at most kMaxReach (a huge region_sigma must not make each
+  // voxel's test scan the grid).
   const auto& sp = image_.frame.spacing;
   const double band = 2 * options_.region_sigma + std::max({sp[0], sp[1], sp[2]});
-  const int reach =
-      density ? std::max(1, static_cast<int>(std::ceil(
-                                band / std::min({f.spacing[0], f.spacing[1], f.spacing[2]}))))
-              : 0;
+  constexpr int kMaxReach = 8;
+  int reach[3] = {0, 0, 0};
+  for (int a = 0; a < 3 && density; ++a) {
+    reach[a] = static_cast<int>(std::clamp(std::ceil(band / f.spacing[a]), 1.0, 1.0 * kMaxReach));
+  }
   auto interior = [&](int i, int j, int k) {
     const int32_t l = regions.At(i, j, k);
-    for (int d = 1; d <= reach; ++d) {
+    for (int d = 1; d <= reach[0]; ++d) {
       if ((i >= d && regions.At(i - d, j, k) != l) ||
-          (i + d < f.size[0] && regions.At(i + d, j, k) != l) ||
-          (j >= d && regions.At(i, j - d, k) != l) ||
-          (j + d < f.size[1] && regions.At(i, j + d, k) != l) ||
-          (k >= d && regions.At(i, j, k - d) != l) ||
+          (i + d < f.size[0] && regions.At(i + d, j, k) != l)) {
+        return false;
+      }
+    }
+    for (int d = 1; d <= reach[1]; ++d) {
+      if ((j >= d && regions.At(i, j - d, k) != l) ||
+          (j + d < f.size[1] && regions.At(i, j + d, k) != l)) {
+        return false;
+      }
+    }
+    for (int d = 1; d <= reach[2]; ++d) {
+      if ((k >= d && regions.At(i, j, k - d) != l) ||
           (k + d < f.size[2] && regions.At(i, j, k + d) != l)) {
         return false;
       }
@@ -196,7 +208,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
           }
           v = source.At(a, b, d);
         }
-        (reach == 0 || interior(i, j, k) ? values : band_values)[regions.voxels[o]].push_back(v);
+        (!density || interior(i, j, k) ? values : band_values)[regions.voxels[o]].push_back(v);
         if (fit_classes) graded.push_back({gradient(a, b, d), v});
         lo = std::min(lo, v);
         hi = std::max(hi, v);

@@ -41,7 +41,7 @@ double LogNormal(double v, const GaussianComponent& c) {
 double IntensityModel::Energy(double intensity) const {
   if (energy.empty()) {
     const double z = (intensity - mean) / sigma;
-    return 0.5 * z * z + std::log(sigma) + kHalfLog2Pi;
+    return 0.5 * z * z + std::log(sigma);  // As before the densities: bit for bit.
   }
   const int last = static_cast<int>(energy.size()) - 1;
   const double t = (intensity - lo) / (hi - lo) * last;
@@ -62,12 +62,15 @@ IntensityModel FitGaussian(int32_t label, std::vector<float>* values, double flo
 
 IntensityModel FitDensity(int32_t label, std::vector<float>* values, double lo, double hi,
                           double floor, const DensityOptions& options) {
+  if (!(hi > lo) || !std::isfinite(lo) || !std::isfinite(hi))
+    return FitGaussian(label, values, floor);
   const double n = static_cast<double>(values->size());
   const int bins = std::max(16, options.bins);
   const double width = (hi - lo) / (bins - 1);  // Bin centres at lo + k·width.
   // Linear binning: each value shares its unit weight between the two nearest centres.
   std::vector<double> hist(bins, 0.0);
   for (const float v : *values) {
+    if (!std::isfinite(v)) continue;
     const double t = std::clamp((v - lo) / width, 0.0, bins - 1.0);
     const int k = std::min(bins - 2, static_cast<int>(t));
     const double f = t - k;
@@ -82,7 +85,7 @@ IntensityModel FitDensity(int32_t label, std::vector<float>* values, double lo, 
   const double bandwidth = std::max(floor, 0.9 * spread * std::pow(std::max(n, 1.0), -0.2));
   // The histogram smoothed by the kernel (in bins), as a density per intensity unit.
   const double s = bandwidth / width;
-  const int radius = std::min(bins, static_cast<int>(std::ceil(4 * s)));
+  const int radius = static_cast<int>(std::clamp(std::ceil(4 * s), 1.0, 1.0 * bins));
   std::vector<double> kernel(radius + 1);
   for (int d = 0; d <= radius; ++d) kernel[d] = std::exp(-0.5 * (d / s) * (d / s));
   double kernel_sum = kernel[0];
@@ -97,7 +100,8 @@ IntensityModel FitDensity(int32_t label, std::vector<float>* values, double lo, 
       sum += hist[j] * kernel[std::abs(k - j)];
     }
     const double p = n > 0 ? sum / (kernel_sum * n * width) : 0.0;
-    m.energy[k] = static_cast<float>(-std::log((1 - options.uniform_weight) * p + uniform));
+    m.energy[k] =
+        static_cast<float>(-std::log((1 - options.uniform_weight) * p + uniform) - kHalfLog2Pi);
   }
   return m;
 }
@@ -105,12 +109,14 @@ IntensityModel FitDensity(int32_t label, std::vector<float>* values, double lo, 
 std::vector<GaussianComponent> FitGaussianMixture(const std::vector<float>& values, double lo,
                                                   double hi, double floor, int max_components,
                                                   int bins) {
+  if (!(hi > lo) || !std::isfinite(lo) || !std::isfinite(hi)) return {};
   bins = std::max(16, bins);
   const double width = (hi - lo) / (bins - 1);
   std::vector<double> hist(bins, 0.0), x(bins);
   for (int k = 0; k < bins; ++k) x[k] = lo + k * width;
   double sum = 0, sum2 = 0;
   for (const float v : values) {
+    if (!std::isfinite(v)) continue;
     const int k = static_cast<int>(std::lround(std::clamp((v - lo) / width, 0.0, bins - 1.0)));
     hist[k] += 1;
     sum += v;
@@ -233,7 +239,8 @@ IntensityModel TabulateMixture(int32_t label, const std::vector<GaussianComponen
     for (const GaussianComponent& c : mixture) {
       z += std::exp(std::log(c.weight) + LogNormal(x, c) - mx);
     }
-    m.energy[k] = static_cast<float>(mixture.empty() ? 1e30 : std::min(1e30, -(mx + std::log(z))));
+    m.energy[k] = static_cast<float>(
+        mixture.empty() ? 1e30 : std::min(1e30, -(mx + std::log(z)) - kHalfLog2Pi));
   }
   return m;
 }

@@ -91,6 +91,7 @@ absl::StatusOr<std::vector<Vec3>> SampleSpheres(const std::vector<SphereSeed>& a
   PoissonFilter filter(0.5 * sizing.MinEdgeLength());
   const double golden = M_PI * (3.0 - std::sqrt(5.0));
   for (size_t s = 0; s < seeds.size(); ++s) {
+    if (StopNow(stop)) return Stopped();
     const SphereSeed& seed = seeds[s];
     // Spacing at the seed (a sphere small against the sizing field's gradient).
     const double h = sizing.EdgeLength(seed.center);

@@ -28,12 +28,14 @@ void ForEachTetCandidate(const std::array<std::array<double, 3>, 4>& q,
     const double v = std::floor(hi + kSlack);
     return v < -1 ? -1 : v > n - 1 ? n - 1 : static_cast<int>(v);
   };
+  for (const auto& v : q) {
+    if (!std::isfinite(v[0]) || !std::isfinite(v[1]) || !std::isfinite(v[2])) return;
+  }
   double zlo = q[0][2], zhi = q[0][2];
   for (int a = 1; a < 4; ++a) {
     zlo = std::min(zlo, q[a][2]);
     zhi = std::max(zhi, q[a][2]);
   }
-  if (!(zlo <= zhi)) return;  // NaN.
   const int k0 = first(zlo, size[2]), k1 = last(zhi, size[2]);
   for (int k = k0; k <= k1; ++k) {
     // The slice's section: a convex polygon, the hull of the vertices on the plane and of the

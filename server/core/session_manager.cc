@@ -209,7 +209,9 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner
   stored.set_owner(owner);
   *stored.mutable_request() = spec.request;
   stored.set_created_unix_ms(NowMs());
-  // The build polls this (an atomic load, and the call's cancellation flag) while it works.
+  // The build polls this (an atomic load, and the call's cancellation flag) while it works, on
+  // this thread only (ITK raises its progress events on the thread that called Update), so
+  // `by_caller` needs no lock.
   bool by_caller = false;
   const engine::ShouldStop stop = [this, &abandoned, &by_caller] {
     if (stop_builds_.load(std::memory_order_relaxed)) return true;

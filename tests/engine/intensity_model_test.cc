@@ -70,17 +70,20 @@ TEST(IntensityModelTest, NoModelIsNarrowerThanItsFloor) {
 }
 
 TEST(IntensityModelTest, EnergiesAreMinusLogDensities) {
+  // Up to the same constant, ½ log 2π, left out (the Gaussian's energy as it always was).
+  const double c = 0.5 * std::log(2 * M_PI);
   IntensityModel g;
   g.mean = 10;
   g.sigma = 2;
-  EXPECT_NEAR(g.Energy(13), NormalEnergy(13, 10, 2), 1e-12);
+  EXPECT_EQ(g.Energy(13), 0.5 * 1.5 * 1.5 + std::log(2.0));  // Bit for bit.
+  EXPECT_NEAR(g.Energy(13), NormalEnergy(13, 10, 2) - c, 1e-12);
   // A tabulated mixture: −log of the weighted sum, with exact tails far out (no floor).
   const std::vector<GaussianComponent> mix = {{0.25, 0, 1}, {0.75, 10, 2}};
   const IntensityModel t = TabulateMixture(1, mix, -10, 30, 401);  // Bins 0.1 apart.
   for (const double x : {-5.0, 0.0, 4.0, 10.0, 25.0}) {
     const double p =
         0.25 * std::exp(-NormalEnergy(x, 0, 1)) + 0.75 * std::exp(-NormalEnergy(x, 10, 2));
-    EXPECT_NEAR(t.Energy(x), -std::log(p), 1e-4 * std::max(1.0, -std::log(p))) << x;
+    EXPECT_NEAR(t.Energy(x), -std::log(p) - c, 1e-4 * std::max(1.0, -std::log(p))) << x;
   }
   EXPECT_GT(t.Energy(30), 40);  // 10 σ out: still the Gaussian tail, not a cap.
 }
@@ -141,6 +144,22 @@ TEST(IntensityModelTest, ABimodalBackgroundGetsABimodalModel) {
   ASSERT_TRUE(gauss.ok());
   (*gauss)->EstimateModels(regions);
   EXPECT_GT((*gauss)->models()[0].sigma, 40);
+}
+
+TEST(IntensityModelTest, AHugeSmoothingDoesNotMakeTheInteriorTestScanTheGrid) {
+  // The interior band grows with region_sigma; once, each voxel's test walked band/spacing
+  // steps (10^6 here, for every voxel and every re-estimation).
+  volume::PhantomOptions po;
+  po.frame.size = {32, 32, 32};
+  const volume::Phantom ph = volume::SpherePhantom(po);
+  ImageForceOptions o;
+  o.intensity_model = IntensityModelKind::kMixture;
+  o.region_sigma = 1e6;
+  auto forces = ImageForces::Create(ph.image, o);
+  ASSERT_TRUE(forces.ok()) << forces.status();
+  (*forces)->EstimateModels(ph.truth);
+  ASSERT_EQ((*forces)->models().size(), 2u);
+  for (const auto& m : (*forces)->models()) EXPECT_TRUE(std::isfinite(m.Energy(100)));
 }
 
 TEST(IntensityModelTest, AMixtureSegmentationResumesIdentically) {

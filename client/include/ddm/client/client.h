@@ -89,6 +89,7 @@ class Client {
   absl::Status Watch(const std::string& session_id, int64_t from_iteration,
                      const ddm::v1::SnapshotOptions& options, const SnapshotFn& on_snapshot);
   // Ends the current stream from another thread (e.g. a signal watcher): it returns CANCELLED.
+  // Also ends a CancelSession in flight (the one that waits for the session's iteration).
   void StopStream();
 
   // The session's mesh and label image (checked against the header's SHA-256).
@@ -114,6 +115,7 @@ class Client {
   const ClientOptions options_;
   absl::Mutex mu_;
   grpc::ClientContext* stream_ ABSL_GUARDED_BY(mu_) = nullptr;
+  grpc::ClientContext* cancel_ ABSL_GUARDED_BY(mu_) = nullptr;  // A CancelSession in flight.
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
 };
 

@@ -13,10 +13,10 @@ namespace ddm::engine {
 
 // How automatic (re-estimated) intensity models are fitted.
 enum class IntensityModelKind {
-  kGaussian = 2,  // Median and 1.4826·MAD of the region's intensities.
-  kMixture = 0,   // The image's tissue classes (a Gaussian mixture fitted to the whole image,
+  kGaussian = 0,  // Median and 1.4826·MAD of the region's intensities.
+  kMixture = 1,   // The image's tissue classes (a Gaussian mixture fitted to the whole image,
                   // up to 6 components by BIC), reweighted per region: multi-modal, stable.
-  kParzen = 1,    // Smoothed histogram of the region's intensities (multi-modal, light tails).
+  kParzen = 2,    // Smoothed histogram of the region's intensities (multi-modal, light tails).
 };
 
 // The intensity model of one material.
@@ -30,7 +30,8 @@ struct IntensityModel {
   double hi = 0.0;
   std::vector<float> energy;
 
-  // −log p(intensity) (the Gaussian's includes ½ log 2π, so both kinds compare).
+  // −log p(intensity) − ½ log 2π (the constant left out of the Gaussian's, so both kinds
+  // compare and the Gaussian's energy is bit for bit what it always was).
   double Energy(double intensity) const;
 };
 
