@@ -48,8 +48,6 @@ using Clock = std::chrono::steady_clock;
 // Points inserted or cells labelled between two polls of a construction's ShouldStop.
 constexpr size_t kPollEvery = 16384;
 
-absl::Status Stopped() { return absl::CancelledError("model construction stopped"); }
-
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
@@ -368,7 +366,7 @@ struct DeformableModel::Impl {
                           const std::function<int32_t(const Vec3&)>& label_at,
                           const ShouldStop& stop = {}) {
     const auto t0 = Clock::now();
-    if (StopNow(stop)) return Stopped();
+    if (StopNow(stop)) return ConstructionStopped();
     sample.Clear();
     for (const Vec3& p : points) {
       sample.positions.push_back(p);
@@ -377,17 +375,17 @@ struct DeformableModel::Impl {
       for (int k = 0; k < options.attribute_dim; ++k) sample.attributes.push_back(0.0f);
     }
     try {
-      if (!Triangulate(sample, &tr, stop)) return Stopped();
+      if (!Triangulate(sample, &tr, stop)) return ConstructionStopped();
       if (!LabelCells(
               &tr, [&](const Point& cc, CellHandle) { return label_at(ToVec(cc)); }, stop)) {
-        return Stopped();
+        return ConstructionStopped();
       }
-      if (StopNow(stop)) return Stopped();
+      if (StopNow(stop)) return ConstructionStopped();
       RemoveUselessVertices();
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("triangulation failed: ", e.what()));
     }
-    if (StopNow(stop)) return Stopped();
+    if (StopNow(stop)) return ConstructionStopped();
     Reindex(sample.attributes);
     timings = StepTimings{};
     timings.total = Seconds(t0, Clock::now());

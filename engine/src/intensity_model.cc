@@ -36,6 +36,20 @@ double LogNormal(double v, const GaussianComponent& c) {
   return -0.5 * z * z - std::log(c.sigma) - kHalfLog2Pi;
 }
 
+// log p(v) of the mixture comp[0..n) (log-sum-exp), with each component's responsibility for v
+// in r[0..n).
+double Responsibilities(double v, const GaussianComponent* comp, size_t n, double* r) {
+  double mx = -std::numeric_limits<double>::infinity();
+  for (size_t c = 0; c < n; ++c) {
+    r[c] = std::log(comp[c].weight) + LogNormal(v, comp[c]);
+    mx = std::max(mx, r[c]);
+  }
+  double z = 0;
+  for (size_t c = 0; c < n; ++c) z += (r[c] = std::exp(r[c] - mx));
+  for (size_t c = 0; c < n; ++c) r[c] /= z;
+  return mx + std::log(z);
+}
+
 }  // namespace
 
 double IntensityModel::Energy(double intensity) const {
@@ -167,15 +181,7 @@ std::vector<GaussianComponent> FitGaussianMixture(const std::vector<float>& valu
       double new_log_l = 0;
       for (int b = 0; b < bins; ++b) {
         if (hist[b] == 0) continue;
-        double mx = -std::numeric_limits<double>::infinity();
-        for (int c = 0; c < kc; ++c) {
-          resp[b * kc + c] = std::log(comp[c].weight) + LogNormal(x[b], comp[c]);
-          mx = std::max(mx, resp[b * kc + c]);
-        }
-        double z = 0;
-        for (int c = 0; c < kc; ++c) z += std::exp(resp[b * kc + c] - mx);
-        for (int c = 0; c < kc; ++c) resp[b * kc + c] = std::exp(resp[b * kc + c] - mx) / z;
-        new_log_l += hist[b] * (mx + std::log(z));
+        new_log_l += hist[b] * Responsibilities(x[b], comp.data(), kc, &resp[b * kc]);
       }
       for (int c = 0; c < kc; ++c) {
         double w = 0, s1 = 0;
@@ -229,18 +235,12 @@ IntensityModel TabulateMixture(int32_t label, const std::vector<GaussianComponen
   // −log p in the log domain: the Gaussian tails stay exact far out (no uniform floor), so two
   // labels compare across the partial-volume band between them as their Gaussians would.
   m.energy.resize(bins);
+  std::vector<double> r(mixture.size());
   for (int k = 0; k < bins; ++k) {
     const double x = lo + (hi - lo) * k / (bins - 1);
-    double mx = -std::numeric_limits<double>::infinity();
-    for (const GaussianComponent& c : mixture) {
-      mx = std::max(mx, std::log(c.weight) + LogNormal(x, c));
-    }
-    double z = 0;
-    for (const GaussianComponent& c : mixture) {
-      z += std::exp(std::log(c.weight) + LogNormal(x, c) - mx);
-    }
-    m.energy[k] = static_cast<float>(
-        mixture.empty() ? 1e30 : std::min(1e30, -(mx + std::log(z)) - kHalfLog2Pi));
+    const double log_p =
+        mixture.empty() ? -1e30 : Responsibilities(x, mixture.data(), mixture.size(), r.data());
+    m.energy[k] = static_cast<float>(std::min(1e30, -log_p - kHalfLog2Pi));
   }
   return m;
 }
@@ -259,14 +259,8 @@ std::vector<GaussianComponent> ReweightClasses(const std::vector<GaussianCompone
   if (classes.empty()) return out;
   std::vector<double> w(classes.size(), 0.0), r(classes.size());
   for (const float v : values) {
-    double mx = -std::numeric_limits<double>::infinity();
-    for (size_t c = 0; c < classes.size(); ++c) {
-      r[c] = std::log(classes[c].weight) + LogNormal(v, classes[c]);
-      mx = std::max(mx, r[c]);
-    }
-    double z = 0;
-    for (size_t c = 0; c < classes.size(); ++c) z += (r[c] = std::exp(r[c] - mx));
-    for (size_t c = 0; c < classes.size(); ++c) w[c] += r[c] / z;
+    Responsibilities(v, classes.data(), classes.size(), r.data());
+    for (size_t c = 0; c < classes.size(); ++c) w[c] += r[c];
   }
   const double n = static_cast<double>(values.size());
   double total = 0;

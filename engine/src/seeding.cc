@@ -62,8 +62,6 @@ class PoissonFilter {
 // Samples between two polls of the caller's ShouldStop.
 constexpr int64_t kPollEvery = 16384;
 
-absl::Status Stopped() { return absl::CancelledError("model construction stopped"); }
-
 }  // namespace
 
 double HashUnit(uint64_t key) { return (SplitMix(key) >> 11) * (1.0 / 9007199254740992.0); }
@@ -91,7 +89,7 @@ absl::StatusOr<std::vector<Vec3>> SampleSpheres(const std::vector<SphereSeed>& a
   PoissonFilter filter(0.5 * sizing.MinEdgeLength());
   const double golden = M_PI * (3.0 - std::sqrt(5.0));
   for (size_t s = 0; s < seeds.size(); ++s) {
-    if (StopNow(stop)) return Stopped();
+    if (StopNow(stop)) return ConstructionStopped();
     const SphereSeed& seed = seeds[s];
     // Spacing at the seed (a sphere small against the sizing field's gradient).
     const double h = sizing.EdgeLength(seed.center);
@@ -99,7 +97,7 @@ absl::StatusOr<std::vector<Vec3>> SampleSpheres(const std::vector<SphereSeed>& a
     const double area = 4 * M_PI * seed.radius * seed.radius;
     const int64_t count = std::max<int64_t>(8, std::llround(area / (std::sqrt(3.0) / 2 * h * h)));
     for (int64_t i = 0; i < count; ++i) {
-      if (i % kPollEvery == kPollEvery - 1 && StopNow(stop)) return Stopped();
+      if (i % kPollEvery == kPollEvery - 1 && StopNow(stop)) return ConstructionStopped();
       const double z = 1.0 - (2.0 * i + 1.0) / count;
       const double rho = std::sqrt(std::max(0.0, 1.0 - z * z));
       const double phi = golden * i;
@@ -129,7 +127,7 @@ absl::StatusOr<std::vector<Vec3>> SampleLabelBoundaries(const volume::LabelImage
   const int nx = image.frame.size[0], ny = image.frame.size[1], nz = image.frame.size[2];
   uint64_t key = 0;
   for (int k = 0; k < nz; ++k) {
-    if (StopNow(stop)) return Stopped();
+    if (StopNow(stop)) return ConstructionStopped();
     for (int j = 0; j < ny; ++j) {
       for (int i = 0; i < nx; ++i) {
         const int32_t l = image.At(i, j, k);

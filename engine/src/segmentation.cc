@@ -318,7 +318,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
                                              InitialEdgeLength(options, m, s->levels_),
                                              options.convergence.max_vertices));
   }
-  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
+  if (StopNow(stop)) return ConstructionStopped();
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromLabelImage(m, initial, stop));
   DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop));
@@ -327,9 +327,9 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
 
 absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(Attach(std::move(model), 0, stop));
-  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
+  if (StopNow(stop)) return ConstructionStopped();
   forces_->EstimateModels(model_->Rasterize(estimation_grid_));
-  if (StopNow(stop)) return absl::CancelledError("model construction stopped");
+  if (StopNow(stop)) return ConstructionStopped();
   window_start_ = model_->TakeSnapshot().labels;
   return absl::OkStatus();
 }

@@ -6,12 +6,19 @@
 
 #include <functional>
 
+#include "absl/status/status.h"
+
 namespace ddm::engine {
 
 // Empty: never stop. Called from the working thread only; it must be cheap (an atomic load).
 using ShouldStop = std::function<bool()>;
 
 inline bool StopNow(const ShouldStop& stop) { return stop && stop(); }
+
+// What stopped work returns.
+inline absl::Status ConstructionStopped() {
+  return absl::CancelledError("model construction stopped");
+}
 
 }  // namespace ddm::engine
 
