@@ -2,7 +2,7 @@
 //   ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR
 //   ddm watch SESSION --out DIR | ddm result SESSION --out DIR
 //   ddm sessions list|show|cancel|delete [SESSION] | ddm volumes list|delete [VOLUME]
-//   ddm health | ddm phantom sphere|tori|multi --size N --out FILE.nii.gz
+//   ddm health | ddm phantom sphere|tori|multi|head --size N --out FILE.nii.gz
 // Errors: one line on stderr naming the problem, exit status 1 (2 for usage errors).
 #include <signal.h>
 #include <unistd.h>
@@ -26,6 +26,8 @@
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
 #include "ddm/client/client.h"
+#include "ddm/volume/head_phantom.h"
+#include "ddm/volume/overlay.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
 #include "outputs.h"
@@ -80,8 +82,9 @@ ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
 ABSL_FLAG(double, edge_contrast, 0, "Edge-stopping contrast (0: 90th gradient percentile)");
 ABSL_FLAG(std::vector<std::string>, balloon, {}, "Balloon speeds, label:speed,...");
 ABSL_FLAG(std::vector<std::string>, intensity, {}, "Fixed intensity models, label:mean:sigma,...");
-ABSL_FLAG(std::string, intensity_model, "gaussian",
-          "How re-estimated intensity models are fitted: mixture (the image's tissue classes, "
+ABSL_FLAG(std::string, intensity_model, "",
+          "How re-estimated intensity models are fitted: auto (the default: gaussian for a "
+          "region of one tissue class, else mixture), mixture (the image's tissue classes, "
           "reweighted per region), parzen (smoothed histograms) or gaussian");
 ABSL_FLAG(std::string, adaptive, "", "Curvature-adaptive sizing min_edge:max_edge[:accuracy], mm");
 ABSL_FLAG(std::vector<std::string>, sizing_region, {},
@@ -98,6 +101,8 @@ ABSL_FLAG(double, max_seconds, 3600, "Evolution wall-time cap, s");
 ABSL_FLAG(int, size, 96, "phantom: voxels per side");
 ABSL_FLAG(double, noise, 15, "phantom: noise standard deviation");
 ABSL_FLAG(std::vector<std::string>, spacing, {}, "phantom: voxel spacing sx,sy,sz, mm");
+ABSL_FLAG(double, noise_percent, 3, "phantom head: Rician noise, % of white matter's signal");
+ABSL_FLAG(double, bias_percent, 20, "phantom head: intensity non-uniformity over the brain, %");
 
 namespace ddm::client {
 namespace {
@@ -217,7 +222,11 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     x->set_mean((*v)[1]);
     x->set_sigma((*v)[2]);
   }
-  if (const std::string kind = absl::GetFlag(FLAGS_intensity_model); kind == "mixture") {
+  if (const std::string kind = absl::GetFlag(FLAGS_intensity_model); kind.empty()) {
+    // The server's default.
+  } else if (kind == "auto") {
+    f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_AUTO);
+  } else if (kind == "mixture") {
     f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_MIXTURE);
   } else if (kind == "gaussian") {
     f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_GAUSSIAN);
@@ -225,7 +234,7 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     f->set_intensity_model(ddm::v1::INTENSITY_MODEL_KIND_PARZEN);
   } else {
     return absl::InvalidArgumentError(absl::StrCat(
-        "--intensity_model: expected mixture, parzen or gaussian, got \"", kind, "\""));
+        "--intensity_model: expected auto, mixture, parzen or gaussian, got \"", kind, "\""));
   }
   if (Given("edge_length")) p.set_edge_length(absl::GetFlag(FLAGS_edge_length));
   auto levels = Numbers(absl::GetFlag(FLAGS_coarse_levels), "coarse_levels");
@@ -698,13 +707,75 @@ int Health() {
   return *ok ? 0 : 1;
 }
 
+// `out` with `suffix` before its extension ("" when it has none of ours).
+std::string Sibling(const std::string& out, const std::string& suffix) {
+  for (const std::string ext : {".nii.gz", ".nii", ".nrrd", ".mha"}) {
+    if (out.size() > ext.size() && out.compare(out.size() - ext.size(), ext.size(), ext) == 0) {
+      return out.substr(0, out.size() - ext.size()) + suffix + ext;
+    }
+  }
+  return "";
+}
+
+int HeadPhantom(const std::string& out) {
+  volume::HeadPhantomOptions o;
+  const auto spacing = absl::GetFlag(FLAGS_spacing);
+  if (!spacing.empty()) {
+    auto v = Numbers(spacing, "spacing");
+    if (!v.ok()) return Fail(v.status());
+    if (v->size() != 3) return Usage("--spacing: expected sx,sy,sz");
+    for (int a = 0; a < 3; ++a) {
+      if (!((*v)[a] >= 0.5 && (*v)[a] <= 8)) return Usage("--spacing: each in [0.5, 8] mm");
+      o.spacing[a] = (*v)[a];
+    }
+  }
+  o.noise_percent = absl::GetFlag(FLAGS_noise_percent);
+  o.bias_percent = absl::GetFlag(FLAGS_bias_percent);
+  if (!(o.noise_percent >= 0 && o.noise_percent <= 50)) {
+    return Usage("--noise_percent must be in [0, 50]");
+  }
+  if (!(o.bias_percent >= 0 && o.bias_percent <= 100)) {
+    return Usage("--bias_percent must be in [0, 100]");
+  }
+  const std::string tissues = Sibling(out, "_truth"), brain = Sibling(out, "_brain");
+  if (tissues.empty()) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
+  const volume::HeadPhantom p = volume::MakeHeadPhantom(o);
+  if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
+  if (auto st = volume::WriteLabelImage(tissues, p.tissues); !st.ok()) return Fail(st);
+  if (auto st = volume::WriteLabelImage(brain, p.brain); !st.ok()) return Fail(st);
+  // A quick look: the tissues' boundaries on the three middle slices.
+  const std::string stem = Sibling(out, "@");
+  const std::string prefix = stem.substr(0, stem.rfind('@'));
+  const char* views[3] = {"_sagittal.png", "_coronal.png", "_axial.png"};
+  for (int axis = 0; axis < 3; ++axis) {
+    if (auto st = volume::WriteOverlayPng(prefix + views[axis], p.image, p.tissues, axis);
+        !st.ok()) {
+      return Fail(st);
+    }
+  }
+  const auto& s = p.image.frame.size;
+  std::printf(
+      "%s (%d×%d×%d voxels), its tissues %s (BrainWeb labels: 1 CSF, 2 grey, 3 white,\n"
+      "4 fat, 5 muscle, 6 skin, 7 skull), its brain mask %s, and slices %s_*.png\n",
+      out.c_str(), s[0], s[1], s[2], tissues.c_str(), brain.c_str(), prefix.c_str());
+  const auto seed = [](const char* what, const volume::Point3& c) {
+    std::printf("  %-14s --seed %.1f,%.1f,%.1f,R,LABEL\n", what, c[0], c[1], c[2]);
+  };
+  seed("brain centre", p.brain_center);
+  seed("white matter", p.white_matter);
+  seed("grey matter", p.grey_matter);
+  seed("ventricle", p.ventricle);
+  return 0;
+}
+
 int Phantom(const std::vector<char*>& args) {
   const std::string kind = args.size() > 2 ? args[2] : "";
   const std::string out = absl::GetFlag(FLAGS_out);
-  if (kind != "sphere" && kind != "tori" && kind != "multi") {
-    return Usage("phantom: expected sphere, tori or multi");
+  if (kind != "sphere" && kind != "tori" && kind != "multi" && kind != "head") {
+    return Usage("phantom: expected sphere, tori, multi or head");
   }
   if (out.empty()) return Usage("phantom needs --out FILE.nii.gz");
+  if (kind == "head") return HeadPhantom(out);
   volume::PhantomOptions o;
   const int n = absl::GetFlag(FLAGS_size);
   if (n < 8 || n > 1024) return Usage("--size must be in [8, 1024]");
@@ -720,15 +791,8 @@ int Phantom(const std::vector<char*>& args) {
   const volume::Phantom p = kind == "sphere" ? volume::SpherePhantom(o)
                             : kind == "tori" ? volume::LinkedToriPhantom(o)
                                              : volume::MultiMaterialPhantom(o);
-  std::string truth = out;
-  for (const std::string ext : {".nii.gz", ".nii", ".nrrd", ".mha"}) {
-    if (truth.size() > ext.size() &&
-        truth.compare(truth.size() - ext.size(), ext.size(), ext) == 0) {
-      truth = truth.substr(0, truth.size() - ext.size()) + "_truth" + ext;
-      break;
-    }
-  }
-  if (truth == out) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
+  const std::string truth = Sibling(out, "_truth");
+  if (truth.empty()) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
   if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
   if (auto st = volume::WriteLabelImage(truth, p.truth); !st.ok()) return Fail(st);
   std::printf("%s (%d³ voxels) and its ground truth %s\n", out.c_str(), n, truth.c_str());
@@ -745,7 +809,7 @@ int main(int argc, char** argv) {
       "  ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR\n"
       "  ddm watch SESSION --out DIR [--from N]     ddm result SESSION --out DIR\n"
       "  ddm sessions list|show|cancel|delete [SESSION]   ddm volumes list|delete [VOLUME]\n"
-      "  ddm health                                  ddm phantom sphere|tori|multi --size N "
+      "  ddm health                                  ddm phantom sphere|tori|multi|head --size N "
       "--out FILE.nii.gz\n"
       "Repeatable: --seed x,y,z,r[,label]   --label NAME:label[:#rrggbb]");
   // --seed and --label repeat (their values hold commas): take them out before absl parses.

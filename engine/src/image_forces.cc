@@ -78,10 +78,17 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
     if (!smooth.ok()) return smooth.status();
     f->smoothed_ = std::move(*smooth);
   }
+  // Gaussian energies span tens of units across a boundary; a mixture's or a density's
+  // log-likelihood ratios are bounded by about ln(1/kMinClassWeight).
   f->saturation_ = o.region_saturation > 0 ? o.region_saturation
-                   : o.intensity_model == IntensityModelKind::kGaussian
+                   : o.intensity_model == IntensityModelKind::kGaussian ||
+                           o.intensity_model == IntensityModelKind::kAuto
                        ? 8.0
                        : std::log(1.0 / kMinClassWeight);
+  f->table_saturation_ = o.region_saturation > 0 ? o.region_saturation
+                         : o.intensity_model == IntensityModelKind::kGaussian
+                             ? 8.0
+                             : std::log(1.0 / kMinClassWeight);
   if (o.intensity_model != IntensityModelKind::kGaussian) {
     f->noise_ =
         NoiseSigma(o.intensity_model == IntensityModelKind::kParzen && !f->smoothed_.voxels.empty()
@@ -103,11 +110,11 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
   return f;
 }
 
-double ImageForces::Energy(int32_t label, double intensity) const {
+const IntensityModel* ImageForces::Model(int32_t label) const {
   for (const IntensityModel& m : models_) {
-    if (m.label == label) return m.Energy(intensity);
+    if (m.label == label) return &m;
   }
-  return kInf;  // No model: fits nothing.
+  return nullptr;
 }
 
 double ImageForces::Balloon(int32_t label) const {
@@ -134,17 +141,23 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   if (regions.voxels.size() != f.num_voxels()) return;
   const bool same = f.SameGrid(image_.frame);
-  // Multi-modal models learn from the regions' interiors only: the partial-volume and smoothing
-  // band along the interface (2·region_sigma plus a voxel) would otherwise become a component of
-  // whichever label holds it, and that label would then take the band and beyond.
-  // Per axis, in sub-grid steps, at most kMaxReach (a huge region_sigma must not make each
-  // voxel's test scan the grid).
+  // Multi-modal models learn from the regions' interiors only: the band along the interface
+  // would otherwise become a component of whichever label holds it, and that label would then
+  // take the band and beyond. For a Parzen density (of the smoothed image) the band is the
+  // smoothing's and the partial volume's, 2·region_sigma plus a voxel; the mixtures' classes
+  // are fixed (raw image), so their band is the partial volume's, a voxel: a thin layer (a
+  // 2.5 mm cortex) must still count in its region. Per axis, in sub-grid steps rounded (0 when
+  // the sub-grid is coarser than the band), at most kMaxReach (a huge region_sigma must not make
+  // each voxel's test scan the grid).
   const auto& sp = image_.frame.spacing;
-  const double band = 2 * options_.region_sigma + std::max({sp[0], sp[1], sp[2]});
+  const double voxel = std::max({sp[0], sp[1], sp[2]});
+  const double band = options_.intensity_model == IntensityModelKind::kParzen
+                          ? 2 * options_.region_sigma + voxel
+                          : voxel;
   constexpr int kMaxReach = 8;
   int reach[3] = {0, 0, 0};
   for (int a = 0; a < 3 && density; ++a) {
-    reach[a] = static_cast<int>(std::clamp(std::ceil(band / f.spacing[a]), 1.0, 1.0 * kMaxReach));
+    reach[a] = static_cast<int>(std::clamp(std::round(band / f.spacing[a]), 0.0, 1.0 * kMaxReach));
   }
   auto interior = [&](int i, int j, int k) {
     const int32_t l = regions.At(i, j, k);
@@ -171,8 +184,9 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   std::map<int32_t, std::vector<float>> band_values;  // Used for labels with no interior.
   // For the tissue classes (fitted once): each sample with its gradient magnitude, so that the
   // classes come from homogeneous voxels (edge voxels blend two classes into false ones).
-  const bool fit_classes =
-      options_.intensity_model == IntensityModelKind::kMixture && classes_.empty();
+  const bool mixture = options_.intensity_model == IntensityModelKind::kMixture ||
+                       options_.intensity_model == IntensityModelKind::kAuto;
+  const bool fit_classes = mixture && classes_.empty();
   std::vector<std::pair<float, float>> graded;  // (|∇I|, I)
   auto gradient = [&source](int a, int b, int d) {
     const auto& sf = source.frame;
@@ -215,11 +229,21 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       }
     }
   }
+  const bool automatic = options_.intensity_model == IntensityModelKind::kAuto;
+  std::map<int32_t, std::vector<float>> all_values;  // kAuto's Gaussians: interior and band.
+  if (automatic) {
+    for (const auto& [label, v] : values) all_values[label] = v;
+    for (const auto& [label, v] : band_values) {
+      auto& a = all_values[label];
+      a.insert(a.end(), v.begin(), v.end());
+    }
+  }
   for (auto& [label, v] : band_values) {
     auto& in = values[label];
     if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
   }
-  double floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
+  const double gaussian_floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
+  double floor = gaussian_floor;
   if (density) {
     // No density narrower than the noise, nor than 1 % of the robust intensity range: a region
     // of air (constant but for noise) must not make every other intensity infinitely unlikely.
@@ -243,12 +267,78 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       classes_ = FitGaussianMixture(flat, lo, hi, floor, kMaxClasses);
     }
   }
+  // Mixtures: each region's class weights first. A class that a material (label > 0) is made
+  // of — its dominant class — is that material's, not the background's: the background keeps
+  // only its floor weight of it (unless it is the background's own dominant class). Otherwise
+  // a small seed in a large object meets a background that models the object's tissue too
+  // (the object is still mostly background) and hardly grows; a robust Gaussian background
+  // ignores that minority in the same way.
+  std::map<int32_t, std::vector<GaussianComponent>> weights;
+  if (density && hi > lo && options_.intensity_model != IntensityModelKind::kParzen) {
+    std::vector<uint8_t> owned(classes_.size(), 0);
+    for (auto& [label, v] : values) {
+      weights[label] = ReweightClasses(classes_, v, kMinClassWeight);
+      if (label == 0 || classes_.empty()) continue;
+      const auto& w = weights[label];
+      size_t best = 0;
+      for (size_t c = 1; c < w.size(); ++c) best = w[c].weight > w[best].weight ? c : best;
+      owned[best] = 1;
+    }
+    if (auto bg = weights.find(0); bg != weights.end() && !classes_.empty()) {
+      auto& w = bg->second;
+      size_t own = 0;
+      for (size_t c = 1; c < w.size(); ++c) own = w[c].weight > w[own].weight ? c : own;
+      owned[own] = 0;
+      bool changed = false;
+      for (size_t c = 0; c < w.size(); ++c) {
+        if (owned[c] && w[c].weight > kMinClassWeight) {
+          w[c].weight = kMinClassWeight;
+          changed = true;
+        }
+      }
+      double total = 0;
+      for (const GaussianComponent& c : w) total += c.weight;
+      for (GaussianComponent& c : w) c.weight /= total;
+      // The background's Gaussian (kAuto) then learns from its own classes' voxels only.
+      if (changed && automatic) {
+        std::vector<float> kept;
+        std::vector<double> r(classes_.size());
+        for (const float x : all_values[0]) {
+          size_t best = 0;
+          for (size_t c = 1; c < classes_.size(); ++c) {
+            const double zb = (x - classes_[best].mean) / classes_[best].sigma;
+            const double zc = (x - classes_[c].mean) / classes_[c].sigma;
+            const double lb =
+                std::log(classes_[best].weight / classes_[best].sigma) - 0.5 * zb * zb;
+            const double lc = std::log(classes_[c].weight / classes_[c].sigma) - 0.5 * zc * zc;
+            best = lc > lb ? c : best;
+          }
+          if (!owned[best]) kept.push_back(x);
+        }
+        if (!kept.empty()) all_values[0] = std::move(kept);
+      }
+    }
+  }
   for (auto& [label, v] : values) {
-    const IntensityModel fitted =
-        !density || !(hi > lo) ? FitGaussian(label, &v, floor)
-        : options_.intensity_model == IntensityModelKind::kParzen
-            ? FitDensity(label, &v, lo, hi, floor)
-            : TabulateMixture(label, ReweightClasses(classes_, v, kMinClassWeight), lo, hi);
+    IntensityModel fitted;
+    if (!density || !(hi > lo)) {
+      fitted = FitGaussian(label, &v, floor);
+    } else if (options_.intensity_model == IntensityModelKind::kParzen) {
+      fitted = FitDensity(label, &v, lo, hi, floor);
+    } else {
+      const std::vector<GaussianComponent>& w = weights[label];
+      double first = 0, second = 0;
+      for (const GaussianComponent& c : w) {
+        second = std::max(second, std::min(first, c.weight));
+        first = std::max(first, c.weight);
+      }
+      // kAuto: a region made of one class (every other class at most about its floor: noise
+      // and a little partial volume) is described by its robust Gaussian, which also learns
+      // the region's own spread; a region holding a second class by its mixture.
+      fitted = automatic && second < kSecondClassWeight
+                   ? FitGaussian(label, &all_values[label], gaussian_floor)
+                   : TabulateMixture(label, w, lo, hi);
+    }
     bool found = false;
     for (size_t m = 0; m < models_.size(); ++m) {
       if (models_[m].label != label) continue;
@@ -332,13 +422,20 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
     const double a = Norm(nrm);
     if (!(a > 0)) continue;
     const double balloon = Balloon(back) - Balloon(front);
+    const IntensityModel* mf = Model(front);
+    const IntensityModel* mb = Model(back);
+    // Two Gaussians' energies span tens of units across a boundary; a mixture's or a
+    // density's log-likelihood ratio is bounded (by about ln(1/kMinClassWeight)).
+    const double s = (mf && !mf->energy.empty()) || (mb && !mb->energy.empty()) ? table_saturation_
+                                                                                : saturation_;
     for (const uint32_t v : tri) {
       double f = 0;
-      if (options_.region_weight > 0) {
-        const double eb = Energy(back, intensity[v]), ef = Energy(front, intensity[v]);
-        double diff = ef - eb;  // > 0: the back label fits better, the facet moves to the front.
-        if (std::isnan(diff)) diff = 0;  // Neither label has a model.
-        f += options_.region_weight * std::tanh(std::clamp(diff / saturation_, -20.0, 20.0));
+      if (options_.region_weight > 0 && (mf || mb)) {
+        // > 0: the back label fits better, the facet moves to the front. A label without a
+        // model fits nothing.
+        const double diff =
+            (mf ? mf->Energy(intensity[v]) : kInf) - (mb ? mb->Energy(intensity[v]) : kInf);
+        f += options_.region_weight * std::tanh(std::clamp(diff / s, -20.0, 20.0));
       }
       f += balloon * g[v];
       speed[v] += nrm * f;

@@ -1,6 +1,6 @@
 # ddm::volume: images with their physical frame and ITK-based IO (no CGAL), shared by the engine
 # and the client.
-add_library(ddm_volume src/filters.cc src/format_check.cc src/image.cc src/overlay.cc src/phantoms.cc
+add_library(ddm_volume src/filters.cc src/format_check.cc src/head_phantom.cc src/image.cc src/overlay.cc src/phantoms.cc
                        src/volume_io.cc)
 add_library(ddm::volume ALIAS ddm_volume)
 target_include_directories(ddm_volume PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -77,13 +77,17 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
     o->intensity_models.push_back(std::move(model));
   }
   switch (p.intensity_model()) {
+    case ddm::v1::INTENSITY_MODEL_KIND_UNSPECIFIED:  // The engine's default.
+      break;
     case ddm::v1::INTENSITY_MODEL_KIND_MIXTURE:
       o->intensity_model = engine::IntensityModelKind::kMixture;
+      break;
+    case ddm::v1::INTENSITY_MODEL_KIND_AUTO:
+      o->intensity_model = engine::IntensityModelKind::kAuto;
       break;
     case ddm::v1::INTENSITY_MODEL_KIND_PARZEN:
       o->intensity_model = engine::IntensityModelKind::kParzen;
       break;
-    case ddm::v1::INTENSITY_MODEL_KIND_UNSPECIFIED:
     case ddm::v1::INTENSITY_MODEL_KIND_GAUSSIAN:
       o->intensity_model = engine::IntensityModelKind::kGaussian;
       break;

@@ -26,9 +26,10 @@ struct ImageForceOptions {
   double region_weight = 1.0;
   // Energy difference s at which the region speed reaches tanh(1) ≈ 0.76 of its maximum
   // (dimensionless, >= 0): larger values slow vertices near the boundary, where noise flips
-  // the sign of e_b − e_a, and so damp their jitter. 0: by the models' kind — 8 for Gaussians,
-  // whose energies span tens of units across a boundary; ln(1/kMinClassWeight) ≈ 4.6 for
-  // mixtures and densities, whose log-likelihood ratios a class's weight floor bounds by that.
+  // the sign of e_b − e_a, and so damp their jitter. 0: by the models either side — 8 between
+  // two Gaussians, whose energies span tens of units across a boundary; ln(1/kMinClassWeight)
+  // ≈ 4.6 when a mixture or a density is on one side, whose log-likelihood ratios a class's
+  // weight floor bounds by about that.
   double region_saturation = 0.0;
   // The region term reads I from the image smoothed by a Gaussian of this σ, mm (0: the raw
   // image); it tames the noise that makes vertices jitter around the boundary.
@@ -51,11 +52,13 @@ struct ImageForceOptions {
   // estimated from the current regions by EstimateModels().
   std::vector<IntensityModel> intensity_models;
   // How the estimated models are fitted: robust Gaussians (from the raw image, spread at least
-  // 0.1 % of the range), the image's tissue classes reweighted per region (kMixture), or Parzen
-  // densities of the smoothed image; the multi-modal kinds' spreads are at least the noise level
-  // and 1 % of the robust intensity range. (kMixture is not the default yet: see
-  // tests/bench/README.md, "Intensity models".)
-  IntensityModelKind intensity_model = IntensityModelKind::kGaussian;
+  // 0.1 % of the range), the image's tissue classes reweighted per region (kMixture), Parzen
+  // densities of the smoothed image, or per region whichever of a Gaussian and its mixture the
+  // classes call for (kAuto, the default: one class or several); the multi-modal kinds' spreads
+  // are at least the noise level and 1 % of the robust intensity range. With mixtures, a class
+  // that a material (label > 0) is mostly made of keeps only its floor weight in the
+  // background's model (tests/bench/README.md, "Intensity models").
+  IntensityModelKind intensity_model = IntensityModelKind::kAuto;
 };
 
 class ImageForces final : public VelocityModel {
@@ -85,7 +88,8 @@ class ImageForces final : public VelocityModel {
 
  private:
   ImageForces(const volume::Volume& image, const ImageForceOptions& options);
-  double Energy(int32_t label, double intensity) const;
+  // The model of `label` in use, or null.
+  const IntensityModel* Model(int32_t label) const;
   double Balloon(int32_t label) const;
   void SortModels();
 
@@ -96,8 +100,11 @@ class ImageForces final : public VelocityModel {
   // Tissue classes of kMixture: at most this many; a region holds each with at least this weight.
   static constexpr int kMaxClasses = 6;
   static constexpr double kMinClassWeight = 0.01;
-  double saturation_ = 8.0;  // region_saturation resolved.
-  double noise_ = 0;         // NoiseSigma() of the image the region term reads (densities' floor).
+  // kAuto: a region whose second class holds less than this weight is one class (a Gaussian).
+  static constexpr double kSecondClassWeight = 2 * kMinClassWeight;
+  double saturation_ = 8.0;        // region_saturation resolved, between two Gaussians.
+  double table_saturation_ = 8.0;  // ... and when a mixture or a density is on either side.
+  double noise_ = 0;  // NoiseSigma() of the image the region term reads (densities' floor).
   std::vector<GaussianComponent> classes_;  // kMixture: fitted to the whole image, once.
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).

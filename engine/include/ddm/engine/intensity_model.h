@@ -17,6 +17,8 @@ enum class IntensityModelKind {
   kMixture = 1,   // The image's tissue classes (a Gaussian mixture fitted to the whole image,
                   // up to 6 components by BIC), reweighted per region: multi-modal, stable.
   kParzen = 2,    // Smoothed histogram of the region's intensities (multi-modal, light tails).
+  kAuto = 3,      // Per region: its robust Gaussian when the tissue classes find it made of one
+                  // class (no other above 2 % of its weight), else its mixture (kMixture).
 };
 
 // The intensity model of one material.
