@@ -25,6 +25,13 @@ if(NOT DDM_SANITIZER)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
                    ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
   set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
+  # The real-scan path: the brain from one seed on the head phantom, default flags (about 80 s
+  # on 2 cores; release only).
+  add_test(NAME head_phantom_brain_from_one_seed
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/head_phantom_test.py
+                   $<TARGET_FILE:ddm-server> $<TARGET_FILE:ddm>
+                   ${CMAKE_CURRENT_BINARY_DIR}/head_phantom)
+  set_tests_properties(head_phantom_brain_from_one_seed PROPERTIES TIMEOUT 900)
 endif()
 
 add_executable(client_test client_test.cc)

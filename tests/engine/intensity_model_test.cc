@@ -146,6 +146,86 @@ TEST(IntensityModelTest, ABimodalBackgroundGetsABimodalModel) {
   EXPECT_GT((*gauss)->models()[0].sigma, 40);
 }
 
+// Background `bg(i, j, k)` with a ball of label 1 (intensity `object`) in the middle, noise 4.
+void BallIn(double object, double (*bg)(int, int, int), volume::Volume* image,
+            volume::LabelImage* regions, double radius = 10) {
+  image->frame.size = {48, 48, 48};
+  regions->frame = image->frame;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> noise(0, 4);
+  for (int k = 0; k < 48; ++k) {
+    for (int j = 0; j < 48; ++j) {
+      for (int i = 0; i < 48; ++i) {
+        const int32_t l = std::hypot(i - 23.5, j - 23.5, k - 23.5) < radius ? 1 : 0;
+        image->voxels.push_back(static_cast<float>((l ? object : bg(i, j, k)) + noise(rng)));
+        regions->voxels.push_back(l);
+      }
+    }
+  }
+}
+
+TEST(IntensityModelTest, AutoGivesOneClassRegionsAGaussianAndOthersTheirMixture) {
+  // The object is one class: a Gaussian (no table) with the object's mean; the background of air
+  // and a bright shell is two: a mixture, likely at both of its modes.
+  volume::Volume image;
+  volume::LabelImage regions;
+  BallIn(
+      80, [](int, int, int k) { return k < 24 ? 0.0 : 160.0; }, &image, &regions);
+  ImageForceOptions o;
+  ASSERT_EQ(o.intensity_model, IntensityModelKind::kAuto);  // The default.
+  auto forces = ImageForces::Create(image, o);
+  ASSERT_TRUE(forces.ok()) << forces.status();
+  (*forces)->EstimateModels(regions);
+  const auto& m = (*forces)->models();
+  ASSERT_EQ(m.size(), 2u);
+  EXPECT_TRUE(m[1].energy.empty());
+  EXPECT_NEAR(m[1].mean, 80, 1);
+  EXPECT_FALSE(m[0].energy.empty());
+  EXPECT_LT(m[0].Energy(0), m[1].Energy(0) - 3);
+  EXPECT_LT(m[0].Energy(160), m[1].Energy(160) - 3);
+  EXPECT_LT(m[1].Energy(80), m[0].Energy(80) - 3);
+  // A one-class background too is a Gaussian: two Gaussians, as with kGaussian.
+  volume::Volume flat;
+  volume::LabelImage flat_regions;
+  BallIn(
+      80, [](int, int, int) { return 10.0; }, &flat, &flat_regions);
+  auto two = ImageForces::Create(flat, o);
+  ASSERT_TRUE(two.ok());
+  (*two)->EstimateModels(flat_regions);
+  ASSERT_EQ((*two)->models().size(), 2u);
+  EXPECT_TRUE((*two)->models()[0].energy.empty());
+  EXPECT_NEAR((*two)->models()[0].mean, 10, 1);
+  EXPECT_TRUE((*two)->models()[1].energy.empty());
+}
+
+TEST(IntensityModelTest, TheBackgroundLeavesAMaterialsTissueToTheMaterial) {
+  // A small seed (label 1) in a large object of the same intensity (still background): the
+  // mixture background would hold the object's class with its share of the background's voxels
+  // and the seed could hardly grow. The material's class keeps only its floor weight there: at
+  // the object's intensity the seed's label wins by the floor's margin, ln(0.99/0.01) ≈ 4.6
+  // (less the background's other classes' tails).
+  volume::Volume image;
+  volume::LabelImage regions;
+  BallIn(
+      120,
+      [](int i, int j, int k) {
+        if (std::hypot(i - 23.5, j - 23.5, k - 23.5) < 16) return 120.0;  // The object.
+        return k < 24 ? 0.0 : 200.0;                                      // Air and a bright shell.
+      },
+      &image, &regions, /*radius=*/4);
+  ImageForceOptions o;
+  o.intensity_model = IntensityModelKind::kMixture;
+  auto forces = ImageForces::Create(image, o);
+  ASSERT_TRUE(forces.ok()) << forces.status();
+  (*forces)->EstimateModels(regions);
+  const auto& m = (*forces)->models();
+  ASSERT_EQ(m.size(), 2u);
+  EXPECT_GT(m[0].Energy(120) - m[1].Energy(120), 3.5);
+  // The background still describes its own classes.
+  EXPECT_LT(m[0].Energy(0), m[1].Energy(0) - 3);
+  EXPECT_LT(m[0].Energy(200), m[1].Energy(200) - 3);
+}
+
 TEST(IntensityModelTest, AHugeSmoothingDoesNotMakeTheInteriorTestScanTheGrid) {
   // The interior band grows with region_sigma; once, each voxel's test walked band/spacing
   // steps (10^6 here, for every voxel and every re-estimation).

@@ -8,3 +8,7 @@ add_executable(format_check_test format_check_test.cc)
 target_link_libraries(format_check_test PRIVATE ddm::volume ZLIB::ZLIB GTest::gmock
                                                 GTest::gtest_main)
 gtest_discover_tests(format_check_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(head_phantom_test head_phantom_test.cc)
+target_link_libraries(head_phantom_test PRIVATE ddm::volume GTest::gmock GTest::gtest_main)
+gtest_discover_tests(head_phantom_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
