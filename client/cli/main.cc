@@ -8,13 +8,16 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/reflection.h"
@@ -49,6 +52,12 @@ ABSL_FLAG(std::string, volume, "",
 ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or JSON");
 ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
 ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
+ABSL_FLAG(std::string, examples, "",
+          "Examples: a label image (any grid) whose voxels train their label's intensity model "
+          "without painting it; 0 = background, negative = unknown (see --examples_labels)");
+ABSL_FLAG(std::string, examples_labels, "",
+          "Relabel --examples: FILEVALUE=LABEL,... (e.g. 1=1,2=0 for a scribble whose label 2 "
+          "marks background); values not listed are unknown");
 ABSL_FLAG(std::string, out, "", "Output directory");
 ABSL_FLAG(std::string, truth, "", "Ground-truth label image: report Dice per label");
 ABSL_FLAG(std::vector<std::string>, mesh_format, {}, "Extra final-mesh formats: stl,ply,obj");
@@ -520,6 +529,42 @@ int Segment() {
   if (!init.empty() && !std::filesystem::exists(init)) {
     return Fail(absl::NotFoundError(absl::StrCat("--init_labels ", init, ": no such file")));
   }
+  // Examples: read and relabelled here when asked, else sent as the file.
+  const std::string examples_path = absl::GetFlag(FLAGS_examples);
+  std::optional<volume::Volume> examples;
+  if (!examples_path.empty()) {
+    if (!std::filesystem::exists(examples_path)) {
+      return Fail(
+          absl::NotFoundError(absl::StrCat("--examples ", examples_path, ": no such file")));
+    }
+    if (const std::string map = absl::GetFlag(FLAGS_examples_labels); !map.empty()) {
+      absl::flat_hash_map<int64_t, int32_t> relabel;
+      for (const absl::string_view pair : absl::StrSplit(map, ',')) {
+        const std::vector<std::string> kv = absl::StrSplit(pair, '=');
+        int64_t from = 0;
+        int32_t to = 0;
+        if (kv.size() != 2 || !absl::SimpleAtoi(kv[0], &from) || !absl::SimpleAtoi(kv[1], &to) ||
+            to < 0) {
+          return Usage(
+              absl::StrCat("--examples_labels: expected FILEVALUE=LABEL,... with labels "
+                           ">= 0, got \"",
+                           pair, "\""));
+        }
+        relabel[from] = to;
+      }
+      auto read = volume::ReadVolume(examples_path);
+      if (!read.ok()) return Fail(read.status());
+      for (float& v : read->voxels) {
+        const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
+                            ? relabel.find(static_cast<int64_t>(v))
+                            : relabel.end();
+        v = it == relabel.end() ? -1.0f : static_cast<float>(it->second);
+      }
+      examples = *std::move(read);
+    }
+  } else if (!absl::GetFlag(FLAGS_examples_labels).empty()) {
+    return Usage("--examples_labels needs --examples FILE");
+  }
   // The volume is read here too: overlays, voxel-unit seeds, and a clear error before uploading.
   auto input = volume::ReadVolume(path);
   if (!input.ok()) return Fail(input.status());
@@ -564,6 +609,9 @@ int Segment() {
     if (!req.initial_labels_volume_id().empty()) {
       (*client)->DeleteVolume(req.initial_labels_volume_id()).IgnoreError();
     }
+    if (!req.examples_volume_id().empty()) {
+      (*client)->DeleteVolume(req.examples_volume_id()).IgnoreError();
+    }
   };
   if (!init.empty()) {
     auto labels = (*client)->UploadFile(init, RouteOf(volume->volume_id()));
@@ -572,6 +620,18 @@ int Segment() {
       return Fail(Explain(labels.status()));
     }
     req.set_initial_labels_volume_id(labels->volume_id());
+  }
+  if (!examples_path.empty()) {
+    auto uploaded =
+        examples ? (*client)->UploadVolume(*examples,
+                                           std::filesystem::path(examples_path).filename().string(),
+                                           RouteOf(volume->volume_id()))
+                 : (*client)->UploadFile(examples_path, RouteOf(volume->volume_id()));
+    if (!uploaded.ok()) {
+      discard();
+      return Fail(Explain(uploaded.status()));
+    }
+    req.set_examples_volume_id(uploaded->volume_id());
   }
   auto session = (*client)->CreateSession(req);
   if (!session.ok()) {

@@ -16,11 +16,13 @@
 namespace ddm::client {
 namespace {
 
-// A label given as a number: an integer in [1, 2^31 - 1] (the server applies its own maximum).
+// A label given as a number: an integer in [0, 2^31 - 1] (0: a background example; the server
+// applies its own maximum).
 // Checked before the conversion, which is undefined for values out of int32's range.
 absl::StatusOr<int32_t> LabelOf(double v, const std::string& where) {
-  if (!(v >= 1 && v <= 2147483647.0) || v != std::floor(v)) {
-    return absl::InvalidArgumentError(where + ": label must be an integer from 1 to 2147483647");
+  if (!(v >= 0 && v <= 2147483647.0) || v != std::floor(v)) {
+    return absl::InvalidArgumentError(
+        where + ": label must be an integer from 0 (a background example) to 2147483647");
   }
   return static_cast<int32_t>(v);
 }
@@ -33,7 +35,7 @@ absl::Status Check(const SeedSpec& s, const std::string& where) {
   if (!(s.radius > 0) || !std::isfinite(s.radius)) {
     return absl::InvalidArgumentError(where + ": the radius must be > 0");
   }
-  if (s.label < 1) return absl::InvalidArgumentError(where + ": the label must be >= 1");
+  if (s.label < 0) return absl::InvalidArgumentError(where + ": the label must be >= 0");
   return absl::OkStatus();
 }
 

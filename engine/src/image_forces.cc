@@ -238,6 +238,17 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       a.insert(a.end(), v.begin(), v.end());
     }
   }
+  // Examples join the Gaussians' samples (of labels that have a region).
+  for (const auto& [label, x] : examples_) {
+    if (auto it = values.find(label);
+        it != values.end() &&
+        (!density || options_.intensity_model == IntensityModelKind::kParzen)) {
+      it->second.insert(it->second.end(), x.begin(), x.end());
+    }
+    if (auto it = all_values.find(label); it != all_values.end()) {
+      it->second.insert(it->second.end(), x.begin(), x.end());
+    }
+  }
   for (auto& [label, v] : band_values) {
     auto& in = values[label];
     if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
@@ -275,9 +286,18 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // ignores that minority in the same way.
   std::map<int32_t, std::vector<GaussianComponent>> weights;
   if (density && hi > lo && options_.intensity_model != IntensityModelKind::kParzen) {
-    std::vector<uint8_t> owned(classes_.size(), 0);
+    std::vector<uint8_t> owned(classes_.size(), 0), shown(classes_.size(), 0);
     for (auto& [label, v] : values) {
       weights[label] = ReweightClasses(classes_, v, kMinClassWeight);
+      if (auto x = examples_.find(label); x != examples_.end() && !classes_.empty()) {
+        // Half from the region, half from the examples.
+        const auto from_examples = ReweightClasses(classes_, x->second, kMinClassWeight);
+        auto& w = weights[label];
+        for (size_t c = 0; c < w.size(); ++c) {
+          w[c].weight = 0.5 * (w[c].weight + from_examples[c].weight);
+          if (label == 0 && from_examples[c].weight >= kSecondClassWeight) shown[c] = 1;
+        }
+      }
       if (label == 0 || classes_.empty()) continue;
       const auto& w = weights[label];
       size_t best = 0;
@@ -289,6 +309,8 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       size_t own = 0;
       for (size_t c = 1; c < w.size(); ++c) own = w[c].weight > w[own].weight ? c : own;
       owned[own] = 0;
+      // What the user showed as background stays background.
+      for (size_t c = 0; c < w.size(); ++c) owned[c] &= !shown[c];
       bool changed = false;
       for (size_t c = 0; c < w.size(); ++c) {
         if (owned[c] && w[c].weight > kMinClassWeight) {

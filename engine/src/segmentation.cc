@@ -5,6 +5,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <set>
 
 #include "absl/strings/str_cat.h"
@@ -201,6 +202,126 @@ absl::Status CheckInitialVertices(const char* what, double area, double h, int64
   return absl::OkStatus();
 }
 
+// The examples' checks: a valid frame, labels in range, no example of a material that has no
+// region (it could never grow), and at least one labelled voxel inside the volume.
+absl::Status ValidateExamples(const ExampleOptions& e, const volume::Volume& image,
+                              const std::set<int32_t>& labels) {
+  const Box3 bounds = BoundsOf(image.frame);
+  for (size_t i = 0; i < e.balls.size(); ++i) {
+    const SphereSeed& b = e.balls[i];
+    if (!IsFinite(b.center) || !bounds.Contains(b.center)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("examples.balls[", i, "].center must be inside the volume"));
+    }
+    if (!(b.radius > 0) || !std::isfinite(b.radius)) {
+      return absl::InvalidArgumentError(absl::StrCat("examples.balls[", i, "].radius must be > 0"));
+    }
+    if (b.label < 0 || b.label > kMaxLabel || (b.label > 0 && labels.count(b.label) == 0)) {
+      return absl::InvalidArgumentError(absl::StrCat("examples.balls[", i, "].label ", b.label,
+                                                     " is neither 0 nor the label of a seed"));
+    }
+  }
+  if (!e.image) return absl::OkStatus();
+  const volume::LabelImage& x = *e.image;
+  DDM_RETURN_IF_ERROR(x.frame.Validate("examples"));
+  if (x.voxels.size() != x.frame.num_voxels()) {
+    return absl::InvalidArgumentError(absl::StrCat("examples: ", x.voxels.size(),
+                                                   " voxels for a grid of ", x.frame.num_voxels()));
+  }
+  int64_t inside = 0;
+  const auto& f = x.frame;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const int32_t l = x.At(i, j, k);
+        if (l < 0) continue;
+        if (l > kMaxLabel || (l > 0 && labels.count(l) == 0)) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("examples: label ", l, " (voxel ", i, ", ", j, ", ", k,
+                           ") is neither 0 nor the label of a seed or an initial region"));
+        }
+        if (bounds.Contains(ToVec3(f.IndexToPhysical(i, j, k)))) ++inside;
+      }
+    }
+  }
+  if (inside == 0) {
+    return absl::InvalidArgumentError(
+        "examples: no labelled voxel lies inside the volume (another frame, or nothing labelled; "
+        "negative voxels are unknown)");
+  }
+  return absl::OkStatus();
+}
+
+// The raw intensities of the examples (the nearest image voxel to each example voxel's centre,
+// and the image voxels inside the balls), per label, at most kMaxExamples per label (an even
+// subsample).
+std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image,
+                                                     const ExampleOptions& e) {
+  constexpr size_t kMaxExamples = size_t{1} << 16;
+  std::map<int32_t, std::vector<float>> out;
+  const volume::ImageFrame& g = image.frame;
+  auto sample = [&](const volume::Point3& p, std::vector<float>* to) {
+    const volume::Point3 c = g.PhysicalToIndex(p);
+    const long a = std::lround(c[0]), b = std::lround(c[1]), d = std::lround(c[2]);
+    if (a < 0 || b < 0 || d < 0 || a >= g.size[0] || b >= g.size[1] || d >= g.size[2]) return;
+    to->push_back(image.At(static_cast<int>(a), static_cast<int>(b), static_cast<int>(d)));
+  };
+  if (e.image) {
+    const auto& f = e.image->frame;
+    for (int k = 0; k < f.size[2]; ++k) {
+      for (int j = 0; j < f.size[1]; ++j) {
+        for (int i = 0; i < f.size[0]; ++i) {
+          const int32_t l = e.image->At(i, j, k);
+          if (l >= 0) sample(f.IndexToPhysical(i, j, k), &out[l]);
+        }
+      }
+    }
+  }
+  for (const SphereSeed& b : e.balls) {
+    // The ball's box in index space (the 8 corners of its physical box).
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+      const volume::Point3 q = g.PhysicalToIndex({b.center.x + ((c & 1) ? b.radius : -b.radius),
+                                                  b.center.y + ((c & 2) ? b.radius : -b.radius),
+                                                  b.center.z + ((c & 4) ? b.radius : -b.radius)});
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], q[a]);
+        hi[a] = std::max(hi[a], q[a]);
+      }
+    }
+    int from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, g.size[a] - 1.0));
+      to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, g.size[a] - 1.0));
+    }
+    std::vector<float>& v = out[b.label];
+    for (int k = from[2]; k <= to[2]; ++k) {
+      for (int j = from[1]; j <= to[1]; ++j) {
+        for (int i = from[0]; i <= to[0]; ++i) {
+          if (Norm(ToVec3(g.IndexToPhysical(i, j, k)) - b.center) < b.radius) {
+            v.push_back(image.At(i, j, k));
+          }
+        }
+      }
+    }
+  }
+  for (auto it = out.begin(); it != out.end();) {
+    std::vector<float>& v = it->second;
+    if (v.empty()) {
+      it = out.erase(it);
+      continue;
+    }
+    if (v.size() > kMaxExamples) {
+      std::vector<float> kept;
+      kept.reserve(kMaxExamples);
+      for (size_t i = 0; i < kMaxExamples; ++i) kept.push_back(v[i * v.size() / kMaxExamples]);
+      v = std::move(kept);
+    }
+    ++it;
+  }
+  return out;
+}
+
 // For new segmentations only (a checkpoint taken before this rule still resumes): levels run
 // coarsest first, each coarser than the next and than the final edge length.
 absl::Status ValidateLevels(const SegmentationOptions& o, const volume::Volume& image) {
@@ -247,7 +368,14 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   if (seeds.empty()) return absl::InvalidArgumentError("seeds: at least one seed is needed");
   const Box3 bounds = BoundsOf(image.frame);
   std::set<int32_t> labels;
+  // Label-0 seeds are background examples: they train, they are not painted.
+  std::vector<SphereSeed> materials;
+  SegmentationOptions with_examples = options;
   for (size_t i = 0; i < seeds.size(); ++i) {
+    if (seeds[i].label < 0 || seeds[i].label > kMaxLabel) {
+      return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].label must be in 0..",
+                                                     kMaxLabel, " (0: a background example)"));
+    }
     if (!IsFinite(seeds[i].center)) {
       return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].center must be finite"));
     }
@@ -256,14 +384,25 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
           absl::StrCat("seeds[", i, "].center (", seeds[i].center.x, ", ", seeds[i].center.y, ", ",
                        seeds[i].center.z, ") mm is outside the volume"));
     }
-    labels.insert(seeds[i].label);
+    if (seeds[i].label == 0) {
+      with_examples.examples.balls.push_back(seeds[i]);
+    } else {
+      labels.insert(seeds[i].label);
+      materials.push_back(seeds[i]);
+    }
+  }
+  if (materials.empty()) {
+    return absl::InvalidArgumentError(
+        "seeds: at least one seed of a material (label >= 1) is needed; label-0 seeds only "
+        "train the background");
   }
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
-  std::unique_ptr<Segmentation> s(new Segmentation(image, options));
+  DDM_RETURN_IF_ERROR(ValidateExamples(with_examples.examples, image, labels));
+  std::unique_ptr<Segmentation> s(new Segmentation(image, with_examples));
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
   // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
   // centres are inside): the clamp keeps the sampling bounded.
-  std::vector<SphereSeed> clamped = seeds;
+  std::vector<SphereSeed> clamped = materials;
   double area = 0;
   for (SphereSeed& seed : clamped) {
     seed.radius = std::min(seed.radius, m.domain.Diagonal());
@@ -295,6 +434,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
     return absl::InvalidArgumentError("initial_labels: no voxel has a label > 0");
   }
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
+  DDM_RETURN_IF_ERROR(ValidateExamples(options.examples, image, labels));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
   if (initial.voxels.size() == initial.frame.num_voxels()) {
@@ -338,6 +478,7 @@ absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int le
                                   const ShouldStop& stop) {
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
+  forces_->SetExamples(ExampleSamples(image_, options_.examples));
   level_ = level;
   ApplyLevel();
   // Intensity statistics from about 2^18 voxels: a sub-grid with one stride along every axis.

@@ -1,6 +1,7 @@
 // Conversions between protos and engine types, with request validation.
 #include "proto_convert.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -190,10 +191,8 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
   spec.name = request.name();
   spec.volume_id = request.volume_id();
   spec.labels_volume_id = request.initial_labels_volume_id();
+  spec.examples_volume_id = request.examples_volume_id();
   if (spec.volume_id.empty()) return InvalidArgumentError("volume_id is required");
-  if (request.seeds_size() == 0 && spec.labels_volume_id.empty()) {
-    return InvalidArgumentError("seeds: give at least one seed or initial_labels_volume_id");
-  }
   for (int i = 0; i < request.seeds_size(); ++i) {
     const auto& s = request.seeds(i);
     if (!s.has_center() || !Finite(s.center())) {
@@ -203,11 +202,18 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
       return InvalidArgumentError(
           StrCat("seeds[", i, "].radius must be > 0 mm (got ", s.radius(), ")"));
     }
-    if (s.label() < 1 || s.label() > engine::kMaxLabel) {
-      return InvalidArgumentError(StrCat("seeds[", i, "].label must be in 1..", engine::kMaxLabel,
-                                         " (got ", s.label(), "; 0 is background)"));
+    if (s.label() < 0 || s.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(StrCat("seeds[", i, "].label must be in 0..", engine::kMaxLabel,
+                                         " (got ", s.label(), "; 0: a background example)"));
     }
     spec.seeds.push_back({FromProto(s.center()), s.radius(), s.label()});
+  }
+  const bool material = std::any_of(spec.seeds.begin(), spec.seeds.end(),
+                                    [](const engine::SphereSeed& s) { return s.label > 0; });
+  if (!material && spec.labels_volume_id.empty()) {
+    return InvalidArgumentError(
+        "seeds: give at least one seed of a material (label >= 1) or initial_labels_volume_id "
+        "(label-0 seeds only train the background)");
   }
   const ddm::v1::SegmentationParameters& p = request.parameters();
   engine::SegmentationOptions& o = spec.options;

@@ -47,7 +47,46 @@ absl::StatusOr<volume::LabelImage> ToLabels(const volume::Volume& v) {
   return out;
 }
 
-// Seeds painted over a label image (the first listed seed wins where seeds overlap).
+// An uploaded volume as examples: integer labels, negative ones (unknown) as -1.
+absl::StatusOr<std::shared_ptr<const volume::LabelImage>> ToExamples(const volume::Volume& v) {
+  auto out = std::make_shared<volume::LabelImage>();
+  out->frame = v.frame;
+  out->voxels.resize(v.voxels.size());
+  for (size_t i = 0; i < v.voxels.size(); ++i) {
+    const float x = v.voxels[i];
+    if (!std::isfinite(x) || x != std::floor(x) || x > static_cast<float>(engine::kMaxLabel)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("examples_volume_id: voxel ", i, " is ", x,
+                       ", not an integer label <= ", engine::kMaxLabel, " (negative: unknown)"));
+    }
+    out->voxels[i] = x < 0 ? -1 : static_cast<int32_t>(x);
+  }
+  return out;
+}
+
+// Loads the session's examples volume into its options.
+absl::Status LoadExamples(VolumeStore& volumes, const std::string& owner, SessionSpec* spec) {
+  if (spec->examples_volume_id.empty()) return absl::OkStatus();
+  auto ev = volumes.Load(owner, spec->examples_volume_id);
+  if (!ev.ok()) {
+    return absl::Status(ev.status().code(),
+                        absl::StrCat("examples_volume_id: ", ev.status().message()));
+  }
+  auto examples = ToExamples(**ev);
+  if (!examples.ok()) return examples.status();
+  spec->options.examples.image = *std::move(examples);
+  return absl::OkStatus();
+}
+
+// The label-0 seeds as example balls (they train the background; they are not painted).
+void AddBackgroundSeeds(const std::vector<engine::SphereSeed>& seeds,
+                        engine::SegmentationOptions* options) {
+  for (const engine::SphereSeed& s : seeds) {
+    if (s.label == 0) options->examples.balls.push_back(s);
+  }
+}
+
+// Material seeds painted over a label image (the first listed seed wins where seeds overlap).
 void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage* labels) {
   const volume::ImageFrame& f = labels->frame;
   for (int k = 0; k < f.size[2]; ++k) {
@@ -55,7 +94,7 @@ void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage
       for (int i = 0; i < f.size[0]; ++i) {
         const engine::Vec3 p = engine::ToVec3(f.IndexToPhysical(i, j, k));
         for (const engine::SphereSeed& s : seeds) {
-          if (engine::Norm(p - s.center) < s.radius) {
+          if (s.label > 0 && engine::Norm(p - s.center) < s.radius) {
             labels->voxels[f.Offset(i, j, k)] = s.label;
             break;
           }
@@ -107,7 +146,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
   // Pinned first: from here on the volumes cannot be deleted under the session.
   std::vector<std::shared_ptr<const VolumePin>> pins;
   for (const auto& [field, vid] : {std::pair{"volume_id", spec.volume_id},
-                                   std::pair{"initial_labels_volume_id", spec.labels_volume_id}}) {
+                                   std::pair{"initial_labels_volume_id", spec.labels_volume_id},
+                                   std::pair{"examples_volume_id", spec.examples_volume_id}}) {
     if (vid.empty()) continue;
     auto pin = volumes_.Pin(owner, vid);
     if (!pin.ok()) {
@@ -120,6 +160,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
     return absl::Status(image.status().code(),
                         absl::StrCat("volume_id: ", image.status().message()));
   }
+  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, &spec));
   std::unique_ptr<engine::Segmentation> seg;
   if (!spec.labels_volume_id.empty()) {
     auto lv = volumes_.Load(owner, spec.labels_volume_id);
@@ -129,8 +170,17 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
     }
     auto labels = ToLabels(**lv);
     if (!labels.ok()) return labels.status();
+    const engine::Box3 bounds = engine::BoundsOf((*image)->frame);
+    for (size_t i = 0; i < spec.seeds.size(); ++i) {
+      if (!bounds.Contains(spec.seeds[i].center)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("seeds[", i, "].center is outside the volume"));
+      }
+    }
     PaintSeeds(spec.seeds, &*labels);
-    auto s = engine::Segmentation::FromLabels(**image, *labels, spec.options, stop);
+    engine::SegmentationOptions options = spec.options;
+    AddBackgroundSeeds(spec.seeds, &options);
+    auto s = engine::Segmentation::FromLabels(**image, *labels, options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
   } else {
@@ -146,8 +196,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
-    const ddm::storage::v1::StoredSession& stored, const SessionSpec& spec,
+    const ddm::storage::v1::StoredSession& stored, const SessionSpec& given,
     const ddm::storage::v1::Checkpoint& cp) {
+  SessionSpec spec = given;
+  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, stored.owner(), &spec));
+  // As FromSeeds and Build gave them to the model they resume.
+  engine::SegmentationOptions options = spec.options;
+  AddBackgroundSeeds(spec.seeds, &options);
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const VolumePin> pin,
                        volumes_.Pin(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,
@@ -155,14 +210,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
   DDM_ASSIGN_OR_RETURN(engine::SegmentationState state,
                        SegmentationStateFromProto(cp.segmentation()));
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<engine::Segmentation> seg,
-                       engine::Segmentation::FromState(*image, spec.options, state));
+                       engine::Segmentation::FromState(*image, options, state));
   auto s = std::make_shared<Session>(stored.session_id(), stored.owner(), spec,
                                      stored.created_unix_ms(), options_.replica_id, image);
   s->pins_.push_back(std::move(pin));
-  if (!spec.labels_volume_id.empty()) {
-    if (auto lp = volumes_.Pin(stored.owner(), spec.labels_volume_id); lp.ok()) {
-      s->pins_.push_back(*std::move(lp));
-    }
+  for (const std::string& extra : {spec.labels_volume_id, spec.examples_volume_id}) {
+    if (extra.empty()) continue;
+    if (auto lp = volumes_.Pin(stored.owner(), extra); lp.ok()) s->pins_.push_back(*std::move(lp));
   }
   // Queued and running sessions are queued again; the others keep their state.
   const bool active = IsActive(cp.state());
@@ -425,7 +479,8 @@ absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::s
   {
     absl::MutexLock lock(&mu_);
     for (const auto& [sid, s] : sessions_) {
-      if (s->owner() == owner && (s->spec().volume_id == id || s->spec().labels_volume_id == id)) {
+      if (s->owner() == owner && (s->spec().volume_id == id || s->spec().labels_volume_id == id ||
+                                  s->spec().examples_volume_id == id)) {
         return absl::FailedPreconditionError(
             absl::StrCat("volume ", Echo(id), " is used by session ", sid, "; delete it first"));
       }

@@ -229,6 +229,29 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   EXPECT_THAT(list.out, HasSubstr("FINISHED"));
 }
 
+TEST_F(CliTest, BackgroundSeedsAndExamplesTrainWithoutPainting) {
+  // A sphere with a label-0 seed in its background and the truth's background as examples
+  // (relabelled: file value 0 is background, 1 unknown): the sphere still comes out right and
+  // no label 0 region is painted over it.
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 48 --out ", input.string())), dir_).code,
+            0);
+  auto image = volume::ReadVolume(input.string());
+  auto truth = volume::ReadLabelImage((dir_ / "sphere_truth.nii.gz").string());
+  ASSERT_TRUE(image.ok() && truth.ok());
+  const fs::path out = dir_ / "run";
+  const Outcome seg =
+      Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
+                             " --seed_units voxel --seed 25,21,24,4,1 --seed 3,3,3,2,0 --examples ",
+                             (dir_ / "sphere_truth.nii.gz").string(),
+                             " --examples_labels 0=0 --out ", out.string())),
+            dir_);
+  ASSERT_EQ(seg.code, 0) << seg.err;
+  EXPECT_THAT(seg.err, HasSubstr("FINISHED (CONVERGED)"));
+  ExpectOutputs(out, {*image, *truth}, 0.98);
+}
+
 TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   Server server(dir_);
   volume::PhantomOptions o;
@@ -391,6 +414,19 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
   // Refused by the server: the field is named, and the upload is not left behind.
   expect_failure("segment" + srv + " --volume " + input.string() + " --seed 12,12,12,3 --step 5",
                  "parameters.step");
+  // Examples: a missing file, a bad relabelling, and examples of a label no seed has (refused
+  // by the server, naming the field; neither upload is left behind).
+  expect_failure("segment" + srv + " --volume " + input.string() +
+                     " --seed 12,12,12,3 --examples /nonexistent_examples.nii.gz",
+                 "/nonexistent_examples.nii.gz");
+  expect_failure("segment" + srv + " --volume " + input.string() +
+                     " --seed 12,12,12,3 --examples " + (dir_ / "sphere_truth.nii.gz").string() +
+                     " --examples_labels 1:1",
+                 "--examples_labels");
+  expect_failure("segment" + srv + " --volume " + input.string() +
+                     " --seed 12,12,12,3 --examples " + (dir_ / "sphere_truth.nii.gz").string() +
+                     " --examples_labels 1=4",
+                 "examples: label 4");
   const Outcome volumes = Shell(Ddm("volumes list" + srv), dir_);
   EXPECT_EQ(volumes.code, 0);
   EXPECT_EQ(volumes.out, "");

@@ -29,7 +29,8 @@ TEST(SeedsTest, ParsesSeedStrings) {
   EXPECT_THAT(ParseSeed("1,2,x,4").status().message(), HasSubstr("'x' is not a number"));
   EXPECT_THAT(ParseSeed("1,2,3").status().message(), HasSubstr("expected x,y,z,r"));
   EXPECT_THAT(ParseSeed("1,2,3,-1").status().message(), HasSubstr("radius"));
-  EXPECT_THAT(ParseSeed("1,2,3,1,0").status().message(), HasSubstr("label"));
+  EXPECT_EQ(ParseSeed("1,2,3,1,0")->label, 0);  // A background example.
+  EXPECT_THAT(ParseSeed("1,2,3,1,-1").status().message(), HasSubstr("label"));
   // Out of int32's range (found by fuzz_seeds: the conversion was undefined) or not an integer.
   for (const char* bad : {"1,2,3,1,1.1e117", "1,2,3,1,-1e300", "1,2,3,1,2.5", "1,2,3,1,nan"}) {
     EXPECT_THAT(ParseSeed(bad).status().message(), HasSubstr("label must be an integer")) << bad;

@@ -557,6 +557,28 @@ std::vector<Case> FormatCases() {
   return c;
 }
 
+// Uploads `examples` (float voxels) and creates a session on e.volume with them.
+grpc::Status CreateWithExamples(Env& e, const volume::Volume& examples) {
+  std::string body(examples.voxels.size() * 4, '\0');
+  std::memcpy(body.data(), examples.voxels.data(), body.size());
+  ddm::v1::Volume ev;
+  const grpc::Status up =
+      e.Upload(RawHeader(examples.frame, ddm::v1::PIXEL_TYPE_FLOAT32, body), body, 0, 1 << 20, &ev);
+  if (!up.ok()) return up;
+  Request r;
+  r.set_volume_id(e.volume);
+  auto* seed = r.add_seeds();
+  seed->mutable_center()->set_x(8);
+  seed->mutable_center()->set_y(8);
+  seed->mutable_center()->set_z(8);
+  seed->set_radius(3);
+  seed->set_label(1);
+  r.set_examples_volume_id(ev.volume_id());
+  const grpc::Status st = e.Create(r);
+  e.DeleteVolume(ev.volume_id());  // Leaves the listing as it was.
+  return st;
+}
+
 std::vector<Case> CreateCases() {
   std::vector<Case> c;
   auto create = [&c](const std::string& name, Code code, const std::string& names,
@@ -588,8 +610,17 @@ std::vector<Case> CreateCases() {
   create("SeedRadiusInfinite", Code::INVALID_ARGUMENT, "seeds[0].radius", [](Request* r) {
     r->mutable_seeds(0)->set_radius(std::numeric_limits<double>::infinity());
   });
-  create("SeedLabelZero", Code::INVALID_ARGUMENT, "seeds[0].label",
+  // Label 0 is a background example: alone, there is no material to grow.
+  create("SeedLabelZeroOnly", Code::INVALID_ARGUMENT, "seeds: give at least one seed of a material",
          [](Request* r) { r->mutable_seeds(0)->set_label(0); });
+  create("BackgroundSeedOutsideTheVolume", Code::INVALID_ARGUMENT, "seeds[1].center",
+         [](Request* r) {
+           *r->add_seeds() = r->seeds(0);
+           r->mutable_seeds(1)->set_label(0);
+           r->mutable_seeds(1)->mutable_center()->set_x(1e4);
+         });
+  create("UnknownExamplesVolume", Code::NOT_FOUND, "examples_volume_id",
+         [](Request* r) { r->set_examples_volume_id("r0-v-0123456789abcdef"); });
   create("SeedLabelNegative", Code::INVALID_ARGUMENT, "seeds[0].label",
          [](Request* r) { r->mutable_seeds(0)->set_label(-7); });
   create("SeedLabelInt32Max", Code::INVALID_ARGUMENT, "seeds[0].label",
@@ -630,6 +661,33 @@ std::vector<Case> CreateCases() {
                },
                {},
                [](Env& e) { e.volume = e.UploadPhantom(); }});
+  // Examples: integer labels, of seeded materials (or 0), on a frame that meets the volume.
+  const auto examples = [&c](const std::string& name, const std::string& names,
+                             std::function<void(volume::Volume*)> edit) {
+    c.push_back({"Create",
+                 name,
+                 Code::INVALID_ARGUMENT,
+                 names,
+                 [edit](Env& e) {
+                   volume::Volume x = SpherePhantom(16).image;
+                   for (float& v : x.voxels) v = -1;
+                   x.voxels[8 * 256 + 8 * 16 + 8] = 0;
+                   edit(&x);
+                   return CreateWithExamples(e, x);
+                 },
+                 {},
+                 [](Env& e) { e.volume = e.UploadPhantom(); }});
+  };
+  examples("ExamplesNotIntegers", "examples_volume_id: voxel",
+           [](volume::Volume* x) { x->voxels[5] = 0.5f; });
+  examples("ExamplesOfAnUnseededLabel", "examples: label 3",
+           [](volume::Volume* x) { x->voxels[5] = 3; });
+  examples("ExamplesOnAnotherFrame", "examples: no labelled voxel lies inside the volume",
+           [](volume::Volume* x) {
+             x->frame.origin = {500, 500, 500};
+           });
+  examples("ExamplesOverMaxLabel", "examples_volume_id: voxel",
+           [](volume::Volume* x) { x->voxels[5] = 1e9f; });
   return c;
 }
 

@@ -5,6 +5,7 @@
 #define DDM_ENGINE_IMAGE_FORCES_H_
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -79,6 +80,13 @@ class ImageForces final : public VelocityModel {
   // Re-estimates the automatic intensity models (median and 1.4826·MAD, robust to partial
   // volume) from the voxels of each label in `regions`, on the image's grid or a sub-grid of it.
   void EstimateModels(const volume::LabelImage& regions);
+  // Raw intensities the user gave as examples of each label (0: the background): they train the
+  // label's model with the weight of its whole region (mixtures: half the class weights come
+  // from the examples; Gaussians: the examples join the region's sample), and the classes the
+  // background's examples hold are never left to a material. Used by the next EstimateModels().
+  void SetExamples(std::map<int32_t, std::vector<float>> examples) {
+    examples_ = std::move(examples);
+  }
   // Replaces the models in use (a checkpoint's); labels with a given model keep theirs.
   void RestoreModels(const std::vector<IntensityModel>& models);
   // The models in use, sorted by label.
@@ -105,7 +113,8 @@ class ImageForces final : public VelocityModel {
   double saturation_ = 8.0;        // region_saturation resolved, between two Gaussians.
   double table_saturation_ = 8.0;  // ... and when a mixture or a density is on either side.
   double noise_ = 0;  // NoiseSigma() of the image the region term reads (densities' floor).
-  std::vector<GaussianComponent> classes_;  // kMixture: fitted to the whole image, once.
+  std::vector<GaussianComponent> classes_;          // kMixture: fitted to the whole image, once.
+  std::map<int32_t, std::vector<float>> examples_;  // Per label (SetExamples).
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
   const SizingField* sizing_ = nullptr;

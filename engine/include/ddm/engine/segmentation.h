@@ -44,9 +44,22 @@ struct ConvergenceOptions {
   double max_seconds = 3600;
 };
 
+// What the user says a material looks like, without painting it (ITK-SNAP's and Slicer's
+// brush strokes): the voxels train the intensity models of their labels, in addition to the
+// regions; label 0 trains the background's. Labels > 0 must also have a seed or an initial region.
+struct ExampleOptions {
+  // A label image on any grid (sampled in physical space): a voxel of label l >= 0 is an example
+  // of l, a negative one is unknown. Null: none.
+  std::shared_ptr<const volume::LabelImage> image;
+  // Balls of examples (the background seeds: label 0), mm.
+  std::vector<SphereSeed> balls;
+};
+
 struct SegmentationOptions {
   // The velocity model's terms and weights.
   ImageForceOptions forces;
+  // Training examples for the intensity models (FromSeeds also moves label-0 seeds here).
+  ExampleOptions examples;
   // Final target edge length h, mm; 0: twice the smallest voxel spacing.
   double edge_length = 0.0;
   // Coarse-to-fine: the edge lengths of the levels run before the final one, mm, coarsest
@@ -76,10 +89,11 @@ const char* StopReasonName(StopReason reason);
 
 class Segmentation {
  public:
-  // Seeds in physical mm; labels > 0. InvalidArgument names the bad field: seeds[i].center
-  // outside the volume, an empty seed list, an intensity model for a label no seed has, NaN
-  // parameters. Both constructors poll `stop` (optional) while they filter the image and build
-  // the model, and return Cancelled once it returns true.
+  // Seeds in physical mm; label 0 seeds are background examples (options.examples.balls), the
+  // others the initial regions. InvalidArgument names the bad field: seeds[i].center outside
+  // the volume, no seed of a material, an intensity model or an example for a label no seed
+  // has, examples outside the volume, NaN parameters. Both constructors poll `stop` (optional)
+  // while they filter the image and build the model, and return Cancelled once it returns true.
   static absl::StatusOr<std::unique_ptr<Segmentation>> FromSeeds(
       const volume::Volume& image, const std::vector<SphereSeed>& seeds,
       const SegmentationOptions& options, const ShouldStop& stop = {});

@@ -1,0 +1,159 @@
+// Examples train the models without painting: label-0 seeds and an examples image (on its own
+// grid) keep a tissue in the background's model that a material would otherwise take; examples
+// of a material teach it a class its seed lacks; bad examples are refused naming the field.
+#include <cmath>
+#include <memory>
+#include <random>
+
+#include "ddm/engine/segmentation.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace ddm::engine {
+namespace {
+
+using ::testing::HasSubstr;
+
+// 48³, 1 mm: air (10) but for two balls of tissue A (120) — the object at (14, 24, 24) and a
+// look-alike at (36, 24, 24) — and a slab of tissue B (200) at z >= 40. Noise 4.
+volume::Volume TwoLookAlikes() {
+  volume::Volume v;
+  v.frame.size = {48, 48, 48};
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> noise(0, 4);
+  for (int k = 0; k < 48; ++k) {
+    for (int j = 0; j < 48; ++j) {
+      for (int i = 0; i < 48; ++i) {
+        double x = 10;
+        if (std::hypot(i - 14, j - 24, k - 24) < 9 || std::hypot(i - 36, j - 24, k - 24) < 9) {
+          x = 120;
+        }
+        if (k >= 40) x = 200;
+        v.voxels.push_back(static_cast<float>(x + noise(rng)));
+      }
+    }
+  }
+  return v;
+}
+
+SegmentationOptions Options() {
+  SegmentationOptions o;
+  o.forces.intensity_model = IntensityModelKind::kMixture;
+  return o;
+}
+
+double Energy(const Segmentation& s, int32_t label, double x) {
+  for (const IntensityModel& m : s.forces().models()) {
+    if (m.label == label) return m.Energy(x);
+  }
+  return NAN;
+}
+
+const SphereSeed kObject{{14, 24, 24}, 3, 1};
+
+TEST(ExamplesTest, ABackgroundSeedKeepsItsTissueInTheBackground) {
+  const volume::Volume image = TwoLookAlikes();
+  auto plain = Segmentation::FromSeeds(image, {kObject}, Options());
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  // Without examples tissue A is the object's: the background keeps only its floor of it.
+  const double before = Energy(**plain, 0, 120);
+  auto shown = Segmentation::FromSeeds(image, {kObject, {{36, 24, 24}, 5, 0}}, Options());
+  ASSERT_TRUE(shown.ok()) << shown.status();
+  const double after = Energy(**shown, 0, 120);
+  EXPECT_LT(after, before - 2);  // A is background too: far likelier there.
+  EXPECT_LT(Energy(**shown, 0, 10), Energy(**shown, 1, 10) - 3);  // Still the air's.
+  // Not painted: the model has one material, and the look-alike is background in it.
+  const auto labels = (*shown)->model().TakeSnapshot().labels;
+  ASSERT_EQ(labels.size(), 1u);
+  EXPECT_EQ(labels[0].label, 1);
+  EXPECT_EQ(volume::NearestLabel((*shown)->Labels(), {36, 24, 24}), 0);
+}
+
+TEST(ExamplesTest, AnExamplesImageOnItsOwnGridTrainsItsLabels) {
+  const volume::Volume image = TwoLookAlikes();
+  // 2 mm voxels, shifted by half a voxel, oblique: the look-alike is background (0), the slab is
+  // the object's (1), the rest unknown (-1).
+  auto ex = std::make_shared<volume::LabelImage>();
+  ex->frame.size = {26, 26, 26};
+  ex->frame.spacing = {2, 2, 2};
+  ex->frame.origin = {-1.5, -1.5, -1.5};
+  const double c = std::cos(0.17), sn = std::sin(0.17);  // 10° about z.
+  ex->frame.direction = {c, -sn, 0, sn, c, 0, 0, 0, 1};
+  for (int k = 0; k < 26; ++k) {
+    for (int j = 0; j < 26; ++j) {
+      for (int i = 0; i < 26; ++i) {
+        const volume::Point3 p = ex->frame.IndexToPhysical(i, j, k);
+        int32_t l = -1;
+        if (std::hypot(p[0] - 36, p[1] - 24, p[2] - 24) < 5) l = 0;
+        if (p[2] >= 42 && p[2] <= 46) l = 1;
+        ex->voxels.push_back(l);
+      }
+    }
+  }
+  auto plain = Segmentation::FromSeeds(image, {kObject}, Options());
+  SegmentationOptions o = Options();
+  o.examples.image = ex;
+  auto shown = Segmentation::FromSeeds(image, {kObject}, o);
+  ASSERT_TRUE(plain.ok() && shown.ok()) << shown.status();
+  EXPECT_LT(Energy(**shown, 0, 120), Energy(**plain, 0, 120) - 2);
+  // The object's model learnt tissue B from its examples.
+  EXPECT_LT(Energy(**shown, 1, 200), Energy(**plain, 1, 200) - 2);
+}
+
+TEST(ExamplesTest, ASegmentationWithExamplesResumesIdentically) {
+  // A checkpoint keeps no examples: the caller gives them again (the server: the label-0 seeds
+  // of the request as options.examples.balls, the examples volume as options.examples.image).
+  const volume::Volume image = TwoLookAlikes();
+  const SphereSeed background{{36, 24, 24}, 5, 0};
+  SegmentationOptions o = Options();
+  o.convergence.max_iterations = 40;
+  auto seg = Segmentation::FromSeeds(image, {kObject, background}, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  for (int i = 0; i < 7; ++i) ASSERT_TRUE((*seg)->Step().ok());
+  SegmentationOptions resumed = o;
+  resumed.examples.balls = {background};
+  auto copy = Segmentation::FromState(image, resumed, (*seg)->ExportState());
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  ASSERT_TRUE((*seg)->Run().ok() && (*copy)->Run().ok());
+  EXPECT_EQ((*seg)->model().mesh().positions, (*copy)->model().mesh().positions);
+  EXPECT_EQ(Energy(**seg, 0, 120), Energy(**copy, 0, 120));
+}
+
+TEST(ExamplesTest, BadExamplesAreRefusedNamingTheField) {
+  const volume::Volume image = TwoLookAlikes();
+  auto only_background = Segmentation::FromSeeds(image, {{{36, 24, 24}, 5, 0}}, Options());
+  EXPECT_EQ(only_background.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(only_background.status().message(), HasSubstr("seeds: at least one seed"));
+  auto negative = Segmentation::FromSeeds(image, {kObject, {{36, 24, 24}, 5, -2}}, Options());
+  EXPECT_THAT(negative.status().message(), HasSubstr("seeds[1].label"));
+
+  auto ex = std::make_shared<volume::LabelImage>();
+  ex->frame.size = {4, 4, 4};
+  ex->voxels.assign(64, -1);
+  ex->voxels[0] = 3;  // No seed has label 3.
+  SegmentationOptions o = Options();
+  o.examples.image = ex;
+  auto unseeded = Segmentation::FromSeeds(image, {kObject}, o);
+  EXPECT_EQ(unseeded.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(unseeded.status().message(), HasSubstr("examples: label 3"));
+  // Another frame: nothing labelled lands in the volume.
+  ex->voxels[0] = 0;
+  ex->frame.origin = {300, 0, 0};
+  auto elsewhere = Segmentation::FromSeeds(image, {kObject}, o);
+  EXPECT_THAT(elsewhere.status().message(), HasSubstr("examples: no labelled voxel"));
+  // A grid whose voxel count is not its size's.
+  ex->frame.origin = {0, 0, 0};
+  ex->voxels.pop_back();
+  auto short_grid = Segmentation::FromSeeds(image, {kObject}, o);
+  EXPECT_THAT(short_grid.status().message(), HasSubstr("examples: 63 voxels"));
+  // The same checks on the label-image path.
+  volume::LabelImage initial;
+  initial.frame = image.frame;
+  initial.voxels.assign(image.voxels.size(), 0);
+  initial.voxels[initial.frame.Offset(14, 24, 24)] = 1;
+  auto from_labels = Segmentation::FromLabels(image, initial, o);
+  EXPECT_THAT(from_labels.status().message(), HasSubstr("examples: 63 voxels"));
+}
+
+}  // namespace
+}  // namespace ddm::engine
