@@ -238,20 +238,19 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       a.insert(a.end(), v.begin(), v.end());
     }
   }
-  // Examples join the Gaussians' samples (of labels that have a region).
+  for (auto& [label, v] : band_values) {
+    auto& in = values[label];
+    if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
+  }
+  // Examples (raw intensities) join the Gaussians' samples, of labels that have a region. (Not
+  // the Parzen densities': those describe the smoothed image.)
   for (const auto& [label, x] : examples_) {
-    if (auto it = values.find(label);
-        it != values.end() &&
-        (!density || options_.intensity_model == IntensityModelKind::kParzen)) {
+    if (auto it = values.find(label); it != values.end() && !density) {
       it->second.insert(it->second.end(), x.begin(), x.end());
     }
     if (auto it = all_values.find(label); it != all_values.end()) {
       it->second.insert(it->second.end(), x.begin(), x.end());
     }
-  }
-  for (auto& [label, v] : band_values) {
-    auto& in = values[label];
-    if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
   }
   const double gaussian_floor = std::max(1e-6, 1e-3 * (static_cast<double>(hi) - lo));
   double floor = gaussian_floor;
@@ -289,7 +288,8 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
     std::vector<uint8_t> owned(classes_.size(), 0), shown(classes_.size(), 0);
     for (auto& [label, v] : values) {
       weights[label] = ReweightClasses(classes_, v, kMinClassWeight);
-      if (auto x = examples_.find(label); x != examples_.end() && !classes_.empty()) {
+      if (auto x = examples_.find(label);
+          x != examples_.end() && !classes_.empty() && !x->second.empty()) {
         // Half from the region, half from the examples.
         const auto from_examples = ReweightClasses(classes_, x->second, kMinClassWeight);
         auto& w = weights[label];

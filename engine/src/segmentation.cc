@@ -262,28 +262,49 @@ std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image
   const volume::ImageFrame& g = image.frame;
   auto sample = [&](const volume::Point3& p, std::vector<float>* to) {
     const volume::Point3 c = g.PhysicalToIndex(p);
-    const long a = std::lround(c[0]), b = std::lround(c[1]), d = std::lround(c[2]);
-    if (a < 0 || b < 0 || d < 0 || a >= g.size[0] || b >= g.size[1] || d >= g.size[2]) return;
-    to->push_back(image.At(static_cast<int>(a), static_cast<int>(b), static_cast<int>(d)));
+    for (int a = 0; a < 3; ++a) {
+      if (!(c[a] >= -0.5 && c[a] < g.size[a] - 0.5)) return;  // NaN too.
+    }
+    to->push_back(image.At(static_cast<int>(std::lround(c[0])), static_cast<int>(std::lround(c[1])),
+                           static_cast<int>(std::lround(c[2]))));
   };
   if (e.image) {
+    // Two passes: the labelled voxels per label, then an even subsample of them (a scribble is
+    // sparse; a whole label image is not, and must not be held as samples).
     const auto& f = e.image->frame;
+    std::map<int32_t, size_t> count;
+    for (const int32_t l : e.image->voxels) {
+      if (l >= 0) ++count[l];
+    }
+    std::map<int32_t, size_t> seen;
     for (int k = 0; k < f.size[2]; ++k) {
       for (int j = 0; j < f.size[1]; ++j) {
         for (int i = 0; i < f.size[0]; ++i) {
           const int32_t l = e.image->At(i, j, k);
-          if (l >= 0) sample(f.IndexToPhysical(i, j, k), &out[l]);
+          if (l < 0) continue;
+          const size_t n = seen[l]++, of = count[l];
+          // Keep voxel n of `of` when it starts a new one of kMaxExamples equal parts.
+          if (of > kMaxExamples && (n * kMaxExamples) / of == ((n + 1) * kMaxExamples) / of) {
+            continue;
+          }
+          sample(f.IndexToPhysical(i, j, k), &out[l]);
         }
       }
     }
   }
+  // Balls: all of them together visit at most about 2^18 voxels per label (hundreds of balls as
+  // large as the volume must not make the build scan the grid hundreds of times).
+  std::map<int32_t, int> balls_of;
+  for (const SphereSeed& b : e.balls) ++balls_of[b.label];
+  const double diagonal = BoundsOf(g).Diagonal();
   for (const SphereSeed& b : e.balls) {
+    const double radius = std::min(b.radius, diagonal);
     // The ball's box in index space (the 8 corners of its physical box).
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
     for (int c = 0; c < 8; ++c) {
-      const volume::Point3 q = g.PhysicalToIndex({b.center.x + ((c & 1) ? b.radius : -b.radius),
-                                                  b.center.y + ((c & 2) ? b.radius : -b.radius),
-                                                  b.center.z + ((c & 4) ? b.radius : -b.radius)});
+      const volume::Point3 q = g.PhysicalToIndex({b.center.x + ((c & 1) ? radius : -radius),
+                                                  b.center.y + ((c & 2) ? radius : -radius),
+                                                  b.center.z + ((c & 4) ? radius : -radius)});
       for (int a = 0; a < 3; ++a) {
         lo[a] = std::min(lo[a], q[a]);
         hi[a] = std::max(hi[a], q[a]);
@@ -294,11 +315,15 @@ std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image
       from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, g.size[a] - 1.0));
       to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, g.size[a] - 1.0));
     }
+    const double visited =
+        (to[0] - from[0] + 1.0) * (to[1] - from[1] + 1.0) * (to[2] - from[2] + 1.0);
+    const double budget = std::max(64.0, static_cast<double>(1 << 18) / balls_of[b.label]);
+    const int stride = std::max(1, static_cast<int>(std::ceil(std::cbrt(visited / budget))));
     std::vector<float>& v = out[b.label];
-    for (int k = from[2]; k <= to[2]; ++k) {
-      for (int j = from[1]; j <= to[1]; ++j) {
-        for (int i = from[0]; i <= to[0]; ++i) {
-          if (Norm(ToVec3(g.IndexToPhysical(i, j, k)) - b.center) < b.radius) {
+    for (int k = from[2]; k <= to[2]; k += stride) {
+      for (int j = from[1]; j <= to[1]; j += stride) {
+        for (int i = from[0]; i <= to[0]; i += stride) {
+          if (Norm(ToVec3(g.IndexToPhysical(i, j, k)) - b.center) < radius) {
             v.push_back(image.At(i, j, k));
           }
         }
@@ -375,6 +400,9 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
     if (seeds[i].label < 0 || seeds[i].label > kMaxLabel) {
       return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].label must be in 0..",
                                                      kMaxLabel, " (0: a background example)"));
+    }
+    if (!(seeds[i].radius > 0) || !std::isfinite(seeds[i].radius)) {
+      return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].radius must be > 0 mm"));
     }
     if (!IsFinite(seeds[i].center)) {
       return absl::InvalidArgumentError(absl::StrCat("seeds[", i, "].center must be finite"));
@@ -479,6 +507,7 @@ absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int le
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
   forces_->SetExamples(ExampleSamples(image_, options_.examples));
+  options_.examples.image.reset();  // Sampled: the image is not needed again.
   level_ = level;
   ApplyLevel();
   // Intensity statistics from about 2^18 voxels: a sub-grid with one stride along every axis.

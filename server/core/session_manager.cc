@@ -64,17 +64,19 @@ absl::StatusOr<std::shared_ptr<const volume::LabelImage>> ToExamples(const volum
   return out;
 }
 
-// Loads the session's examples volume into its options.
-absl::Status LoadExamples(VolumeStore& volumes, const std::string& owner, SessionSpec* spec) {
-  if (spec->examples_volume_id.empty()) return absl::OkStatus();
-  auto ev = volumes.Load(owner, spec->examples_volume_id);
+// Loads the session's examples volume into the options its model is built with (the session
+// does not keep it: the model samples it once).
+absl::Status LoadExamples(VolumeStore& volumes, const std::string& owner, const SessionSpec& spec,
+                          engine::SegmentationOptions* options) {
+  if (spec.examples_volume_id.empty()) return absl::OkStatus();
+  auto ev = volumes.Load(owner, spec.examples_volume_id);
   if (!ev.ok()) {
     return absl::Status(ev.status().code(),
                         absl::StrCat("examples_volume_id: ", ev.status().message()));
   }
   auto examples = ToExamples(**ev);
   if (!examples.ok()) return examples.status();
-  spec->options.examples.image = *std::move(examples);
+  options->examples.image = *std::move(examples);
   return absl::OkStatus();
 }
 
@@ -86,17 +88,36 @@ void AddBackgroundSeeds(const std::vector<engine::SphereSeed>& seeds,
   }
 }
 
-// Material seeds painted over a label image (the first listed seed wins where seeds overlap).
+// Material seeds painted over a label image (the first listed seed wins where seeds overlap),
+// each only within its box of voxels.
 void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage* labels) {
   const volume::ImageFrame& f = labels->frame;
-  for (int k = 0; k < f.size[2]; ++k) {
-    for (int j = 0; j < f.size[1]; ++j) {
-      for (int i = 0; i < f.size[0]; ++i) {
-        const engine::Vec3 p = engine::ToVec3(f.IndexToPhysical(i, j, k));
-        for (const engine::SphereSeed& s : seeds) {
-          if (s.label > 0 && engine::Norm(p - s.center) < s.radius) {
-            labels->voxels[f.Offset(i, j, k)] = s.label;
-            break;
+  std::vector<uint8_t> painted(labels->voxels.size(), 0);
+  for (const engine::SphereSeed& s : seeds) {
+    if (s.label <= 0) continue;
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+      const volume::Point3 q = f.PhysicalToIndex({s.center.x + ((c & 1) ? s.radius : -s.radius),
+                                                  s.center.y + ((c & 2) ? s.radius : -s.radius),
+                                                  s.center.z + ((c & 4) ? s.radius : -s.radius)});
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], q[a]);
+        hi[a] = std::max(hi[a], q[a]);
+      }
+    }
+    int from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, f.size[a] - 1.0));
+      to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, f.size[a] - 1.0));
+    }
+    for (int k = from[2]; k <= to[2]; ++k) {
+      for (int j = from[1]; j <= to[1]; ++j) {
+        for (int i = from[0]; i <= to[0]; ++i) {
+          const size_t o = f.Offset(i, j, k);
+          if (painted[o]) continue;
+          if (engine::Norm(engine::ToVec3(f.IndexToPhysical(i, j, k)) - s.center) < s.radius) {
+            labels->voxels[o] = s.label;
+            painted[o] = 1;
           }
         }
       }
@@ -160,7 +181,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
     return absl::Status(image.status().code(),
                         absl::StrCat("volume_id: ", image.status().message()));
   }
-  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, &spec));
+  engine::SegmentationOptions options = spec.options;
+  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, spec, &options));
   std::unique_ptr<engine::Segmentation> seg;
   if (!spec.labels_volume_id.empty()) {
     auto lv = volumes_.Load(owner, spec.labels_volume_id);
@@ -178,13 +200,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
       }
     }
     PaintSeeds(spec.seeds, &*labels);
-    engine::SegmentationOptions options = spec.options;
     AddBackgroundSeeds(spec.seeds, &options);
     auto s = engine::Segmentation::FromLabels(**image, *labels, options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
   } else {
-    auto s = engine::Segmentation::FromSeeds(**image, spec.seeds, spec.options, stop);
+    auto s = engine::Segmentation::FromSeeds(**image, spec.seeds, options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
   }
@@ -198,10 +219,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
     const ddm::storage::v1::StoredSession& stored, const SessionSpec& given,
     const ddm::storage::v1::Checkpoint& cp) {
-  SessionSpec spec = given;
-  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, stored.owner(), &spec));
-  // As FromSeeds and Build gave them to the model they resume.
+  const SessionSpec& spec = given;
+  // As Build and FromSeeds gave them to the model they resume.
   engine::SegmentationOptions options = spec.options;
+  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, stored.owner(), spec, &options));
   AddBackgroundSeeds(spec.seeds, &options);
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const VolumePin> pin,
                        volumes_.Pin(stored.owner(), spec.volume_id));

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <memory>
 #include <random>
+#include <vector>
 
 #include "ddm/engine/segmentation.h"
 #include "gmock/gmock.h"
@@ -117,6 +118,18 @@ TEST(ExamplesTest, ASegmentationWithExamplesResumesIdentically) {
   ASSERT_TRUE((*seg)->Run().ok() && (*copy)->Run().ok());
   EXPECT_EQ((*seg)->model().mesh().positions, (*copy)->model().mesh().positions);
   EXPECT_EQ(Energy(**seg, 0, 120), Energy(**copy, 0, 120));
+}
+
+TEST(ExamplesTest, ThousandsOfHugeBackgroundSeedsCostOneScanOfTheirBudget) {
+  // 4096 label-0 seeds each as large as the volume: sampled together within one budget (before,
+  // each scanned the grid: 4096 × 110 592 voxel tests here, 4096 × 7·10⁶ on a head scan).
+  const volume::Volume image = TwoLookAlikes();
+  std::vector<SphereSeed> seeds = {kObject};
+  for (int i = 0; i < 4096; ++i) seeds.push_back({{24, 24, 44}, 1e6, 0});
+  auto seg = Segmentation::FromSeeds(image, seeds, Options());
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  // They are examples of the whole volume: the background's model holds every tissue.
+  EXPECT_LT(Energy(**seg, 0, 200), Energy(**seg, 1, 200));
 }
 
 TEST(ExamplesTest, BadExamplesAreRefusedNamingTheField) {

@@ -82,8 +82,9 @@ class ImageForces final : public VelocityModel {
   void EstimateModels(const volume::LabelImage& regions);
   // Raw intensities the user gave as examples of each label (0: the background): they train the
   // label's model with the weight of its whole region (mixtures: half the class weights come
-  // from the examples; Gaussians: the examples join the region's sample), and the classes the
-  // background's examples hold are never left to a material. Used by the next EstimateModels().
+  // from the examples; Gaussians: the examples join the region's sample; Parzen densities, of
+  // the smoothed image, do not use them), and the classes the background's examples hold are
+  // never left to a material. Used by the next EstimateModels().
   void SetExamples(std::map<int32_t, std::vector<float>> examples) {
     examples_ = std::move(examples);
   }
