@@ -1,6 +1,6 @@
 // Fuzzes request validation: any bytes as a CreateSessionRequest (as gRPC would parse them),
 // then SpecFromRequest under the default server limits. A request it accepts must respect the
-// limits it promises (seed count, labels, names), whatever the bytes.
+// limits it promises (seed count, labels, names; a material to grow), whatever the bytes.
 #include <cstdint>
 #include <cstdlib>
 
@@ -19,9 +19,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         spec->name.size() > ddm::server::kMaxNameBytes) {
       std::abort();
     }
+    bool material = !spec->labels_volume_id.empty();
     for (const auto& s : spec->seeds) {
-      if (s.label <= 0 || s.label > ddm::engine::kMaxLabel) std::abort();
+      // Label 0: a background example.
+      if (s.label < 0 || s.label > ddm::engine::kMaxLabel) std::abort();
+      material |= s.label > 0;
     }
+    if (!material) std::abort();
   }
   return 0;
 }
