@@ -338,14 +338,19 @@ absl::Status Client::WaitForServer(double budget_seconds,
   double pause = 0.25;
   for (int attempt = 1;; ++attempt) {
     auto healthy = Healthy();
-    if (healthy.ok() || !absl::IsUnavailable(healthy.status())) return absl::OkStatus();
+    if (healthy.ok() && *healthy) return absl::OkStatus();
+    if (!healthy.ok() && !absl::IsUnavailable(healthy.status())) return absl::OkStatus();
     const double waited =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (waited + pause > budget_seconds) return healthy.status();
+    // NOT_SERVING: starting (recovering sessions), or a session cannot checkpoint. Past the
+    // budget the call goes ahead and says which.
+    if (waited + pause > budget_seconds) return healthy.ok() ? absl::OkStatus() : healthy.status();
     if (say) {
+      const std::string why = healthy.ok()
+                                  ? "not serving yet: starting, or a session cannot checkpoint"
+                                  : std::string(healthy.status().message());
       say(absl::StrFormat("ddm: waiting for the server at %s (%s); attempt %d, %.0f s of %.0f s",
-                          options_.target, healthy.status().message(), attempt, waited,
-                          budget_seconds));
+                          options_.target, why, attempt, waited, budget_seconds));
     }
     absl::SleepFor(absl::Seconds(pause));
     pause = std::min(pause * 2, 4.0);

@@ -2,7 +2,14 @@
 // their SHA-256, statuses passed through.
 #include "ddm/client/client.h"
 
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/test/mock_stream.h>
+
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 
 #include "ddm/v1/segmentation_mock.grpc.pb.h"
 #include "ddm/wire/sha256.h"
@@ -98,6 +105,47 @@ TEST(ClientTest, UnaryCallsHaveTheConfiguredDeadline) {
   const double seconds = std::chrono::duration<double>(deadline - before).count();
   EXPECT_GT(seconds, 6.5);
   EXPECT_LT(seconds, 7.5);
+}
+
+// A real gRPC server whose health answers NOT_SERVING (as ddm-server's does while it recovers
+// its sessions) for a second, then SERVING: WaitForServer waits for SERVING, and with a budget
+// shorter than the start it gives up with OK (the calls then say what is wrong).
+TEST(ClientTest, WaitForServerWaitsWhileTheServerIsStarting) {
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  ddm::v1::SegmentationService::CallbackService unimplemented;  // Health needs a service.
+  builder.RegisterService(&unimplemented);
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  ASSERT_GT(port, 0);
+  server->GetHealthCheckService()->SetServingStatus(false);
+  ClientOptions o;
+  o.target = absl::StrCat("127.0.0.1:", port);
+  auto client = Client::Connect(o);
+  ASSERT_TRUE(client.ok()) << client.status();
+  auto healthy = (*client)->Healthy();
+  ASSERT_TRUE(healthy.ok()) << healthy.status();
+  EXPECT_FALSE(*healthy);
+  // A budget shorter than the start: OK after about the budget, still not serving.
+  int heard = 0;
+  const absl::Time t0 = absl::Now();
+  EXPECT_TRUE((*client)->WaitForServer(0.6, [&](const std::string&) { ++heard; }).ok());
+  EXPECT_GE(absl::Now() - t0, absl::Seconds(0.25));
+  EXPECT_GE(heard, 1);
+  std::thread start([&server] {
+    absl::SleepFor(absl::Seconds(1));
+    server->GetHealthCheckService()->SetServingStatus(true);
+  });
+  std::string last;
+  EXPECT_TRUE((*client)->WaitForServer(60, [&](const std::string& s) { last = s; }).ok());
+  start.join();
+  healthy = (*client)->Healthy();
+  ASSERT_TRUE(healthy.ok());
+  EXPECT_TRUE(*healthy);
+  EXPECT_NE(last.find("not serving yet"), std::string::npos) << last;
+  server->Shutdown();
 }
 
 }  // namespace

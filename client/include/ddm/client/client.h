@@ -97,9 +97,10 @@ class Client {
   // Whether the server's health service answers SERVING (within the unary deadline).
   absl::StatusOr<bool> Healthy();
   // Waits for a server that is not up yet: retries the health check with a growing pause
-  // (0.25 s to 4 s) while it is UNAVAILABLE, for up to `budget_seconds`; `say` (optional) hears
-  // each retry. OK once the server answers at all (SERVING or not: the calls report the rest);
-  // the last UNAVAILABLE when the time is up.
+  // (0.25 s to 4 s) while it is UNAVAILABLE or answers NOT_SERVING (starting: recovering its
+  // sessions), for up to `budget_seconds`; `say` (optional) hears each retry. OK once it answers
+  // SERVING, or answers at all when the time is up (the calls then report what is wrong); the
+  // last UNAVAILABLE if it never answered.
   absl::Status WaitForServer(double budget_seconds,
                              const std::function<void(const std::string&)>& say = {});
 
