@@ -240,7 +240,16 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   }
   for (auto& [label, v] : band_values) {
     auto& in = values[label];
-    if (in.size() < 64) in.insert(in.end(), v.begin(), v.end());
+    if (in.size() < kMinRegionSamples) in.insert(in.end(), v.begin(), v.end());
+  }
+  for (const auto& [label, x] : seed_samples_) {
+    auto& in = values[label];
+    if (in.size() >= kMinRegionSamples) continue;
+    in.insert(in.end(), x.begin(), x.end());
+    if (automatic) {
+      auto& a = all_values[label];
+      a.insert(a.end(), x.begin(), x.end());
+    }
   }
   // Examples (raw intensities) join the Gaussians' samples, of labels that have a region. (Not
   // the Parzen densities': those describe the smoothed image.)
@@ -278,67 +287,72 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
     }
   }
   // Mixtures: each region's class weights first. A class that a material (label > 0) is made
-  // of — its dominant class — is that material's, not the background's: the background keeps
-  // only its floor weight of it (unless it is the background's own dominant class). Otherwise
-  // a small seed in a large object meets a background that models the object's tissue too
-  // (the object is still mostly background) and hardly grows; a robust Gaussian background
-  // ignores that minority in the same way.
+  // of — its dominant class — is that material's, not another label's: the others keep only
+  // their floor weight of it (the background keeps it if it is its own dominant class too;
+  // any label keeps what its examples show). Otherwise a small seed in a large object meets a
+  // background that models the object's tissue too (the object is still mostly background) and
+  // hardly grows — a robust Gaussian background ignores that minority in the same way — and a
+  // material growing over partial-volume voxels gains a neighbouring material's class, then
+  // takes that material (a region's mixture weights are proportions: a small region holding 5 %
+  // of a class outbids a large one holding 2 % of it).
   std::map<int32_t, std::vector<GaussianComponent>> weights;
   if (density && hi > lo && options_.intensity_model != IntensityModelKind::kParzen) {
-    std::vector<uint8_t> owned(classes_.size(), 0), shown(classes_.size(), 0);
+    const size_t nc = classes_.size();
+    std::map<int32_t, std::vector<uint8_t>> shown;  // Per label: classes its examples show.
+    std::map<int32_t, size_t> dominant;
     for (auto& [label, v] : values) {
       weights[label] = ReweightClasses(classes_, v, kMinClassWeight);
-      if (auto x = examples_.find(label);
-          x != examples_.end() && !classes_.empty() && !x->second.empty()) {
+      auto& w = weights[label];
+      shown[label].assign(nc, 0);
+      if (auto x = examples_.find(label); x != examples_.end() && nc > 0 && !x->second.empty()) {
         // Half from the region, half from the examples.
         const auto from_examples = ReweightClasses(classes_, x->second, kMinClassWeight);
-        auto& w = weights[label];
         for (size_t c = 0; c < w.size(); ++c) {
           w[c].weight = 0.5 * (w[c].weight + from_examples[c].weight);
-          if (label == 0 && from_examples[c].weight >= kSecondClassWeight) shown[c] = 1;
+          if (from_examples[c].weight >= kSecondClassWeight) shown[label][c] = 1;
         }
       }
-      if (label == 0 || classes_.empty()) continue;
-      const auto& w = weights[label];
+      if (nc == 0) continue;
       size_t best = 0;
       for (size_t c = 1; c < w.size(); ++c) best = w[c].weight > w[best].weight ? c : best;
-      owned[best] = 1;
+      dominant[label] = best;
     }
-    if (auto bg = weights.find(0); bg != weights.end() && !classes_.empty()) {
-      auto& w = bg->second;
-      size_t own = 0;
-      for (size_t c = 1; c < w.size(); ++c) own = w[c].weight > w[own].weight ? c : own;
-      owned[own] = 0;
-      // What the user showed as background stays background.
-      for (size_t c = 0; c < w.size(); ++c) owned[c] &= !shown[c];
+    std::vector<uint8_t> bg_owned(nc, 0);  // Classes floored in the background.
+    for (auto& [label, w] : weights) {
+      if (nc == 0) continue;
+      std::vector<uint8_t> owned(nc, 0);
+      for (const auto& [other, c] : dominant) owned[c] |= other > 0 && other != label;
+      owned[dominant[label]] = 0;
       bool changed = false;
-      for (size_t c = 0; c < w.size(); ++c) {
-        if (owned[c] && w[c].weight > kMinClassWeight) {
+      for (size_t c = 0; c < nc; ++c) {
+        if (owned[c] && !shown[label][c] && w[c].weight > kMinClassWeight) {
           w[c].weight = kMinClassWeight;
           changed = true;
         }
       }
+      if (!changed) continue;
       double total = 0;
       for (const GaussianComponent& c : w) total += c.weight;
       for (GaussianComponent& c : w) c.weight /= total;
-      // The background's Gaussian (kAuto) then learns from its own classes' voxels only.
-      if (changed && automatic) {
-        std::vector<float> kept;
-        std::vector<double> r(classes_.size());
-        for (const float x : all_values[0]) {
-          size_t best = 0;
-          for (size_t c = 1; c < classes_.size(); ++c) {
-            const double zb = (x - classes_[best].mean) / classes_[best].sigma;
-            const double zc = (x - classes_[c].mean) / classes_[c].sigma;
-            const double lb =
-                std::log(classes_[best].weight / classes_[best].sigma) - 0.5 * zb * zb;
-            const double lc = std::log(classes_[c].weight / classes_[c].sigma) - 0.5 * zc * zc;
-            best = lc > lb ? c : best;
-          }
-          if (!owned[best]) kept.push_back(x);
-        }
-        if (!kept.empty()) all_values[0] = std::move(kept);
+      if (label == 0) {
+        for (size_t c = 0; c < nc; ++c) bg_owned[c] = owned[c] && !shown[0][c];
       }
+    }
+    // The background's Gaussian (kAuto) then learns from its own classes' voxels only.
+    if (automatic && std::find(bg_owned.begin(), bg_owned.end(), 1) != bg_owned.end()) {
+      std::vector<float> kept;
+      for (const float x : all_values[0]) {
+        size_t best = 0;
+        for (size_t c = 1; c < nc; ++c) {
+          const double zb = (x - classes_[best].mean) / classes_[best].sigma;
+          const double zc = (x - classes_[c].mean) / classes_[c].sigma;
+          const double lb = std::log(classes_[best].weight / classes_[best].sigma) - 0.5 * zb * zb;
+          const double lc = std::log(classes_[c].weight / classes_[c].sigma) - 0.5 * zc * zc;
+          best = lc > lb ? c : best;
+        }
+        if (!bg_owned[best]) kept.push_back(x);
+      }
+      if (!kept.empty()) all_values[0] = std::move(kept);
     }
   }
   for (auto& [label, v] : values) {

@@ -426,6 +426,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   }
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
   DDM_RETURN_IF_ERROR(ValidateExamples(with_examples.examples, image, labels));
+  with_examples.examples.seeds = materials;
   std::unique_ptr<Segmentation> s(new Segmentation(image, with_examples));
   const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
   // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
@@ -507,6 +508,7 @@ absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int le
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
   forces_->SetExamples(ExampleSamples(image_, options_.examples));
+  forces_->SetSeedSamples(ExampleSamples(image_, ExampleOptions{nullptr, options_.examples.seeds}));
   options_.examples.image.reset();  // Sampled: the image is not needed again.
   level_ = level;
   ApplyLevel();

@@ -80,11 +80,12 @@ absl::Status LoadExamples(VolumeStore& volumes, const std::string& owner, const 
   return absl::OkStatus();
 }
 
-// The label-0 seeds as example balls (they train the background; they are not painted).
-void AddBackgroundSeeds(const std::vector<engine::SphereSeed>& seeds,
-                        engine::SegmentationOptions* options) {
+// The seeds as examples: label 0 as balls (they train the background; they are not painted), the
+// materials as seeds (a region too small for the estimation grid learns from its seeds).
+void AddSeedExamples(const std::vector<engine::SphereSeed>& seeds,
+                     engine::SegmentationOptions* options) {
   for (const engine::SphereSeed& s : seeds) {
-    if (s.label == 0) options->examples.balls.push_back(s);
+    (s.label == 0 ? options->examples.balls : options->examples.seeds).push_back(s);
   }
 }
 
@@ -200,7 +201,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
       }
     }
     PaintSeeds(spec.seeds, &*labels);
-    AddBackgroundSeeds(spec.seeds, &options);
+    AddSeedExamples(spec.seeds, &options);
     auto s = engine::Segmentation::FromLabels(**image, *labels, options, stop);
     if (!s.ok()) return s.status();
     seg = *std::move(s);
@@ -223,7 +224,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
   // As Build and FromSeeds gave them to the model they resume.
   engine::SegmentationOptions options = spec.options;
   DDM_RETURN_IF_ERROR(LoadExamples(volumes_, stored.owner(), spec, &options));
-  AddBackgroundSeeds(spec.seeds, &options);
+  AddSeedExamples(spec.seeds, &options);
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const VolumePin> pin,
                        volumes_.Pin(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,

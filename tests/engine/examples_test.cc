@@ -1,6 +1,8 @@
 // Examples train the models without painting: label-0 seeds and an examples image (on its own
 // grid) keep a tissue in the background's model that a material would otherwise take; examples
-// of a material teach it a class its seed lacks; bad examples are refused naming the field.
+// of a material teach it a class its seed lacks; a seed too small for the estimation grid learns
+// from its own voxels; a material leaves another material's class to it; bad examples are
+// refused naming the field.
 #include <cmath>
 #include <memory>
 #include <random>
@@ -130,6 +132,75 @@ TEST(ExamplesTest, ThousandsOfHugeBackgroundSeedsCostOneScanOfTheirBudget) {
   ASSERT_TRUE(seg.ok()) << seg.status();
   // They are examples of the whole volume: the background's model holds every tissue.
   EXPECT_LT(Energy(**seg, 0, 200), Energy(**seg, 1, 200));
+}
+
+// 96³, 1 mm (the estimation grid samples every second voxel along each axis): air (10) but for
+// a slab of tissue (120) 3 mm thick at 46 <= z < 49. Noise 4.
+volume::Volume ThinSlab() {
+  volume::Volume v;
+  v.frame.size = {96, 96, 96};
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0, 4);
+  v.voxels.reserve(96 * 96 * 96);
+  for (int k = 0; k < 96; ++k) {
+    for (int j = 0; j < 96; ++j) {
+      for (int i = 0; i < 96; ++i) {
+        v.voxels.push_back(static_cast<float>((k >= 46 && k < 49 ? 120 : 10) + noise(rng)));
+      }
+    }
+  }
+  return v;
+}
+
+// A seed of radius 1.2 mm in a 3 mm sheet holds about one sample of the estimation grid: it
+// learns its model from its own voxels (before, it had none, and vanished in a few
+// iterations), then spreads along the sheet.
+TEST(ExamplesTest, ASeedTooSmallForTheEstimationGridLearnsFromItsVoxels) {
+  const volume::Volume image = ThinSlab();
+  for (const IntensityModelKind kind : {IntensityModelKind::kAuto, IntensityModelKind::kGaussian}) {
+    SegmentationOptions o;
+    o.forces.intensity_model = kind;
+    o.edge_length = 1.0;
+    o.convergence.max_iterations = 40;
+    auto seg = Segmentation::FromSeeds(image, {{{48, 48, 47.5}, 1.2, 1}}, o);
+    ASSERT_TRUE(seg.ok()) << seg.status();
+    const IntensityModel* model = nullptr;
+    for (const IntensityModel& m : (*seg)->forces().models()) {
+      if (m.label == 1) model = &m;
+    }
+    ASSERT_NE(model, nullptr);
+    EXPECT_NEAR(model->mean, 120, 8);
+    EXPECT_LT(Energy(**seg, 1, 120), Energy(**seg, 0, 120) - 3);
+    ASSERT_TRUE((*seg)->Run().ok());
+    const auto labels = (*seg)->model().TakeSnapshot().labels;
+    ASSERT_EQ(labels.size(), 1u);
+    // From 7 mm³: tens of times larger after 40 iterations, and still a sheet (in the slab).
+    EXPECT_GT(labels[0].volume, 300);
+    const volume::LabelImage out = (*seg)->Labels();
+    int64_t outside = 0, inside = 0;
+    for (int k = 0; k < 96; ++k) {
+      for (int j = 0; j < 96; ++j) {
+        for (int i = 0; i < 96; ++i) {
+          if (out.At(i, j, k) != 1) continue;
+          ++(k >= 45 && k < 50 ? inside : outside);
+        }
+      }
+    }
+    EXPECT_LT(outside, inside / 20) << static_cast<int>(kind);
+  }
+}
+
+// Two materials, one seeded across the other's boundary: the ball of material 1 is 77 % air
+// and 23 % slab (z >= 40), material 2's is all slab. Material 1's mixture keeps only its floor
+// weight of the slab's class, which is material 2's own: the slab's voxels stay material 2's
+// (a region's weights are proportions; 23 % would outbid a larger region's smaller share).
+TEST(ExamplesTest, AMaterialLeavesAnotherMaterialsClassToIt) {
+  const volume::Volume image = TwoLookAlikes();
+  const std::vector<SphereSeed> seeds = {{{24, 24, 38.5}, 4, 1}, {{24, 24, 44}, 3, 2}};
+  auto seg = Segmentation::FromSeeds(image, seeds, Options());
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  EXPECT_GT(Energy(**seg, 1, 200), Energy(**seg, 2, 200) + 3.5);
+  EXPECT_LT(Energy(**seg, 1, 10), Energy(**seg, 2, 10) - 3);
 }
 
 TEST(ExamplesTest, BadExamplesAreRefusedNamingTheField) {

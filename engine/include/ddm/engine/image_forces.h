@@ -88,6 +88,12 @@ class ImageForces final : public VelocityModel {
   void SetExamples(std::map<int32_t, std::vector<float>> examples) {
     examples_ = std::move(examples);
   }
+  // Raw intensities inside each material's seed balls: a region that the estimation grid
+  // hardly samples (fewer than kMinRegionSamples voxels: a small seed in a thin structure)
+  // learns from them too, so that it has a model of its own tissue from the first iteration.
+  void SetSeedSamples(std::map<int32_t, std::vector<float>> samples) {
+    seed_samples_ = std::move(samples);
+  }
   // Replaces the models in use (a checkpoint's); labels with a given model keep theirs.
   void RestoreModels(const std::vector<IntensityModel>& models);
   // The models in use, sorted by label.
@@ -116,6 +122,9 @@ class ImageForces final : public VelocityModel {
   double noise_ = 0;  // NoiseSigma() of the image the region term reads (densities' floor).
   std::vector<GaussianComponent> classes_;          // kMixture: fitted to the whole image, once.
   std::map<int32_t, std::vector<float>> examples_;  // Per label (SetExamples).
+  std::map<int32_t, std::vector<float>> seed_samples_;  // Per label (SetSeedSamples).
+  // Fewer samples than this in a region: its band's samples, and its seeds', join them.
+  static constexpr size_t kMinRegionSamples = 64;
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
   const SizingField* sizing_ = nullptr;

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <string>
 #include <unordered_map>
@@ -53,6 +54,10 @@ struct ExampleOptions {
   std::shared_ptr<const volume::LabelImage> image;
   // Balls of examples (the background seeds: label 0), mm.
   std::vector<SphereSeed> balls;
+  // The material seeds the regions started from, mm: a region the estimation grid hardly
+  // samples (a small seed in a thin structure) learns from their voxels too. FromSeeds sets
+  // them; give them again to FromState (as the balls).
+  std::vector<SphereSeed> seeds;
 };
 
 struct SegmentationOptions {
