@@ -75,10 +75,13 @@ ABSL_FLAG(int, every, 1, "Stream every k-th iteration (the final one always)");
 ABSL_FLAG(bool, no_series, false, "Do not write the per-iteration mesh series");
 ABSL_FLAG(double, decimate, 0, "Decimate streamed meshes on a grid of this cell size, mm");
 // Evolution parameters (unset: the engine's defaults).
-ABSL_FLAG(double, edge_length, 0, "Final target edge length, mm (0: twice the voxel size)");
-ABSL_FLAG(std::vector<std::string>, coarse_levels, {}, "Coarse edge lengths run first, mm");
+ABSL_FLAG(double, edge_length, 0,
+          "Final target edge length, mm (0: 1.5 voxels, at most the smallest seed's radius)");
+ABSL_FLAG(std::vector<std::string>, coarse_levels, {},
+          "Coarse edge lengths run first, mm, coarsest first; none: one level (default: "
+          "chosen from the seeds' radii and the volume's extent)");
 ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge length");
-ABSL_FLAG(double, coarse_step, 0, "Step at coarse levels (0: --step)");
+ABSL_FLAG(double, coarse_step, 0.6, "Step at coarse levels (0: --step)");
 ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");
 ABSL_FLAG(double, region_weight, 1, "Weight of region competition");
 ABSL_FLAG(double, region_saturation, 0,
@@ -246,9 +249,14 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
         "--intensity_model: expected auto, mixture, parzen or gaussian, got \"", kind, "\""));
   }
   if (Given("edge_length")) p.set_edge_length(absl::GetFlag(FLAGS_edge_length));
-  auto levels = Numbers(absl::GetFlag(FLAGS_coarse_levels), "coarse_levels");
-  if (!levels.ok()) return levels.status();
-  for (const double l : *levels) p.add_coarse_levels(l);
+  const std::vector<std::string> level_flags = absl::GetFlag(FLAGS_coarse_levels);
+  if (level_flags.size() == 1 && level_flags[0] == "none") {
+    p.set_automatic_levels(false);
+  } else {
+    auto levels = Numbers(level_flags, "coarse_levels");
+    if (!levels.ok()) return levels.status();
+    for (const double l : *levels) p.add_coarse_levels(l);
+  }
   for (const std::string& r : absl::GetFlag(FLAGS_sizing_region)) {
     std::vector<std::string> parts = absl::StrSplit(r, ':');
     const std::string kind = parts.empty() ? "" : parts[0];

@@ -5,6 +5,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -160,26 +161,51 @@ absl::Status ValidateModelLabels(const SegmentationOptions& o, const std::set<in
   return absl::OkStatus();
 }
 
-ModelOptions ModelOptionsFor(const SegmentationOptions& o, const volume::Volume& image,
-                             std::vector<double>* levels) {
-  const auto& s = image.frame.spacing;
-  const double h = o.edge_length > 0 ? o.edge_length : 2 * std::min({s[0], s[1], s[2]});
-  *levels = o.coarse_levels;
-  levels->push_back(h);
+// The default final edge length, in voxels (of the smallest spacing). At 2 voxels the chords of
+// a 7.7 mm tube cut 1.7 % of its volume off (tori 128³: Dice 0.989); at 1.5, 0.994.
+constexpr double kDefaultEdgeVoxels = 1.5;
+
+// The levels' edge lengths, coarsest first, the final one last (mm). The final edge length is
+// options.edge_length, or 1.5 times the smallest voxel spacing but not more than the smallest
+// material seed's radius (not less than the spacing): a seed of a thin structure is a sphere of
+// a few edges, not a tetrahedron. The coarse levels are options.coarse_levels; when there are
+// none and automatic_levels is on (seeds only), doublings of the final edge length while they
+// stay within half the smallest seed's radius (so that every seed survives the coarsest level)
+// and 1/24 of the volume's smallest extent (the coarsest mesh still sees the anatomy).
+std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::ImageFrame& frame,
+                                 const std::vector<SphereSeed>& materials) {
+  const auto& sp = frame.spacing;
+  const double voxel = std::min({sp[0], sp[1], sp[2]});
+  double r_min = std::numeric_limits<double>::infinity();
+  for (const SphereSeed& seed : materials) r_min = std::min(r_min, seed.radius);
+  double h = o.edge_length;
+  if (!(h > 0)) h = std::clamp(r_min, voxel, kDefaultEdgeVoxels * voxel);
+  std::vector<double> levels = o.coarse_levels;
+  if (levels.empty() && o.automatic_levels && !materials.empty()) {
+    double extent = std::numeric_limits<double>::infinity();
+    for (int a = 0; a < 3; ++a) extent = std::min(extent, frame.size[a] * sp[a]);
+    const double limit = std::min(0.5 * r_min, extent / 24);
+    for (double c = 2 * h; c <= limit && levels.size() < 8; c *= 2) {
+      levels.insert(levels.begin(), c);
+    }
+  }
+  levels.push_back(h);
+  return levels;
+}
+
+ModelOptions ModelOptionsFor(const volume::Volume& image, const std::vector<double>& levels) {
   ModelOptions m;
   m.domain = BoundsOf(image.frame);
-  m.edge_length = std::min(levels->front(), 0.5 * m.domain.Diagonal());
+  m.edge_length = std::min(levels.front(), 0.5 * m.domain.Diagonal());
   return m;
 }
 
-// The smallest edge length the model starts with, mm (the first level, and the regions that
-// refine it).
-double InitialEdgeLength(const SegmentationOptions& o, const ModelOptions& m,
-                         const std::vector<double>& levels) {
-  double h = m.edge_length;
-  for (const SizingRegion& r : o.sizing_regions) {
-    h = std::min(h, r.edge_length * levels.front() / levels.back());
-  }
+// The smallest edge length the model will have, mm (the final level, and the regions that
+// refine it): a start that the final level could not hold is refused before it is built, even
+// when the coarse levels would hold it for a while.
+double FinestEdgeLength(const SegmentationOptions& o, const std::vector<double>& levels) {
+  double h = levels.back();
+  for (const SizingRegion& r : o.sizing_regions) h = std::min(h, r.edge_length);
   return h;
 }
 
@@ -351,7 +377,8 @@ std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image
 // coarsest first, each coarser than the next and than the final edge length.
 absl::Status ValidateLevels(const SegmentationOptions& o, const volume::Volume& image) {
   const auto& sp = image.frame.spacing;
-  const double final_h = o.edge_length > 0 ? o.edge_length : 2 * std::min({sp[0], sp[1], sp[2]});
+  const double final_h =
+      o.edge_length > 0 ? o.edge_length : kDefaultEdgeVoxels * std::min({sp[0], sp[1], sp[2]});
   for (size_t i = 0; i < o.coarse_levels.size(); ++i) {
     const double next = i + 1 < o.coarse_levels.size() ? o.coarse_levels[i + 1] : final_h;
     if (!(o.coarse_levels[i] > next)) {
@@ -428,7 +455,8 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   DDM_RETURN_IF_ERROR(ValidateExamples(with_examples.examples, image, labels));
   with_examples.examples.seeds = materials;
   std::unique_ptr<Segmentation> s(new Segmentation(image, with_examples));
-  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  s->levels_ = ChooseLevels(options, image.frame, materials);
+  const ModelOptions m = ModelOptionsFor(image, s->levels_);
   // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
   // centres are inside): the clamp keeps the sampling bounded.
   std::vector<SphereSeed> clamped = materials;
@@ -437,7 +465,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
     seed.radius = std::min(seed.radius, m.domain.Diagonal());
     area += 4 * M_PI * seed.radius * seed.radius;
   }
-  DDM_RETURN_IF_ERROR(CheckInitialVertices("seeds", area, InitialEdgeLength(options, m, s->levels_),
+  DDM_RETURN_IF_ERROR(CheckInitialVertices("seeds", area, FinestEdgeLength(options, s->levels_),
                                            options.convergence.max_vertices));
   if (options.adaptive.enabled) {
     // Adaptive sizing may refine all of the seeds' surface down to min_edge at the last level.
@@ -465,7 +493,8 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
   DDM_RETURN_IF_ERROR(ValidateExamples(options.examples, image, labels));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
-  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  s->levels_ = ChooseLevels(options, image.frame, {});
+  const ModelOptions m = ModelOptionsFor(image, s->levels_);
   if (initial.voxels.size() == initial.frame.num_voxels()) {
     // The label boundary's area: voxel faces between different labels (an overestimate of the
     // smooth surface, by at most √3).
@@ -484,7 +513,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
       }
     }
     DDM_RETURN_IF_ERROR(CheckInitialVertices("initial_labels", area / std::sqrt(3.0),
-                                             InitialEdgeLength(options, m, s->levels_),
+                                             FinestEdgeLength(options, s->levels_),
                                              options.convergence.max_vertices));
   }
   if (StopNow(stop)) return ConstructionStopped();
@@ -529,7 +558,16 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
     const SegmentationState& state) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
-  const ModelOptions m = ModelOptionsFor(options, image, &s->levels_);
+  // The levels it started with (a checkpoint from before they were kept: the options' own).
+  s->levels_ = state.levels.empty() ? ChooseLevels(options, image.frame, {}) : state.levels;
+  for (size_t i = 0; i < s->levels_.size(); ++i) {
+    const double h = s->levels_[i];
+    if (!std::isfinite(h) || !(h > 0) || (i > 0 && !(h < s->levels_[i - 1])) ||
+        s->levels_.size() > 64) {
+      return absl::DataLossError("segmentation state: levels are not decreasing edge lengths");
+    }
+  }
+  const ModelOptions m = ModelOptionsFor(image, s->levels_);
   if (state.level < 0 || state.level >= static_cast<int>(s->levels_.size())) {
     return absl::DataLossError(absl::StrCat("segmentation state: level ", state.level,
                                             " but the options have ", s->levels_.size()));
@@ -554,6 +592,7 @@ SegmentationState Segmentation::ExportState() const {
   SegmentationState s;
   s.model = model_->ExportState();
   s.level = level_;
+  s.levels = levels_;
   s.in_window = in_window_;
   s.moved.assign(moved_.begin(), moved_.end());
   std::sort(s.moved.begin(), s.moved.end(),

@@ -228,6 +228,7 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
     }
     o.coarse_levels.push_back(p.coarse_levels(i));
   }
+  if (p.has_automatic_levels()) o.automatic_levels = p.automatic_levels();
   for (int i = 0; i < p.sizing_regions_size(); ++i) {
     const auto& r = p.sizing_regions(i);
     const std::string f = StrCat("parameters.sizing_regions[", i, "]");
@@ -420,6 +421,7 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
   out->set_iteration(m.iteration);
   out->set_time(m.time);
   out->set_level(s.level);
+  out->mutable_levels()->Add(s.levels.begin(), s.levels.end());
   out->set_in_window(s.in_window);
   for (const auto& [id, d] : s.moved) {
     out->add_moved_ids(id);
@@ -466,6 +468,7 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
   m.iteration = p.iteration();
   m.time = p.time();
   s.level = p.level();
+  s.levels.assign(p.levels().begin(), p.levels().end());
   s.in_window = p.in_window();
   for (int i = 0; i < p.moved_ids_size(); ++i) {
     s.moved.push_back({p.moved_ids(i), {p.moved(3 * i), p.moved(3 * i + 1), p.moved(3 * i + 2)}});

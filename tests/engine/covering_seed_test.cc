@@ -26,6 +26,7 @@ TEST(CoveringSeedTest, IterationsAndLabelsStayBoundedOnDomainFaceSlivers) {
   const volume::Phantom ph = volume::SpherePhantom(po);
   SegmentationOptions o;
   o.edge_length = 0.6;
+  o.automatic_levels = false;  // The slivers at 0.6 mm from the first iteration.
   o.convergence.max_iterations = 10;
   // A ball ten times the volume's size around its centre: everything is label 1 at first.
   auto s = Segmentation::FromSeeds(ph.image, {{{n / 2.0, n / 2.0, n / 2.0}, 10.0 * n, 1}}, o);

@@ -44,6 +44,7 @@ TEST(InterruptTest, EveryPollOfASeedConstructionStopsIt) {
   const volume::Phantom ph = Phantom(48);
   SegmentationOptions o;
   o.edge_length = 0.22;  // About 45 000 interface points on the ball: several polls per stage.
+  o.automatic_levels = false;
   const std::vector<SphereSeed> seeds = {{{24, 24, 24}, 12, 1}};
   CountingStop never;
   auto full = Segmentation::FromSeeds(ph.image, seeds, o, never.Get());

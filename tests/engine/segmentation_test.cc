@@ -151,6 +151,60 @@ TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
   EXPECT_LT(sum / n, 1.6 * 2);
 }
 
+// The default schedule follows the voxel size, the seeds and the volume: 1.5 voxels at the end
+// (at most the smallest seed's radius), doublings of it first while they stay within half that
+// radius and 1/24 of the smallest extent; a checkpoint keeps the levels it started with.
+TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(96, {1, 1, 1.25}));
+  struct Case {
+    std::vector<SphereSeed> seeds;
+    std::vector<double> levels;  // Coarsest first, the final last.
+  };
+  const std::vector<Case> cases = {
+      // r = 19: half is 9.5, 96/24 = 4: 3 then 1.5.
+      {{{{48, 48, 60}, 19, 1}}, {3, 1.5}},
+      // The smallest seed (r = 5) rules: 2.5 allows no doubling of 1.5.
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 5, 2}}, {1.5}},
+      // A seed thinner than the default edge: h = its radius (and no coarse level).
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 1.2, 2}}, {1.2}},
+      // Never below the voxel.
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 0.3, 2}}, {1}},
+  };
+  for (const Case& c : cases) {
+    SegmentationOptions o;
+    o.convergence.max_iterations = 3;
+    auto seg = Segmentation::FromSeeds(ph.image, c.seeds, o);
+    ASSERT_TRUE(seg.ok()) << seg.status();
+    EXPECT_EQ((*seg)->level_edge_length(), c.levels.front()) << c.seeds.back().radius;
+    const SegmentationState state = (*seg)->ExportState();
+    EXPECT_EQ(state.levels, c.levels) << c.seeds.back().radius;
+    // Resumed with options that would choose nothing (FromState has no seeds): the state's.
+    auto resumed = Segmentation::FromState(ph.image, o, state);
+    ASSERT_TRUE(resumed.ok()) << resumed.status();
+    EXPECT_EQ((*resumed)->ExportState().levels, c.levels);
+  }
+  SegmentationOptions one;
+  one.automatic_levels = false;
+  auto seg = Segmentation::FromSeeds(ph.image, cases[0].seeds, one);
+  ASSERT_TRUE(seg.ok());
+  EXPECT_EQ((*seg)->ExportState().levels, std::vector<double>{1.5});
+  // A state whose levels are not decreasing edge lengths is refused.
+  SegmentationState bad = (*seg)->ExportState();
+  bad.levels = {1.5, 3};
+  EXPECT_EQ(Segmentation::FromState(ph.image, one, bad).status().code(),
+            absl::StatusCode::kDataLoss);
+  // The two-level default runs to its final level and converges there.
+  SegmentationOptions o;
+  auto run = Segmentation::FromSeeds(ph.image, cases[0].seeds, o);
+  ASSERT_TRUE(run.ok());
+  ASSERT_TRUE((*run)->Run().ok());
+  EXPECT_EQ((*run)->stop_reason(), StopReason::kConverged);
+  EXPECT_EQ((*run)->level(), 1);
+  auto dice = DiceScores((*run)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  EXPECT_GE((*dice)[0].dice, 0.97);
+}
+
 TEST(SegmentationTest, CurvatureAdaptiveSizing) {
   // A big ball (r = 18 mm) and a small one (r = 5 mm): finer edges where the curvature is high.
   volume::PhantomOptions o = Grid(64);

@@ -121,7 +121,8 @@ class ServiceTest : public ::testing::Test {
     u->writer = stub.UploadVolume(&u->ctx, &u->volume);
     *u->header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
     EXPECT_TRUE(u->writer->Write(u->header));
-    for (int i = 0; i < 100; ++i) {
+    // Until the server holds the open call (seconds on a loaded machine).
+    for (const absl::Time end = absl::Now() + absl::Seconds(30); absl::Now() < end;) {
       u->refused = UploadRaw(stub, v).status;
       if (!u->refused.ok()) break;
       ++u->extra;
@@ -987,6 +988,7 @@ TEST_F(ServiceTest, AModelBuildOutlivedByItsCallStopsAndFreesItsThread) {
   // About 400 000 interface points (seconds to build, a minute under ASan), within max_vertices.
   auto heavy = SeedRequest(up.volume.volume_id(), 24, 24, 24, 16);
   heavy.mutable_parameters()->set_edge_length(0.1);
+  heavy.mutable_parameters()->set_automatic_levels(false);
   {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
@@ -1020,6 +1022,7 @@ TEST_F(ServiceTest, SnapshotOfTwoHundredThousandVerticesIsDelivered) {
     r->mutable_seeds(0)->mutable_center()->set_y(32);
     r->mutable_seeds(0)->mutable_center()->set_z(32);
     r->mutable_parameters()->set_edge_length(0.21);
+    r->mutable_parameters()->set_automatic_levels(false);
     r->mutable_parameters()->mutable_convergence()->set_max_iterations(1);
   });
   const StreamResult r = Evolve(id);

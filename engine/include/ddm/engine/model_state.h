@@ -32,8 +32,9 @@ enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMax
 
 struct SegmentationState {
   ModelState model;
-  int level = 0;                                 // Coarse-to-fine level.
-  int in_window = 0;                             // Iterations into the current convergence window.
+  int level = 0;               // Coarse-to-fine level.
+  std::vector<double> levels;  // The levels' edge lengths, mm (empty: the options').
+  int in_window = 0;           // Iterations into the current convergence window.
   std::vector<std::pair<uint64_t, Vec3>> moved;  // Summed displacement per id in the window, mm.
   std::vector<LabelStats> window_start;          // Per-label measurements at the window's start.
   std::vector<IntensityModel> models;            // Intensity models in use.

@@ -65,11 +65,16 @@ struct SegmentationOptions {
   ImageForceOptions forces;
   // Training examples for the intensity models (FromSeeds also moves label-0 seeds here).
   ExampleOptions examples;
-  // Final target edge length h, mm; 0: twice the smallest voxel spacing.
+  // Final target edge length h, mm; 0: 1.5 times the smallest voxel spacing, but no more than the
+  // smallest material seed's radius (FromSeeds; and no less than the smallest spacing).
   double edge_length = 0.0;
   // Coarse-to-fine: the edge lengths of the levels run before the final one, mm, coarsest
   // first (each > edge_length). A level ends when it converges.
   std::vector<double> coarse_levels;
+  // With coarse_levels empty, FromSeeds chooses them: doublings of the final edge length up to
+  // half the smallest material seed's radius and 1/24 of the volume's smallest extent (none
+  // when the seeds are small). False: one level.
+  bool automatic_levels = true;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
   std::vector<SizingRegion> sizing_regions;
   // Curvature-adaptive sizing at the final level (overrides edge_length and sizing_regions
@@ -83,8 +88,10 @@ struct SegmentationOptions {
   // Largest displacement per iteration, as a fraction of the local edge length (dimensionless;
   // region and balloon terms allow large steps, inverted cells are simply dropped).
   double step = 0.3;
-  // The step at the coarse levels (0: `step`); larger steps get there in fewer iterations.
-  double coarse_step = 0.0;
+  // The step at the coarse levels (0: `step`); larger steps get there in fewer iterations
+  // (tori 128³ and the head phantom: 88 and 80 iterations at 0.6, 136 and 128 at 0.3, the same
+  // Dice).
+  double coarse_step = 0.6;
   // Iterations between re-estimations of the automatic intensity models (0: only at start).
   int reestimate_every = 5;
   ConvergenceOptions convergence;
