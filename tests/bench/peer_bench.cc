@@ -5,6 +5,14 @@
 // iterations, final Dice, components and Euler characteristic (ddm), peak RSS.
 //
 //   ddm_peer_bench --sizes=128,256 [--dice=0.99] [--json=FILE]
+//
+// With --cases (tori128, head): each method run to its own stop from one seed, as a user would
+// run it — ddm with its default options; ITK's threshold level set with thresholds from the
+// seed ball's statistics (mean ± 3σ); ITK's geodesic active contour on a sigmoid of the
+// gradient magnitude whose α, β follow ITK's guide from the image (K1: the 99th percentile of
+// the gradient magnitude, K2: its median in the seed ball) — iterations, stop, time, Dice.
+//
+//   ddm_peer_bench --cases=tori128,head [--json=FILE]
 #include <itkBinaryThresholdImageFilter.h>
 #include <itkCommand.h>
 #include <itkGeodesicActiveContourLevelSetImageFilter.h>
@@ -32,6 +40,7 @@
 #include "absl/strings/str_split.h"
 #include "ddm/engine/metrics.h"
 #include "ddm/engine/segmentation.h"
+#include "ddm/volume/head_phantom.h"
 #include "ddm/volume/phantoms.h"
 
 ABSL_FLAG(std::string, sizes, "128,256", "phantom sizes (voxels per side)");
@@ -48,6 +57,9 @@ ABSL_FLAG(double, ddm_coarse_step, 0.8, "ddm's step at the coarse levels (fracti
 ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
 ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
 ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
+ABSL_FLAG(std::string, cases, "",
+          "instead of the time-to-Dice table: these cases (tori128, head), each method to its "
+          "own stop with what a user would give it");
 
 namespace {
 
@@ -174,15 +186,14 @@ ItkImage::Pointer ToItk(const ddm::volume::Volume& v) {
   return image;
 }
 
-// Signed distance to the initial sphere (negative inside), ITK's level-set convention.
-ItkImage::Pointer InitialLevelSet(const Phantom& ph, int n) {
-  const Setup s = SphereFor(n);
+// Signed distance to a sphere (negative inside), ITK's level-set convention, on `frame`.
+ItkImage::Pointer SphereLevelSet(const ddm::volume::ImageFrame& frame, const Setup& s) {
   ddm::volume::Volume phi;
-  phi.frame = ph.image.frame;
+  phi.frame = frame;
   phi.voxels.resize(phi.frame.num_voxels());
-  for (int k = 0; k < n; ++k) {
-    for (int j = 0; j < n; ++j) {
-      for (int i = 0; i < n; ++i) {
+  for (int k = 0; k < frame.size[2]; ++k) {
+    for (int j = 0; j < frame.size[1]; ++j) {
+      for (int i = 0; i < frame.size[0]; ++i) {
         const auto p = phi.frame.IndexToPhysical(i, j, k);
         phi.At(i, j, k) =
             static_cast<float>(std::sqrt((p[0] - s.center[0]) * (p[0] - s.center[0]) +
@@ -193,6 +204,10 @@ ItkImage::Pointer InitialLevelSet(const Phantom& ph, int n) {
     }
   }
   return ToItk(phi);
+}
+
+ItkImage::Pointer InitialLevelSet(const Phantom& ph, int n) {
+  return SphereLevelSet(ph.image.frame, SphereFor(n));
 }
 
 LabelImage Inside(const ItkImage* phi, const ddm::volume::ImageFrame& frame) {
@@ -309,10 +324,230 @@ Result InChild(const std::function<Result()>& f) {
   return r;
 }
 
+// --cases: one seed, each method to its own stop.
+struct Case {
+  std::string name;
+  Phantom ph;
+  Setup seed;
+};
+
+struct CaseResult {
+  std::string flags;
+  std::string stop;
+  int iterations = 0;
+  double seconds = 0;
+  double dice = 0;
+  double peak_mb = 0;
+};
+
+// The image's values inside the seed ball.
+std::vector<float> BallValues(const ddm::volume::Volume& v, const Setup& s) {
+  std::vector<float> out;
+  const auto& f = v.frame;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const auto p = f.IndexToPhysical(i, j, k);
+        const double d = std::hypot(p[0] - s.center[0], p[1] - s.center[1], p[2] - s.center[2]);
+        if (d < s.radius) out.push_back(v.At(i, j, k));
+      }
+    }
+  }
+  return out;
+}
+
+// Runs `filter` to its RMS stop or the iteration cap.
+template <typename Filter>
+CaseResult RunToStop(typename Filter::Pointer filter, const Case& c, Clock::time_point t0) {
+  CaseResult r;
+  const int cap = absl::GetFlag(FLAGS_max_iterations);
+  filter->SetNumberOfIterations(cap);
+  filter->SetMaximumRMSError(0.002);
+  filter->SetNumberOfWorkUnits(1);
+  filter->Update();
+  r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  r.iterations = static_cast<int>(filter->GetElapsedIterations());
+  r.stop = r.iterations < cap ? "RMS change < 0.002" : "max_iterations";
+  r.dice = Dice(Inside(filter->GetOutput(), c.ph.truth.frame), c.ph.truth);
+  return r;
+}
+
+CaseResult CaseDdm(const Case& c) {
+  CaseResult r;
+  r.flags = "defaults";
+  const auto t0 = Clock::now();
+  ddm::engine::SegmentationOptions options;  // The defaults.
+  options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
+  auto seg = ddm::engine::Segmentation::FromSeeds(
+      c.ph.image, {{{c.seed.center[0], c.seed.center[1], c.seed.center[2]}, c.seed.radius, 1}},
+      options);
+  if (!seg.ok()) {
+    r.stop = std::string(seg.status().message());
+    return r;
+  }
+  auto reason = (*seg)->Run();
+  r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  r.stop = reason.ok() ? ddm::engine::StopReasonName(*reason) : "error";
+  r.iterations = static_cast<int>((*seg)->model().iteration());
+  r.dice = Dice((*seg)->Labels(), c.ph.truth);
+  return r;
+}
+
+CaseResult CaseItkThreshold(const Case& c) {
+  const auto t0 = Clock::now();
+  std::vector<float> v = BallValues(c.ph.image, c.seed);
+  double sum = 0, sum2 = 0;
+  for (const float x : v) {
+    sum += x;
+    sum2 += static_cast<double>(x) * x;
+  }
+  const double mean = sum / std::max<size_t>(1, v.size());
+  const double sd = std::sqrt(std::max(0.0, sum2 / std::max<size_t>(1, v.size()) - mean * mean));
+  using Filter = itk::ThresholdSegmentationLevelSetImageFilter<ItkImage, ItkImage>;
+  auto filter = Filter::New();
+  filter->SetInput(SphereLevelSet(c.ph.image.frame, c.seed));
+  filter->SetFeatureImage(ToItk(c.ph.image));
+  filter->SetLowerThreshold(mean - 3 * sd);
+  filter->SetUpperThreshold(mean + 3 * sd);
+  filter->SetPropagationScaling(absl::GetFlag(FLAGS_itk_propagation));
+  filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
+  filter->SetIsoSurfaceValue(0.0);
+  CaseResult r = RunToStop<Filter>(filter, c, t0);
+  r.flags = absl::StrFormat("[%.0f, %.0f] (seed mean ± 3σ)", mean - 3 * sd, mean + 3 * sd);
+  return r;
+}
+
+CaseResult CaseItkGac(const Case& c) {
+  const auto t0 = Clock::now();
+  auto gradient = itk::GradientMagnitudeRecursiveGaussianImageFilter<ItkImage, ItkImage>::New();
+  gradient->SetInput(ToItk(c.ph.image));
+  gradient->SetSigma(1.0);
+  gradient->Update();
+  ddm::volume::Volume g;
+  g.frame = c.ph.image.frame;
+  const float* gp = gradient->GetOutput()->GetBufferPointer();
+  g.voxels.assign(gp, gp + g.frame.num_voxels());
+  std::vector<float> all = g.voxels;
+  std::nth_element(all.begin(), all.begin() + all.size() * 99 / 100, all.end());
+  const double k1 = all[all.size() * 99 / 100];
+  std::vector<float> inside = BallValues(g, c.seed);
+  std::nth_element(inside.begin(), inside.begin() + inside.size() / 2, inside.end());
+  const double k2 = inside.empty() ? 0 : inside[inside.size() / 2];
+  auto sigmoid = itk::SigmoidImageFilter<ItkImage, ItkImage>::New();
+  sigmoid->SetInput(gradient->GetOutput());
+  sigmoid->SetOutputMinimum(0.0);
+  sigmoid->SetOutputMaximum(1.0);
+  sigmoid->SetAlpha(-(k1 - k2) / 6);
+  sigmoid->SetBeta((k1 + k2) / 2);
+  sigmoid->Update();
+  using Filter = itk::GeodesicActiveContourLevelSetImageFilter<ItkImage, ItkImage>;
+  auto filter = Filter::New();
+  filter->SetInput(SphereLevelSet(c.ph.image.frame, c.seed));
+  filter->SetFeatureImage(sigmoid->GetOutput());
+  filter->SetPropagationScaling(absl::GetFlag(FLAGS_itk_propagation));
+  filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
+  filter->SetAdvectionScaling(1.0);
+  CaseResult r = RunToStop<Filter>(filter, c, t0);
+  r.flags = absl::StrFormat("σ 1, α %.1f, β %.1f (K1 %.0f, K2 %.0f)", -(k1 - k2) / 6, (k1 + k2) / 2,
+                            k1, k2);
+  return r;
+}
+
+// As InChild, for a CaseResult (strings do not cross a pipe as bytes: fixed fields instead).
+CaseResult CaseInChild(const std::function<CaseResult()>& f) {
+  struct Wire {
+    char flags[160];
+    char stop[64];
+    int iterations;
+    double seconds, dice;
+  };
+  int fds[2];
+  if (pipe(fds) != 0) return {};
+  const pid_t pid = fork();
+  if (pid == 0) {
+    close(fds[0]);
+    const CaseResult r = f();
+    Wire w{};
+    std::snprintf(w.flags, sizeof w.flags, "%s", r.flags.c_str());
+    std::snprintf(w.stop, sizeof w.stop, "%s", r.stop.c_str());
+    w.iterations = r.iterations;
+    w.seconds = r.seconds;
+    w.dice = r.dice;
+    if (write(fds[1], &w, sizeof w) != static_cast<ssize_t>(sizeof w)) _exit(1);
+    _exit(0);
+  }
+  close(fds[1]);
+  Wire w{};
+  const bool got = read(fds[0], &w, sizeof w) == static_cast<ssize_t>(sizeof w);
+  close(fds[0]);
+  int status = 0;
+  struct rusage usage {};
+  wait4(pid, &status, 0, &usage);
+  CaseResult r;
+  if (!got) return r;
+  r.flags = w.flags;
+  r.stop = w.stop;
+  r.iterations = w.iterations;
+  r.seconds = w.seconds;
+  r.dice = w.dice;
+  r.peak_mb = usage.ru_maxrss / 1024.0;
+  return r;
+}
+
+int RunCases() {
+  const std::vector<std::string> methods = absl::StrSplit(absl::GetFlag(FLAGS_methods), ',');
+  std::printf(
+      "## One seed, each method to its own stop (ddm defaults; peers set from the seed)\n\n");
+  std::printf("| case | method | flags | iterations | stop | time (s) | Dice | peak RSS (MB) |\n");
+  std::printf("|---|---|---|---:|---|---:|---:|---:|\n");
+  std::string json = "{\"cases\": [";
+  bool first = true;
+  for (absl::string_view name : absl::StrSplit(absl::GetFlag(FLAGS_cases), ',')) {
+    Case c;
+    c.name = std::string(name);
+    if (name == "tori128") {
+      ddm::volume::PhantomOptions o;
+      o.frame.size = {128, 128, 128};
+      o.noise_sigma = 15;
+      c.ph = ddm::volume::LinkedToriPhantom(o);
+      c.seed = SphereFor(128);
+    } else if (name == "head") {
+      ddm::volume::HeadPhantom head = ddm::volume::MakeHeadPhantom({});
+      c.ph.image = std::move(head.image);
+      c.ph.truth = std::move(head.brain);
+      c.seed = {head.brain_center, 15};
+    } else {
+      std::fprintf(stderr, "--cases: unknown case %s\n", std::string(name).c_str());
+      return 2;
+    }
+    for (const std::string& m : methods) {
+      std::function<CaseResult()> run;
+      if (m == "ddm") run = [&] { return CaseDdm(c); };
+      if (m == "itk_threshold") run = [&] { return CaseItkThreshold(c); };
+      if (m == "itk_gac") run = [&] { return CaseItkGac(c); };
+      if (!run) continue;
+      const CaseResult r = CaseInChild(run);
+      std::printf("| %s | %s | %s | %d | %s | %.1f | %.4f | %.0f |\n", c.name.c_str(), m.c_str(),
+                  r.flags.c_str(), r.iterations, r.stop.c_str(), r.seconds, r.dice, r.peak_mb);
+      std::fflush(stdout);
+      json += absl::StrFormat(
+          "%s{\"case\": \"%s\", \"method\": \"%s\", \"flags\": \"%s\", \"iterations\": %d, "
+          "\"stop\": \"%s\", \"seconds\": %.3f, \"dice\": %.5f, \"peak_mb\": %.1f}",
+          first ? "" : ", ", c.name, m, r.flags, r.iterations, r.stop, r.seconds, r.dice,
+          r.peak_mb);
+      first = false;
+    }
+  }
+  json += "]}\n";
+  if (!absl::GetFlag(FLAGS_json).empty()) std::ofstream(absl::GetFlag(FLAGS_json)) << json;
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
+  if (!absl::GetFlag(FLAGS_cases).empty()) return RunCases();
   const double target = absl::GetFlag(FLAGS_dice);
   const std::vector<std::string> methods = absl::StrSplit(absl::GetFlag(FLAGS_methods), ',');
   std::printf("## Linked tori from one sphere: ddm vs ITK level sets (time to Dice >= %.2f)\n\n",

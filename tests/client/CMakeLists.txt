@@ -25,13 +25,15 @@ if(NOT DDM_SANITIZER)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.py
                    ${PROJECT_SOURCE_DIR}/deploy/demo.sh ${CMAKE_CURRENT_BINARY_DIR}/readme_demo)
   set_tests_properties(readme_demo_segments_the_tori PROPERTIES TIMEOUT 600)
-  # The real-scan path: the brain from one seed on the head phantom, default flags (about 80 s
-  # on 2 cores; release only).
-  add_test(NAME head_phantom_brain_from_one_seed
-           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/head_phantom_test.py
-                   $<TARGET_FILE:ddm-server> $<TARGET_FILE:ddm>
-                   ${CMAKE_CURRENT_BINARY_DIR}/head_phantom)
-  set_tests_properties(head_phantom_brain_from_one_seed PROPERTIES TIMEOUT 900)
+  # Default flags from one seed (release only): the real-scan path, the brain on the head
+  # phantom (about 10 s of evolution), and the linked tori at 128³ (about 5 s).
+  foreach(case head tori128)
+    add_test(NAME default_flags_${case}
+             COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/default_flags_test.py ${case}
+                     $<TARGET_FILE:ddm-server> $<TARGET_FILE:ddm>
+                     ${CMAKE_CURRENT_BINARY_DIR}/default_flags_${case})
+    set_tests_properties(default_flags_${case} PROPERTIES TIMEOUT 900)
+  endforeach()
 endif()
 
 add_executable(client_test client_test.cc)

@@ -1,0 +1,111 @@
+"""Default flags, as a user runs them, against a real ddm-server: `ddm phantom`, then `ddm
+segment` with one seed and nothing else; the run must end CONVERGED.
+
+  head:    the head phantom, one seed (radius 15 mm) at the brain's centre: the brain (inside
+           its outer surface, ventricles included), Dice >= 0.93 against its mask, one piece.
+  tori128: the noisy linked tori at 128³, one seed (radius 19 mm) at the centre, overlapping
+           both: Dice >= 0.99, two components of genus 1 (χ 0).
+
+    default_flags_test.py CASE DDM_SERVER DDM_CLI WORKDIR
+"""
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+
+def make_phantom(case, cli, work):
+    """Writes the case's volume; returns (volume, truth, seed) or None."""
+    if case == "head":
+        head = os.path.join(work, "head.nii.gz")
+        phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
+                                 text=True, timeout=300, check=False)
+        if phantom.returncode != 0:
+            print("ddm phantom head failed:", phantom.stderr, file=sys.stderr)
+            return None
+        centre = re.search(r"brain centre\s+--seed ([-0-9.]+),([-0-9.]+),([-0-9.]+),R,LABEL",
+                           phantom.stdout)
+        if not centre:
+            print("no brain centre in:", phantom.stdout, file=sys.stderr)
+            return None
+        return head, os.path.join(work, "head_brain.nii.gz"), ",".join(centre.groups()) + ",15,1"
+    tori = os.path.join(work, "tori.nii.gz")
+    phantom = subprocess.run([cli, "phantom", "tori", "--size", "128", "--out", tori],
+                             capture_output=True, text=True, timeout=300, check=False)
+    if phantom.returncode != 0:
+        print("ddm phantom tori failed:", phantom.stderr, file=sys.stderr)
+        return None
+    return tori, os.path.join(work, "tori_truth.nii.gz"), "63.5,63.5,63.5,19,1"
+
+
+def check(case, summary):
+    """The case's problems (empty: passed)."""
+    problems = []
+    if summary["state"] != "finished" or summary["stop_reason"] != "converged":
+        problems.append("not converged: %s/%s" % (summary["state"], summary["stop_reason"]))
+    dice = summary["dice"]["1"]
+    label = summary["labels"][0]
+    if case == "head":
+        if dice < 0.93:
+            problems.append("brain Dice %.4f < 0.93" % dice)
+        if label["components"] != 1:
+            problems.append("%d components" % label["components"])
+    else:
+        if dice < 0.99:
+            problems.append("tori Dice %.4f < 0.99" % dice)
+        if label["components"] != 2 or label["euler_characteristic"] != 0:
+            problems.append("%d components, χ %d (two tori: 2, 0)" %
+                            (label["components"], label["euler_characteristic"]))
+    return problems
+
+
+def main():
+    case, server_bin, cli, work = sys.argv[1:5]
+    if case not in ("head", "tori128"):
+        print("unknown case", case, file=sys.stderr)
+        return 2
+    shutil.rmtree(work, ignore_errors=True)
+    os.makedirs(work)
+    made = make_phantom(case, cli, work)
+    if made is None:
+        return 1
+    volume, truth, seed = made
+    port_file = os.path.join(work, "port")
+    server = subprocess.Popen([server_bin, "--listen=127.0.0.1:0", "--port_file=" + port_file,
+                               "--data_dir=" + os.path.join(work, "data")],
+                              stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(400):
+            if os.path.exists(port_file):
+                break
+            time.sleep(0.025)
+        with open(port_file, encoding="ascii") as f:
+            port = f.read().strip()
+        out = os.path.join(work, "out")
+        run = subprocess.run([cli, "segment", "--server", "127.0.0.1:" + port, "--volume", volume,
+                              "--seed", seed, "--truth", truth, "--out", out, "--quiet"],
+                             capture_output=True, text=True, timeout=900, check=False)
+        sys.stderr.write(run.stderr[-3000:])
+        if run.returncode != 0:
+            print("ddm segment failed with status", run.returncode, file=sys.stderr)
+            return 1
+        with open(os.path.join(out, "summary.json"), encoding="utf-8") as f:
+            summary = json.load(f)
+        print("%s: Dice %.4f, %s after %d iterations, %.1f s" %
+              (case, summary["dice"]["1"], summary["stop_reason"], summary["iterations"],
+               summary["wall_seconds"]))
+        problems = check(case, summary)
+        for p in problems:
+            print(p, file=sys.stderr)
+        return 1 if problems else 0
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
