@@ -170,7 +170,8 @@ constexpr double kDefaultEdgeVoxels = 1.5;
 // material seed's radius (not less than the spacing): a seed of a thin structure is a sphere of
 // a few edges, not a tetrahedron. The coarse levels are options.coarse_levels; when there are
 // none and automatic_levels is on (seeds only), doublings of the final edge length while they
-// stay within half the smallest seed's radius (so that every seed survives the coarsest level)
+// stay within a quarter of the smallest seed's radius (so that every seed survives the coarsest
+// level: on a real T1 scan a 15 mm brain seed vanished at 6 mm and lives at 3 mm)
 // and 1/24 of the volume's smallest extent (the coarsest mesh still sees the anatomy).
 std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::ImageFrame& frame,
                                  const std::vector<SphereSeed>& materials) {
@@ -184,7 +185,7 @@ std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::Ima
   if (levels.empty() && o.automatic_levels && !materials.empty()) {
     double extent = std::numeric_limits<double>::infinity();
     for (int a = 0; a < 3; ++a) extent = std::min(extent, frame.size[a] * sp[a]);
-    const double limit = std::min(0.5 * r_min, extent / 24);
+    const double limit = std::min(0.25 * r_min, extent / 24);
     for (double c = 2 * h; c <= limit && levels.size() < 8; c *= 2) {
       levels.insert(levels.begin(), c);
     }

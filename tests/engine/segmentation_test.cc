@@ -152,8 +152,8 @@ TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
 }
 
 // The default schedule follows the voxel size, the seeds and the volume: 1.5 voxels at the end
-// (at most the smallest seed's radius), doublings of it first while they stay within half that
-// radius and 1/24 of the smallest extent; a checkpoint keeps the levels it started with.
+// (at most the smallest seed's radius), doublings of it first while they stay within a quarter of
+// that radius and 1/24 of the smallest extent; a checkpoint keeps the levels it started with.
 TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
   const volume::Phantom ph = volume::SpherePhantom(Grid(96, {1, 1, 1.25}));
   struct Case {
@@ -161,9 +161,9 @@ TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
     std::vector<double> levels;  // Coarsest first, the final last.
   };
   const std::vector<Case> cases = {
-      // r = 19: half is 9.5, 96/24 = 4: 3 then 1.5.
+      // r = 19: a quarter is 4.75, 96/24 = 4: 3 then 1.5.
       {{{{48, 48, 60}, 19, 1}}, {3, 1.5}},
-      // The smallest seed (r = 5) rules: 2.5 allows no doubling of 1.5.
+      // The smallest seed (r = 5) rules: 1.25 allows no doubling of 1.5.
       {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 5, 2}}, {1.5}},
       // A seed thinner than the default edge: h = its radius (and no coarse level).
       {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 1.2, 2}}, {1.2}},

@@ -72,7 +72,7 @@ struct SegmentationOptions {
   // first (each > edge_length). A level ends when it converges.
   std::vector<double> coarse_levels;
   // With coarse_levels empty, FromSeeds chooses them: doublings of the final edge length up to
-  // half the smallest material seed's radius and 1/24 of the volume's smallest extent (none
+  // a quarter of the smallest material seed's radius and 1/24 of the volume's smallest extent (none
   // when the seeds are small). False: one level.
   bool automatic_levels = true;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
