@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/seeds.h"
@@ -242,7 +243,15 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
     auto& in = values[label];
     if (in.size() < kMinRegionSamples) in.insert(in.end(), v.begin(), v.end());
   }
+  // Labels with region samples: only those own a class (a seed-only label, a region the grid
+  // missed or one that vanished, keeps a model but claims nothing from the others).
+  std::set<int32_t> sampled;
+  for (const auto& [label, v] : values) {
+    if (!v.empty()) sampled.insert(label);
+  }
   for (const auto& [label, x] : seed_samples_) {
+    // Not the Parzen densities' (of the smoothed image): raw voxels would widen them.
+    if (density && options_.intensity_model == IntensityModelKind::kParzen) continue;
     auto& in = values[label];
     if (in.size() >= kMinRegionSamples) continue;
     in.insert(in.end(), x.begin(), x.end());
@@ -315,14 +324,14 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       if (nc == 0) continue;
       size_t best = 0;
       for (size_t c = 1; c < w.size(); ++c) best = w[c].weight > w[best].weight ? c : best;
-      dominant[label] = best;
+      if (sampled.count(label) != 0 || label == 0) dominant[label] = best;
     }
     std::vector<uint8_t> bg_owned(nc, 0);  // Classes floored in the background.
     for (auto& [label, w] : weights) {
       if (nc == 0) continue;
       std::vector<uint8_t> owned(nc, 0);
       for (const auto& [other, c] : dominant) owned[c] |= other > 0 && other != label;
-      owned[dominant[label]] = 0;
+      if (auto d = dominant.find(label); d != dominant.end()) owned[d->second] = 0;
       bool changed = false;
       for (size_t c = 0; c < nc; ++c) {
         if (owned[c] && !shown[label][c] && w[c].weight > kMinClassWeight) {

@@ -282,9 +282,13 @@ absl::Status ValidateExamples(const ExampleOptions& e, const volume::Volume& ima
 // The raw intensities of the examples (the nearest image voxel to each example voxel's centre,
 // and the image voxels inside the balls), per label, at most kMaxExamples per label (an even
 // subsample).
+// `total_visits` > 0 bounds the voxels all balls together visit (seeds: thousands of them must
+// not cost thousands of budgets), `max_kept` the samples kept per label.
 std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image,
-                                                     const ExampleOptions& e) {
-  constexpr size_t kMaxExamples = size_t{1} << 16;
+                                                     const ExampleOptions& e,
+                                                     double total_visits = 0,
+                                                     size_t max_kept = size_t{1} << 16) {
+  const size_t kMaxExamples = max_kept;
   std::map<int32_t, std::vector<float>> out;
   const volume::ImageFrame& g = image.frame;
   auto sample = [&](const volume::Point3& p, std::vector<float>* to) {
@@ -344,7 +348,8 @@ std::map<int32_t, std::vector<float>> ExampleSamples(const volume::Volume& image
     }
     const double visited =
         (to[0] - from[0] + 1.0) * (to[1] - from[1] + 1.0) * (to[2] - from[2] + 1.0);
-    const double budget = std::max(64.0, static_cast<double>(1 << 18) / balls_of[b.label]);
+    double budget = std::max(64.0, static_cast<double>(1 << 18) / balls_of[b.label]);
+    if (total_visits > 0) budget = std::min(budget, std::max(64.0, total_visits / e.balls.size()));
     const int stride = std::max(1, static_cast<int>(std::ceil(std::cbrt(visited / budget))));
     std::vector<float>& v = out[b.label];
     for (int k = from[2]; k <= to[2]; k += stride) {
@@ -538,7 +543,10 @@ absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int le
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
   forces_->SetExamples(ExampleSamples(image_, options_.examples));
-  forces_->SetSeedSamples(ExampleSamples(image_, ExampleOptions{nullptr, options_.examples.seeds}));
+  // The seeds' voxels are a fallback for regions too small for the estimation grid: a few
+  // thousand per label, 2^20 voxel visits for all the seeds together.
+  forces_->SetSeedSamples(
+      ExampleSamples(image_, ExampleOptions{nullptr, options_.examples.seeds, {}}, 1 << 20, 4096));
   options_.examples.image.reset();  // Sampled: the image is not needed again.
   level_ = level;
   ApplyLevel();
@@ -560,10 +568,17 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
   std::unique_ptr<Segmentation> s(new Segmentation(image, options));
   // The levels it started with (a checkpoint from before they were kept: the options' own).
-  s->levels_ = state.levels.empty() ? ChooseLevels(options, image.frame, {}) : state.levels;
+  const auto& sp = image.frame.spacing;
+  const double voxel = std::min({sp[0], sp[1], sp[2]});
+  s->levels_ = state.levels;
+  if (s->levels_.empty()) {  // The rule those checkpoints were made with.
+    s->levels_ = options.coarse_levels;
+    s->levels_.push_back(options.edge_length > 0 ? options.edge_length : 2 * voxel);
+  }
   for (size_t i = 0; i < s->levels_.size(); ++i) {
     const double h = s->levels_[i];
-    if (!std::isfinite(h) || !(h > 0) || (i > 0 && !(h < s->levels_[i - 1])) ||
+    // ValidateOptions' floor too: a tiny edge length once filled 14 GB in one iteration.
+    if (!std::isfinite(h) || !(h >= 0.1 * voxel) || (i > 0 && !(h < s->levels_[i - 1])) ||
         s->levels_.size() > 64) {
       return absl::DataLossError("segmentation state: levels are not decreasing edge lengths");
     }

@@ -203,6 +203,34 @@ TEST(ExamplesTest, AMaterialLeavesAnotherMaterialsClassToIt) {
   EXPECT_LT(Energy(**seg, 1, 10), Energy(**seg, 2, 10) - 3);
 }
 
+// Seeds of labels that have no region (overpainted, or never painted: a hostile request can list
+// thousands) give those labels a model from their voxels, within one budget for all of them,
+// and claim no class from the others: the background and material 1 keep theirs.
+TEST(ExamplesTest, SeedsOfLabelsWithoutARegionClaimNothing) {
+  const volume::Volume image = TwoLookAlikes();
+  volume::LabelImage initial;
+  initial.frame = image.frame;
+  initial.voxels.assign(image.voxels.size(), 0);
+  for (int k = 20; k < 29; ++k) {
+    for (int j = 20; j < 29; ++j) {
+      for (int i = 10; i < 19; ++i) initial.voxels[initial.frame.Offset(i, j, k)] = 1;
+    }
+  }
+  auto plain = Segmentation::FromLabels(image, initial, Options());
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  SegmentationOptions o = Options();
+  for (int i = 0; i < 4096; ++i) {
+    // Balls in the slab, and balls larger than the volume.
+    o.examples.seeds.push_back({{24, 24, 44}, i % 2 == 0 ? 3.0 : 1e6, 2 + i % 100});
+  }
+  auto seeded = Segmentation::FromLabels(image, initial, o);
+  ASSERT_TRUE(seeded.ok()) << seeded.status();
+  // The slab's class (the seed balls' dominant one) is still the background's.
+  EXPECT_NEAR(Energy(**seeded, 0, 200), Energy(**plain, 0, 200), 0.05);
+  EXPECT_NEAR(Energy(**seeded, 1, 120), Energy(**plain, 1, 120), 0.05);
+  EXPECT_NEAR(Energy(**seeded, 0, 10), Energy(**plain, 0, 10), 0.05);
+}
+
 TEST(ExamplesTest, BadExamplesAreRefusedNamingTheField) {
   const volume::Volume image = TwoLookAlikes();
   auto only_background = Segmentation::FromSeeds(image, {{{36, 24, 24}, 5, 0}}, Options());

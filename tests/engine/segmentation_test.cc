@@ -188,11 +188,22 @@ TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
   auto seg = Segmentation::FromSeeds(ph.image, cases[0].seeds, one);
   ASSERT_TRUE(seg.ok());
   EXPECT_EQ((*seg)->ExportState().levels, std::vector<double>{1.5});
-  // A state whose levels are not decreasing edge lengths is refused.
+  // A state whose levels are not decreasing edge lengths, or go below a tenth of a voxel, is
+  // refused.
   SegmentationState bad = (*seg)->ExportState();
-  bad.levels = {1.5, 3};
-  EXPECT_EQ(Segmentation::FromState(ph.image, one, bad).status().code(),
-            absl::StatusCode::kDataLoss);
+  for (const std::vector<double>& levels :
+       std::vector<std::vector<double>>{{1.5, 3}, {3, 1e-6}, {NAN}, {-1}}) {
+    bad.levels = levels;
+    EXPECT_EQ(Segmentation::FromState(ph.image, one, bad).status().code(),
+              absl::StatusCode::kDataLoss)
+        << levels.back();
+  }
+  // A checkpoint from before the levels were kept resumes with the rule it was made with: the
+  // options' coarse levels, then edge_length or two voxels.
+  bad.levels = {};
+  auto old = Segmentation::FromState(ph.image, one, bad);
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ((*old)->ExportState().levels, std::vector<double>{2});
   // The two-level default runs to its final level and converges there.
   SegmentationOptions o;
   auto run = Segmentation::FromSeeds(ph.image, cases[0].seeds, o);
