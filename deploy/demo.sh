@@ -42,11 +42,11 @@ server="127.0.0.1:$(cat "${work}/port")"
 echo "demo: ddm-server is serving on ${server}"
 
 "${bin}/client/ddm" phantom tori --size 96 --out "${out}/phantom.nii.gz"
-# One seed at the centre grows into two linked tori (a split and a genus change): a coarse level
-# at 4.5 mm finds the shape, the final one at 1.5 mm fits it.
+# One seed at the centre grows into two linked tori (a split and a genus change), default flags:
+# a coarse level at 3 mm finds the shape, the final one at 1.5 mm (1.5 voxels) fits it.
 "${bin}/client/ddm" segment --server "${server}" --volume "${out}/phantom.nii.gz" \
-  --seed 47.5,47.5,47.5,14,1 --label tori:1:#ff8c00 --edge_length 1.5 --coarse_levels 4.5 \
-  --coarse_step 0.8 --truth "${out}/phantom_truth.nii.gz" --out "${out}"
+  --seed 47.5,47.5,47.5,14,1 --label tori:1:#ff8c00 --truth "${out}/phantom_truth.nii.gz" \
+  --out "${out}"
 
 echo "demo: outputs in ${out}/ — ParaView: open evolution.pvd (the evolution) or final.vtp;"
 echo "demo: 3D Slicer: load phantom.nii.gz and labels.nii.gz (as a segmentation, colours in"
