@@ -105,7 +105,9 @@ class ServiceTest : public ::testing::Test {
   }
   // An upload that has sent its header and holds its place (under a per-owner cap of 1): until
   // the server has it, other uploads of the same token succeed (counted in `extra`); then the
-  // next one is refused, with `refused` its status.
+  // next one is refused, with `refused` its status. On a loaded machine one of those uploads
+  // can reach the server first and take the place, and the held call is refused itself: then,
+  // after a while with no refusal, the held call is finished and opened again.
   struct OpenUpload {
     grpc::ClientContext ctx;
     ddm::v1::Volume volume;
@@ -116,19 +118,25 @@ class ServiceTest : public ::testing::Test {
   };
   std::unique_ptr<OpenUpload> OpenAndHoldUpload(ddm::v1::SegmentationService::Stub& stub,
                                                 const volume::Volume& v) {
-    auto u = std::make_unique<OpenUpload>();
     const std::string payload = Int16Payload(v);
-    u->writer = stub.UploadVolume(&u->ctx, &u->volume);
-    *u->header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
-    EXPECT_TRUE(u->writer->Write(u->header));
-    // Until the server holds the open call (seconds on a loaded machine).
-    for (const absl::Time end = absl::Now() + absl::Seconds(30); absl::Now() < end;) {
-      u->refused = UploadRaw(stub, v).status;
-      if (!u->refused.ok()) break;
-      ++u->extra;
-      absl::SleepFor(absl::Milliseconds(20));
+    int extra = 0;
+    const absl::Time end = absl::Now() + absl::Seconds(60);
+    while (true) {
+      auto u = std::make_unique<OpenUpload>();
+      u->writer = stub.UploadVolume(&u->ctx, &u->volume);
+      *u->header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+      EXPECT_TRUE(u->writer->Write(u->header));
+      for (int i = 0; i < 50 && absl::Now() < end; ++i) {
+        u->refused = UploadRaw(stub, v).status;
+        if (!u->refused.ok()) break;
+        ++extra;
+        absl::SleepFor(absl::Milliseconds(20));
+      }
+      u->extra = extra;
+      if (!u->refused.ok() || absl::Now() >= end) return u;
+      u->writer->WritesDone();
+      u->writer->Finish().IgnoreError();  // Refused, or a header without its payload.
     }
-    return u;
   }
   TestCertificate cert_;
   std::string tokens_file_;
