@@ -31,6 +31,7 @@
 #include <fstream>
 #include <functional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -301,19 +302,22 @@ Result RunItkGac(const Phantom& ph, int n, double target) {
   return RunLevelSet<Filter>(filter, ph, target, &watch);
 }
 
-// Runs `f` in a child process; the result comes back through a pipe, the peak RSS from wait4.
-Result InChild(const std::function<Result()>& f) {
+// Runs `f` in a child process; the result (trivially copyable, with a `peak_mb` field) comes
+// back through a pipe, the peak RSS from wait4.
+template <typename T>
+T InChild(const std::function<T()>& f) {
+  static_assert(std::is_trivially_copyable_v<T>, "the result crosses a pipe as bytes");
   int fds[2];
   if (pipe(fds) != 0) return {};
   const pid_t pid = fork();
   if (pid == 0) {
     close(fds[0]);
-    const Result r = f();
+    const T r = f();
     if (write(fds[1], &r, sizeof r) != static_cast<ssize_t>(sizeof r)) _exit(1);
     _exit(0);
   }
   close(fds[1]);
-  Result r;
+  T r;
   const bool got = read(fds[0], &r, sizeof r) == static_cast<ssize_t>(sizeof r);
   close(fds[0]);
   int status = 0;
@@ -331,9 +335,10 @@ struct Case {
   Setup seed;
 };
 
+// Trivially copyable (it comes back from a child process): texts in fixed buffers.
 struct CaseResult {
-  std::string flags;
-  std::string stop;
+  char flags[160] = "";
+  char stop[64] = "";
   int iterations = 0;
   double seconds = 0;
   double dice = 0;
@@ -356,6 +361,11 @@ std::vector<float> BallValues(const ddm::volume::Volume& v, const Setup& s) {
   return out;
 }
 
+template <size_t N>
+void Set(char (&to)[N], const std::string& text) {
+  std::snprintf(to, N, "%s", text.c_str());
+}
+
 // Runs `filter` to its RMS stop or the iteration cap.
 template <typename Filter>
 CaseResult RunToStop(typename Filter::Pointer filter, const Case& c, Clock::time_point t0) {
@@ -367,14 +377,14 @@ CaseResult RunToStop(typename Filter::Pointer filter, const Case& c, Clock::time
   filter->Update();
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   r.iterations = static_cast<int>(filter->GetElapsedIterations());
-  r.stop = r.iterations < cap ? "RMS change < 0.002" : "max_iterations";
+  Set(r.stop, r.iterations < cap ? "RMS change < 0.002" : "max_iterations");
   r.dice = Dice(Inside(filter->GetOutput(), c.ph.truth.frame), c.ph.truth);
   return r;
 }
 
 CaseResult CaseDdm(const Case& c) {
   CaseResult r;
-  r.flags = "defaults";
+  Set(r.flags, "defaults");
   const auto t0 = Clock::now();
   ddm::engine::SegmentationOptions options;  // The defaults.
   options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
@@ -382,12 +392,12 @@ CaseResult CaseDdm(const Case& c) {
       c.ph.image, {{{c.seed.center[0], c.seed.center[1], c.seed.center[2]}, c.seed.radius, 1}},
       options);
   if (!seg.ok()) {
-    r.stop = std::string(seg.status().message());
+    Set(r.stop, std::string(seg.status().message()));
     return r;
   }
   auto reason = (*seg)->Run();
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  r.stop = reason.ok() ? ddm::engine::StopReasonName(*reason) : "error";
+  Set(r.stop, reason.ok() ? ddm::engine::StopReasonName(*reason) : "error");
   r.iterations = static_cast<int>((*seg)->model().iteration());
   r.dice = Dice((*seg)->Labels(), c.ph.truth);
   return r;
@@ -413,7 +423,7 @@ CaseResult CaseItkThreshold(const Case& c) {
   filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
   filter->SetIsoSurfaceValue(0.0);
   CaseResult r = RunToStop<Filter>(filter, c, t0);
-  r.flags = absl::StrFormat("[%.0f, %.0f] (seed mean ± 3σ)", mean - 3 * sd, mean + 3 * sd);
+  Set(r.flags, absl::StrFormat("[%.0f, %.0f] (seed mean ± 3σ)", mean - 3 * sd, mean + 3 * sd));
   return r;
 }
 
@@ -448,49 +458,8 @@ CaseResult CaseItkGac(const Case& c) {
   filter->SetCurvatureScaling(absl::GetFlag(FLAGS_itk_curvature));
   filter->SetAdvectionScaling(1.0);
   CaseResult r = RunToStop<Filter>(filter, c, t0);
-  r.flags = absl::StrFormat("σ 1, α %.1f, β %.1f (K1 %.0f, K2 %.0f)", -(k1 - k2) / 6, (k1 + k2) / 2,
-                            k1, k2);
-  return r;
-}
-
-// As InChild, for a CaseResult (strings do not cross a pipe as bytes: fixed fields instead).
-CaseResult CaseInChild(const std::function<CaseResult()>& f) {
-  struct Wire {
-    char flags[160];
-    char stop[64];
-    int iterations;
-    double seconds, dice;
-  };
-  int fds[2];
-  if (pipe(fds) != 0) return {};
-  const pid_t pid = fork();
-  if (pid == 0) {
-    close(fds[0]);
-    const CaseResult r = f();
-    Wire w{};
-    std::snprintf(w.flags, sizeof w.flags, "%s", r.flags.c_str());
-    std::snprintf(w.stop, sizeof w.stop, "%s", r.stop.c_str());
-    w.iterations = r.iterations;
-    w.seconds = r.seconds;
-    w.dice = r.dice;
-    if (write(fds[1], &w, sizeof w) != static_cast<ssize_t>(sizeof w)) _exit(1);
-    _exit(0);
-  }
-  close(fds[1]);
-  Wire w{};
-  const bool got = read(fds[0], &w, sizeof w) == static_cast<ssize_t>(sizeof w);
-  close(fds[0]);
-  int status = 0;
-  struct rusage usage {};
-  wait4(pid, &status, 0, &usage);
-  CaseResult r;
-  if (!got) return r;
-  r.flags = w.flags;
-  r.stop = w.stop;
-  r.iterations = w.iterations;
-  r.seconds = w.seconds;
-  r.dice = w.dice;
-  r.peak_mb = usage.ru_maxrss / 1024.0;
+  Set(r.flags, absl::StrFormat("σ 1, α %.1f, β %.1f (K1 %.0f, K2 %.0f)", -(k1 - k2) / 6,
+                               (k1 + k2) / 2, k1, k2));
   return r;
 }
 
@@ -526,9 +495,9 @@ int RunCases() {
       if (m == "itk_threshold") run = [&] { return CaseItkThreshold(c); };
       if (m == "itk_gac") run = [&] { return CaseItkGac(c); };
       if (!run) continue;
-      const CaseResult r = CaseInChild(run);
+      const CaseResult r = InChild(run);
       std::printf("| %s | %s | %s | %d | %s | %.1f | %.4f | %.0f |\n", c.name.c_str(), m.c_str(),
-                  r.flags.c_str(), r.iterations, r.stop.c_str(), r.seconds, r.dice, r.peak_mb);
+                  r.flags, r.iterations, r.stop, r.seconds, r.dice, r.peak_mb);
       std::fflush(stdout);
       json += absl::StrFormat(
           "%s{\"case\": \"%s\", \"method\": \"%s\", \"flags\": \"%s\", \"iterations\": %d, "
