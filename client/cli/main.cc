@@ -47,8 +47,6 @@ ABSL_FLAG(double, timeout, 120, "Deadline of each unary call and upload, s");
 ABSL_FLAG(std::string, replica, "",
           "Behind a gateway: the replica that list commands ask (default: any)");
 // Input and output.
-ABSL_FLAG(std::string, volume, "",
-          "Input volume: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a DICOM dir");
 ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or JSON");
 ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
 ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
@@ -93,7 +91,8 @@ ABSL_FLAG(double, edge_weight, 0, "Weight of geodesic-active-contour edge attrac
 ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
 ABSL_FLAG(double, edge_contrast, 0, "Edge-stopping contrast (0: 90th gradient percentile)");
 ABSL_FLAG(std::vector<std::string>, balloon, {}, "Balloon speeds, label:speed,...");
-ABSL_FLAG(std::vector<std::string>, intensity, {}, "Fixed intensity models, label:mean:sigma,...");
+ABSL_FLAG(std::vector<std::string>, intensity, {},
+          "Fixed intensity models, label:mean:sigma[:channel],... (channel: 0 the first --volume)");
 ABSL_FLAG(std::string, intensity_model, "",
           "How re-estimated intensity models are fitted: auto (the default: gaussian for a "
           "region of one tissue class, else mixture), mixture (the image's tissue classes, "
@@ -121,7 +120,14 @@ namespace {
 
 constexpr int kUsage = 2;
 
-std::vector<std::string> g_seed_texts, g_label_texts;  // Repeatable --seed / --label.
+// Repeatable --seed, --label and --volume (the input: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a
+// DICOM dir; a second, third and fourth are further channels on the first's grid).
+std::vector<std::string> g_seed_texts, g_label_texts, g_volume_texts;
+// Channels a session reads at most (the server refuses more: CreateSessionRequest's
+// channel_volume_ids).
+constexpr int kMaxChannels = 4;
+// The first --volume, or "".
+std::string FirstVolume() { return g_volume_texts.empty() ? "" : g_volume_texts[0]; }
 
 int Fail(const absl::Status& s) {
   std::fprintf(stderr, "ddm: %s\n", std::string(s.message()).c_str());
@@ -228,11 +234,14 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
   for (const std::string& m : absl::GetFlag(FLAGS_intensity)) {
     auto v = Numbers(absl::StrSplit(m, ':'), "intensity");
     if (!v.ok()) return v.status();
-    if (v->size() != 3) return absl::InvalidArgumentError("--intensity: expected label:mean:sigma");
+    if (v->size() != 3 && v->size() != 4) {
+      return absl::InvalidArgumentError("--intensity: expected label:mean:sigma[:channel]");
+    }
     auto* x = f->add_intensity_models();
     x->set_label(static_cast<int32_t>((*v)[0]));
     x->set_mean((*v)[1]);
     x->set_sigma((*v)[2]);
+    if (v->size() == 4) x->set_channel(static_cast<int32_t>((*v)[3]));
   }
   if (const std::string kind = absl::GetFlag(FLAGS_intensity_model); kind.empty()) {
     // The server's default.
@@ -511,8 +520,15 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
 
 int Segment() {
   const auto t0 = std::chrono::steady_clock::now();
-  const std::string path = absl::GetFlag(FLAGS_volume);
-  if (path.empty()) return Usage("segment needs --volume FILE");
+  if (g_volume_texts.empty() || g_volume_texts[0].empty()) {
+    return Usage("segment needs --volume FILE");
+  }
+  const std::string path = g_volume_texts[0];
+  const std::vector<std::string> channel_paths(g_volume_texts.begin() + 1, g_volume_texts.end());
+  if (static_cast<int>(g_volume_texts.size()) > kMaxChannels) {
+    return Usage(absl::StrCat("segment takes at most ", kMaxChannels, " --volume channels (got ",
+                              g_volume_texts.size(), ")"));
+  }
   if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
   std::vector<SeedSpec> seeds;
   for (const std::string& t : g_seed_texts) {
@@ -576,6 +592,17 @@ int Segment() {
   // The volume is read here too: overlays, voxel-unit seeds, and a clear error before uploading.
   auto input = volume::ReadVolume(path);
   if (!input.ok()) return Fail(input.status());
+  // Further channels: read once here for a clear error (which file, what differs) before
+  // anything is uploaded.
+  for (const std::string& c : channel_paths) {
+    auto channel = volume::ReadVolume(c);
+    if (!channel.ok()) return Fail(channel.status());
+    if (auto st = channel->frame.MatchesGrid(
+            input->frame, absl::StrCat("--volume ", c, " is not on ", path, "'s grid"));
+        !st.ok()) {
+      return Fail(st);
+    }
+  }
   auto client = ConnectFromFlags();
   if (!client.ok()) return Fail(client.status());
   Progress progress(absl::GetFlag(FLAGS_quiet), false);
@@ -620,7 +647,18 @@ int Segment() {
     if (!req.examples_volume_id().empty()) {
       (*client)->DeleteVolume(req.examples_volume_id()).IgnoreError();
     }
+    for (const std::string& c : req.channel_volume_ids()) {
+      (*client)->DeleteVolume(c).IgnoreError();
+    }
   };
+  for (const std::string& c : channel_paths) {
+    auto uploaded = (*client)->UploadFile(c, RouteOf(volume->volume_id()));
+    if (!uploaded.ok()) {
+      discard();
+      return Fail(Explain(uploaded.status()));
+    }
+    req.add_channel_volume_ids(uploaded->volume_id());
+  }
   if (!init.empty()) {
     auto labels = (*client)->UploadFile(init, RouteOf(volume->volume_id()));
     if (!labels.ok()) {
@@ -663,12 +701,12 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (!client.ok()) return Fail(client.status());
   // Overlays when the caller names the input volume.
   absl::StatusOr<volume::Volume> input = absl::NotFoundError("");
-  if (!absl::GetFlag(FLAGS_volume).empty()) {
-    input = volume::ReadVolume(absl::GetFlag(FLAGS_volume));
+  if (!FirstVolume().empty()) {
+    input = volume::ReadVolume(FirstVolume());
     if (!input.ok()) return Fail(input.status());
   }
   if (watch) {
-    return Follow(**client, id, false, absl::GetFlag(FLAGS_from), absl::GetFlag(FLAGS_volume),
+    return Follow(**client, id, false, absl::GetFlag(FLAGS_from), FirstVolume(),
                   input.ok() ? &*input : nullptr, 0);
   }
   absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
@@ -689,7 +727,7 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   RunInfo info;
   info.server = absl::GetFlag(FLAGS_server);
   info.session_id = id;
-  info.volume = absl::GetFlag(FLAGS_volume);
+  info.volume = FirstVolume();
   if (truth.ok()) info.truth = &*truth;
   auto files = (*writer)->Finish(*result, input.ok() ? &*input : nullptr, info);
   if (!files.ok()) return Fail(files.status());
@@ -805,10 +843,12 @@ int HeadPhantom(const std::string& out) {
   if (!(o.bias_percent >= 0 && o.bias_percent <= 100)) {
     return Usage("--bias_percent must be in [0, 100]");
   }
-  const std::string tissues = Sibling(out, "_truth"), brain = Sibling(out, "_brain");
+  const std::string tissues = Sibling(out, "_truth"), brain = Sibling(out, "_brain"),
+                    t2 = Sibling(out, "_t2");
   if (tissues.empty()) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
   const volume::HeadPhantom p = volume::MakeHeadPhantom(o);
   if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
+  if (auto st = volume::WriteVolume(t2, p.t2); !st.ok()) return Fail(st);
   if (auto st = volume::WriteLabelImage(tissues, p.tissues); !st.ok()) return Fail(st);
   if (auto st = volume::WriteLabelImage(brain, p.brain); !st.ok()) return Fail(st);
   // A quick look: the tissues' boundaries on the three middle slices.
@@ -823,9 +863,10 @@ int HeadPhantom(const std::string& out) {
   }
   const auto& s = p.image.frame.size;
   std::printf(
-      "%s (%d×%d×%d voxels), its tissues %s (BrainWeb labels: 1 CSF, 2 grey, 3 white,\n"
-      "4 fat, 5 muscle, 6 skin, 7 skull), its brain mask %s, and slices %s_*.png\n",
-      out.c_str(), s[0], s[1], s[2], tissues.c_str(), brain.c_str(), prefix.c_str());
+      "%s (T1-weighted, %d×%d×%d voxels), %s (T2-weighted, the same grid: a second\n"
+      "--volume), its tissues %s (BrainWeb labels: 1 CSF, 2 grey, 3 white, 4 fat,\n"
+      "5 muscle, 6 skin, 7 skull), its brain mask %s, and slices %s_*.png\n",
+      out.c_str(), s[0], s[1], s[2], t2.c_str(), tissues.c_str(), brain.c_str(), prefix.c_str());
   const auto seed = [](const char* what, const volume::Point3& c) {
     std::printf("  %-14s --seed %.1f,%.1f,%.1f,R,LABEL\n", what, c[0], c[1], c[2]);
   };
@@ -886,7 +927,8 @@ int main(int argc, char** argv) {
     std::string a = argv[i];
     for (const auto& [flag, list] :
          {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
-          std::pair{std::string("--label"), &ddm::client::g_label_texts}}) {
+          std::pair{std::string("--label"), &ddm::client::g_label_texts},
+          std::pair{std::string("--volume"), &ddm::client::g_volume_texts}}) {
       if (a == flag && i + 1 < argc) {
         list->push_back(argv[++i]);
         a.clear();

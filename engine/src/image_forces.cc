@@ -6,9 +6,12 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <string>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/seeds.h"
+#include "ddm/engine/status_macros.h"
 #include "ddm/engine/velocity_fields.h"
 #include "ddm/volume/filters.h"
 
@@ -68,16 +71,53 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
       return absl::InvalidArgumentError(
           absl::StrCat("forces.intensity_models[", i, "].sigma must be > 0"));
     }
+    if (m.channel < 0 || m.channel > static_cast<int64_t>(o.channels.size())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("forces.intensity_models[", i, "].channel must be in 0..", o.channels.size(),
+                       " (the image and its ", o.channels.size(), " further channels)"));
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (o.intensity_models[j].label == m.label && o.intensity_models[j].channel == m.channel) {
+        return absl::InvalidArgumentError(absl::StrCat("forces.intensity_models[", i, "]: label ",
+                                                       m.label, " already has a model on channel ",
+                                                       m.channel, " (intensity_models[", j, "])"));
+      }
+    }
+  }
+  if (o.channels.size() > kMaxChannels - 1) {
+    return absl::InvalidArgumentError(absl::StrCat("forces.channels: at most ", kMaxChannels - 1,
+                                                   " further channels (got ", o.channels.size(),
+                                                   ")"));
+  }
+  for (size_t c = 0; c < o.channels.size(); ++c) {
+    const std::string what = absl::StrCat("forces.channels[", c, "]");
+    if (!o.channels[c]) return absl::InvalidArgumentError(absl::StrCat(what, " is null"));
+    DDM_RETURN_IF_ERROR(o.channels[c]->frame.MatchesGrid(image.frame, what));
+    if (o.channels[c]->voxels.size() != image.frame.num_voxels()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(what, ": voxel count does not match its size"));
+    }
   }
   std::unique_ptr<ImageForces> f(new ImageForces(image, o));
   for (const IntensityModel& m : o.intensity_models) {
     f->models_.push_back(m);
     f->given_.push_back(1);
   }
-  if (o.region_sigma > 0) {
-    absl::StatusOr<volume::Volume> smooth = volume::GaussianSmooth(image, o.region_sigma, stop);
-    if (!smooth.ok()) return smooth.status();
-    f->smoothed_ = std::move(*smooth);
+  f->SortModels();
+  f->channels_.resize(1 + o.channels.size());
+  for (size_t c = 0; c < f->channels_.size(); ++c) {
+    Channel& ch = f->channels_[c];
+    ch.image = c == 0 ? &image : o.channels[c - 1].get();
+    if (o.region_sigma > 0) {
+      absl::StatusOr<volume::Volume> smooth =
+          volume::GaussianSmooth(*ch.image, o.region_sigma, stop);
+      if (!smooth.ok()) return smooth.status();
+      ch.smoothed = std::move(*smooth);
+    }
+    if (o.intensity_model != IntensityModelKind::kGaussian) {
+      ch.noise = NoiseSigma(o.intensity_model == IntensityModelKind::kParzen ? ch.region_image()
+                                                                             : *ch.image);
+    }
   }
   // Gaussian energies span tens of units across a boundary; a mixture's or a density's
   // log-likelihood ratios are bounded by about ln(1/kMinClassWeight).
@@ -90,30 +130,36 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
                          : o.intensity_model == IntensityModelKind::kGaussian
                              ? 8.0
                              : std::log(1.0 / kMinClassWeight);
-  if (o.intensity_model != IntensityModelKind::kGaussian) {
-    f->noise_ =
-        NoiseSigma(o.intensity_model == IntensityModelKind::kParzen && !f->smoothed_.voxels.empty()
-                       ? f->smoothed_
-                       : image);
-  }
   if (o.edge_weight > 0) {
-    absl::StatusOr<volume::Volume> grad = volume::GradientMagnitude(image, o.edge_sigma, stop);
-    if (!grad.ok()) return grad.status();
-    double k = o.edge_contrast;
-    if (k == 0) {
-      std::vector<float> sorted = grad->voxels;
-      std::nth_element(sorted.begin(), sorted.begin() + sorted.size() * 9 / 10, sorted.end());
-      k = std::max(1e-12, static_cast<double>(sorted[sorted.size() * 9 / 10]));
+    // g = 1/(1 + Σ_c (|∇G_σ∗I_c| / K_c)²), accumulated in g_ as the sum, then inverted.
+    for (size_t c = 0; c < f->channels_.size(); ++c) {
+      absl::StatusOr<volume::Volume> grad =
+          volume::GradientMagnitude(*f->channels_[c].image, o.edge_sigma, stop);
+      if (!grad.ok()) return grad.status();
+      double k = c == 0 ? o.edge_contrast : 0.0;
+      if (k == 0) {
+        std::vector<float> sorted = grad->voxels;
+        std::nth_element(sorted.begin(), sorted.begin() + sorted.size() * 9 / 10, sorted.end());
+        k = std::max(1e-12, static_cast<double>(sorted[sorted.size() * 9 / 10]));
+      }
+      if (c == 0) {
+        f->g_ = std::move(*grad);
+        for (float& v : f->g_.voxels) v = static_cast<float>((v / k) * (v / k));
+      } else {
+        for (size_t i = 0; i < grad->voxels.size(); ++i) {
+          const double v = grad->voxels[i] / k;
+          f->g_.voxels[i] += static_cast<float>(v * v);
+        }
+      }
     }
-    f->g_ = std::move(*grad);
-    for (float& v : f->g_.voxels) v = static_cast<float>(1.0 / (1.0 + (v / k) * (v / k)));
+    for (float& v : f->g_.voxels) v = static_cast<float>(1.0 / (1.0 + v));
   }
   return f;
 }
 
-const IntensityModel* ImageForces::Model(int32_t label) const {
+const IntensityModel* ImageForces::Model(int32_t label, int channel) const {
   for (const IntensityModel& m : models_) {
-    if (m.label == label) return &m;
+    if (m.label == label && m.channel == channel) return &m;
   }
   return nullptr;
 }
@@ -126,6 +172,90 @@ double ImageForces::Balloon(int32_t label) const {
 }
 
 void ImageForces::EstimateModels(const volume::LabelImage& regions) {
+  const bool mixture = options_.intensity_model == IntensityModelKind::kMixture ||
+                       options_.intensity_model == IntensityModelKind::kAuto;
+  std::vector<uint8_t> foreign;
+  if (num_channels() > 1 && mixture && regions.voxels.size() == regions.frame.num_voxels()) {
+    // The channels' tissue classes first (each channel's EstimateChannel fits them once).
+    for (int c = 0; c < num_channels(); ++c) {
+      if (channels_[c].classes.empty()) EstimateChannel(c, regions, {});
+    }
+    foreign = ForeignVoxels(regions);
+  }
+  for (int c = 0; c < num_channels(); ++c) EstimateChannel(c, regions, foreign);
+  SortModels();
+}
+
+std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& regions) const {
+  // Each voxel's joint class: per channel, the class of the largest weighted likelihood at its
+  // intensity, as one code (classes < 8 per channel).
+  const volume::ImageFrame& f = regions.frame;
+  const bool same = f.SameGrid(image_.frame);
+  std::vector<uint16_t> code(f.num_voxels(), 0);
+  std::vector<uint8_t> valid(f.num_voxels(), 0);
+  std::map<int32_t, std::map<uint16_t, size_t>> counts;  // Per label: joint classes' voxels.
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const size_t o = f.Offset(i, j, k);
+        size_t at = o;
+        if (!same) {
+          const volume::Point3 c = image_.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
+          const long a = std::lround(c[0]), b = std::lround(c[1]), d = std::lround(c[2]);
+          if (a < 0 || b < 0 || d < 0 || a >= image_.frame.size[0] || b >= image_.frame.size[1] ||
+              d >= image_.frame.size[2]) {
+            continue;
+          }
+          at = image_.frame.Offset(static_cast<int>(a), static_cast<int>(b), static_cast<int>(d));
+        }
+        uint16_t joint = 0;
+        for (int c = num_channels() - 1; c >= 0; --c) {
+          const auto& classes = channels_[c].classes;
+          const double x = channels_[c].image->voxels[at];
+          size_t best = 0;
+          double best_ll = -kInf;
+          for (size_t q = 0; q < classes.size(); ++q) {
+            const double z = (x - classes[q].mean) / classes[q].sigma;
+            const double ll = std::log(classes[q].weight / classes[q].sigma) - 0.5 * z * z;
+            if (ll > best_ll) {
+              best_ll = ll;
+              best = q;
+            }
+          }
+          joint = static_cast<uint16_t>(joint * 8 + std::min<size_t>(best, 7));
+        }
+        code[o] = joint;
+        valid[o] = 1;
+        ++counts[regions.voxels[o]][joint];
+      }
+    }
+  }
+  // A material's joint class: the most frequent among its voxels.
+  std::map<int32_t, uint16_t> dominant;
+  for (const auto& [label, per_code] : counts) {
+    if (label <= 0) continue;
+    size_t most = 0;
+    for (const auto& [joint, n] : per_code) {
+      if (n > most) {
+        most = n;
+        dominant[label] = joint;
+      }
+    }
+  }
+  std::vector<uint8_t> foreign(f.num_voxels(), 0);
+  for (size_t o = 0; o < foreign.size(); ++o) {
+    if (!valid[o]) continue;
+    for (const auto& [label, joint] : dominant) {
+      if (label != regions.voxels[o] && joint == code[o]) foreign[o] = 1;
+    }
+  }
+  return foreign;
+}
+
+void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions,
+                                  const std::vector<uint8_t>& foreign) {
+  Channel& ch = channels_[channel];
+  const volume::Volume& image = *ch.image;
   // Robust statistics (median, 1.4826·MAD): partial-volume voxels at the regions' edges and a
   // region that overshoots its boundary a little do not drag the model towards the neighbour.
   // `regions` is on the image's grid or on a sub-grid of it (the statistics do not need every
@@ -134,14 +264,12 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // Gaussians to the raw image (their spreads then cover the noise the smoothing removes).
   const bool density = options_.intensity_model != IntensityModelKind::kGaussian;
   const volume::Volume& source =
-      options_.intensity_model == IntensityModelKind::kParzen && !smoothed_.voxels.empty()
-          ? smoothed_
-          : image_;
+      options_.intensity_model == IntensityModelKind::kParzen ? ch.region_image() : image;
   const volume::ImageFrame& f = regions.frame;
   std::map<int32_t, std::vector<float>> values;
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   if (regions.voxels.size() != f.num_voxels()) return;
-  const bool same = f.SameGrid(image_.frame);
+  const bool same = f.SameGrid(image.frame);
   // Multi-modal models learn from the regions' interiors only: the band along the interface
   // would otherwise become a component of whichever label holds it, and that label would then
   // take the band and beyond. For a Parzen density (of the smoothed image) the band is the
@@ -150,7 +278,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // 2.5 mm cortex) must still count in its region. Per axis, in sub-grid steps rounded (0 when
   // the sub-grid is coarser than the band), at most kMaxReach (a huge region_sigma must not make
   // each voxel's test scan the grid).
-  const auto& sp = image_.frame.spacing;
+  const auto& sp = image.frame.spacing;
   const double voxel = std::max({sp[0], sp[1], sp[2]});
   const double band = options_.intensity_model == IntensityModelKind::kParzen
                           ? 2 * options_.region_sigma + voxel
@@ -187,7 +315,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // classes come from homogeneous voxels (edge voxels blend two classes into false ones).
   const bool mixture = options_.intensity_model == IntensityModelKind::kMixture ||
                        options_.intensity_model == IntensityModelKind::kAuto;
-  const bool fit_classes = mixture && classes_.empty();
+  const bool fit_classes = mixture && ch.classes.empty();
   std::vector<std::pair<float, float>> graded;  // (|∇I|, I)
   auto gradient = [&source](int a, int b, int d) {
     const auto& sf = source.frame;
@@ -213,16 +341,17 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
         if (same) {
           v = source.voxels[o];
         } else {
-          const volume::Point3 c = image_.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
+          const volume::Point3 c = image.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
           a = static_cast<int>(std::lround(c[0]));
           b = static_cast<int>(std::lround(c[1]));
           d = static_cast<int>(std::lround(c[2]));
-          if (a < 0 || b < 0 || d < 0 || a >= image_.frame.size[0] || b >= image_.frame.size[1] ||
-              d >= image_.frame.size[2]) {
+          if (a < 0 || b < 0 || d < 0 || a >= image.frame.size[0] || b >= image.frame.size[1] ||
+              d >= image.frame.size[2]) {
             continue;
           }
           v = source.At(a, b, d);
         }
+        if (!foreign.empty() && foreign[o]) continue;
         (!density || interior(i, j, k) ? values : band_values)[regions.voxels[o]].push_back(v);
         if (fit_classes) graded.push_back({gradient(a, b, d), v});
         lo = std::min(lo, v);
@@ -249,7 +378,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   for (const auto& [label, v] : values) {
     if (!v.empty()) sampled.insert(label);
   }
-  for (const auto& [label, x] : seed_samples_) {
+  for (const auto& [label, x] : ch.seed_samples) {
     // Not the Parzen densities' (of the smoothed image): raw voxels would widen them.
     if (density && options_.intensity_model == IntensityModelKind::kParzen) continue;
     auto& in = values[label];
@@ -262,7 +391,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   }
   // Examples (raw intensities) join the Gaussians' samples, of labels that have a region. (Not
   // the Parzen densities': those describe the smoothed image.)
-  for (const auto& [label, x] : examples_) {
+  for (const auto& [label, x] : ch.examples) {
     if (auto it = values.find(label); it != values.end() && !density) {
       it->second.insert(it->second.end(), x.begin(), x.end());
     }
@@ -284,7 +413,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       return static_cast<double>(all[k]);
     };
     const double range = all.empty() ? 0.0 : at(0.995) - at(0.005);
-    floor = std::max({floor, noise_, 0.01 * range});
+    floor = std::max({floor, ch.noise, 0.01 * range});
     // The tissue classes, once: the sub-grid samples the same image every time.
     if (fit_classes && hi > lo && !graded.empty()) {
       // The flatter half of the samples.
@@ -292,7 +421,7 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       std::nth_element(graded.begin(), graded.begin() + (keep - 1), graded.end());
       std::vector<float> flat;
       for (size_t s = 0; s < keep; ++s) flat.push_back(graded[s].second);
-      classes_ = FitGaussianMixture(flat, lo, hi, floor, kMaxClasses);
+      ch.classes = FitGaussianMixture(flat, lo, hi, floor, kMaxClasses);
     }
   }
   // Mixtures: each region's class weights first. A class that a material (label > 0) is made
@@ -306,16 +435,17 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
   // of a class outbids a large one holding 2 % of it).
   std::map<int32_t, std::vector<GaussianComponent>> weights;
   if (density && hi > lo && options_.intensity_model != IntensityModelKind::kParzen) {
-    const size_t nc = classes_.size();
+    const size_t nc = ch.classes.size();
     std::map<int32_t, std::vector<uint8_t>> shown;  // Per label: classes its examples show.
     std::map<int32_t, size_t> dominant;
     for (auto& [label, v] : values) {
-      weights[label] = ReweightClasses(classes_, v, kMinClassWeight);
+      weights[label] = ReweightClasses(ch.classes, v, kMinClassWeight);
       auto& w = weights[label];
       shown[label].assign(nc, 0);
-      if (auto x = examples_.find(label); x != examples_.end() && nc > 0 && !x->second.empty()) {
+      if (auto x = ch.examples.find(label);
+          x != ch.examples.end() && nc > 0 && !x->second.empty()) {
         // Half from the region, half from the examples.
-        const auto from_examples = ReweightClasses(classes_, x->second, kMinClassWeight);
+        const auto from_examples = ReweightClasses(ch.classes, x->second, kMinClassWeight);
         for (size_t c = 0; c < w.size(); ++c) {
           w[c].weight = 0.5 * (w[c].weight + from_examples[c].weight);
           if (from_examples[c].weight >= kSecondClassWeight) shown[label][c] = 1;
@@ -328,7 +458,9 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
     }
     std::vector<uint8_t> bg_owned(nc, 0);  // Classes floored in the background.
     for (auto& [label, w] : weights) {
-      if (nc == 0) continue;
+      // Several channels: the voxels of other materials' joint classes are already left out
+      // (ForeignVoxels); a class of one channel is no material's alone.
+      if (nc == 0 || !foreign.empty()) continue;
       std::vector<uint8_t> owned(nc, 0);
       for (const auto& [other, c] : dominant) owned[c] |= other > 0 && other != label;
       if (auto d = dominant.find(label); d != dominant.end()) owned[d->second] = 0;
@@ -353,10 +485,11 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       for (const float x : all_values[0]) {
         size_t best = 0;
         for (size_t c = 1; c < nc; ++c) {
-          const double zb = (x - classes_[best].mean) / classes_[best].sigma;
-          const double zc = (x - classes_[c].mean) / classes_[c].sigma;
-          const double lb = std::log(classes_[best].weight / classes_[best].sigma) - 0.5 * zb * zb;
-          const double lc = std::log(classes_[c].weight / classes_[c].sigma) - 0.5 * zc * zc;
+          const double zb = (x - ch.classes[best].mean) / ch.classes[best].sigma;
+          const double zc = (x - ch.classes[c].mean) / ch.classes[c].sigma;
+          const double lb =
+              std::log(ch.classes[best].weight / ch.classes[best].sigma) - 0.5 * zb * zb;
+          const double lc = std::log(ch.classes[c].weight / ch.classes[c].sigma) - 0.5 * zc * zc;
           best = lc > lb ? c : best;
         }
         if (!bg_owned[best]) kept.push_back(x);
@@ -384,9 +517,10 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
                    ? FitGaussian(label, &all_values[label], gaussian_floor)
                    : TabulateMixture(label, w, lo, hi);
     }
+    fitted.channel = channel;
     bool found = false;
     for (size_t m = 0; m < models_.size(); ++m) {
-      if (models_[m].label != label) continue;
+      if (models_[m].label != label || models_[m].channel != channel) continue;
       found = true;
       if (!given_[m]) models_[m] = fitted;
     }
@@ -395,14 +529,14 @@ void ImageForces::EstimateModels(const volume::LabelImage& regions) {
       given_.push_back(0);
     }
   }
-  SortModels();
 }
 
 void ImageForces::RestoreModels(const std::vector<IntensityModel>& models) {
   for (const IntensityModel& in : models) {
+    if (in.channel < 0 || in.channel >= num_channels()) continue;
     bool found = false;
     for (size_t m = 0; m < models_.size(); ++m) {
-      if (models_[m].label != in.label) continue;
+      if (models_[m].label != in.label || models_[m].channel != in.channel) continue;
       found = true;
       if (!given_[m]) models_[m] = in;
     }
@@ -415,11 +549,13 @@ void ImageForces::RestoreModels(const std::vector<IntensityModel>& models) {
 }
 
 void ImageForces::SortModels() {
-  // Keep models_ and given_ sorted by label together.
+  // Keep models_ and given_ sorted by label, then channel, together.
   std::vector<size_t> order(models_.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(),
-            [this](size_t a, size_t b) { return models_[a].label < models_[b].label; });
+  std::sort(order.begin(), order.end(), [this](size_t a, size_t b) {
+    return std::pair(models_[a].label, models_[a].channel) <
+           std::pair(models_[b].label, models_[b].channel);
+  });
   std::vector<IntensityModel> m2;
   std::vector<uint8_t> g2;
   for (size_t i : order) {
@@ -437,15 +573,17 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
   last_max_displacement_ = 0;
   if (n == 0) return absl::OkStatus();
   const bool edges = options_.edge_weight > 0;
-  std::vector<double> h(n), intensity(n), g(n, 1.0);
+  const int nc = num_channels();
+  std::vector<double> h(n), intensity(n * nc), g(n, 1.0);  // intensity: nc per vertex.
   std::vector<Vec3> grad_g(n);
   const double delta =
       0.5 * std::min({image_.frame.spacing[0], image_.frame.spacing[1], image_.frame.spacing[2]});
   for (size_t i = 0; i < n; ++i) {
     const Vec3& p = mesh.positions[i];
     h[i] = sizing_ ? sizing_->EdgeLength(p) : 1.0;
-    intensity[i] =
-        volume::SampleTrilinear(smoothed_.voxels.empty() ? image_ : smoothed_, ToPoint3(p));
+    for (int c = 0; c < nc; ++c) {
+      intensity[i * nc + c] = volume::SampleTrilinear(channels_[c].region_image(), ToPoint3(p));
+    }
     if (edges) {
       g[i] = volume::SampleTrilinear(g_, ToPoint3(p), 1.0f);
       auto at = [&](const Vec3& q) { return volume::SampleTrilinear(g_, ToPoint3(q), 1.0f); };
@@ -467,19 +605,30 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
     const double a = Norm(nrm);
     if (!(a > 0)) continue;
     const double balloon = Balloon(back) - Balloon(front);
-    const IntensityModel* mf = Model(front);
-    const IntensityModel* mb = Model(back);
+    const IntensityModel* mf[kMaxChannels];
+    const IntensityModel* mb[kMaxChannels];
+    bool any = false, table = false;
+    for (int c = 0; c < nc; ++c) {
+      mf[c] = Model(front, c);
+      mb[c] = Model(back, c);
+      any |= mf[c] || mb[c];
+      table |= (mf[c] && !mf[c]->energy.empty()) || (mb[c] && !mb[c]->energy.empty());
+    }
     // Two Gaussians' energies span tens of units across a boundary; a mixture's or a
     // density's log-likelihood ratio is bounded (by about ln(1/kMinClassWeight)).
-    const double s = (mf && !mf->energy.empty()) || (mb && !mb->energy.empty()) ? table_saturation_
-                                                                                : saturation_;
+    const double s = table ? table_saturation_ : saturation_;
     for (const uint32_t v : tri) {
       double f = 0;
-      if (options_.region_weight > 0 && (mf || mb)) {
+      if (options_.region_weight > 0 && any) {
         // > 0: the back label fits better, the facet moves to the front. A label without a
-        // model fits nothing.
-        const double diff =
-            (mf ? mf->Energy(intensity[v]) : kInf) - (mb ? mb->Energy(intensity[v]) : kInf);
+        // model fits nothing. The channels' energies add (independent channels).
+        double diff = 0;
+        for (int c = 0; c < nc; ++c) {
+          if (!mf[c] && !mb[c]) continue;
+          const double x = intensity[v * nc + c];
+          diff += (mf[c] ? mf[c]->Energy(x) : kInf) - (mb[c] ? mb[c]->Energy(x) : kInf);
+        }
+        if (std::isnan(diff)) diff = 0;  // Each side lacks a model on some channel.
         f += options_.region_weight * std::tanh(std::clamp(diff / s, -20.0, 20.0));
       }
       f += balloon * g[v];

@@ -542,11 +542,16 @@ absl::Status Segmentation::Attach(std::unique_ptr<DeformableModel> model, int le
                                   const ShouldStop& stop) {
   model_ = std::move(model);
   DDM_ASSIGN_OR_RETURN(forces_, ImageForces::Create(image_, options_.forces, stop));
-  forces_->SetExamples(ExampleSamples(image_, options_.examples));
-  // The seeds' voxels are a fallback for regions too small for the estimation grid: a few
-  // thousand per label, 2^20 voxel visits for all the seeds together.
-  forces_->SetSeedSamples(
-      ExampleSamples(image_, ExampleOptions{nullptr, options_.examples.seeds, {}}, 1 << 20, 4096));
+  for (int c = 0; c < forces_->num_channels(); ++c) {
+    // The channels share the grid: the same voxels, each channel's intensities.
+    const volume::Volume& channel = forces_->channel(c);
+    forces_->SetExamples(c, ExampleSamples(channel, options_.examples));
+    // The seeds' voxels are a fallback for regions too small for the estimation grid: a few
+    // thousand per label, 2^20 voxel visits for all the seeds together.
+    forces_->SetSeedSamples(
+        c, ExampleSamples(channel, ExampleOptions{nullptr, options_.examples.seeds, {}}, 1 << 20,
+                          4096));
+  }
   options_.examples.image.reset();  // Sampled: the image is not needed again.
   level_ = level;
   ApplyLevel();
@@ -594,6 +599,13 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromState(m, state.model));
   DDM_RETURN_IF_ERROR(s->Attach(std::move(model), state.level));
+  for (const IntensityModel& im : state.models) {
+    if (im.channel < 0 || im.channel >= s->forces_->num_channels()) {
+      return absl::DataLossError(absl::StrCat("segmentation state: a model of channel ", im.channel,
+                                              " but the session reads ", s->forces_->num_channels(),
+                                              " channels"));
+    }
+  }
   s->forces_->RestoreModels(state.models);
   s->in_window_ = state.in_window;
   s->moved_.clear();

@@ -75,6 +75,7 @@ absl::Status ForcesFromProto(const ddm::v1::ForceParameters& p, engine::ImageFor
     model.label = m.label();
     model.mean = m.mean();
     model.sigma = m.sigma();
+    model.channel = m.channel();
     o->intensity_models.push_back(std::move(model));
   }
   switch (p.intensity_model()) {
@@ -193,6 +194,17 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
   spec.labels_volume_id = request.initial_labels_volume_id();
   spec.examples_volume_id = request.examples_volume_id();
   if (spec.volume_id.empty()) return InvalidArgumentError("volume_id is required");
+  if (request.channel_volume_ids_size() > engine::kMaxChannels - 1) {
+    return InvalidArgumentError(StrCat("channel_volume_ids: ", request.channel_volume_ids_size(),
+                                       " further channels, at most ", engine::kMaxChannels - 1,
+                                       " (", engine::kMaxChannels, " channels in all)"));
+  }
+  for (int i = 0; i < request.channel_volume_ids_size(); ++i) {
+    if (request.channel_volume_ids(i).empty()) {
+      return InvalidArgumentError(StrCat("channel_volume_ids[", i, "] is empty"));
+    }
+    spec.channel_volume_ids.push_back(request.channel_volume_ids(i));
+  }
   for (int i = 0; i < request.seeds_size(); ++i) {
     const auto& s = request.seeds(i);
     if (!s.has_center() || !Finite(s.center())) {
@@ -218,6 +230,15 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
   const ddm::v1::SegmentationParameters& p = request.parameters();
   engine::SegmentationOptions& o = spec.options;
   if (auto s = ForcesFromProto(p.forces(), &o.forces); !s.ok()) return s;
+  for (int i = 0; i < p.forces().intensity_models_size(); ++i) {
+    const int32_t c = p.forces().intensity_models(i).channel();
+    if (c < 0 || c > request.channel_volume_ids_size()) {
+      return InvalidArgumentError(StrCat("parameters.forces.intensity_models[", i,
+                                         "].channel must be in 0..",
+                                         request.channel_volume_ids_size(), " (got ", c,
+                                         "; 0: volume_id, i: channel_volume_ids[i - 1])"));
+    }
+  }
   if (p.has_edge_length()) o.edge_length = p.edge_length();
   if (!std::isfinite(o.edge_length) || o.edge_length < 0) {
     return InvalidArgumentError("parameters.edge_length must be >= 0 mm");
@@ -433,6 +454,7 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
   for (const engine::IntensityModel& im : s.models) {
     ddm::v1::IntensityModel* p = out->add_models();
     p->set_label(im.label);
+    p->set_channel(im.channel);
     p->set_mean(im.mean);
     p->set_sigma(im.sigma);
     ddm::storage::v1::IntensityDensity* d = out->add_densities();
@@ -481,6 +503,7 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
     const auto& im = p.models(i);
     engine::IntensityModel model;
     model.label = im.label();
+    model.channel = im.channel();
     model.mean = im.mean();
     model.sigma = im.sigma();
     if (!std::isfinite(model.mean) || !(model.sigma > 0) || !std::isfinite(model.sigma)) {

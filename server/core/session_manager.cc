@@ -1,6 +1,7 @@
 // SessionManager: creation, the worker pool, checkpoints and recovery.
 #include "session_manager.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -77,6 +78,24 @@ absl::Status LoadExamples(VolumeStore& volumes, const std::string& owner, const 
   auto examples = ToExamples(**ev);
   if (!examples.ok()) return examples.status();
   options->examples.image = *std::move(examples);
+  return absl::OkStatus();
+}
+
+// Loads the session's further channels into the options its model is built with, each checked
+// to lie on the intensity volume's grid (INVALID_ARGUMENT naming channel_volume_ids[i]).
+absl::Status LoadChannels(VolumeStore& volumes, const std::string& owner, const SessionSpec& spec,
+                          const volume::Volume& image, engine::SegmentationOptions* options) {
+  options->forces.channels.clear();
+  for (size_t i = 0; i < spec.channel_volume_ids.size(); ++i) {
+    const std::string field = absl::StrCat("channel_volume_ids[", i, "]");
+    auto cv = volumes.Load(owner, spec.channel_volume_ids[i]);
+    if (!cv.ok()) {
+      return absl::Status(cv.status().code(), absl::StrCat(field, ": ", cv.status().message()));
+    }
+    DDM_RETURN_IF_ERROR(
+        (*cv)->frame.MatchesGrid(image.frame, absl::StrCat(field, " is not on volume_id's grid")));
+    options->forces.channels.push_back(*std::move(cv));
+  }
   return absl::OkStatus();
 }
 
@@ -167,9 +186,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
                                                                const engine::ShouldStop& stop) {
   // Pinned first: from here on the volumes cannot be deleted under the session.
   std::vector<std::shared_ptr<const VolumePin>> pins;
-  for (const auto& [field, vid] : {std::pair{"volume_id", spec.volume_id},
-                                   std::pair{"initial_labels_volume_id", spec.labels_volume_id},
-                                   std::pair{"examples_volume_id", spec.examples_volume_id}}) {
+  std::vector<std::pair<std::string, std::string>> used = {
+      {"volume_id", spec.volume_id},
+      {"initial_labels_volume_id", spec.labels_volume_id},
+      {"examples_volume_id", spec.examples_volume_id}};
+  for (size_t i = 0; i < spec.channel_volume_ids.size(); ++i) {
+    used.push_back({absl::StrCat("channel_volume_ids[", i, "]"), spec.channel_volume_ids[i]});
+  }
+  for (const auto& [field, vid] : used) {
     if (vid.empty()) continue;
     auto pin = volumes_.Pin(owner, vid);
     if (!pin.ok()) {
@@ -184,6 +208,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
   }
   engine::SegmentationOptions options = spec.options;
   DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, spec, &options));
+  DDM_RETURN_IF_ERROR(LoadChannels(volumes_, owner, spec, **image, &options));
   std::unique_ptr<engine::Segmentation> seg;
   if (!spec.labels_volume_id.empty()) {
     auto lv = volumes_.Load(owner, spec.labels_volume_id);
@@ -229,6 +254,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
                        volumes_.Pin(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,
                        volumes_.Load(stored.owner(), spec.volume_id));
+  DDM_RETURN_IF_ERROR(LoadChannels(volumes_, stored.owner(), spec, *image, &options));
   DDM_ASSIGN_OR_RETURN(engine::SegmentationState state,
                        SegmentationStateFromProto(cp.segmentation()));
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<engine::Segmentation> seg,
@@ -236,7 +262,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
   auto s = std::make_shared<Session>(stored.session_id(), stored.owner(), spec,
                                      stored.created_unix_ms(), options_.replica_id, image);
   s->pins_.push_back(std::move(pin));
-  for (const std::string& extra : {spec.labels_volume_id, spec.examples_volume_id}) {
+  std::vector<std::string> extras = {spec.labels_volume_id, spec.examples_volume_id};
+  extras.insert(extras.end(), spec.channel_volume_ids.begin(), spec.channel_volume_ids.end());
+  for (const std::string& extra : extras) {
     if (extra.empty()) continue;
     if (auto lp = volumes_.Pin(stored.owner(), extra); lp.ok()) s->pins_.push_back(*std::move(lp));
   }
@@ -501,8 +529,11 @@ absl::Status SessionManager::DeleteVolume(const std::string& owner, const std::s
   {
     absl::MutexLock lock(&mu_);
     for (const auto& [sid, s] : sessions_) {
-      if (s->owner() == owner && (s->spec().volume_id == id || s->spec().labels_volume_id == id ||
-                                  s->spec().examples_volume_id == id)) {
+      const SessionSpec& sp = s->spec();
+      if (s->owner() == owner &&
+          (sp.volume_id == id || sp.labels_volume_id == id || sp.examples_volume_id == id ||
+           std::find(sp.channel_volume_ids.begin(), sp.channel_volume_ids.end(), id) !=
+               sp.channel_volume_ids.end())) {
         return absl::FailedPreconditionError(
             absl::StrCat("volume ", Echo(id), " is used by session ", sid, "; delete it first"));
       }

@@ -252,6 +252,37 @@ TEST_F(CliTest, BackgroundSeedsAndExamplesTrainWithoutPainting) {
   ExpectOutputs(out, {*image, *truth}, 0.98);
 }
 
+TEST_F(CliTest, SecondVolumeIsASecondChannel) {
+  // A ball that each channel alone confuses with half of the background: --volume twice finds
+  // it; the first volume alone does not.
+  Server server(dir_);
+  volume::PhantomOptions o;
+  o.frame.size = {40, 40, 40};
+  o.frame.spacing = {1, 1, 1.2};
+  o.noise_sigma = 20;
+  const volume::TwoChannelPhantom p = volume::MakeTwoChannelPhantom(o);
+  const fs::path a = dir_ / "a.nii.gz", b = dir_ / "b.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(a.string(), p.a).ok());
+  ASSERT_TRUE(volume::WriteVolume(b.string(), p.b).ok());
+  const std::string seed = " --seed_units voxel --seed 19.5,19.5,19.5,4,1";
+  const Outcome both =
+      Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", a.string(),
+                             " --volume ", b.string(), seed, " --out ", (dir_ / "both").string())),
+            dir_);
+  ASSERT_EQ(both.code, 0) << both.err;
+  EXPECT_THAT(both.err, HasSubstr("FINISHED (CONVERGED)"));
+  ExpectOutputs(dir_ / "both", {p.a, p.truth}, 0.9);
+  const Outcome one = Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ",
+                                             a.string(), seed, " --out ", (dir_ / "one").string())),
+                            dir_);
+  ASSERT_EQ(one.code, 0) << one.err;
+  auto labels = volume::ReadLabelImage((dir_ / "one" / "labels.nii.gz").string());
+  ASSERT_TRUE(labels.ok());
+  auto dice = engine::DiceScores(*labels, p.truth);
+  ASSERT_TRUE(dice.ok());
+  EXPECT_TRUE(dice->empty() || (*dice)[0].dice < 0.8);
+}
+
 TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   Server server(dir_);
   volume::PhantomOptions o;
@@ -427,6 +458,22 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
                      " --seed 12,12,12,3 --examples " + (dir_ / "sphere_truth.nii.gz").string() +
                      " --examples_labels 1=4",
                  "examples: label 4");
+  // Channels: one on another grid, a missing one, too many (nothing uploaded yet), and a
+  // request the server refuses (no channel left behind).
+  volume::Volume moved = *volume::ReadVolume(input.string());
+  moved.frame.origin[2] += 0.5;
+  const fs::path moved_path = dir_ / "moved.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(moved_path.string(), moved).ok());
+  const std::string in = " --volume " + input.string();
+  expect_failure(
+      "segment" + srv + in + " --volume " + moved_path.string() + " --seed 12,12,12,3",
+      "--volume " + moved_path.string() + " is not on " + input.string() + "'s grid: its origin");
+  expect_failure("segment" + srv + in + " --volume /nonexistent_t2.nii.gz --seed 12,12,12,3",
+                 "/nonexistent_t2.nii.gz");
+  expect_failure("segment" + srv + in + in + in + in + in + " --seed 12,12,12,3",
+                 "at most 4 --volume channels");
+  expect_failure("segment" + srv + in + in + " --seed 12,12,12,3 --intensity 1:180:15:2",
+                 "intensity_models[0].channel");
   const Outcome volumes = Shell(Ddm("volumes list" + srv), dir_);
   EXPECT_EQ(volumes.code, 0);
   EXPECT_EQ(volumes.out, "");

@@ -32,6 +32,8 @@ ddm_engine_test(covering_seed_test)
 ddm_engine_test(interrupt_test)
 ddm_engine_test(examples_test)
 target_link_libraries(examples_test PRIVATE GTest::gmock)
+ddm_engine_test(channels_test)
+target_link_libraries(channels_test PRIVATE GTest::gmock)
 ddm_engine_test(intensity_model_test)
 # The engine's spatial indexes, tested directly (their headers live in engine/src).
 ddm_engine_test(box_tree_test)

@@ -81,6 +81,32 @@ StreamResult Drain(Reader& reader) {
   return r;
 }
 
+// A session's GetResult read to its end: its snapshot (unless skip_mesh), the label image's
+// header and voxel bytes.
+struct ResultParts {
+  grpc::Status status;
+  ddm::v1::Snapshot snapshot;
+  ddm::v1::LabelImageHeader header;
+  std::string labels;
+};
+inline ResultParts FetchResult(ddm::v1::SegmentationService::StubInterface& stub,
+                               const std::string& session_id, bool skip_mesh = false) {
+  grpc::ClientContext ctx;
+  ddm::v1::GetResultRequest req;
+  req.set_session_id(session_id);
+  req.set_skip_mesh(skip_mesh);
+  auto reader = stub.GetResult(&ctx, req);
+  ResultParts r;
+  ddm::v1::ResultChunk chunk;
+  while (reader->Read(&chunk)) {
+    if (chunk.has_snapshot()) r.snapshot = chunk.snapshot();
+    if (chunk.has_labels_header()) r.header = chunk.labels_header();
+    if (chunk.part_case() == ddm::v1::ResultChunk::kLabelsChunk) r.labels += chunk.labels_chunk();
+  }
+  r.status = reader->Finish();
+  return r;
+}
+
 // A self-signed certificate for 127.0.0.1/localhost, made with the openssl command.
 struct TestCertificate {
   std::string cert_file, key_file, cert_pem;

@@ -779,20 +779,11 @@ TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
   ASSERT_EQ(last.labels_size(), 1);
   EXPECT_EQ(last.labels(0).euler_characteristic(), 2);
   // GetResult: the same mesh, and the label image on the volume's grid.
-  grpc::ClientContext ctx;
-  ddm::v1::GetResultRequest req;
-  req.set_session_id(id);
-  auto reader = stub_->GetResult(&ctx, req);
-  ddm::v1::ResultChunk chunk;
-  ddm::v1::Snapshot result;
-  ddm::v1::LabelImageHeader header;
-  std::string labels;
-  while (reader->Read(&chunk)) {
-    if (chunk.has_snapshot()) result = chunk.snapshot();
-    if (chunk.has_labels_header()) header = chunk.labels_header();
-    if (chunk.part_case() == ddm::v1::ResultChunk::kLabelsChunk) labels += chunk.labels_chunk();
-  }
-  ASSERT_TRUE(reader->Finish().ok());
+  const ResultParts fetched = FetchResult(*stub_, id);
+  ASSERT_TRUE(fetched.status.ok());
+  const ddm::v1::Snapshot& result = fetched.snapshot;
+  const ddm::v1::LabelImageHeader& header = fetched.header;
+  const std::string& labels = fetched.labels;
   EXPECT_EQ(result.iteration(), last.iteration());
   EXPECT_TRUE(result.final());
   EXPECT_EQ(result.mesh().SerializeAsString(), last.mesh().SerializeAsString());
@@ -814,6 +805,100 @@ TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
   ASSERT_EQ(again.snapshots.size(), 1u);
   EXPECT_TRUE(again.snapshots[0].final());
   EXPECT_EQ(again.snapshots[0].iteration(), last.iteration());
+}
+
+TEST_F(ServiceTest, ChannelsAreCheckedAndASessionReadsThemAll) {
+  StartServer();
+  constexpr int kN = 32;
+  volume::PhantomOptions o;
+  o.frame.size = {kN, kN, kN};
+  o.noise_sigma = 20;
+  const volume::TwoChannelPhantom p = volume::MakeTwoChannelPhantom(o);
+  auto a = UploadRaw(*stub_, p.a);
+  auto b = UploadRaw(*stub_, p.b);
+  ASSERT_TRUE(a.status.ok() && b.status.ok());
+  volume::Volume smaller = p.b, moved = p.b, turned = p.b;
+  smaller.frame.size[2] -= 1;
+  smaller.voxels.resize(smaller.frame.num_voxels());
+  moved.frame.origin[1] = 0.5;
+  turned.frame.direction = {0, -1, 0, 1, 0, 0, 0, 0, 1};
+  auto up_smaller = UploadRaw(*stub_, smaller), up_moved = UploadRaw(*stub_, moved),
+       up_turned = UploadRaw(*stub_, turned);
+  ASSERT_TRUE(up_smaller.status.ok() && up_moved.status.ok() && up_turned.status.ok());
+  const double c = 0.5 * (kN - 1);
+  auto request = [&](const std::vector<std::string>& channels) {
+    auto req = SeedRequest(a.volume.volume_id(), c, c, c, 3);
+    for (const std::string& id : channels) req.add_channel_volume_ids(id);
+    return req;
+  };
+  auto create = [&](const ddm::v1::CreateSessionRequest& req, ddm::v1::Session* s) {
+    grpc::ClientContext ctx;
+    return stub_->CreateSession(&ctx, req, s);
+  };
+  ddm::v1::Session s;
+  const std::string bid = b.volume.volume_id();
+  grpc::Status st = create(request({bid, bid, bid, bid}), &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids: 4 further channels, at most 3"));
+  st = create(request({bid, ""}), &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids[1] is empty"));
+  st = create(request({bid, "r0-v-0123456789abcdef"}), &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids[1]"));
+  for (const auto& [id, what] : {std::pair{up_smaller.volume.volume_id(), "its size"},
+                                 std::pair{up_moved.volume.volume_id(), "its origin"},
+                                 std::pair{up_turned.volume.volume_id(), "its direction"}}) {
+    st = create(request({bid, id}), &s);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << what;
+    EXPECT_THAT(
+        st.error_message(),
+        HasSubstr(std::string("channel_volume_ids[1] is not on volume_id's grid: ") + what));
+  }
+  auto on_channel_two = request({bid});
+  auto* m = on_channel_two.mutable_parameters()->mutable_forces()->add_intensity_models();
+  m->set_label(1);
+  m->set_mean(200);
+  m->set_sigma(20);
+  m->set_channel(2);
+  st = create(on_channel_two, &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("parameters.forces.intensity_models[0].channel"));
+  // The same request on one channel and on both: only both find the ball.
+  auto dice_of = [&](const std::string& id) {
+    const StreamResult r = Evolve(id);
+    EXPECT_TRUE(r.status.ok()) << r.status.error_message();
+    const ResultParts fetched = FetchResult(*stub_, id, /*skip_mesh=*/true);
+    EXPECT_TRUE(fetched.status.ok()) << fetched.status.error_message();
+    volume::LabelImage image;
+    image.frame = p.truth.frame;
+    image.voxels.assign(fetched.labels.begin(), fetched.labels.end());
+    auto dice = engine::DiceScores(image, p.truth);
+    return dice.ok() && dice->size() == 1 ? (*dice)[0].dice : 0.0;
+  };
+  ASSERT_TRUE(create(request({}), &s).ok());
+  const double one = dice_of(s.session_id());
+  ddm::v1::Session both;
+  ASSERT_TRUE(create(request({bid}), &both).ok());
+  const double two = dice_of(both.session_id());
+  EXPECT_LT(one, 0.8) << one;
+  EXPECT_GT(two, 0.9) << two;
+  EXPECT_EQ(Get(both.session_id()).stop_reason(), ddm::v1::STOP_REASON_CONVERGED);
+  // A channel in use cannot be deleted; a restart resumes the session with its channels.
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::DeleteVolumeRequest del;
+    del.set_volume_id(bid);
+    ddm::v1::DeleteVolumeResponse out;
+    st = stub_->DeleteVolume(&ctx, del, &out);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  }
+  server_.reset();
+  StartServer();
+  const ddm::v1::Session resumed = Get(both.session_id());
+  EXPECT_EQ(resumed.state(), ddm::v1::SESSION_STATE_FINISHED);
+  EXPECT_EQ(resumed.request().channel_volume_ids_size(), 1);
+  EXPECT_NEAR(dice_of(both.session_id()), two, 1e-12);
 }
 
 TEST_F(ServiceTest, SubscriberThatNeverReadsDoesNotHoldTheEvolutionBack) {

@@ -1,13 +1,14 @@
 // The head phantom: tissues as nested shells around an ellipsoidal brain envelope, sampled 2×2×2
-// per voxel for partial volume, imaged with BrainWeb's T1 protocol.
+// per voxel for partial volume, imaged with BrainWeb's T1 and T2 protocols.
 //
 // Sources of the numbers (nothing here is chosen to make segmentation easy):
-// - Tissue T1, T2*, PD at 1.5 T and the T1 protocol (spoiled FLASH, TR 18 ms, TE 10 ms, flip
-//   30°): BrainWeb's simulator, R. K.-S. Kwan, A. C. Evans, G. B. Pike, "MRI simulation-based
-//   evaluation of image-processing and classification methods", IEEE TMI 18(11):1085–1097, 1999;
-//   anatomy classes after D. L. Collins et al., IEEE TMI 17(3):463–468, 1998. Signal: the
-//   spoiled gradient-echo equation S = PD·sin α·(1 − E1)/(1 − cos α·E1)·exp(−TE/T2*), E1 =
-//   exp(−TR/T1). This gives WM : GM : CSF : fat : muscle ≈ 1 : 0.74 : 0.30 : 1.69 : 0.67.
+// - Tissue T1, T2, T2*, PD at 1.5 T and the T1 protocol (spoiled FLASH, TR 18 ms, TE 10 ms, flip
+//   30°; the T2 protocol below): BrainWeb's simulator, R. K.-S. Kwan, A. C. Evans, G. B. Pike, "MRI
+//   simulation-based evaluation of image-processing and classification methods", IEEE TMI
+//   18(11):1085–1097, 1999; anatomy classes after D. L. Collins et al., IEEE TMI 17(3):463–468,
+//   1998. Signal: the spoiled gradient-echo equation S = PD·sin α·(1 − E1)/(1 − cos
+//   α·E1)·exp(−TE/T2*), E1 = exp(−TR/T1). This gives WM : GM : CSF : fat : muscle ≈ 1 : 0.74 : 0.30
+//   : 1.69 : 0.67.
 // - Noise 3 % of white matter, Rician; bias 20 % (0.90–1.10 over the brain): BrainWeb's defaults.
 // - Cortical thickness 2.5 mm (range 1–4.5: B. Fischl, A. M. Dale, PNAS 97:11050, 2000); sulci
 //   7–12 mm deep, gyral wavelength ≈ 25 mm; skull 6–7 mm with a marrow layer; scalp 5–7 mm;
@@ -27,26 +28,26 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 struct TissueParameters {
-  double t1_ms, t2star_ms, pd;
+  double t1_ms, t2star_ms, pd, t2_ms;
 };
 
 // Kwan et al. 1999 (BrainWeb), 1.5 T; bone and air give no signal.
 TissueParameters Parameters(int32_t tissue) {
   switch (tissue) {
     case kCsf:
-      return {2569, 58, 1.0};
+      return {2569, 58, 1.0, 329};
     case kGreyMatter:
-      return {833, 69, 0.86};
+      return {833, 69, 0.86, 83};
     case kWhiteMatter:
-      return {500, 61, 0.77};
+      return {500, 61, 0.77, 70};
     case kFat:
-      return {350, 58, 1.0};
+      return {350, 58, 1.0, 70};
     case kMuscle:
-      return {900, 30, 1.0};
+      return {900, 30, 1.0, 47};
     case kSkin:
-      return {2569, 58, 1.0};
+      return {2569, 58, 1.0, 329};
     default:
-      return {1, 1, 0.0};
+      return {1, 1, 0.0, 1};
   }
 }
 
@@ -56,6 +57,14 @@ double SpoiledGradientEcho(const TissueParameters& t) {
   const double e1 = std::exp(-kTr / t.t1_ms);
   return t.pd * std::sin(kFlip) * (1 - e1) / (1 - std::cos(kFlip) * e1) *
          std::exp(-kTe / t.t2star_ms);
+}
+
+// BrainWeb's T2-weighted protocol: spin echo, TR 3300 ms, TE 120 ms, 90°: S = PD·(1 − E1)·
+// exp(−TE/T2). This gives CSF : GM : WM : fat : muscle ≈ 1 : 0.40 : 0.28 : 0.36 : 0.15.
+double SpinEcho(const TissueParameters& t) {
+  constexpr double kTr = 3300, kTe = 120;
+  if (t.pd == 0) return 0;
+  return t.pd * (1 - std::exp(-kTr / t.t1_ms)) * std::exp(-kTe / t.t2_ms);
 }
 
 // Approximate signed distance to an axis-aligned ellipsoid (exact on its surface, first order
@@ -254,15 +263,25 @@ HeadPhantom MakeHeadPhantom(const HeadPhantomOptions& o) {
 
   const Head head(o.seed);
   const BiasField bias(o.bias_percent);
-  double signal[8];
-  for (int t = 0; t < 8; ++t) signal[t] = SpoiledGradientEcho(Parameters(t));
+  double signal[8], signal_t2[8];
+  for (int t = 0; t < 8; ++t) {
+    signal[t] = SpoiledGradientEcho(Parameters(t));
+    signal_t2[t] = SpinEcho(Parameters(t));
+  }
+  // White matter at 1000 on T1, CSF at 1000 on T2: the noise's reference tissues (BrainWeb's
+  // FAQ: white matter for the T1 scans, CSF for the T2 ones), so σ is the same 1000·percent.
   const double scale = 1000 / signal[kWhiteMatter];
+  const double scale_t2 = 1000 / signal_t2[kCsf];
   const double sigma = o.noise_percent / 100 * 1000;
 
   HeadPhantom ph;
   ph.image.frame = ph.tissues.frame = ph.brain.frame = f;
   const size_t n = f.num_voxels();
   ph.image.voxels.assign(n, 0.f);
+  ph.t2.frame = f;
+  ph.t2.voxels.assign(n, 0.f);
+  // The T2 scan's noise is its own (another acquisition); the T1's stays what it always was.
+  std::mt19937_64 rng_t2(o.seed ^ 0x5DEECE66Dull);
   ph.tissues.voxels.assign(n, kAir);
   ph.brain.voxels.assign(n, 0);
   std::mt19937_64 rng(o.seed);
@@ -271,7 +290,7 @@ HeadPhantom MakeHeadPhantom(const HeadPhantomOptions& o) {
     for (int j = 0; j < f.size[1]; ++j) {
       for (int i = 0; i < f.size[0]; ++i) {
         int count[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-        double s = 0;
+        double s = 0, s2 = 0;
         for (int sub = 0; sub < 8; ++sub) {
           const Point3 q =
               f.IndexToPhysical(i + ((sub & 1) ? 0.25 : -0.25), j + ((sub & 2) ? 0.25 : -0.25),
@@ -279,12 +298,17 @@ HeadPhantom MakeHeadPhantom(const HeadPhantomOptions& o) {
           const int32_t t = head.Tissue(q);
           ++count[t];
           s += signal[t];
+          s2 += signal_t2[t];
         }
         const Point3 p = f.IndexToPhysical(i, j, k);
         const double clean = s / 8 * scale * bias(p);
         const double re = clean + sigma * noise(rng), im = sigma * noise(rng);
         const size_t off = f.Offset(i, j, k);
         ph.image.voxels[off] = static_cast<float>(std::sqrt(re * re + im * im));
+        // The same receive field (a coil's sensitivity, not the sequence's).
+        const double clean2 = s2 / 8 * scale_t2 * bias(p);
+        const double re2 = clean2 + sigma * noise(rng_t2), im2 = sigma * noise(rng_t2);
+        ph.t2.voxels[off] = static_cast<float>(std::sqrt(re2 * re2 + im2 * im2));
         ph.tissues.voxels[off] = static_cast<int32_t>(std::max_element(count, count + 8) - count);
         ph.brain.voxels[off] = head.BrainDistance(p) < 0 ? 1 : 0;
       }

@@ -50,6 +50,37 @@ bool ImageFrame::SameGrid(const ImageFrame& o) const {
   return true;
 }
 
+absl::Status ImageFrame::MatchesGrid(const ImageFrame& r, const std::string& what) const {
+  const auto triple = [](const auto& v) {
+    return absl::StrCat("(", v[0], ", ", v[1], ", ", v[2], ")");
+  };
+  if (size != r.size) {
+    return absl::InvalidArgumentError(absl::StrCat(what, ": its size ", triple(size),
+                                                   " differs from ", triple(r.size), " voxels"));
+  }
+  const double tol = 1e-4 * std::min({r.spacing[0], r.spacing[1], r.spacing[2]});
+  for (int a = 0; a < 3; ++a) {
+    if (!(std::fabs(spacing[a] - r.spacing[a]) <= tol)) {
+      return absl::InvalidArgumentError(absl::StrCat(what, ": its spacing ", triple(spacing),
+                                                     " differs from ", triple(r.spacing), " mm"));
+    }
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (!(std::fabs(origin[a] - r.origin[a]) <= tol)) {
+      return absl::InvalidArgumentError(absl::StrCat(what, ": its origin ", triple(origin),
+                                                     " differs from ", triple(r.origin), " mm"));
+    }
+  }
+  for (int a = 0; a < 9; ++a) {
+    if (!(std::fabs(direction[a] - r.direction[a]) <= 1e-4)) {
+      return absl::InvalidArgumentError(absl::StrCat(what, ": its direction matrix differs (entry ",
+                                                     a, ": ", direction[a], " against ",
+                                                     r.direction[a], ")"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status ImageFrame::Validate(const char* what) const {
   for (int a = 0; a < 3; ++a) {
     if (size[a] <= 0) {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 #include <random>
+#include <utility>
 #include <vector>
 
 namespace ddm::volume {
@@ -99,6 +100,18 @@ Phantom MultiMaterialPhantom(const PhantomOptions& o) {
                {{[c1, r1](const Point3& p) { return Ball(p, c1, r1); }, 1, 80},
                 {[c3, r3](const Point3& p) { return Ball(p, c3, r3); }, 3, 220},
                 {[c2, r2](const Point3& p) { return Ball(p, c2, r2); }, 2, 150}});
+}
+
+TwoChannelPhantom MakeTwoChannelPhantom(const PhantomOptions& o) {
+  const Point3 c = Center(o.frame);
+  const double r = 0.25 * Smallest(o.frame);
+  const Shape ball = {[c, r](const Point3& p) { return Ball(p, c, r); }, 1, 200};
+  const Shape left = {[c](const Point3& p) { return p[0] - c[0]; }, 0, 200};
+  const Shape right = {[c](const Point3& p) { return c[0] - p[0]; }, 0, 200};
+  PhantomOptions ob = o;
+  ob.seed = o.seed + 1;
+  Phantom a = Paint(o, 0, {left, ball}), b = Paint(ob, 0, {right, ball});
+  return {std::move(a.image), std::move(b.image), std::move(a.truth)};
 }
 
 }  // namespace ddm::volume

@@ -50,11 +50,9 @@ TEST(HeadPhantomTest, TheBrainMaskIsTheEnvelopesVolume) {
   EXPECT_LT(gm, 0.6);
 }
 
-TEST(HeadPhantomTest, ContrastsAreBrainWebsAndTheNoiseIsRician) {
-  HeadPhantomOptions o = Coarse();
-  o.bias_percent = 0;
-  const HeadPhantom ph = MakeHeadPhantom(o);
-  // Medians per tissue over voxels whose 6 neighbours have the same tissue (no partial volume).
+// Intensities of `image` per tissue over voxels whose 6 neighbours have the same tissue (no
+// partial volume).
+std::map<int32_t, std::vector<float>> InteriorValues(const HeadPhantom& ph, const Volume& image) {
   std::map<int32_t, std::vector<float>> values;
   const auto& f = ph.tissues.frame;
   for (int k = 1; k + 1 < f.size[2]; ++k) {
@@ -66,10 +64,49 @@ TEST(HeadPhantomTest, ContrastsAreBrainWebsAndTheNoiseIsRician) {
             ph.tissues.At(i, j, k - 1) != t || ph.tissues.At(i, j, k + 1) != t) {
           continue;
         }
-        values[t].push_back(ph.image.At(i, j, k));
+        values[t].push_back(image.At(i, j, k));
       }
     }
   }
+  return values;
+}
+
+TEST(HeadPhantomTest, TheT2ScanIsBrainWebsSpinEchoOnTheSameGrid) {
+  HeadPhantomOptions o = Coarse();
+  o.bias_percent = 0;
+  const HeadPhantom ph = MakeHeadPhantom(o);
+  EXPECT_TRUE(ph.t2.frame.SameGrid(ph.image.frame));
+  ASSERT_EQ(ph.t2.voxels.size(), ph.image.voxels.size());
+  std::map<int32_t, std::vector<float>> values = InteriorValues(ph, ph.t2);
+  for (const int32_t t : {kAir, kCsf, kGreyMatter, kWhiteMatter, kFat, kMuscle}) {
+    ASSERT_GT(values[t].size(), 100u) << t;
+  }
+  std::vector<float> skull;  // Every skull voxel (the coarse grid has no interior ones).
+  for (size_t i = 0; i < ph.t2.voxels.size(); ++i) {
+    if (ph.tissues.voxels[i] == kSkull) skull.push_back(ph.t2.voxels[i]);
+  }
+  ASSERT_GT(skull.size(), 100u);
+  // Spin echo (TR 3300 ms, TE 120 ms) of Kwan et al.'s T1, T2, PD, CSF at 1000: CSF bright,
+  // the skull (no signal) as dark as air — on T1 both are dark.
+  EXPECT_NEAR(Median(values[kCsf]), 1000, 10);
+  EXPECT_NEAR(Median(values[kGreyMatter]) / 1000, 0.396, 0.015);
+  EXPECT_NEAR(Median(values[kWhiteMatter]) / 1000, 0.276, 0.015);
+  EXPECT_NEAR(Median(values[kFat]) / 1000, 0.359, 0.015);
+  EXPECT_NEAR(Median(values[kMuscle]) / 1000, 0.151, 0.015);
+  EXPECT_LT(Median(skull), 0.2 * Median(values[kCsf]));
+  // Its own noise: the two scans' air voxels are not the same draws.
+  size_t same = 0;
+  for (size_t i = 0; i < ph.image.voxels.size(); ++i) {
+    same += ph.tissues.voxels[i] == kAir && ph.image.voxels[i] == ph.t2.voxels[i];
+  }
+  EXPECT_LT(same, 10u);
+}
+
+TEST(HeadPhantomTest, ContrastsAreBrainWebsAndTheNoiseIsRician) {
+  HeadPhantomOptions o = Coarse();
+  o.bias_percent = 0;
+  const HeadPhantom ph = MakeHeadPhantom(o);
+  std::map<int32_t, std::vector<float>> values = InteriorValues(ph, ph.image);
   for (const int32_t t : {kAir, kCsf, kGreyMatter, kWhiteMatter, kFat, kMuscle}) {
     ASSERT_GT(values[t].size(), 100u) << t;
   }

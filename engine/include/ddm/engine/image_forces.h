@@ -60,7 +60,19 @@ struct ImageForceOptions {
   // that a material (label > 0) is mostly made of keeps only its floor weight in the
   // background's model (tests/bench/README.md, "Intensity models").
   IntensityModelKind intensity_model = IntensityModelKind::kAuto;
+  // Further co-registered channels of the image (a T2-weighted scan beside a T1, CT at two
+  // windows): at most kMaxChannels − 1, each on the image's grid. Each channel has its own
+  // models per label (given ones name their channel; the others are fitted as the image's are)
+  // and region competition sums the channels' energies: the channels independent given the
+  // label, as in Chan, Sandberg and Vese's active contours for vector-valued images (J. Visual
+  // Communication and Image Representation 11:130–141, 2000). The edge term reads the combined
+  // contrast Σ_c (|∇G_σ∗I_c| / K_c)² (K_c: each channel's own 90th percentile; edge_contrast,
+  // when given, is the image's).
+  std::vector<std::shared_ptr<const volume::Volume>> channels;
 };
+
+// Channels a segmentation reads at most: the image and three more.
+inline constexpr int kMaxChannels = 4;
 
 class ImageForces final : public VelocityModel {
  public:
@@ -85,33 +97,63 @@ class ImageForces final : public VelocityModel {
   // from the examples; Gaussians: the examples join the region's sample; Parzen densities, of
   // the smoothed image, do not use them), and the classes the background's examples hold are
   // never left to a material. Used by the next EstimateModels().
-  void SetExamples(std::map<int32_t, std::vector<float>> examples) {
-    examples_ = std::move(examples);
+  // Per channel: `examples` are channel `channel`'s intensities (0: the image's).
+  void SetExamples(int channel, std::map<int32_t, std::vector<float>> examples) {
+    channels_[channel].examples = std::move(examples);
   }
   // Raw intensities inside each material's seed balls: a region that the estimation grid
   // hardly samples (fewer than kMinRegionSamples voxels: a small seed in a thin structure)
   // learns from them too, so that it has a model of its own tissue from the first iteration.
-  void SetSeedSamples(std::map<int32_t, std::vector<float>> samples) {
-    seed_samples_ = std::move(samples);
+  // Per channel, as SetExamples.
+  void SetSeedSamples(int channel, std::map<int32_t, std::vector<float>> samples) {
+    channels_[channel].seed_samples = std::move(samples);
   }
-  // Replaces the models in use (a checkpoint's); labels with a given model keep theirs.
+  // Channels read: 1 + options.channels.size().
+  int num_channels() const { return static_cast<int>(channels_.size()); }
+  // Channel c's volume (0: the image).
+  const volume::Volume& channel(int c) const { return *channels_[c].image; }
+  // Replaces the models in use (a checkpoint's); labels with a given model keep theirs. Models
+  // of channels this segmentation does not read are ignored.
   void RestoreModels(const std::vector<IntensityModel>& models);
-  // The models in use, sorted by label.
+  // The models in use, sorted by label, then channel.
   const std::vector<IntensityModel>& models() const { return models_; }
   // Largest displacement of the last Displacements() call, mm.
   double last_max_displacement() const { return last_max_displacement_; }
 
  private:
   ImageForces(const volume::Volume& image, const ImageForceOptions& options);
-  // The model of `label` in use, or null.
-  const IntensityModel* Model(int32_t label) const;
+  // What the forces keep per channel.
+  struct Channel {
+    const volume::Volume* image = nullptr;  // Not owned (the image, or options_.channels[c − 1]).
+    volume::Volume smoothed;                // G_σ ∗ I for the region term (empty: use image).
+    double noise = 0;  // NoiseSigma() of the image the region term reads (densities' floor).
+    std::vector<GaussianComponent> classes;              // kMixture: fitted to the channel, once.
+    std::map<int32_t, std::vector<float>> examples;      // Per label (SetExamples).
+    std::map<int32_t, std::vector<float>> seed_samples;  // Per label (SetSeedSamples).
+    // The image the region term reads.
+    const volume::Volume& region_image() const {
+      return smoothed.voxels.empty() ? *image : smoothed;
+    }
+  };
+  // The model of `label` on `channel` in use, or null.
+  const IntensityModel* Model(int32_t label, int channel) const;
   double Balloon(int32_t label) const;
+  // EstimateModels for one channel, leaving out the voxels of `regions` marked `foreign` (none
+  // when empty).
+  void EstimateChannel(int c, const volume::LabelImage& regions,
+                       const std::vector<uint8_t>& foreign);
+  // Several channels: per voxel of `regions`, 1 when its joint class (its tissue class on every
+  // channel) is the most frequent one of a material other than its label's. Those voxels are
+  // left out of their label's models — the multi-channel form of a material owning its class
+  // (one channel's class can be a material's and also half the background's: bright on T1 and
+  // dark on T2 is not bright on both).
+  std::vector<uint8_t> ForeignVoxels(const volume::LabelImage& regions) const;
   void SortModels();
 
   const volume::Volume& image_;
   ImageForceOptions options_;
-  volume::Volume smoothed_;  // G_σ ∗ I for the region term (empty: use image_).
-  volume::Volume g_;         // Edge-stopping function on the image grid (when edge terms are on).
+  std::vector<Channel> channels_;  // [0]: the image.
+  volume::Volume g_;  // Edge-stopping function on the image grid (when edge terms are on).
   // Tissue classes of kMixture: at most this many; a region holds each with at least this weight.
   static constexpr int kMaxClasses = 6;
   static constexpr double kMinClassWeight = 0.01;
@@ -119,10 +161,6 @@ class ImageForces final : public VelocityModel {
   static constexpr double kSecondClassWeight = 2 * kMinClassWeight;
   double saturation_ = 8.0;        // region_saturation resolved, between two Gaussians.
   double table_saturation_ = 8.0;  // ... and when a mixture or a density is on either side.
-  double noise_ = 0;  // NoiseSigma() of the image the region term reads (densities' floor).
-  std::vector<GaussianComponent> classes_;          // kMixture: fitted to the whole image, once.
-  std::map<int32_t, std::vector<float>> examples_;  // Per label (SetExamples).
-  std::map<int32_t, std::vector<float>> seed_samples_;  // Per label (SetSeedSamples).
   // Fewer samples than this in a region: its band's samples, and its seeds', join them.
   static constexpr size_t kMinRegionSamples = 64;
   std::vector<IntensityModel> models_;

@@ -31,6 +31,9 @@ struct IntensityModel {
   double lo = 0.0;
   double hi = 0.0;
   std::vector<float> energy;
+  // The channel it describes: 0 the image, c >= 1 the c-th further channel
+  // (ImageForceOptions::channels[c − 1]). Last, so that {label, mean, sigma} still reads so.
+  int32_t channel = 0;
 
   // −log p(intensity) − ½ log 2π (the constant left out of the Gaussian's, so both kinds
   // compare and the Gaussian's energy is bit for bit what it always was).

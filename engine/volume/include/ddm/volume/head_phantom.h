@@ -1,5 +1,5 @@
-// A layered T1-weighted head phantom for the real-scan path: scalp, fat, skull with marrow, CSF,
-// a folded cortex, white matter, deep grey nuclei and ventricles, imaged with the spoiled
+// A layered T1- and T2-weighted head phantom for the real-scan path: scalp, fat, skull with marrow,
+// CSF, a folded cortex, white matter, deep grey nuclei and ventricles, imaged with the spoiled
 // gradient-echo signal equation, partial volume, a smooth bias field and Rician noise.
 #ifndef DDM_VOLUME_HEAD_PHANTOM_H_
 #define DDM_VOLUME_HEAD_PHANTOM_H_
@@ -42,6 +42,8 @@ struct HeadPhantomOptions {
 
 struct HeadPhantom {
   Volume image;         // T1-weighted magnitude, white matter ≈ 1000.
+  Volume t2;            // T2-weighted (spin echo) on the same grid, CSF ≈ 1000: CSF is bright
+                        // and the skull dark, where T1 shows both dark.
   LabelImage tissues;   // HeadTissue per voxel (the tissue covering most of it).
   LabelImage brain;     // 1 inside the brain's outer surface (ventricles, sulci included).
   Point3 brain_center;  // A point deep in the white matter near the ventricles, mm.

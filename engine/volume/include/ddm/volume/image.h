@@ -6,6 +6,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -35,6 +36,11 @@ struct ImageFrame {
   std::array<Point3, 2> PhysicalBounds() const;
   // Whether two frames describe the same grid (sizes equal, the rest within 1e-6 mm).
   bool SameGrid(const ImageFrame& other) const;
+  // OK when this frame is `reference`'s grid: sizes equal, spacings and origins within 1e-4 of
+  // the smallest spacing, direction cosines within 1e-4 (files of one co-registered series
+  // written by different tools round their headers differently, e.g. NIfTI's float32
+  // offsets). Else InvalidArgument "`what`: ..." naming what differs, with both values.
+  absl::Status MatchesGrid(const ImageFrame& reference, const std::string& what) const;
   // OK, or InvalidArgument naming the field (`what`.size, .spacing, .origin, .direction).
   absl::Status Validate(const char* what) const;
 };

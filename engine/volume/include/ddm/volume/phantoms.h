@@ -1,5 +1,6 @@
 // Synthetic volumes with known answers (intensity image + ground-truth labels) for tests,
-// benchmarks and demos: a sphere, two linked tori (paper Fig. 5), a multi-material phantom.
+// benchmarks and demos: a sphere, two linked tori (paper Fig. 5), a multi-material phantom, a
+// scene that needs two channels.
 #ifndef DDM_VOLUME_PHANTOMS_H_
 #define DDM_VOLUME_PHANTOMS_H_
 
@@ -33,6 +34,17 @@ Phantom LinkedToriPhantom(const PhantomOptions& options);
 // whose cap pokes out of 1's boundary; 3 (220) a ball overlapping 1's boundary from outside.
 // Materials 0, 1, 2 and 0, 1, 3 meet along curves (triple junctions).
 Phantom MultiMaterialPhantom(const PhantomOptions& options);
+
+// Two co-registered channels of one scene: a ball of label 1 (radius 0.25 of the box's smallest
+// side, centred) that is 200 on both channels, in a background that is (200, 0) left of the
+// box's mid-plane x = c and (0, 200) right of it. Each channel alone shows the ball as the same
+// tissue as half of the background; only the pair tells it apart. `b`'s noise seed is
+// options.seed + 1.
+struct TwoChannelPhantom {
+  Volume a, b;       // Channels 0 and 1.
+  LabelImage truth;  // The ball.
+};
+TwoChannelPhantom MakeTwoChannelPhantom(const PhantomOptions& options);
 
 }  // namespace ddm::volume
 
