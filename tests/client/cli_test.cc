@@ -98,7 +98,8 @@ class CliTest : public ::testing::Test {
   void SetUp() override {
     dir_ =
         fs::path(::testing::TempDir()) /
-        ("ddm_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+        ("ddm_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
+         "_" + std::to_string(getpid()));  // Runs of two builds at once must not collide.
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }

@@ -2,6 +2,8 @@
 #ifndef DDM_TESTS_SERVER_SERVER_TEST_UTIL_H_
 #define DDM_TESTS_SERVER_SERVER_TEST_UTIL_H_
 
+#include <unistd.h>
+
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -15,10 +17,12 @@
 
 namespace ddm::server::testing {
 
-// A fresh, empty directory for the running test: <tmp>/<prefix><test name>.
+// A fresh, empty directory for the running test: <tmp>/<prefix><test name>_<pid> (the pid: two
+// runs of the suite at once, say release and ASan builds, must not delete each other's data).
 inline std::filesystem::path FreshTestDir(const std::string& prefix) {
   const auto dir = std::filesystem::path(::testing::TempDir()) /
-                   (prefix + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+                   (prefix + ::testing::UnitTest::GetInstance()->current_test_info()->name() + "_" +
+                    std::to_string(getpid()));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;

@@ -4,6 +4,8 @@
 // field, and ReadVolume returns those errors instead of letting ITK abort or zero-fill.
 #include "ddm/volume/format_check.h"
 
+#include <unistd.h>
+
 #include <zlib.h>
 
 #include <cmath>
@@ -25,10 +27,19 @@ namespace {
 
 using ::testing::HasSubstr;
 
+// This process's scratch directory (two builds' suites may run at once), removed at exit.
 std::string TempPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / "ddm_format_check_test";
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
+  struct Dir {
+    std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                 ("ddm_format_check_test_" + std::to_string(getpid()));
+    Dir() { std::filesystem::create_directories(path); }
+    ~Dir() {
+      std::error_code ignored;
+      std::filesystem::remove_all(path, ignored);
+    }
+  };
+  static const Dir dir;
+  return (dir.path / name).string();
 }
 
 std::string Slurp(const std::string& path) {

@@ -2,6 +2,8 @@
 // keep voxels and the physical frame; bad files get errors naming the file and the reason.
 #include "ddm/volume/volume_io.h"
 
+#include <unistd.h>
+
 #include <itkGDCMImageIO.h>
 #include <itkImage.h>
 #include <itkImageFileWriter.h>
@@ -24,10 +26,19 @@ using ::testing::HasSubstr;
 // The tests write some files with ITK directly.
 const bool kRegistered = (RegisterItkImageIo(), true);
 
+// This process's scratch directory (two builds' suites may run at once), removed at exit.
 std::string TempPath(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / "ddm_volume_io_test";
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
+  struct Dir {
+    std::filesystem::path path =
+        std::filesystem::temp_directory_path() / ("ddm_volume_io_test_" + std::to_string(getpid()));
+    Dir() { std::filesystem::create_directories(path); }
+    ~Dir() {
+      std::error_code ignored;
+      std::filesystem::remove_all(path, ignored);
+    }
+  };
+  static const Dir dir;
+  return (dir.path / name).string();
 }
 
 Volume Oblique() {
