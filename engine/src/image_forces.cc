@@ -230,23 +230,29 @@ std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& region
       }
     }
   }
-  // A material's joint class: the most frequent among its voxels.
+  // A label's joint class: the most frequent among its voxels, for labels with enough of them
+  // to tell (a seed the grid hardly samples is a few partial-volume voxels).
   std::map<int32_t, uint16_t> dominant;
   for (const auto& [label, per_code] : counts) {
-    if (label <= 0) continue;
-    size_t most = 0;
+    size_t most = 0, all = 0;
     for (const auto& [joint, n] : per_code) {
+      all += n;
       if (n > most) {
         most = n;
         dominant[label] = joint;
       }
     }
+    if (all < kMinRegionSamples) dominant.erase(label);
   }
+  // A material's joint class is not the other labels' — but a label made of it too (two
+  // materials of one tissue, or the background's own class) keeps it.
   std::vector<uint8_t> foreign(f.num_voxels(), 0);
   for (size_t o = 0; o < foreign.size(); ++o) {
     if (!valid[o]) continue;
+    const int32_t own = regions.voxels[o];
+    if (const auto d = dominant.find(own); d != dominant.end() && d->second == code[o]) continue;
     for (const auto& [label, joint] : dominant) {
-      if (label != regions.voxels[o] && joint == code[o]) foreign[o] = 1;
+      if (label > 0 && label != own && joint == code[o]) foreign[o] = 1;
     }
   }
   return foreign;

@@ -1,7 +1,9 @@
 // Several channels (ImageForceOptions::channels): an object that each channel alone confuses
 // with half of the background is found from both together; bad channels name the field; a
 // checkpoint keeps every channel's models.
+#include <cmath>
 #include <memory>
+#include <random>
 #include <string>
 
 #include "ddm/engine/metrics.h"
@@ -63,6 +65,57 @@ TEST(ChannelsTest, TwoChannelsSeparateWhatNeitherDoesAlone) {
   EXPECT_LT(b_alone, 0.8);
   EXPECT_GT(together, 0.95);
   EXPECT_EQ(reason, StopReason::kConverged);
+}
+
+TEST(ChannelsTest, TwoMaterialsOfOneTissueBothKeepTheirVoxels) {
+  // Two balls of the same tissue, (200, 200), labels 1 and 2, in the two-channel background: a
+  // joint class that two materials are made of stays in both materials' models.
+  volume::ImageFrame f;
+  f.size = {56, 32, 32};
+  volume::Volume a, b;
+  volume::LabelImage truth;
+  a.frame = b.frame = truth.frame = f;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0, 20);
+  for (int k = 0; k < 32; ++k) {
+    for (int j = 0; j < 32; ++j) {
+      for (int i = 0; i < 56; ++i) {
+        const double d1 = std::hypot(i - 13.5, j - 15.5, k - 15.5);
+        const double d2 = std::hypot(i - 41.5, j - 15.5, k - 15.5);
+        const int32_t label = d1 < 8 ? 1 : d2 < 8 ? 2 : 0;
+        const bool left = i < 28;
+        truth.voxels.push_back(label);
+        a.voxels.push_back(static_cast<float>((label > 0 || left ? 200 : 0) + noise(rng)));
+        b.voxels.push_back(static_cast<float>((label > 0 || !left ? 200 : 0) + noise(rng)));
+      }
+    }
+  }
+  SegmentationOptions o = Options();
+  o.forces.channels = {std::make_shared<volume::Volume>(b)};
+  // From initial regions (no seed voxels to fall back on): balls of radius 4 inside each.
+  volume::LabelImage initial = truth;
+  for (int k = 0; k < 32; ++k) {
+    for (int j = 0; j < 32; ++j) {
+      for (int i = 0; i < 56; ++i) {
+        int32_t& l = initial.At(i, j, k);
+        const double x = i < 28 ? 13.5 : 41.5;
+        l = std::hypot(i - x, j - 15.5, k - 15.5) < 4 ? l : 0;
+      }
+    }
+  }
+  auto seg = Segmentation::FromLabels(a, initial, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  auto run = (*seg)->Run();
+  ASSERT_TRUE(run.ok());
+  auto dice = DiceScores((*seg)->Labels(), truth);
+  ASSERT_TRUE(dice.ok());
+  ASSERT_EQ(dice->size(), 2u);
+  // Each found (alone about 0.95; independent channels' energies leave the background's
+  // marginals a margin of only about 2 ln 2 against the balls' tissue, so they settle a little
+  // small).
+  EXPECT_GT((*dice)[0].dice, 0.85);
+  EXPECT_GT((*dice)[1].dice, 0.85);
+  EXPECT_EQ(*run, StopReason::kConverged);
 }
 
 TEST(ChannelsTest, EveryLabelHasAModelPerChannelAndCheckpointsKeepThem) {

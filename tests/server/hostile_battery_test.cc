@@ -1205,7 +1205,13 @@ TEST_P(HostileBatteryTest, Request) {
     ASSERT_TRUE(health->Check(&ctx, {}, &resp).ok());
     EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
   }
-  // Nothing left behind: no temp files, no new volume or session (for refused requests).
+  // Nothing left behind: no temp files, no new volume or session (for refused requests). A call
+  // the client cancelled (FirstToEnd) may still be unwinding on the server, removing its temp
+  // file: a few seconds' grace (CI saw one upload's temp file 24 ms after the cancel).
+  const absl::Time grace = absl::Now() + absl::Seconds(10);
+  while (!FilesUnder(data / "tmp").empty() && absl::Now() < grace) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
   EXPECT_TRUE(FilesUnder(data / "tmp").empty());
   if (c.code != Code::OK) {
     const std::set<std::string> after = listing();
