@@ -171,22 +171,46 @@ double ImageForces::Balloon(int32_t label) const {
   return 0.0;
 }
 
-void ImageForces::EstimateModels(const volume::LabelImage& regions) {
+void ImageForces::EstimateModels(const volume::LabelImage& regions,
+                                 const std::set<int32_t>& present) {
   const bool mixture = options_.intensity_model == IntensityModelKind::kMixture ||
                        options_.intensity_model == IntensityModelKind::kAuto;
   std::vector<uint8_t> foreign;
   if (num_channels() > 1 && mixture && regions.voxels.size() == regions.frame.num_voxels()) {
     // The channels' tissue classes first (each channel's EstimateChannel fits them once).
     for (int c = 0; c < num_channels(); ++c) {
-      if (channels_[c].classes.empty()) EstimateChannel(c, regions, {});
+      if (channels_[c].classes.empty()) EstimateChannel(c, regions, {}, present);
     }
-    foreign = ForeignVoxels(regions);
+    foreign = ForeignVoxels(regions, present);
   }
-  for (int c = 0; c < num_channels(); ++c) EstimateChannel(c, regions, foreign);
+  for (int c = 0; c < num_channels(); ++c) EstimateChannel(c, regions, foreign, present);
   SortModels();
 }
 
-std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& regions) const {
+template <typename Intensity>
+uint16_t ImageForces::JointClass(const Intensity& intensity) const {
+  // Per channel, the class of the largest weighted likelihood (classes < 8 per channel).
+  uint16_t joint = 0;
+  for (int c = num_channels() - 1; c >= 0; --c) {
+    const auto& classes = channels_[c].classes;
+    const double x = intensity(c);
+    size_t best = 0;
+    double best_ll = -kInf;
+    for (size_t q = 0; q < classes.size(); ++q) {
+      const double z = (x - classes[q].mean) / classes[q].sigma;
+      const double ll = std::log(classes[q].weight / classes[q].sigma) - 0.5 * z * z;
+      if (ll > best_ll) {
+        best_ll = ll;
+        best = q;
+      }
+    }
+    joint = static_cast<uint16_t>(joint * 8 + std::min<size_t>(best, 7));
+  }
+  return joint;
+}
+
+std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& regions,
+                                                const std::set<int32_t>& present) const {
   // Each voxel's joint class: per channel, the class of the largest weighted likelihood at its
   // intensity, as one code (classes < 8 per channel).
   const volume::ImageFrame& f = regions.frame;
@@ -208,26 +232,31 @@ std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& region
           }
           at = image_.frame.Offset(static_cast<int>(a), static_cast<int>(b), static_cast<int>(d));
         }
-        uint16_t joint = 0;
-        for (int c = num_channels() - 1; c >= 0; --c) {
-          const auto& classes = channels_[c].classes;
-          const double x = channels_[c].image->voxels[at];
-          size_t best = 0;
-          double best_ll = -kInf;
-          for (size_t q = 0; q < classes.size(); ++q) {
-            const double z = (x - classes[q].mean) / classes[q].sigma;
-            const double ll = std::log(classes[q].weight / classes[q].sigma) - 0.5 * z * z;
-            if (ll > best_ll) {
-              best_ll = ll;
-              best = q;
-            }
-          }
-          joint = static_cast<uint16_t>(joint * 8 + std::min<size_t>(best, 7));
-        }
+        const uint16_t joint = JointClass([&](int c) { return channels_[c].image->voxels[at]; });
         code[o] = joint;
         valid[o] = 1;
         ++counts[regions.voxels[o]][joint];
       }
+    }
+  }
+  // A material present but hardly sampled (a thin seed): its seeds' voxels (the same voxels on
+  // every channel, in the same order) stand for its region.
+  for (const auto& [label, x] : channels_[0].seed_samples) {
+    if (label <= 0 || present.count(label) == 0) continue;
+    size_t have = 0;
+    if (const auto it = counts.find(label); it != counts.end()) {
+      for (const auto& [joint, n] : it->second) have += n;
+    }
+    if (have >= kMinRegionSamples) continue;
+    bool aligned = true;
+    for (int c = 1; c < num_channels(); ++c) {
+      const auto it = channels_[c].seed_samples.find(label);
+      aligned &= it != channels_[c].seed_samples.end() && it->second.size() == x.size();
+    }
+    if (!aligned) continue;
+    for (size_t i = 0; i < x.size(); ++i) {
+      ++counts[label][JointClass(
+          [&](int c) { return static_cast<double>(channels_[c].seed_samples.at(label)[i]); })];
     }
   }
   // A label's joint class: the most frequent among its voxels, for labels with enough of them
@@ -259,7 +288,8 @@ std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& region
 }
 
 void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions,
-                                  const std::vector<uint8_t>& foreign) {
+                                  const std::vector<uint8_t>& foreign,
+                                  const std::set<int32_t>& present) {
   Channel& ch = channels_[channel];
   const volume::Volume& image = *ch.image;
   // Robust statistics (median, 1.4826·MAD): partial-volume voxels at the regions' edges and a
@@ -460,7 +490,11 @@ void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions
       if (nc == 0) continue;
       size_t best = 0;
       for (size_t c = 1; c < w.size(); ++c) best = w[c].weight > w[best].weight ? c : best;
-      if (sampled.count(label) != 0 || label == 0) dominant[label] = best;
+      // A thin material present on the mesh but missed by the grid: its seeds' class.
+      const auto seeds = ch.seed_samples.find(label);
+      const bool thin =
+          present.count(label) != 0 && seeds != ch.seed_samples.end() && !seeds->second.empty();
+      if (sampled.count(label) != 0 || label == 0 || thin) dominant[label] = best;
     }
     std::vector<uint8_t> bg_owned(nc, 0);  // Classes floored in the background.
     for (auto& [label, w] : weights) {

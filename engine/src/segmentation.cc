@@ -61,6 +61,17 @@ class RecordingVelocity final : public VelocityModel {
   mutable std::vector<uint8_t> junction_;
 };
 
+// The materials with a region now: the labels on the interface mesh.
+std::set<int32_t> PresentMaterials(const InterfaceMesh& mesh) {
+  std::set<int32_t> present;
+  for (const auto& l : mesh.triangle_labels) {
+    for (const int32_t x : l) {
+      if (x > 0) present.insert(x);
+    }
+  }
+  return present;
+}
+
 absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume& image) {
   DDM_RETURN_IF_ERROR(image.frame.Validate("volume"));
   if (image.voxels.size() != image.frame.num_voxels()) {
@@ -532,7 +543,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
 absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop) {
   DDM_RETURN_IF_ERROR(Attach(std::move(model), 0, stop));
   if (StopNow(stop)) return ConstructionStopped();
-  forces_->EstimateModels(model_->Rasterize(estimation_grid_));
+  forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   if (StopNow(stop)) return ConstructionStopped();
   window_start_ = model_->TakeSnapshot().labels;
   return absl::OkStatus();
@@ -687,7 +698,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   const auto t0 = std::chrono::steady_clock::now();
   const int64_t it = model_->iteration();
   if (options_.reestimate_every > 0 && it > 0 && it % options_.reestimate_every == 0) {
-    forces_->EstimateModels(model_->Rasterize(estimation_grid_));
+    forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   }
   if (adaptive_) adaptive_->Update(model_->mesh());
   RecordingVelocity velocity(*forces_, &moved_);

@@ -1,8 +1,8 @@
 // Examples train the models without painting: label-0 seeds and an examples image (on its own
 // grid) keep a tissue in the background's model that a material would otherwise take; examples
 // of a material teach it a class its seed lacks; a seed too small for the estimation grid learns
-// from its own voxels; a material leaves another material's class to it; bad examples are
-// refused naming the field.
+// from its own voxels and, while on the mesh, owns its seeds' class; a material leaves another
+// material's class to it; bad examples are refused naming the field.
 #include <cmath>
 #include <memory>
 #include <random>
@@ -201,6 +201,51 @@ TEST(ExamplesTest, AMaterialLeavesAnotherMaterialsClassToIt) {
   ASSERT_TRUE(seg.ok()) << seg.status();
   EXPECT_GT(Energy(**seg, 1, 200), Energy(**seg, 2, 200) + 3.5);
   EXPECT_LT(Energy(**seg, 1, 10), Energy(**seg, 2, 10) - 3);
+}
+
+// A ball of tissue A (120, radius 20) inside a 4 mm shell of tissue B (160) in air (10), 96³,
+// 1 mm, noise 4: white matter in its cortex (about their T1 contrast). The estimation grid's stride
+// is 2 here.
+volume::Volume BallInAShell() {
+  volume::Volume v;
+  v.frame.size = {96, 96, 96};
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> noise(0, 4);
+  for (int k = 0; k < 96; ++k) {
+    for (int j = 0; j < 96; ++j) {
+      for (int i = 0; i < 96; ++i) {
+        const double r = std::hypot(i - 48, j - 48, k - 48);
+        v.voxels.push_back(static_cast<float>((r < 20 ? 120 : r < 24 ? 160 : 10) + noise(rng)));
+      }
+    }
+  }
+  return v;
+}
+
+// The shell's material starts from a 1.2 mm seed that no estimation-grid voxel falls in (the
+// nearest are 1.41 mm away): while it is on the mesh it owns its seeds' class, so the ball's
+// material, whose mixture gains that class over partial-volume voxels, does not take the shell,
+// and the shell's material spreads along it.
+TEST(ExamplesTest, AThinMaterialOnTheMeshOwnsItsSeedsClass) {
+  const volume::Volume image = BallInAShell();
+  SegmentationOptions o = Options();
+  o.edge_length = 1.2;
+  o.convergence.max_iterations = 40;
+  const std::vector<SphereSeed> seeds = {{{48, 48, 48}, 12, 1}, {{70, 47, 47}, 1.2, 2}};
+  auto seg = Segmentation::FromSeeds(image, seeds, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  ASSERT_TRUE((*seg)->Run().ok());
+  EXPECT_GT(Energy(**seg, 1, 160), Energy(**seg, 2, 160) + 3);
+  double shell = 0, ball = 0;
+  for (const LabelStats& l : (*seg)->model().TakeSnapshot().labels) {
+    if (l.label == 2) shell = l.volume;
+    if (l.label == 1) ball = l.volume;
+  }
+  // From 7 mm³ to 378 after 40 iterations (the whole shell is about 24 000 mm³); claiming
+  // nothing, it had 266: the ball's material and the background held its class at their
+  // proportions. The ball's material stays in the ball (33 510 mm³).
+  EXPECT_GT(shell, 320);
+  EXPECT_LT(ball, 1.05 * 33510);
 }
 
 // Seeds of labels that have no region (overpainted, or never painted: a hostile request can list

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <set>
 #include <utility>
 #include <vector>
 
@@ -91,7 +92,11 @@ class ImageForces final : public VelocityModel {
   void set_sizing(const SizingField* sizing) { sizing_ = sizing; }
   // Re-estimates the automatic intensity models (median and 1.4826·MAD, robust to partial
   // volume) from the voxels of each label in `regions`, on the image's grid or a sub-grid of it.
-  void EstimateModels(const volume::LabelImage& regions);
+  // `present`: the materials that have a region now (the labels on the interface mesh). One of
+  // them that `regions` misses (a thin seed the sub-grid does not sample) owns the tissue class
+  // its seeds' voxels are made of, as a sampled region owns its own; a material that vanished
+  // claims nothing.
+  void EstimateModels(const volume::LabelImage& regions, const std::set<int32_t>& present = {});
   // Raw intensities the user gave as examples of each label (0: the background): they train the
   // label's model with the weight of its whole region (mixtures: half the class weights come
   // from the examples; Gaussians: the examples join the region's sample; Parzen densities, of
@@ -141,13 +146,17 @@ class ImageForces final : public VelocityModel {
   // EstimateModels for one channel, leaving out the voxels of `regions` marked `foreign` (none
   // when empty).
   void EstimateChannel(int c, const volume::LabelImage& regions,
-                       const std::vector<uint8_t>& foreign);
+                       const std::vector<uint8_t>& foreign, const std::set<int32_t>& present);
+  // The joint class of intensities intensity(c), c = 0 .. num_channels() − 1.
+  template <typename Intensity>
+  uint16_t JointClass(const Intensity& intensity) const;
   // Several channels: per voxel of `regions`, 1 when its joint class (its tissue class on every
   // channel) is the most frequent one of a material other than its label's. Those voxels are
   // left out of their label's models — the multi-channel form of a material owning its class
   // (one channel's class can be a material's and also half the background's: bright on T1 and
   // dark on T2 is not bright on both).
-  std::vector<uint8_t> ForeignVoxels(const volume::LabelImage& regions) const;
+  std::vector<uint8_t> ForeignVoxels(const volume::LabelImage& regions,
+                                     const std::set<int32_t>& present) const;
   void SortModels();
 
   const volume::Volume& image_;
