@@ -212,6 +212,16 @@ absl::StatusOr<std::vector<double>> Numbers(const std::vector<std::string>& part
   return out;
 }
 
+// A label or channel number of a flag's value: an integer in [0, 2^31 − 1] (a fraction or a huge
+// value is an error here, not a silent cast).
+absl::StatusOr<int32_t> IndexOf(double v, const std::string& flag, const char* what) {
+  if (!(v >= 0 && v <= 2147483647.0) || v != std::floor(v)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--", flag, ": the ", what, " must be a whole number >= 0 (got ", v, ")"));
+  }
+  return static_cast<int32_t>(v);
+}
+
 // The evolution parameters given on the command line.
 absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
   ddm::v1::SegmentationParameters p;
@@ -227,8 +237,10 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     auto v = Numbers(absl::StrSplit(b, ':'), "balloon");
     if (!v.ok()) return v.status();
     if (v->size() != 2) return absl::InvalidArgumentError("--balloon: expected label:speed");
+    auto label = IndexOf((*v)[0], "balloon", "label");
+    if (!label.ok()) return label.status();
     auto* x = f->add_balloon();
-    x->set_label(static_cast<int32_t>((*v)[0]));
+    x->set_label(*label);
     x->set_speed((*v)[1]);
   }
   for (const std::string& m : absl::GetFlag(FLAGS_intensity)) {
@@ -237,11 +249,17 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     if (v->size() != 3 && v->size() != 4) {
       return absl::InvalidArgumentError("--intensity: expected label:mean:sigma[:channel]");
     }
+    auto label = IndexOf((*v)[0], "intensity", "label");
+    if (!label.ok()) return label.status();
     auto* x = f->add_intensity_models();
-    x->set_label(static_cast<int32_t>((*v)[0]));
+    x->set_label(*label);
     x->set_mean((*v)[1]);
     x->set_sigma((*v)[2]);
-    if (v->size() == 4) x->set_channel(static_cast<int32_t>((*v)[3]));
+    if (v->size() == 4) {
+      auto channel = IndexOf((*v)[3], "intensity", "channel");
+      if (!channel.ok()) return channel.status();
+      x->set_channel(*channel);
+    }
   }
   if (const std::string kind = absl::GetFlag(FLAGS_intensity_model); kind.empty()) {
     // The server's default.
@@ -929,7 +947,10 @@ int main(int argc, char** argv) {
          {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
           std::pair{std::string("--label"), &ddm::client::g_label_texts},
           std::pair{std::string("--volume"), &ddm::client::g_volume_texts}}) {
-      if (a == flag && i + 1 < argc) {
+      if (a == flag && i + 1 >= argc) {
+        return ddm::client::Usage(absl::StrCat(flag, " needs a value"));
+      }
+      if (a == flag) {
         list->push_back(argv[++i]);
         a.clear();
         break;

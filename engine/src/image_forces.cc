@@ -76,13 +76,6 @@ absl::StatusOr<std::unique_ptr<ImageForces>> ImageForces::Create(const volume::V
           absl::StrCat("forces.intensity_models[", i, "].channel must be in 0..", o.channels.size(),
                        " (the image and its ", o.channels.size(), " further channels)"));
     }
-    for (size_t j = 0; j < i; ++j) {
-      if (o.intensity_models[j].label == m.label && o.intensity_models[j].channel == m.channel) {
-        return absl::InvalidArgumentError(absl::StrCat("forces.intensity_models[", i, "]: label ",
-                                                       m.label, " already has a model on channel ",
-                                                       m.channel, " (intensity_models[", j, "])"));
-      }
-    }
   }
   if (o.channels.size() > kMaxChannels - 1) {
     return absl::InvalidArgumentError(absl::StrCat("forces.channels: at most ", kMaxChannels - 1,
@@ -592,7 +585,8 @@ void ImageForces::SortModels() {
   // Keep models_ and given_ sorted by label, then channel, together.
   std::vector<size_t> order(models_.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [this](size_t a, size_t b) {
+  // Stable: of two given models of one label and channel, the first listed is the one used.
+  std::stable_sort(order.begin(), order.end(), [this](size_t a, size_t b) {
     return std::pair(models_[a].label, models_[a].channel) <
            std::pair(models_[b].label, models_[b].channel);
   });

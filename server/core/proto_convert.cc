@@ -203,6 +203,16 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
     if (request.channel_volume_ids(i).empty()) {
       return InvalidArgumentError(StrCat("channel_volume_ids[", i, "] is empty"));
     }
+    // A repeated volume adds nothing but its cost (each channel is loaded and filtered).
+    if (request.channel_volume_ids(i) == request.volume_id()) {
+      return InvalidArgumentError(StrCat("channel_volume_ids[", i, "] is volume_id itself"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (request.channel_volume_ids(j) == request.channel_volume_ids(i)) {
+        return InvalidArgumentError(
+            StrCat("channel_volume_ids[", i, "] repeats channel_volume_ids[", j, "]"));
+      }
+    }
     spec.channel_volume_ids.push_back(request.channel_volume_ids(i));
   }
   for (int i = 0; i < request.seeds_size(); ++i) {

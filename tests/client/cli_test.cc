@@ -475,6 +475,13 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
                  "at most 4 --volume channels");
   expect_failure("segment" + srv + in + in + " --seed 12,12,12,3 --intensity 1:180:15:2",
                  "intensity_models[0].channel");
+  expect_failure("segment" + srv + in + in + " --seed 12,12,12,3 --intensity 1:180:15:1.5",
+                 "--intensity: the channel must be a whole number");
+  expect_failure("segment" + srv + in + " --seed 12,12,12,3 --intensity 1e12:180:15",
+                 "--intensity: the label must be a whole number");
+  const Outcome dangling = Shell(Ddm("segment" + srv + " --seed 12,12,12,3 --volume"), dir_);
+  EXPECT_EQ(dangling.code, 2);
+  EXPECT_THAT(dangling.err, HasSubstr("--volume needs a value"));
   const Outcome volumes = Shell(Ddm("volumes list" + srv), dir_);
   EXPECT_EQ(volumes.code, 0);
   EXPECT_EQ(volumes.out, "");

@@ -840,6 +840,12 @@ TEST_F(ServiceTest, ChannelsAreCheckedAndASessionReadsThemAll) {
   grpc::Status st = create(request({bid, bid, bid, bid}), &s);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids: 4 further channels, at most 3"));
+  st = create(request({bid, bid}), &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids[1] repeats channel_volume_ids[0]"));
+  st = create(request({a.volume.volume_id()}), &s);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids[0] is volume_id itself"));
   st = create(request({bid, ""}), &s);
   EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(st.error_message(), HasSubstr("channel_volume_ids[1] is empty"));
