@@ -181,9 +181,10 @@ constexpr double kDefaultEdgeVoxels = 1.5;
 // material seed's radius (not less than the spacing): a seed of a thin structure is a sphere of
 // a few edges, not a tetrahedron. The coarse levels are options.coarse_levels; when there are
 // none and automatic_levels is on (seeds only), doublings of the final edge length while they
-// stay within a quarter of the smallest seed's radius (so that every seed survives the coarsest
-// level: on a real T1 scan a 15 mm brain seed vanished at 6 mm and lives at 3 mm)
-// and 1/24 of the volume's smallest extent (the coarsest mesh still sees the anatomy).
+// stay within half the smallest seed's radius (a seed is then a sphere of a few edges; one that
+// still vanishes at a coarse level — on a real T1 scan a 15 mm brain seed did at 6 mm — sends
+// the run back to that level's start, at the next level: RollBackLevel) and 1/24 of the
+// volume's smallest extent (the coarsest mesh still sees the anatomy).
 std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::ImageFrame& frame,
                                  const std::vector<SphereSeed>& materials) {
   const auto& sp = frame.spacing;
@@ -196,7 +197,7 @@ std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::Ima
   if (levels.empty() && o.automatic_levels && !materials.empty()) {
     double extent = std::numeric_limits<double>::infinity();
     for (int a = 0; a < 3; ++a) extent = std::min(extent, frame.size[a] * sp[a]);
-    const double limit = std::min(0.25 * r_min, extent / 24);
+    const double limit = std::min(0.5 * r_min, extent / 24);
     for (double c = 2 * h; c <= limit && levels.size() < 8; c *= 2) {
       levels.insert(levels.begin(), c);
     }
@@ -546,6 +547,40 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const Sh
   forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   if (StopNow(stop)) return ConstructionStopped();
   window_start_ = model_->TakeSnapshot().labels;
+  SaveLevelStart();
+  return absl::OkStatus();
+}
+
+void Segmentation::SaveLevelStart() {
+  if (level_ + 1 >= static_cast<int>(levels_.size())) {
+    level_start_.reset();
+    return;
+  }
+  const std::set<int32_t> present = PresentMaterials(model_->mesh());
+  level_start_ = LevelStart{model_->ExportState(), forces_->models(),
+                            std::vector<int32_t>(present.begin(), present.end())};
+}
+
+absl::Status Segmentation::RollBackLevel() {
+  // The model as the level began, with the iteration count, time and ids going on (snapshots'
+  // iterations only increase; a vertex id is never given twice).
+  ModelState s = level_start_->model;
+  const ModelState now = model_->ExportState();
+  s.iteration = now.iteration;
+  s.time = now.time;
+  s.next_id = std::max(s.next_id, now.next_id);
+  DDM_ASSIGN_OR_RETURN(model_, DeformableModel::FromState(ModelOptionsFor(image_, levels_), s));
+  forces_->RestoreModels(level_start_->models);
+  ++level_;
+  ApplyLevel();
+  in_window_ = 0;
+  moved_.clear();
+  window_start_ = model_->TakeSnapshot().labels;
+  if (level_ + 1 < static_cast<int>(levels_.size())) {
+    level_start_->model = std::move(s);  // The next level starts there too.
+  } else {
+    level_start_.reset();
+  }
   return absl::OkStatus();
 }
 
@@ -624,6 +659,16 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
   s->window_start_ = state.window_start;
   s->stop_ = state.stop;
   s->seconds_ = state.seconds;
+  if (state.level_start && state.level + 1 < static_cast<int>(s->levels_.size())) {
+    for (const IntensityModel& im : state.level_start->models) {
+      if (im.channel < 0 || im.channel >= s->forces_->num_channels()) {
+        return absl::DataLossError("segmentation state: a level-start model of another channel");
+      }
+    }
+    // Rebuilt now, so that a state that does not fit is refused here, not at a rollback.
+    DDM_RETURN_IF_ERROR(DeformableModel::FromState(m, state.level_start->model).status());
+    s->level_start_ = state.level_start;
+  }
   return s;
 }
 
@@ -640,6 +685,7 @@ SegmentationState Segmentation::ExportState() const {
   s.models = forces_->models();
   s.stop = stop_;
   s.seconds = seconds_;
+  s.level_start = level_start_;
   return s;
 }
 
@@ -703,9 +749,22 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   if (adaptive_) adaptive_->Update(model_->mesh());
   RecordingVelocity velocity(*forces_, &moved_);
   DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));
-  seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const ConvergenceOptions& c = options_.convergence;
-  if (++in_window_ >= c.window) {
+  bool rolled_back = false;
+  if (level_start_) {
+    // A material that vanished at a coarse level (its seed too small for the level's edge
+    // length) is not gone: the level is given up for the next one, from where it began.
+    const std::set<int32_t> present = PresentMaterials(model_->mesh());
+    for (const int32_t m : level_start_->materials) {
+      if (present.count(m) == 0) {
+        DDM_RETURN_IF_ERROR(RollBackLevel());
+        rolled_back = true;
+        break;
+      }
+    }
+  }
+  seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!rolled_back && ++in_window_ >= c.window) {
     std::vector<LabelStats> now = model_->TakeSnapshot().labels;
     const bool converged = WindowConverged(now);
     moved_.clear();
@@ -715,6 +774,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
       if (level_ + 1 < static_cast<int>(levels_.size())) {
         ++level_;
         ApplyLevel();
+        SaveLevelStart();
       } else {
         stop_ = StopReason::kConverged;
         return stop_;

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/mesh_decimation.h"
+#include "ddm/engine/status_macros.h"
 #include "echo.h"
 
 namespace ddm::server {
@@ -475,6 +476,14 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
   }
   out->set_stop(StopReasonToProto(s.stop));
   out->set_seconds(s.seconds);
+  if (s.level_start) {
+    engine::SegmentationState start;
+    start.model = s.level_start->model;
+    start.models = s.level_start->models;
+    SegmentationStateToProto(start, out->mutable_level_start());
+    out->mutable_level_start_materials()->Add(s.level_start->materials.begin(),
+                                              s.level_start->materials.end());
+  }
 }
 
 absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
@@ -535,6 +544,23 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
   }
   s.stop = StopReasonFromProto(p.stop());
   s.seconds = p.seconds();
+  if (p.has_level_start()) {
+    if (p.level_start().has_level_start()) {
+      return absl::DataLossError("checkpoint: level_start is nested");
+    }
+    DDM_ASSIGN_OR_RETURN(engine::SegmentationState start,
+                         SegmentationStateFromProto(p.level_start()));
+    engine::LevelStart ls;
+    ls.model = std::move(start.model);
+    ls.models = std::move(start.models);
+    for (const int32_t m : p.level_start_materials()) {
+      if (m <= 0 || m > engine::kMaxLabel || (!ls.materials.empty() && m <= ls.materials.back())) {
+        return absl::DataLossError("checkpoint: level_start_materials are not ascending materials");
+      }
+      ls.materials.push_back(m);
+    }
+    s.level_start = std::move(ls);
+  }
   return s;
 }
 

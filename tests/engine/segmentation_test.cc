@@ -161,7 +161,7 @@ TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
     std::vector<double> levels;  // Coarsest first, the final last.
   };
   const std::vector<Case> cases = {
-      // r = 19: a quarter is 4.75, 96/24 = 4: 3 then 1.5.
+      // r = 19: half is 9.5, 96/24 = 4: 3 then 1.5.
       {{{{48, 48, 60}, 19, 1}}, {3, 1.5}},
       // The smallest seed (r = 5) rules: 1.25 allows no doubling of 1.5.
       {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 5, 2}}, {1.5}},
@@ -214,6 +214,49 @@ TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
   auto dice = DiceScores((*run)->Labels(), ph.truth);
   ASSERT_TRUE(dice.ok());
   EXPECT_GE((*dice)[0].dice, 0.97);
+}
+
+TEST(SegmentationTest, AMaterialThatVanishesAtACoarseLevelGoesOnAtTheNext) {
+  // A 4.5 mm ball seeded whole, with a coarse level of 4 mm and strong curvature: at 4 mm the
+  // seed is a few edges across and curvature shrinks it away (by iteration 2); the run goes
+  // back to the level's start and finds the ball at 1.5 mm. Without that it ends empty.
+  const volume::Phantom ph = volume::SpherePhantom(Grid(40), 4.5 / 39);
+  SegmentationOptions o;
+  o.coarse_levels = {4};
+  o.edge_length = 1.5;
+  o.forces.curvature_weight = 1.0;
+  o.convergence.max_iterations = 300;
+  const std::vector<SphereSeed> seeds = {{{19.5, 19.5, 19.5}, 4, 1}};
+  auto seg = Segmentation::FromSeeds(ph.image, seeds, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  const SegmentationState start = (*seg)->ExportState();
+  ASSERT_TRUE(start.level_start.has_value());
+  EXPECT_EQ(start.level_start->materials, std::vector<int32_t>{1});
+  int64_t last = 0, final_level_from = -1;
+  auto r = (*seg)->Run([&](const Snapshot& s) {
+    EXPECT_GT(s.iteration, last);  // Iterations keep counting up through the rollback.
+    last = s.iteration;
+    if ((*seg)->level() == 1 && final_level_from < 0) final_level_from = s.iteration;
+  });
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(*r, StopReason::kConverged);
+  // A level converges over a window of 8 iterations at the least: this one was given up.
+  EXPECT_GE(final_level_from, 1);
+  EXPECT_LT(final_level_from, 8);
+  auto dice = DiceScores((*seg)->Labels(), ph.truth);
+  ASSERT_TRUE(dice.ok());
+  ASSERT_EQ(dice->size(), 1u);
+  EXPECT_GT((*dice)[0].dice, 0.75);  // Curvature 1.0 keeps it a little small.
+  EXPECT_FALSE((*seg)->ExportState().level_start.has_value());  // At the final level.
+  // A checkpoint taken at the coarse level resumes to the same result.
+  auto again = Segmentation::FromSeeds(ph.image, seeds, o);
+  ASSERT_TRUE(again.ok());
+  ASSERT_TRUE((*again)->Step().ok());
+  auto resumed = Segmentation::FromState(ph.image, o, (*again)->ExportState());
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  ASSERT_TRUE((*resumed)->Run().ok());
+  EXPECT_EQ((*resumed)->model().iteration(), (*seg)->model().iteration());
+  EXPECT_EQ((*resumed)->Labels().voxels, (*seg)->Labels().voxels);
 }
 
 TEST(SegmentationTest, CurvatureAdaptiveSizing) {

@@ -460,3 +460,52 @@ TEST_F(SessionManagerTest, SessionThatCannotBeRecoveredIsListedAsFailed) {
 
 }  // namespace
 }  // namespace ddm::server
+
+namespace ddm::server {
+namespace {
+
+TEST(CheckpointProtoTest, ALevelStartRoundTripsAndBadOnesAreDataLoss) {
+  const volume::Phantom ph = SpherePhantom(40);
+  engine::SegmentationOptions o;
+  o.coarse_levels = {4};
+  o.edge_length = 2;
+  auto seg = engine::Segmentation::FromSeeds(ph.image, {{{20, 20, 20}, 8, 1}}, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  const engine::SegmentationState state = (*seg)->ExportState();
+  ASSERT_TRUE(state.level_start.has_value());
+  ddm::storage::v1::SegmentationState p;
+  SegmentationStateToProto(state, &p);
+  auto back = SegmentationStateFromProto(p);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_TRUE(back->level_start.has_value());
+  EXPECT_EQ(back->level_start->materials, state.level_start->materials);
+  EXPECT_EQ(back->level_start->model.ids, state.level_start->model.ids);
+  EXPECT_EQ(back->level_start->model.cells, state.level_start->model.cells);
+  ASSERT_EQ(back->level_start->models.size(), state.level_start->models.size());
+  for (size_t m = 0; m < state.level_start->models.size(); ++m) {
+    EXPECT_EQ(back->level_start->models[m].mean, state.level_start->models[m].mean);
+    EXPECT_EQ(back->level_start->models[m].energy, state.level_start->models[m].energy);
+  }
+  // It resumes: the engine rebuilds the level start too.
+  EXPECT_TRUE(engine::Segmentation::FromState(ph.image, o, *back).ok());
+  // Nested, or materials that are not ascending labels: refused.
+  ddm::storage::v1::SegmentationState nested = p;
+  *nested.mutable_level_start()->mutable_level_start() = p.level_start();
+  EXPECT_EQ(SegmentationStateFromProto(nested).status().code(), absl::StatusCode::kDataLoss);
+  for (const std::vector<int32_t>& bad : std::vector<std::vector<int32_t>>{{0}, {2, 1}, {1, 1}}) {
+    ddm::storage::v1::SegmentationState q = p;
+    q.clear_level_start_materials();
+    for (const int32_t m : bad) q.add_level_start_materials(m);
+    EXPECT_EQ(SegmentationStateFromProto(q).status().code(), absl::StatusCode::kDataLoss);
+  }
+  // A level start whose cells do not fit its vertices: refused when resumed.
+  ddm::storage::v1::SegmentationState broken = p;
+  broken.mutable_level_start()->set_cells(0, 1u << 30);
+  auto parsed = SegmentationStateFromProto(broken);
+  if (parsed.ok()) {
+    EXPECT_FALSE(engine::Segmentation::FromState(ph.image, o, *parsed).ok());
+  }
+}
+
+}  // namespace
+}  // namespace ddm::server

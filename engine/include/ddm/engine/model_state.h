@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -30,6 +31,14 @@ struct ModelState {
 
 enum class StopReason { kRunning, kConverged, kMaxIterations, kMaxVertices, kMaxTime };
 
+// Where a coarse level began: a material that vanishes at that level (a seed too small for its
+// edge length) sends the run back here, to go on at the next, finer level.
+struct LevelStart {
+  ModelState model;
+  std::vector<IntensityModel> models;  // The intensity models then.
+  std::vector<int32_t> materials;      // The materials present then (on the interface), sorted.
+};
+
 struct SegmentationState {
   ModelState model;
   int level = 0;               // Coarse-to-fine level.
@@ -39,7 +48,8 @@ struct SegmentationState {
   std::vector<LabelStats> window_start;          // Per-label measurements at the window's start.
   std::vector<IntensityModel> models;            // Intensity models in use.
   StopReason stop = StopReason::kRunning;
-  double seconds = 0.0;  // Wall time spent iterating so far, s.
+  double seconds = 0.0;                   // Wall time spent iterating so far, s.
+  std::optional<LevelStart> level_start;  // At a coarse level (none in older checkpoints).
 };
 
 }  // namespace ddm::engine

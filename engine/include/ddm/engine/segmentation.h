@@ -9,6 +9,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -72,8 +73,9 @@ struct SegmentationOptions {
   // first (each > edge_length). A level ends when it converges.
   std::vector<double> coarse_levels;
   // With coarse_levels empty, FromSeeds chooses them: doublings of the final edge length up to
-  // a quarter of the smallest material seed's radius and 1/24 of the volume's smallest extent (none
-  // when the seeds are small). False: one level.
+  // half the smallest material seed's radius and 1/24 of the volume's smallest extent (none
+  // when the seeds are small). False: one level. At any coarse level, a material that vanishes
+  // there sends the run back to the level's start, to go on at the next level.
   bool automatic_levels = true;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
   std::vector<SizingRegion> sizing_regions;
@@ -145,6 +147,10 @@ class Segmentation {
   absl::Status Attach(std::unique_ptr<DeformableModel> model, int level,
                       const ShouldStop& stop = {});
   void ApplyLevel();
+  // At a coarse level: remembers its start (level_start_); else forgets it.
+  void SaveLevelStart();
+  // A material present at the level's start has vanished: back to that start, at the next level.
+  absl::Status RollBackLevel();
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.
   bool WindowConverged(const std::vector<LabelStats>& now);
@@ -163,6 +169,7 @@ class Segmentation {
   std::vector<LabelStats> window_start_;
   StopReason stop_ = StopReason::kRunning;
   double seconds_ = 0;
+  std::optional<LevelStart> level_start_;  // At a coarse level: where it began.
 };
 
 }  // namespace ddm::engine
