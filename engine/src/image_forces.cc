@@ -247,9 +247,12 @@ std::vector<uint8_t> ImageForces::ForeignVoxels(const volume::LabelImage& region
       aligned &= it != channels_[c].seed_samples.end() && it->second.size() == x.size();
     }
     if (!aligned) continue;
+    const std::vector<float>* samples[kMaxChannels] = {};
+    for (int c = 0; c < num_channels(); ++c) samples[c] = &channels_[c].seed_samples.at(label);
+    auto& of_label = counts[label];
     for (size_t i = 0; i < x.size(); ++i) {
-      ++counts[label][JointClass(
-          [&](int c) { return static_cast<double>(channels_[c].seed_samples.at(label)[i]); })];
+      ++of_label[JointClass(
+          [&samples, i](int c) { return static_cast<double>((*samples[c])[i]); })];
     }
   }
   // A label's joint class: the most frequent among its voxels, for labels with enough of them
