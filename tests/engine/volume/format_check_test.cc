@@ -21,25 +21,15 @@
 #include "ddm/volume/volume_io.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "scratch_dir.h"
 
 namespace ddm::volume {
 namespace {
 
 using ::testing::HasSubstr;
 
-// This process's scratch directory (two builds' suites may run at once), removed at exit.
 std::string TempPath(const std::string& name) {
-  struct Dir {
-    std::filesystem::path path = std::filesystem::temp_directory_path() /
-                                 ("ddm_format_check_test_" + std::to_string(getpid()));
-    Dir() { std::filesystem::create_directories(path); }
-    ~Dir() {
-      std::error_code ignored;
-      std::filesystem::remove_all(path, ignored);
-    }
-  };
-  static const Dir dir;
-  return (dir.path / name).string();
+  return testing::ScratchPath("ddm_format_check_test", name);
 }
 
 std::string Slurp(const std::string& path) {

@@ -17,6 +17,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "scratch_dir.h"
 
 namespace ddm::volume {
 namespace {
@@ -26,19 +27,8 @@ using ::testing::HasSubstr;
 // The tests write some files with ITK directly.
 const bool kRegistered = (RegisterItkImageIo(), true);
 
-// This process's scratch directory (two builds' suites may run at once), removed at exit.
 std::string TempPath(const std::string& name) {
-  struct Dir {
-    std::filesystem::path path =
-        std::filesystem::temp_directory_path() / ("ddm_volume_io_test_" + std::to_string(getpid()));
-    Dir() { std::filesystem::create_directories(path); }
-    ~Dir() {
-      std::error_code ignored;
-      std::filesystem::remove_all(path, ignored);
-    }
-  };
-  static const Dir dir;
-  return (dir.path / name).string();
+  return testing::ScratchPath("ddm_volume_io_test", name);
 }
 
 Volume Oblique() {
