@@ -11,6 +11,7 @@ add_library(ddm_engine
   src/moved_domain.cc
   src/resampler.cc
   src/seeding.cc
+  src/seed_growth.cc
   src/segmentation.cc
   src/sizing_field.cc
   src/velocity_fields.cc

@@ -78,6 +78,8 @@ ABSL_FLAG(double, edge_length, 0,
 ABSL_FLAG(std::vector<std::string>, coarse_levels, {},
           "Coarse edge lengths run first, mm, coarsest first; none: one level (default: "
           "chosen from the seeds' radii and the volume's extent)");
+ABSL_FLAG(bool, grow_seeds, true,
+          "Seeds too small for coarse levels: grow their regions on the voxels first");
 ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge length");
 ABSL_FLAG(double, coarse_step, 0.6, "Step at coarse levels (0: --step)");
 ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");
@@ -284,6 +286,7 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     if (!levels.ok()) return levels.status();
     for (const double l : *levels) p.add_coarse_levels(l);
   }
+  if (Given("grow_seeds")) p.set_grow_seeds(absl::GetFlag(FLAGS_grow_seeds));
   for (const std::string& r : absl::GetFlag(FLAGS_sizing_region)) {
     std::vector<std::string> parts = absl::StrSplit(r, ':');
     const std::string kind = parts.empty() ? "" : parts[0];

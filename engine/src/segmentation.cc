@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "ddm/engine/seed_growth.h"
 #include "ddm/engine/status_macros.h"
 
 namespace ddm::engine {
@@ -176,6 +177,25 @@ absl::Status ValidateModelLabels(const SegmentationOptions& o, const std::set<in
 // a 7.7 mm tube cut 1.7 % of its volume off (tori 128³: Dice 0.989); at 1.5, 0.994.
 constexpr double kDefaultEdgeVoxels = 1.5;
 
+std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::ImageFrame& frame,
+                                 const std::vector<SphereSeed>& materials);
+
+// Whether FromSeeds grows the seeds' regions on the voxel grid first: the seeds are too small
+// for any automatic coarse level (a seed in a thin structure), none is given, and the region
+// term alone decides where a region goes (no balloon pushes it on). Seeds large enough for
+// coarse levels keep them: a flood on voxels follows every partial-volume bridge out of an
+// object, a coarse mesh does not see them.
+bool GrowthApplies(const SegmentationOptions& o, const volume::ImageFrame& frame,
+                   const std::vector<SphereSeed>& materials) {
+  if (!o.grow_seeds || !(o.forces.region_weight > 0) || !o.coarse_levels.empty()) return false;
+  for (const auto& [label, speed] : o.forces.balloon) {
+    if (speed != 0) return false;
+  }
+  SegmentationOptions automatic = o;
+  automatic.automatic_levels = true;
+  return ChooseLevels(automatic, frame, materials).size() == 1;
+}
+
 // The levels' edge lengths, coarsest first, the final one last (mm). The final edge length is
 // options.edge_length, or 1.5 times the smallest voxel spacing but not more than the smallest
 // material seed's radius (not less than the spacing): a seed of a thin structure is a sphere of
@@ -185,6 +205,7 @@ constexpr double kDefaultEdgeVoxels = 1.5;
 // still vanishes at a coarse level — on a real T1 scan a 15 mm brain seed did at 6 mm — sends
 // the run back to that level's start, at the next level: RollBackLevel) and 1/24 of the
 // volume's smallest extent (the coarsest mesh still sees the anatomy).
+
 std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::ImageFrame& frame,
                                  const std::vector<SphereSeed>& materials) {
   const auto& sp = frame.spacing;
@@ -239,6 +260,26 @@ absl::Status CheckInitialVertices(const char* what, double area, double h, int64
         what, area, h, estimate, max_vertices));
   }
   return absl::OkStatus();
+}
+
+// A label image's boundary area, mm²: the voxel faces between different labels over √3 (their
+// area overestimates the smooth surface's by at most √3).
+double BoundaryArea(const volume::LabelImage& labels) {
+  const auto& f = labels.frame;
+  const double face[3] = {f.spacing[1] * f.spacing[2], f.spacing[0] * f.spacing[2],
+                          f.spacing[0] * f.spacing[1]};
+  double area = 0;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const int32_t l = labels.At(i, j, k);
+        if (i + 1 < f.size[0] && labels.At(i + 1, j, k) != l) area += face[0];
+        if (j + 1 < f.size[1] && labels.At(i, j + 1, k) != l) area += face[1];
+        if (k + 1 < f.size[2] && labels.At(i, j, k + 1) != l) area += face[2];
+      }
+    }
+  }
+  return area / std::sqrt(3.0);
 }
 
 // The examples' checks: a valid frame, labels in range, no example of a material that has no
@@ -492,7 +533,9 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromSpheres(m, clamped, stop));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop));
+  DDM_RETURN_IF_ERROR(
+      s->Init(std::move(model), stop,
+              GrowthApplies(options, image.frame, materials) ? &materials : nullptr));
   return s;
 }
 
@@ -514,23 +557,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
   s->levels_ = ChooseLevels(options, image.frame, {});
   const ModelOptions m = ModelOptionsFor(image, s->levels_);
   if (initial.voxels.size() == initial.frame.num_voxels()) {
-    // The label boundary's area: voxel faces between different labels (an overestimate of the
-    // smooth surface, by at most √3).
-    const auto& f = initial.frame;
-    const double face[3] = {f.spacing[1] * f.spacing[2], f.spacing[0] * f.spacing[2],
-                            f.spacing[0] * f.spacing[1]};
-    double area = 0;
-    for (int k = 0; k < f.size[2]; ++k) {
-      for (int j = 0; j < f.size[1]; ++j) {
-        for (int i = 0; i < f.size[0]; ++i) {
-          const int32_t l = initial.At(i, j, k);
-          if (i + 1 < f.size[0] && initial.At(i + 1, j, k) != l) area += face[0];
-          if (j + 1 < f.size[1] && initial.At(i, j + 1, k) != l) area += face[1];
-          if (k + 1 < f.size[2] && initial.At(i, j, k + 1) != l) area += face[2];
-        }
-      }
-    }
-    DDM_RETURN_IF_ERROR(CheckInitialVertices("initial_labels", area / std::sqrt(3.0),
+    DDM_RETURN_IF_ERROR(CheckInitialVertices("initial_labels", BoundaryArea(initial),
                                              FinestEdgeLength(options, s->levels_),
                                              options.convergence.max_vertices));
   }
@@ -541,13 +568,63 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromLabels(
   return s;
 }
 
-absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop) {
+absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop,
+                                const std::vector<SphereSeed>* grow_from) {
   DDM_RETURN_IF_ERROR(Attach(std::move(model), 0, stop));
   if (StopNow(stop)) return ConstructionStopped();
   forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   if (StopNow(stop)) return ConstructionStopped();
+  if (grow_from != nullptr) DDM_RETURN_IF_ERROR(GrowSeeds(*grow_from, stop));
   window_start_ = model_->TakeSnapshot().labels;
   SaveLevelStart();
+  return absl::OkStatus();
+}
+
+absl::Status Segmentation::GrowSeeds(const std::vector<SphereSeed>& seeds, const ShouldStop& stop) {
+  volume::LabelImage start;
+  start.frame = image_.frame;
+  start.voxels.assign(image_.frame.num_voxels(), 0);
+  PaintSeeds(seeds, &start);
+  std::set<int32_t> materials;
+  for (const SphereSeed& s : seeds) materials.insert(s.label);
+  const std::vector<int32_t> labels(materials.begin(), materials.end());
+  // The grown regions on the estimation grid (a sub-grid of the image's: every stride-th voxel).
+  const int stride =
+      static_cast<int>(std::lround(estimation_grid_.spacing[0] / image_.frame.spacing[0]));
+  auto subsample = [&](const volume::LabelImage& full) {
+    volume::LabelImage sub;
+    sub.frame = estimation_grid_;
+    sub.voxels.resize(estimation_grid_.num_voxels());
+    const auto& g = estimation_grid_.size;
+    for (int k = 0; k < g[2]; ++k) {
+      for (int j = 0; j < g[1]; ++j) {
+        for (int i = 0; i < g[0]; ++i) {
+          sub.voxels[estimation_grid_.Offset(i, j, k)] =
+              full.At(i * stride, j * stride, k * stride);
+        }
+      }
+    }
+    return sub;
+  };
+  volume::LabelImage grown;
+  int64_t last = -1;
+  for (int round = 0; round < kGrowthRounds; ++round) {
+    std::optional<volume::LabelImage> g = GrowRegions(*forces_, start, labels, stop);
+    if (!g) return ConstructionStopped();
+    grown = std::move(*g);
+    int64_t count = 0;
+    for (const int32_t l : grown.voxels) count += l > 0;
+    forces_->EstimateModels(subsample(grown), materials);
+    if (StopNow(stop)) return ConstructionStopped();
+    if (last >= 0 && std::abs(count - last) <= 0.01 * last) break;
+    last = count;
+  }
+  DDM_RETURN_IF_ERROR(CheckInitialVertices("seeds (grown on the voxel grid)", BoundaryArea(grown),
+                                           FinestEdgeLength(options_, levels_),
+                                           options_.convergence.max_vertices));
+  DDM_ASSIGN_OR_RETURN(
+      model_, DeformableModel::FromLabelImage(ModelOptionsFor(image_, levels_), grown, stop));
+  ApplyLevel();
   return absl::OkStatus();
 }
 

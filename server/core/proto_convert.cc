@@ -261,6 +261,7 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
     o.coarse_levels.push_back(p.coarse_levels(i));
   }
   if (p.has_automatic_levels()) o.automatic_levels = p.automatic_levels();
+  if (p.has_grow_seeds()) o.grow_seeds = p.grow_seeds();
   for (int i = 0; i < p.sizing_regions_size(); ++i) {
     const auto& r = p.sizing_regions(i);
     const std::string f = StrCat("parameters.sizing_regions[", i, "]");

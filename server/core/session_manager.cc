@@ -10,6 +10,7 @@
 #include <optional>
 
 #include "absl/strings/str_cat.h"
+#include "ddm/engine/seed_growth.h"
 #include "ddm/engine/status_macros.h"
 #include "ddm/storage/v1/storage.pb.h"
 #include "echo.h"
@@ -108,43 +109,6 @@ void AddSeedExamples(const std::vector<engine::SphereSeed>& seeds,
   }
 }
 
-// Material seeds painted over a label image (the first listed seed wins where seeds overlap),
-// each only within its box of voxels.
-void PaintSeeds(const std::vector<engine::SphereSeed>& seeds, volume::LabelImage* labels) {
-  const volume::ImageFrame& f = labels->frame;
-  std::vector<uint8_t> painted(labels->voxels.size(), 0);
-  for (const engine::SphereSeed& s : seeds) {
-    if (s.label <= 0) continue;
-    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
-    for (int c = 0; c < 8; ++c) {
-      const volume::Point3 q = f.PhysicalToIndex({s.center.x + ((c & 1) ? s.radius : -s.radius),
-                                                  s.center.y + ((c & 2) ? s.radius : -s.radius),
-                                                  s.center.z + ((c & 4) ? s.radius : -s.radius)});
-      for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], q[a]);
-        hi[a] = std::max(hi[a], q[a]);
-      }
-    }
-    int from[3], to[3];
-    for (int a = 0; a < 3; ++a) {
-      from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, f.size[a] - 1.0));
-      to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, f.size[a] - 1.0));
-    }
-    for (int k = from[2]; k <= to[2]; ++k) {
-      for (int j = from[1]; j <= to[1]; ++j) {
-        for (int i = from[0]; i <= to[0]; ++i) {
-          const size_t o = f.Offset(i, j, k);
-          if (painted[o]) continue;
-          if (engine::Norm(engine::ToVec3(f.IndexToPhysical(i, j, k)) - s.center) < s.radius) {
-            labels->voxels[o] = s.label;
-            painted[o] = 1;
-          }
-        }
-      }
-    }
-  }
-}
-
 }  // namespace
 
 SessionManager::SessionManager(const ManagerOptions& options)
@@ -225,7 +189,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
             absl::StrCat("seeds[", i, "].center is outside the volume"));
       }
     }
-    PaintSeeds(spec.seeds, &*labels);
+    engine::PaintSeeds(spec.seeds, &*labels);
     AddSeedExamples(spec.seeds, &options);
     auto s = engine::Segmentation::FromLabels(**image, *labels, options, stop);
     if (!s.ok()) return s.status();

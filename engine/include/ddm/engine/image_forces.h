@@ -122,6 +122,16 @@ class ImageForces final : public VelocityModel {
   void RestoreModels(const std::vector<IntensityModel>& models);
   // The models in use, sorted by label, then channel.
   const std::vector<IntensityModel>& models() const { return models_; }
+  // The model of `label` on channel `c` in use, or null.
+  const IntensityModel* ModelOf(int32_t label, int c) const { return Model(label, c); }
+  // The image channel `c`'s region term reads (smoothed by region_sigma), on the image's grid.
+  const volume::Volume& RegionImage(int c) const { return channels_[c].region_image(); }
+  // The image channel `c`'s estimated models describe: the smoothed one for Parzen densities,
+  // the raw one for mixtures and Gaussians (fitted to raw voxels), on the image's grid.
+  const volume::Volume& ModelImage(int c) const {
+    return options_.intensity_model == IntensityModelKind::kParzen ? RegionImage(c)
+                                                                   : *channels_[c].image;
+  }
   // Largest displacement of the last Displacements() call, mm.
   double last_max_displacement() const { return last_max_displacement_; }
 

@@ -77,6 +77,16 @@ struct SegmentationOptions {
   // when the seeds are small). False: one level. At any coarse level, a material that vanishes
   // there sends the run back to the level's start, to go on at the next level.
   bool automatic_levels = true;
+  // FromSeeds with seeds too small for automatic coarse levels (none given): before the model
+  // moves, the seeds' regions grown on the voxel grid through the voxels their intensity models
+  // explain best (GrowRegions), the models re-estimated from the grown regions and the growth
+  // redone (up to Segmentation::kGrowthRounds times, until the regions change by less than
+  // 1 %); the model then starts from that label image. A thin sheet (a cortex, a CSF space)
+  // from a seed of a millimetre is found in seconds, not in hundreds of iterations. Seeds
+  // large enough for coarse levels keep those (a flood on voxels follows every partial-volume
+  // bridge out of an object; a coarse mesh does not see them). Skipped (the model grows from
+  // the balls) when off, with no region term or with a balloon force.
+  bool grow_seeds = true;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
   std::vector<SizingRegion> sizing_regions;
   // Curvature-adaptive sizing at the final level (overrides edge_length and sizing_regions
@@ -142,7 +152,12 @@ class Segmentation {
 
  private:
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
-  absl::Status Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop);
+  // `grow_from` (FromSeeds with grow_seeds): the material seeds whose regions are grown first.
+  absl::Status Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop,
+                    const std::vector<SphereSeed>* grow_from = nullptr);
+  // The seeds' regions grown on the image's grid with re-estimated models (grow_seeds), and the
+  // model rebuilt from them.
+  absl::Status GrowSeeds(const std::vector<SphereSeed>& seeds, const ShouldStop& stop);
   // Takes the model, creates the forces and applies `level` (no model estimation).
   absl::Status Attach(std::unique_ptr<DeformableModel> model, int level,
                       const ShouldStop& stop = {});
@@ -154,6 +169,9 @@ class Segmentation {
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.
   bool WindowConverged(const std::vector<LabelStats>& now);
+
+  // GrowSeeds: growths (each after the models' re-estimation from the last) at most.
+  static constexpr int kGrowthRounds = 4;
 
   const volume::Volume& image_;
   SegmentationOptions options_;

@@ -1,0 +1,39 @@
+// Seeded region growing on the voxel grid, with the segmentation's own intensity models as the
+// criterion (Adams & Bischof's seeded region growing, for N materials): where the deformable
+// model starts when its seeds are small and its materials thin sheets it would take hundreds of
+// iterations to spread along.
+#ifndef DDM_ENGINE_SEED_GROWTH_H_
+#define DDM_ENGINE_SEED_GROWTH_H_
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "ddm/engine/image_forces.h"
+#include "ddm/engine/interrupt.h"
+#include "ddm/engine/seeds.h"
+#include "ddm/volume/image.h"
+
+namespace ddm::engine {
+
+// Material seeds (label >= 1) painted over `labels`: the voxels whose centres are inside a ball,
+// and the voxel nearest each ball's centre (a ball smaller than a voxel still marks one). Where
+// balls overlap the first listed wins; label-0 seeds are not painted. Each ball visits only its
+// box of voxels.
+void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels);
+
+// The regions of `start` (on the image's grid; labels >= 1 are where the materials start)
+// grown through face-adjacent voxels whose best-fitting label is theirs: of `labels` and the
+// background (0), the one of smallest region energy Σ_c −log p_{l,c}(I_c), the models `forces`
+// uses now read on the smoothed channels (the region term's own criterion, without its
+// saturation). A voxel no material explains better than the background stays background; the
+// voxels of `start` keep their labels; a region cannot pass another's voxels. Visits each voxel
+// at most 7 times; polls `stop` every 2^20 voxels, and returns nullopt once it returns true.
+std::optional<volume::LabelImage> GrowRegions(const ImageForces& forces,
+                                              const volume::LabelImage& start,
+                                              const std::vector<int32_t>& labels,
+                                              const ShouldStop& stop = {});
+
+}  // namespace ddm::engine
+
+#endif  // DDM_ENGINE_SEED_GROWTH_H_

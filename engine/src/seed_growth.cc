@@ -1,0 +1,202 @@
+// Seeded region growing: a breadth-first flood from the seeds' voxels through the voxels each
+// label explains best.
+#include "ddm/engine/seed_growth.h"
+
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <limits>
+
+namespace ddm::engine {
+namespace {
+
+// A pocket voxel stays background when the background's energy is lower than the best
+// material's by more than this (nats): ln(1/0.01), the mixtures' class-weight floor — a class
+// the background holds and the material only at its floor.
+constexpr double kPocketMargin = 4.6;
+
+}  // namespace
+
+void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels) {
+  const volume::ImageFrame& f = labels->frame;
+  if (labels->voxels.size() != f.num_voxels()) return;
+  std::vector<uint8_t> painted(labels->voxels.size(), 0);
+  for (const SphereSeed& s : seeds) {
+    if (s.label <= 0) continue;
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int c = 0; c < 8; ++c) {
+      const volume::Point3 q = f.PhysicalToIndex({s.center.x + ((c & 1) ? s.radius : -s.radius),
+                                                  s.center.y + ((c & 2) ? s.radius : -s.radius),
+                                                  s.center.z + ((c & 4) ? s.radius : -s.radius)});
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], q[a]);
+        hi[a] = std::max(hi[a], q[a]);
+      }
+    }
+    int from[3], to[3];
+    for (int a = 0; a < 3; ++a) {
+      // NaN and out-of-range boxes clamp to the grid (an empty box when the ball misses it).
+      from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, f.size[a] - 1.0));
+      to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, f.size[a] - 1.0));
+    }
+    auto paint = [&](size_t o) {
+      if (painted[o]) return;
+      labels->voxels[o] = s.label;
+      painted[o] = 1;
+    };
+    for (int k = from[2]; k <= to[2]; ++k) {
+      for (int j = from[1]; j <= to[1]; ++j) {
+        for (int i = from[0]; i <= to[0]; ++i) {
+          if (Norm(ToVec3(f.IndexToPhysical(i, j, k)) - s.center) < s.radius) {
+            paint(f.Offset(i, j, k));
+          }
+        }
+      }
+    }
+    const volume::Point3 c = f.PhysicalToIndex({s.center.x, s.center.y, s.center.z});
+    int at[3];
+    bool inside = true;
+    for (int a = 0; a < 3; ++a) {
+      inside &= c[a] >= -0.5 && c[a] < f.size[a] - 0.5;  // False for NaN.
+      at[a] = inside ? static_cast<int>(std::lround(c[a])) : 0;
+    }
+    if (inside) paint(f.Offset(at[0], at[1], at[2]));
+  }
+}
+
+std::optional<volume::LabelImage> GrowRegions(const ImageForces& forces,
+                                              const volume::LabelImage& start,
+                                              const std::vector<int32_t>& labels,
+                                              const ShouldStop& stop) {
+  const volume::ImageFrame& f = start.frame;
+  const size_t n = f.num_voxels();
+  volume::LabelImage out = start;
+  if (start.voxels.size() != n) return out;
+  const int nc = forces.num_channels();
+  for (int c = 0; c < nc; ++c) {
+    if (forces.ModelImage(c).voxels.size() != n) return out;  // Not the image's grid.
+  }
+  // Candidates: the background, then the materials; their models per channel. A channel no
+  // candidate has a model of says nothing; a candidate without a model on a channel that others
+  // read fits nothing there.
+  std::vector<int32_t> candidates = {0};
+  for (const int32_t l : labels) {
+    if (l > 0 && std::find(candidates.begin(), candidates.end(), l) == candidates.end()) {
+      candidates.push_back(l);
+    }
+  }
+  const size_t nl = candidates.size();
+  std::vector<const IntensityModel*> model(nl * nc, nullptr);
+  std::vector<uint8_t> channel_used(nc, 0);
+  for (size_t li = 0; li < nl; ++li) {
+    for (int c = 0; c < nc; ++c) {
+      model[li * nc + c] = forces.ModelOf(candidates[li], c);
+      channel_used[c] |= model[li * nc + c] != nullptr;
+    }
+  }
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  // The best-fitting label of a voxel, computed when first needed (kUnknown until then).
+  constexpr int32_t kUnknown = -1;
+  std::vector<int32_t> best(n, kUnknown);
+  auto energy = [&](size_t li, size_t o) {
+    double e = 0;
+    for (int c = 0; c < nc && e < kInf; ++c) {
+      if (!channel_used[c]) continue;
+      const IntensityModel* m = model[li * nc + c];
+      e += m ? m->Energy(forces.ModelImage(c).voxels[o]) : kInf;
+    }
+    return e;
+  };
+  auto best_at = [&](size_t o) {
+    if (best[o] != kUnknown) return best[o];
+    int32_t winner = 0;
+    double lowest = kInf;
+    for (size_t li = 0; li < nl; ++li) {
+      const double e = energy(li, o);
+      // Strictly lower: ties (and NaN intensities) stay with the background.
+      if (e < lowest) {
+        lowest = e;
+        winner = candidates[li];
+      }
+    }
+    return best[o] = winner;
+  };
+  std::deque<size_t> queue;
+  for (size_t o = 0; o < n; ++o) {
+    if (start.voxels[o] > 0) queue.push_back(o);
+  }
+  const size_t sx = 1, sy = static_cast<size_t>(f.size[0]),
+               sz = static_cast<size_t>(f.size[0]) * f.size[1];
+  size_t popped = 0;
+  while (!queue.empty()) {
+    if ((++popped & ((size_t{1} << 20) - 1)) == 0 && StopNow(stop)) return std::nullopt;
+    const size_t o = queue.front();
+    queue.pop_front();
+    const int32_t l = out.voxels[o];
+    const int i = static_cast<int>(o % sy), j = static_cast<int>((o / sy) % f.size[1]),
+              k = static_cast<int>(o / sz);
+    const size_t next[6] = {o - sx, o + sx, o - sy, o + sy, o - sz, o + sz};
+    const bool ok[6] = {i > 0, i + 1 < f.size[0], j > 0, j + 1 < f.size[1],
+                        k > 0, k + 1 < f.size[2]};
+    for (int d = 0; d < 6; ++d) {
+      if (!ok[d]) continue;
+      const size_t u = next[d];
+      if (out.voxels[u] != 0 || best_at(u) != l) continue;
+      out.voxels[u] = l;
+      queue.push_back(u);
+    }
+  }
+  // Pockets: background voxels the background outside cannot reach (face-adjacent background
+  // voxels from the grid's faces) lie inside the materials — a sulcus' partial-volume CSF
+  // within the cortex, a ventricle within white matter, noise specks. Each goes to the
+  // material that fits it best, unless the background fits it better by more than
+  // kPocketMargin (a real cavity: air in a hollow organ). The deformable model could never
+  // open such a pocket later, nor close one: it is decided here.
+  std::vector<uint8_t> outside(n, 0);
+  queue.clear();
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const bool face = i == 0 || j == 0 || k == 0 || i + 1 == f.size[0] || j + 1 == f.size[1] ||
+                          k + 1 == f.size[2];
+        const size_t o = f.Offset(i, j, k);
+        if (face && out.voxels[o] == 0) {
+          outside[o] = 1;
+          queue.push_back(o);
+        }
+      }
+    }
+  }
+  while (!queue.empty()) {
+    if ((++popped & ((size_t{1} << 20) - 1)) == 0 && StopNow(stop)) return std::nullopt;
+    const size_t o = queue.front();
+    queue.pop_front();
+    const int i = static_cast<int>(o % sy), j = static_cast<int>((o / sy) % f.size[1]),
+              k = static_cast<int>(o / sz);
+    const size_t next[6] = {o - sx, o + sx, o - sy, o + sy, o - sz, o + sz};
+    const bool ok[6] = {i > 0, i + 1 < f.size[0], j > 0, j + 1 < f.size[1],
+                        k > 0, k + 1 < f.size[2]};
+    for (int d = 0; d < 6; ++d) {
+      if (!ok[d] || outside[next[d]] || out.voxels[next[d]] != 0) continue;
+      outside[next[d]] = 1;
+      queue.push_back(next[d]);
+    }
+  }
+  for (size_t o = 0; o < n; ++o) {
+    if (out.voxels[o] != 0 || outside[o]) continue;
+    if ((o & ((size_t{1} << 20) - 1)) == 0 && StopNow(stop)) return std::nullopt;
+    int32_t winner = 0;
+    double lowest = kInf;
+    for (size_t li = 1; li < nl; ++li) {
+      const double e = energy(li, o);
+      if (e < lowest) {
+        lowest = e;
+        winner = candidates[li];
+      }
+    }
+    if (lowest - energy(0, o) <= kPocketMargin) out.voxels[o] = winner;
+  }
+  return out;
+}
+
+}  // namespace ddm::engine

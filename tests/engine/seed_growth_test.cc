@@ -1,0 +1,244 @@
+// Seeded region growing on the voxel grid (GrowRegions, PaintSeeds) and its use by a
+// segmentation whose seeds are too small for coarse levels: a thin shell from a one-voxel seed.
+#include "ddm/engine/seed_growth.h"
+
+#include <cmath>
+#include <random>
+
+#include "ddm/engine/metrics.h"
+#include "ddm/engine/segmentation.h"
+#include "gtest/gtest.h"
+
+namespace ddm::engine {
+namespace {
+
+constexpr int kN = 48;
+constexpr double kCentre = 23.5;
+constexpr double kShellIn = 14, kShellOut = 17;  // A spherical shell 3 voxels thick.
+
+double Radius(int i, int j, int k) {
+  return std::sqrt((i - kCentre) * (i - kCentre) + (j - kCentre) * (j - kCentre) +
+                   (k - kCentre) * (k - kCentre));
+}
+bool InShell(int i, int j, int k) {
+  const double r = Radius(i, j, k);
+  return r >= kShellIn && r < kShellOut;
+}
+// A ball of the shell's tissue that does not touch it (a corner).
+bool InBlob(int i, int j, int k) {
+  return (i - 5) * (i - 5) + (j - 5) * (j - 5) + (k - 5) * (k - 5) < 16;
+}
+
+// The shell and the blob at 100, the rest 0, with Gaussian noise of σ `noise`; `core` > 0:
+// the ball inside the shell (r < kShellIn) at `core`.
+struct Phantom {
+  volume::Volume image;
+  volume::LabelImage shell, core;  // Truths: 1 inside.
+};
+Phantom MakePhantom(double noise, float core = 0) {
+  Phantom p;
+  volume::ImageFrame f;
+  f.size = {kN, kN, kN};
+  p.image.frame = p.shell.frame = p.core.frame = f;
+  p.image.voxels.resize(f.num_voxels());
+  p.shell.voxels.assign(f.num_voxels(), 0);
+  p.core.voxels.assign(f.num_voxels(), 0);
+  std::mt19937 rng(11);
+  std::normal_distribution<float> gauss(0, static_cast<float>(noise));
+  for (int k = 0; k < kN; ++k) {
+    for (int j = 0; j < kN; ++j) {
+      for (int i = 0; i < kN; ++i) {
+        const size_t o = f.Offset(i, j, k);
+        float v = 0;
+        if (InShell(i, j, k) || InBlob(i, j, k)) v = 100;
+        if (Radius(i, j, k) < kShellIn) v = core;
+        p.image.voxels[o] = v + gauss(rng);
+        p.shell.voxels[o] = InShell(i, j, k) ? 1 : 0;
+        p.core.voxels[o] = Radius(i, j, k) < kShellIn ? 1 : 0;
+      }
+    }
+  }
+  return p;
+}
+
+std::unique_ptr<ImageForces> Forces(const volume::Volume& image,
+                                    const std::vector<IntensityModel>& models) {
+  ImageForceOptions o;
+  o.region_sigma = 0;  // The raw image: the test knows its noise.
+  o.intensity_models = models;
+  auto forces = ImageForces::Create(image, o);
+  EXPECT_TRUE(forces.ok()) << forces.status();
+  return forces.ok() ? std::move(*forces) : nullptr;
+}
+
+volume::LabelImage Seeds(const volume::ImageFrame& f, const std::vector<SphereSeed>& seeds) {
+  volume::LabelImage start;
+  start.frame = f;
+  start.voxels.assign(f.num_voxels(), 0);
+  PaintSeeds(seeds, &start);
+  return start;
+}
+
+double Dice(const volume::LabelImage& a, int32_t la, const volume::LabelImage& b, int32_t lb) {
+  double na = 0, nb = 0, both = 0;
+  for (size_t o = 0; o < a.voxels.size(); ++o) {
+    na += a.voxels[o] == la;
+    nb += b.voxels[o] == lb;
+    both += a.voxels[o] == la && b.voxels[o] == lb;
+  }
+  return na + nb > 0 ? 2 * both / (na + nb) : 0;
+}
+
+// A seed voxel in the shell, on the +x axis.
+const SphereSeed kShellSeed = {{kCentre + 15.5, kCentre, kCentre}, 0.5, 1};
+
+TEST(PaintSeedsTest, ABallSmallerThanAVoxelMarksTheVoxelNearestItsCentre) {
+  volume::ImageFrame f;
+  f.size = {8, 8, 8};
+  const volume::LabelImage l = Seeds(f, {{{3.2, 4.4, 5.1}, 0.1, 3}});
+  int marked = 0;
+  for (const int32_t v : l.voxels) marked += v != 0;
+  EXPECT_EQ(marked, 1);
+  EXPECT_EQ(l.At(3, 4, 5), 3);
+}
+
+TEST(PaintSeedsTest, TheFirstSeedWinsAndBackgroundSeedsAreNotPainted) {
+  volume::ImageFrame f;
+  f.size = {12, 12, 12};
+  const volume::LabelImage l =
+      Seeds(f, {{{5, 5, 5}, 2.5, 1}, {{6, 5, 5}, 2.5, 2}, {{2, 9, 9}, 1.5, 0}});
+  EXPECT_EQ(l.At(5, 5, 5), 1);
+  EXPECT_EQ(l.At(6, 5, 5), 1);  // In both balls.
+  EXPECT_EQ(l.At(8, 5, 5), 2);  // Only in the second.
+  EXPECT_EQ(l.At(2, 9, 9), 0);  // A background example.
+  // Inside: distance to the centre below the radius, and nothing else.
+  int first = 0;
+  for (int k = 0; k < 12; ++k) {
+    for (int j = 0; j < 12; ++j) {
+      for (int i = 0; i < 12; ++i) {
+        first += (i - 5) * (i - 5) + (j - 5) * (j - 5) + (k - 5) * (k - 5) < 6.25;
+      }
+    }
+  }
+  int ones = 0;
+  for (const int32_t v : l.voxels) ones += v == 1;
+  EXPECT_EQ(ones, first);
+}
+
+TEST(GrowRegionsTest, FillsTheConnectedShellAndNotTheSeparateBlob) {
+  const Phantom p = MakePhantom(15);
+  auto forces = Forces(p.image, {{1, 100, 15}, {0, 0, 15}});
+  ASSERT_NE(forces, nullptr);
+  const auto grown = GrowRegions(*forces, Seeds(p.image.frame, {kShellSeed}), {1});
+  ASSERT_TRUE(grown.has_value());
+  EXPECT_GT(Dice(*grown, 1, p.shell, 1), 0.99);
+  for (int k = 0; k < kN; ++k) {
+    for (int j = 0; j < kN; ++j) {
+      for (int i = 0; i < kN; ++i) {
+        if (InBlob(i, j, k)) ASSERT_EQ(grown->At(i, j, k), 0) << i << " " << j << " " << k;
+      }
+    }
+  }
+}
+
+TEST(GrowRegionsTest, TwoMaterialsMeetAndNeitherCrossesTheOther) {
+  // The core (200) touches the shell (100) from inside; a seed in each.
+  const Phantom p = MakePhantom(15, 200);
+  auto forces = Forces(p.image, {{1, 100, 15}, {2, 200, 15}, {0, 0, 15}});
+  ASSERT_NE(forces, nullptr);
+  const auto grown = GrowRegions(
+      *forces, Seeds(p.image.frame, {kShellSeed, {{kCentre, kCentre, kCentre}, 2, 2}}), {1, 2});
+  ASSERT_TRUE(grown.has_value());
+  EXPECT_GT(Dice(*grown, 1, p.shell, 1), 0.99);
+  EXPECT_GT(Dice(*grown, 2, p.core, 1), 0.99);
+}
+
+TEST(GrowRegionsTest, ASeedTheBackgroundFitsBetterDoesNotGrow) {
+  const Phantom p = MakePhantom(15);
+  auto forces = Forces(p.image, {{1, 100, 15}, {0, 0, 15}});
+  ASSERT_NE(forces, nullptr);
+  // In the air between the shell and the blob.
+  const volume::LabelImage start = Seeds(p.image.frame, {{{kCentre, kCentre, kCentre}, 2, 1}});
+  const auto grown = GrowRegions(*forces, start, {1});
+  ASSERT_TRUE(grown.has_value());
+  EXPECT_EQ(grown->voxels, start.voxels);
+}
+
+TEST(GrowRegionsTest, APocketGoesToTheMaterialAndACavityStaysBackground) {
+  // The core inside the shell, unreachable from the outside air: at 100 (the shell's tissue,
+  // but no face-adjacent path from the seed as the core is set apart by a gap of air below)
+  // it is a pocket of the material; at 0 (air) a cavity that stays background.
+  for (const float core : {100.f, 0.f}) {
+    Phantom p = MakePhantom(5, core);
+    // A gap of air 1 voxel thick between the shell and the core.
+    for (int k = 0; k < kN; ++k) {
+      for (int j = 0; j < kN; ++j) {
+        for (int i = 0; i < kN; ++i) {
+          const double r = Radius(i, j, k);
+          if (r >= kShellIn - 1.5 && r < kShellIn)
+            p.image.voxels[p.image.frame.Offset(i, j, k)] = 0;
+        }
+      }
+    }
+    auto forces = Forces(p.image, {{1, 100, 15}, {0, 0, 15}});
+    ASSERT_NE(forces, nullptr);
+    const auto grown = GrowRegions(*forces, Seeds(p.image.frame, {kShellSeed}), {1});
+    ASSERT_TRUE(grown.has_value());
+    const int32_t centre = grown->At(24, 24, 24);
+    EXPECT_EQ(centre, core > 0 ? 1 : 0) << "core " << core;
+    EXPECT_EQ(grown->At(24 + 13, 24, 24), 0) << "the gap stays background (core " << core << ")";
+  }
+}
+
+TEST(GrowRegionsTest, StopsWhenAsked) {
+  // A uniform volume of the material: the flood visits every voxel, 110³ > 2^20 of them.
+  volume::Volume image;
+  image.frame.size = {110, 110, 110};
+  image.voxels.assign(image.frame.num_voxels(), 100.f);
+  auto forces = Forces(image, {{1, 100, 15}, {0, 0, 15}});
+  ASSERT_NE(forces, nullptr);
+  int polls = 0;
+  const auto grown = GrowRegions(*forces, Seeds(image.frame, {{{50, 50, 50}, 1, 1}}), {1},
+                                 [&polls] { return ++polls >= 1; });
+  EXPECT_FALSE(grown.has_value());
+  EXPECT_EQ(polls, 1);
+}
+
+// A segmentation from a seed of one voxel in the 3-voxel shell: grown first, it has the shell
+// at its first iteration and converges on it; from the ball alone, the same iterations leave it
+// a patch.
+TEST(SeedGrowthSegmentationTest, AThinShellFromATinySeedIsFoundAtOnce) {
+  const Phantom p = MakePhantom(15);
+  const SphereSeed seed = {{kCentre + 15.5, kCentre, kCentre}, 1, 1};
+  SegmentationOptions o;
+  o.convergence.max_iterations = 60;
+  auto grown = Segmentation::FromSeeds(p.image, {seed}, o);
+  ASSERT_TRUE(grown.ok()) << grown.status();
+  EXPECT_EQ((*grown)->level(), 0);
+  auto first = DiceScores((*grown)->Labels(), p.shell);
+  ASSERT_TRUE(first.ok());
+  ASSERT_FALSE(first->empty());
+  EXPECT_GT((*first)[0].dice, 0.85);
+  auto r = (*grown)->Run();
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(*r, StopReason::kConverged);
+  auto last = DiceScores((*grown)->Labels(), p.shell);
+  ASSERT_TRUE(last.ok());
+  EXPECT_GT((*last)[0].dice, 0.9);
+  const int64_t iterations = (*grown)->model().ExportState().iteration;
+
+  o.grow_seeds = false;
+  o.convergence.max_iterations = static_cast<int>(iterations);
+  auto ball = Segmentation::FromSeeds(p.image, {seed}, o);
+  ASSERT_TRUE(ball.ok()) << ball.status();
+  ASSERT_TRUE((*ball)->Run().ok());
+  auto without = DiceScores((*ball)->Labels(), p.shell);
+  ASSERT_TRUE(without.ok());
+  const double dice = without->empty() ? 0.0 : (*without)[0].dice;
+  std::printf("shell Dice after %lld iterations: grown first %.3f, from the ball %.3f\n",
+              static_cast<long long>(iterations), (*last)[0].dice, dice);
+  EXPECT_LT(dice, 0.5);
+}
+
+}  // namespace
+}  // namespace ddm::engine
