@@ -139,17 +139,8 @@ absl::StatusOr<std::vector<Vec3>> SampleLabelBoundaries(const volume::LabelImage
           if (image.At(q[0], q[1], q[2]) == l) continue;
           // The boundary crosses the segment between the two voxel centres.
           const double s = 0.3 + 0.4 * HashUnit(key);
-          double at[3] = {i + s * (q[0] - i), j + s * (q[1] - j), k + s * (q[2] - k)};
-          // And off the grid's lines, by up to ±0.15 voxel across the segment: samples on a
-          // line of voxel centres make, on an oblique grid (where rounding leaves them not
-          // quite coplanar), flat slivers lying in the planes of voxel centres, whose far
-          // circumcentres label them at random — a model built from an oblique label image lost
-          // a third of its thin layers where the rasteriser met those slivers (head phantom
-          // tissues: CSF and grey Dice 0.81 against themselves; 0.99 now).
-          for (int a = 0; a < 3; ++a) {
-            if (a != axis) at[a] += 0.3 * (HashUnit(key * 3 + a + 0x9E37) - 0.5);
-          }
-          const Vec3 p = ToVec3(image.frame.IndexToPhysical(at[0], at[1], at[2]));
+          const Vec3 p = ToVec3(image.frame.IndexToPhysical(i + s * (q[0] - i), j + s * (q[1] - j),
+                                                            k + s * (q[2] - k)));
           if (!domain.Contains(p)) continue;
           if (filter.Accept(p)) points.push_back(p);
         }

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "ddm/engine/deformable_model.h"
+#include "ddm/engine/geometry.h"
 #include "ddm/engine/velocity_fields.h"
 #include "gtest/gtest.h"
 #include "mesh_checks.h"
@@ -170,6 +171,53 @@ TEST(DegenerateInputTest, RegionsTouchingAlongAnEdgeOrAtAPointAreNonManifold) {
   EXPECT_EQ(s.labels[0].components, 2);
   EXPECT_EQ(s.labels[0].non_manifold_edges, 0);
   EXPECT_EQ(s.labels[0].non_manifold_vertices, 0);
+}
+
+// Thin layers (2.5 voxels) of a label image on an oblique grid, as a scanner tilts its slices:
+// the model built from the image gives the image back at its own voxel centres. The boundary
+// samples once lay on the grid's lines of voxel centres; rounding on the oblique grid left them
+// not quite coplanar, and their flat slivers, lying in the planes of voxel centres and labelled
+// at their far circumcentres, took a third of the layers' voxels (Dice 0.8).
+TEST(DegenerateInputTest, ThinLayersOfAnObliqueLabelImageComeBack) {
+  volume::LabelImage image;
+  image.frame.size = {48, 48, 40};
+  image.frame.spacing = {1.0, 1.0, 1.2};
+  const double a = 12 * M_PI / 180, b = 5 * M_PI / 180;
+  const double ca = std::cos(a), sa = std::sin(a), cb = std::cos(b), sb = std::sin(b);
+  image.frame.direction = {cb, -sb * ca, sb * sa, sb, cb * ca, -cb * sa, 0, sa, ca};
+  // As a NIfTI file stores it (single precision): orthonormal to about 1e-7 only.
+  for (double& d : image.frame.direction) d = static_cast<float>(d);
+  // Centred on the origin, as a scanner's frame is.
+  const volume::Point3 half = image.frame.IndexToPhysical(23.5, 23.5, 19.5);
+  image.frame.origin = {-half[0], -half[1], -half[2]};
+  image.voxels.assign(image.frame.num_voxels(), 0);
+  const volume::Point3 c = image.frame.IndexToPhysical(23.5, 23.5, 19.5);
+  for (int k = 0; k < 40; ++k) {
+    for (int j = 0; j < 48; ++j) {
+      for (int i = 0; i < 48; ++i) {
+        const volume::Point3 p = image.frame.IndexToPhysical(i, j, k);
+        const double r = std::sqrt((p[0] - c[0]) * (p[0] - c[0]) + (p[1] - c[1]) * (p[1] - c[1]) +
+                                   (p[2] - c[2]) * (p[2] - c[2]));
+        image.voxels[image.frame.Offset(i, j, k)] = r < 10 ? 3 : r < 12.5 ? 2 : r < 15 ? 1 : 0;
+      }
+    }
+  }
+  ModelOptions options;
+  options.domain = BoundsOf(image.frame);
+  options.edge_length = 1.5;
+  auto model = DeformableModel::FromLabelImage(options, image);
+  ASSERT_TRUE(model.ok()) << model.status();
+  ExpectConsistent(**model);
+  const volume::LabelImage back = (*model)->Rasterize(image.frame);
+  for (int32_t l = 1; l <= 3; ++l) {
+    double both = 0, in_image = 0, in_back = 0;
+    for (size_t o = 0; o < back.voxels.size(); ++o) {
+      in_image += image.voxels[o] == l;
+      in_back += back.voxels[o] == l;
+      both += image.voxels[o] == l && back.voxels[o] == l;
+    }
+    EXPECT_GT(2 * both / (in_image + in_back), 0.97) << "label " << l;
+  }
 }
 
 TEST(DegenerateInputTest, EmptyModel) {

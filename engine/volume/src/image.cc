@@ -17,12 +17,24 @@ Point3 ImageFrame::IndexToPhysical(double i, double j, double k) const {
 }
 
 Point3 ImageFrame::PhysicalToIndex(const Point3& p) const {
-  // The direction matrix is orthonormal: its inverse is its transpose.
+  // The direction matrix's true inverse (adjugate over determinant), not its transpose: files
+  // hold direction cosines in single precision, orthonormal to about 1e-7 only, and the
+  // transpose then put a point 1e-5 voxels off 100 voxels from the origin — more than the
+  // rasteriser's slack, so voxel centres on a cell's face were missed by every cell.
   const double q[3] = {p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]};
   const auto& d = direction;
-  return {(d[0] * q[0] + d[3] * q[1] + d[6] * q[2]) / spacing[0],
-          (d[1] * q[0] + d[4] * q[1] + d[7] * q[2]) / spacing[1],
-          (d[2] * q[0] + d[5] * q[1] + d[8] * q[2]) / spacing[2]};
+  const double c0 = d[4] * d[8] - d[5] * d[7], c1 = d[5] * d[6] - d[3] * d[8],
+               c2 = d[3] * d[7] - d[4] * d[6];
+  const double det = d[0] * c0 + d[1] * c1 + d[2] * c2;
+  if (!(std::abs(det) > 1e-12)) return {std::nan(""), std::nan(""), std::nan("")};
+  const double inv = 1 / det;
+  // Rows of the inverse: the cofactors' columns.
+  const double r0[3] = {c0, d[2] * d[7] - d[1] * d[8], d[1] * d[5] - d[2] * d[4]};
+  const double r1[3] = {c1, d[0] * d[8] - d[2] * d[6], d[2] * d[3] - d[0] * d[5]};
+  const double r2[3] = {c2, d[1] * d[6] - d[0] * d[7], d[0] * d[4] - d[1] * d[3]};
+  return {(r0[0] * q[0] + r0[1] * q[1] + r0[2] * q[2]) * inv / spacing[0],
+          (r1[0] * q[0] + r1[1] * q[1] + r1[2] * q[2]) * inv / spacing[1],
+          (r2[0] * q[0] + r2[1] * q[1] + r2[2] * q[2]) * inv / spacing[2]};
 }
 
 std::array<Point3, 2> ImageFrame::PhysicalBounds() const {

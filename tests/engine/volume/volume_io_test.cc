@@ -225,5 +225,17 @@ TEST(ImageTest, TrilinearSamplingInPhysicalSpace) {
   EXPECT_NEAR(back[2], 1.75, 1e-12);
 }
 
+// Direction cosines as a file holds them (single precision): PhysicalToIndex inverts the
+// matrix, so a far voxel's centre comes back to within 1e-9 (the transpose was 1e-5 off).
+TEST(ImageTest, PhysicalToIndexInvertsADirectionRoundedToSinglePrecision) {
+  ImageFrame f = Oblique().frame;
+  for (double& d : f.direction) d = static_cast<float>(d);
+  f.origin = {-120.25, -95.5, 80.125};
+  for (const Point3 index : {Point3{250, 3, 190}, Point3{0.5, 240.25, 7}}) {
+    const Point3 back = f.PhysicalToIndex(f.IndexToPhysical(index[0], index[1], index[2]));
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(back[a], index[a], 1e-9) << a;
+  }
+}
+
 }  // namespace
 }  // namespace ddm::volume
