@@ -18,12 +18,12 @@ using Point3 = std::array<double, 3>;
 // physical(i, j, k) = origin + direction · diag(spacing) · (i, j, k), in mm (LPS for medical
 // images read by ITK). Index (0, 0, 0) is the centre of the first voxel.
 struct ImageFrame {
-  std::array<int, 3> size = {0, 0, 0};         // Voxels along i, j, k.
-  Point3 origin = {0, 0, 0};                   // Centre of voxel (0, 0, 0), mm.
-  Point3 spacing = {1, 1, 1};                  // Voxel size along i, j, k, mm.
-  std::array<double, 9> direction = {1, 0, 0,  // Row-major 3×3 direction cosines; the
-                                     0, 1, 0,  // columns are the i, j, k axes. Orthonormal.
-                                     0, 0, 1};
+  std::array<int, 3> size = {0, 0, 0};          // Voxels along i, j, k.
+  Point3 origin = {0, 0, 0};                    // Centre of voxel (0, 0, 0), mm.
+  Point3 spacing = {1, 1, 1};                   // Voxel size along i, j, k, mm.
+  std::array<double, 9> direction = {1, 0, 0,   // Row-major 3×3 direction cosines; the
+                                     0, 1, 0,   // columns are the i, j, k axes. Orthonormal
+                                     0, 0, 1};  // (files: to single precision).
 
   size_t num_voxels() const { return static_cast<size_t>(size[0]) * size[1] * size[2]; }
   size_t Offset(int i, int j, int k) const {
