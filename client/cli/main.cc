@@ -87,7 +87,9 @@ ABSL_FLAG(double, region_weight, 1, "Weight of region competition");
 ABSL_FLAG(double, region_saturation, 0,
           "Energy difference at which region speed saturates (0: 8 for gaussian models, 4.6 "
           "for mixtures)");
-ABSL_FLAG(double, region_sigma, 1, "Smoothing of the image read by the region term, mm");
+ABSL_FLAG(double, region_sigma, 1,
+          "Smoothing of the image read by the region term, mm (default: 1, at most a quarter "
+          "of the smallest seed radius)");
 ABSL_FLAG(double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
 ABSL_FLAG(double, edge_weight, 0, "Weight of geodesic-active-contour edge attraction");
 ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
@@ -105,6 +107,8 @@ ABSL_FLAG(std::vector<std::string>, sizing_region, {},
 ABSL_FLAG(int, window, 8, "Iterations per convergence window");
 ABSL_FLAG(double, displacement_tolerance, 2.5, "Convergence: displacement per window, steps");
 ABSL_FLAG(double, volume_tolerance, 0.002, "Convergence: relative volume change per window");
+ABSL_FLAG(double, outlier_fraction, 0.001,
+          "Convergence: fraction of vertices allowed up to twice the displacement tolerance");
 ABSL_FLAG(double, coarse_displacement_tolerance, 4, "The same at coarse levels");
 ABSL_FLAG(double, coarse_volume_tolerance, 0.01, "The same at coarse levels");
 ABSL_FLAG(int, max_iterations, 1000, "Iteration cap");
@@ -331,6 +335,7 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
     c->set_displacement_tolerance(absl::GetFlag(FLAGS_displacement_tolerance));
   }
   if (Given("volume_tolerance")) c->set_volume_tolerance(absl::GetFlag(FLAGS_volume_tolerance));
+  if (Given("outlier_fraction")) c->set_outlier_fraction(absl::GetFlag(FLAGS_outlier_fraction));
   if (Given("coarse_displacement_tolerance")) {
     c->set_coarse_displacement_tolerance(absl::GetFlag(FLAGS_coarse_displacement_tolerance));
   }
@@ -895,6 +900,7 @@ int HeadPhantom(const std::string& out) {
   seed("white matter", p.white_matter);
   seed("grey matter", p.grey_matter);
   seed("ventricle", p.ventricle);
+  seed("CSF", p.csf);
   return 0;
 }
 

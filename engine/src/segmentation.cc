@@ -146,6 +146,9 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (!std::isfinite(c.volume_tolerance) || c.volume_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.volume_tolerance must be >= 0");
   }
+  if (!(c.outlier_fraction >= 0 && c.outlier_fraction < 1)) {
+    return absl::InvalidArgumentError("convergence.outlier_fraction must be in [0, 1)");
+  }
   if (!std::isfinite(c.coarse_displacement_tolerance) || c.coarse_displacement_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.coarse_displacement_tolerance must be >= 0");
   }
@@ -194,6 +197,22 @@ bool GrowthApplies(const SegmentationOptions& o, const volume::ImageFrame& frame
   SegmentationOptions automatic = o;
   automatic.automatic_levels = true;
   return ChooseLevels(automatic, frame, materials).size() == 1;
+}
+
+// The options with the region term's smoothing capped by the seeds (region_sigma_per_seed_radius
+// times the smallest material seed's radius). FromSeeds and FromState (given the seeds again as
+// examples.seeds) apply it alike, so that a resumed session reads the same smoothed image.
+SegmentationOptions WithSeedScale(const SegmentationOptions& o,
+                                  const std::vector<SphereSeed>& materials) {
+  SegmentationOptions out = o;
+  if (!(o.region_sigma_per_seed_radius > 0)) return out;
+  for (const SphereSeed& seed : materials) {
+    if (seed.label > 0 && seed.radius > 0) {
+      out.forces.region_sigma =
+          std::min(out.forces.region_sigma, o.region_sigma_per_seed_radius * seed.radius);
+    }
+  }
+  return out;
 }
 
 // The levels' edge lengths, coarsest first, the final one last (mm). The final edge length is
@@ -513,8 +532,15 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   DDM_RETURN_IF_ERROR(ValidateModelLabels(options, labels));
   DDM_RETURN_IF_ERROR(ValidateExamples(with_examples.examples, image, labels));
   with_examples.examples.seeds = materials;
-  std::unique_ptr<Segmentation> s(new Segmentation(image, with_examples));
+  std::unique_ptr<Segmentation> s(new Segmentation(image, WithSeedScale(with_examples, materials)));
   s->levels_ = ChooseLevels(options, image.frame, materials);
+  const bool grow = GrowthApplies(options, image.frame, materials);
+  if (grow && !(options.edge_length > 0)) {
+    // The model starts from the grown regions, not from the balls: its edge length need not
+    // fit the smallest ball.
+    const auto& sp = image.frame.spacing;
+    s->levels_.back() = kDefaultEdgeVoxels * std::min({sp[0], sp[1], sp[2]});
+  }
   const ModelOptions m = ModelOptionsFor(image, s->levels_);
   // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
   // centres are inside): the clamp keeps the sampling bounded.
@@ -533,9 +559,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromSpheres(m, clamped, stop));
-  DDM_RETURN_IF_ERROR(
-      s->Init(std::move(model), stop,
-              GrowthApplies(options, image.frame, materials) ? &materials : nullptr));
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop, grow ? &materials : nullptr));
   return s;
 }
 
@@ -694,7 +718,8 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
     const volume::Volume& image, const SegmentationOptions& options,
     const SegmentationState& state) {
   DDM_RETURN_IF_ERROR(ValidateOptions(options, image));
-  std::unique_ptr<Segmentation> s(new Segmentation(image, options));
+  std::unique_ptr<Segmentation> s(
+      new Segmentation(image, WithSeedScale(options, options.examples.seeds)));
   // The levels it started with (a checkpoint from before they were kept: the options' own).
   const auto& sp = image.frame.spacing;
   const double voxel = std::min({sp[0], sp[1], sp[2]});
@@ -797,13 +822,20 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
       coarse ? options_.convergence.coarse_volume_tolerance : options_.convergence.volume_tolerance;
   const double displacement_tolerance = coarse ? options_.convergence.coarse_displacement_tolerance
                                                : options_.convergence.displacement_tolerance;
-  // Each vertex against its own target edge length.
+  // Each vertex against its own target edge length. A few wanderers (outlier_fraction of the
+  // vertices) may exceed the tolerance, none the hard limit: twice the tolerance, and less than
+  // the `window` steps a front still moving travels in a window.
   const InterfaceMesh& mesh = model_->mesh();
+  const double hard = std::min(2 * displacement_tolerance, 0.75 * options_.convergence.window);
+  const double allowed = options_.convergence.outlier_fraction * mesh.num_vertices();
+  size_t over = 0;
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
     auto it = moved_.find(mesh.ids[i]);
     if (it == moved_.end()) continue;
     const double h = sizing_->EdgeLength(mesh.positions[i]);
-    if (Norm(it->second) > displacement_tolerance * CurrentStep() * h) return false;
+    const double moved = Norm(it->second) / (CurrentStep() * h);  // Steps.
+    if (moved > hard) return false;
+    if (moved > displacement_tolerance && ++over > allowed) return false;
   }
   if (now.size() != window_start_.size()) return false;
   for (size_t i = 0; i < now.size(); ++i) {

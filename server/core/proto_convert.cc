@@ -111,7 +111,11 @@ absl::Status ConvergenceFromProto(const ddm::v1::ConvergenceParameters& p,
     c->coarse_displacement_tolerance = p.coarse_displacement_tolerance();
   }
   if (p.has_coarse_volume_tolerance()) c->coarse_volume_tolerance = p.coarse_volume_tolerance();
+  if (p.has_outlier_fraction()) c->outlier_fraction = p.outlier_fraction();
   if (c->window < 1) return InvalidArgumentError(f + "window must be >= 1");
+  if (!(c->outlier_fraction >= 0 && c->outlier_fraction < 1)) {
+    return InvalidArgumentError(f + "outlier_fraction must be in [0, 1)");
+  }
   const std::pair<double, const char*> tolerances[] = {
       {c->displacement_tolerance, "displacement_tolerance"},
       {c->volume_tolerance, "volume_tolerance"},
@@ -262,6 +266,8 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
   }
   if (p.has_automatic_levels()) o.automatic_levels = p.automatic_levels();
   if (p.has_grow_seeds()) o.grow_seeds = p.grow_seeds();
+  // A smoothing the client chose is not capped by the seeds.
+  if (p.forces().has_region_sigma()) o.region_sigma_per_seed_radius = 0;
   for (int i = 0; i < p.sizing_regions_size(); ++i) {
     const auto& r = p.sizing_regions(i);
     const std::string f = StrCat("parameters.sizing_regions[", i, "]");

@@ -3,6 +3,9 @@ segment` with one seed and nothing else; the run must end CONVERGED.
 
   head:    the head phantom, one seed (radius 15 mm) at the brain's centre: the brain (inside
            its outer surface, ventricles included), Dice >= 0.93 against its mask, one piece.
+  head3:   the head phantom, three materials from one seed each at the points `ddm phantom`
+           prints: CSF (radius 1.2 mm, in the 3 mm layer over the vertex), grey matter (1.2 mm,
+           in the 2.5 mm cortex), white matter (10 mm): each Dice >= 0.85 against the tissues.
   tori128: the noisy linked tori at 128³, one seed (radius 19 mm) at the centre, overlapping
            both: Dice >= 0.99, two components of genus 1 (χ 0).
 
@@ -17,8 +20,28 @@ import sys
 import time
 
 
+def phantom_seed(stdout, what):
+    """The point `ddm phantom head` printed for `what`, as "x,y,z", or None."""
+    found = re.search(re.escape(what) + r"\s+--seed ([-0-9.]+),([-0-9.]+),([-0-9.]+),R,LABEL",
+                      stdout)
+    return ",".join(found.groups()) if found else None
+
+
 def make_phantom(case, cli, work):
-    """Writes the case's volume; returns (volume, truth, seed) or None."""
+    """Writes the case's volume; returns (volume, truth, seeds) or None."""
+    if case == "head3":
+        head = os.path.join(work, "head.nii.gz")
+        phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
+                                 text=True, timeout=300, check=False)
+        if phantom.returncode != 0:
+            print("ddm phantom head failed:", phantom.stderr, file=sys.stderr)
+            return None
+        points = [phantom_seed(phantom.stdout, w) for w in ("CSF", "grey matter", "white matter")]
+        if None in points:
+            print("missing seed points in:", phantom.stdout, file=sys.stderr)
+            return None
+        seeds = [points[0] + ",1.2,1", points[1] + ",1.2,2", points[2] + ",10,3"]
+        return head, os.path.join(work, "head_truth.nii.gz"), seeds
     if case == "head":
         head = os.path.join(work, "head.nii.gz")
         phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
@@ -31,14 +54,15 @@ def make_phantom(case, cli, work):
         if not centre:
             print("no brain centre in:", phantom.stdout, file=sys.stderr)
             return None
-        return head, os.path.join(work, "head_brain.nii.gz"), ",".join(centre.groups()) + ",15,1"
+        return (head, os.path.join(work, "head_brain.nii.gz"),
+                [",".join(centre.groups()) + ",15,1"])
     tori = os.path.join(work, "tori.nii.gz")
     phantom = subprocess.run([cli, "phantom", "tori", "--size", "128", "--out", tori],
                              capture_output=True, text=True, timeout=300, check=False)
     if phantom.returncode != 0:
         print("ddm phantom tori failed:", phantom.stderr, file=sys.stderr)
         return None
-    return tori, os.path.join(work, "tori_truth.nii.gz"), "63.5,63.5,63.5,19,1"
+    return tori, os.path.join(work, "tori_truth.nii.gz"), ["63.5,63.5,63.5,19,1"]
 
 
 def check(case, summary):
@@ -46,6 +70,11 @@ def check(case, summary):
     problems = []
     if summary["state"] != "finished" or summary["stop_reason"] != "converged":
         problems.append("not converged: %s/%s" % (summary["state"], summary["stop_reason"]))
+    if case == "head3":
+        for label, name in (("1", "CSF"), ("2", "grey matter"), ("3", "white matter")):
+            if summary["dice"][label] < 0.85:
+                problems.append("%s Dice %.4f < 0.85" % (name, summary["dice"][label]))
+        return problems
     dice = summary["dice"]["1"]
     label = summary["labels"][0]
     if case == "head":
@@ -64,7 +93,7 @@ def check(case, summary):
 
 def main():
     case, server_bin, cli, work = sys.argv[1:5]
-    if case not in ("head", "tori128"):
+    if case not in ("head", "head3", "tori128"):
         print("unknown case", case, file=sys.stderr)
         return 2
     shutil.rmtree(work, ignore_errors=True)
@@ -72,7 +101,7 @@ def main():
     made = make_phantom(case, cli, work)
     if made is None:
         return 1
-    volume, truth, seed = made
+    volume, truth, seeds = made
     port_file = os.path.join(work, "port")
     server = subprocess.Popen([server_bin, "--listen=127.0.0.1:0", "--port_file=" + port_file,
                                "--data_dir=" + os.path.join(work, "data")],
@@ -85,8 +114,9 @@ def main():
         with open(port_file, encoding="ascii") as f:
             port = f.read().strip()
         out = os.path.join(work, "out")
-        run = subprocess.run([cli, "segment", "--server", "127.0.0.1:" + port, "--volume", volume,
-                              "--seed", seed, "--truth", truth, "--out", out, "--quiet"],
+        seed_flags = [flag for seed in seeds for flag in ("--seed", seed)]
+        run = subprocess.run([cli, "segment", "--server", "127.0.0.1:" + port, "--volume", volume]
+                             + seed_flags + ["--truth", truth, "--out", out, "--quiet"],
                              capture_output=True, text=True, timeout=900, check=False)
         sys.stderr.write(run.stderr[-3000:])
         if run.returncode != 0:
@@ -94,9 +124,10 @@ def main():
             return 1
         with open(os.path.join(out, "summary.json"), encoding="utf-8") as f:
             summary = json.load(f)
-        print("%s: Dice %.4f, %s after %d iterations, %.1f s" %
-              (case, summary["dice"]["1"], summary["stop_reason"], summary["iterations"],
-               summary["wall_seconds"]))
+        print("%s: Dice %s, %s after %d iterations, %.1f s" %
+              (case, " ".join("%s: %.4f" % (l, summary["dice"][l])
+                              for l in sorted(summary["dice"]) if l in ("1", "2", "3")),
+               summary["stop_reason"], summary["iterations"], summary["wall_seconds"]))
         problems = check(case, summary)
         for p in problems:
             print(p, file=sys.stderr)

@@ -105,7 +105,9 @@ TEST(ExamplesTest, AnExamplesImageOnItsOwnGridTrainsItsLabels) {
 
 TEST(ExamplesTest, ASegmentationWithExamplesResumesIdentically) {
   // A checkpoint keeps no examples: the caller gives them again (the server: the label-0 seeds
-  // of the request as options.examples.balls, the examples volume as options.examples.image).
+  // of the request as options.examples.balls, its material seeds as options.examples.seeds —
+  // they also cap the region term's smoothing — and the examples volume as
+  // options.examples.image).
   const volume::Volume image = TwoLookAlikes();
   const SphereSeed background{{36, 24, 24}, 5, 0};
   SegmentationOptions o = Options();
@@ -115,6 +117,7 @@ TEST(ExamplesTest, ASegmentationWithExamplesResumesIdentically) {
   for (int i = 0; i < 7; ++i) ASSERT_TRUE((*seg)->Step().ok());
   SegmentationOptions resumed = o;
   resumed.examples.balls = {background};
+  resumed.examples.seeds = {kObject};
   auto copy = Segmentation::FromState(image, resumed, (*seg)->ExportState());
   ASSERT_TRUE(copy.ok()) << copy.status();
   ASSERT_TRUE((*seg)->Run().ok() && (*copy)->Run().ok());

@@ -240,5 +240,24 @@ TEST(SeedGrowthSegmentationTest, AThinShellFromATinySeedIsFoundAtOnce) {
   EXPECT_LT(dice, 0.5);
 }
 
+// A grown segmentation's checkpoint resumes identically (given its seeds again, as the server
+// does: they cap the region term's smoothing).
+TEST(SeedGrowthSegmentationTest, AGrownSegmentationResumesIdentically) {
+  const Phantom p = MakePhantom(15);
+  const SphereSeed seed = {{kCentre + 15.5, kCentre, kCentre}, 1, 1};
+  SegmentationOptions o;
+  o.convergence.max_iterations = 20;
+  auto seg = Segmentation::FromSeeds(p.image, {seed}, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  for (int i = 0; i < 6; ++i) ASSERT_TRUE((*seg)->Step().ok());
+  SegmentationOptions resumed = o;
+  resumed.examples.seeds = {seed};
+  auto copy = Segmentation::FromState(p.image, resumed, (*seg)->ExportState());
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  ASSERT_TRUE((*seg)->Run().ok() && (*copy)->Run().ok());
+  EXPECT_EQ((*seg)->model().mesh().positions, (*copy)->model().mesh().positions);
+  EXPECT_EQ((*seg)->model().mesh().ids, (*copy)->model().mesh().ids);
+}
+
 }  // namespace
 }  // namespace ddm::engine

@@ -152,36 +152,44 @@ TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
 }
 
 // The default schedule follows the voxel size, the seeds and the volume: 1.5 voxels at the end
-// (at most the smallest seed's radius), doublings of it first while they stay within a quarter of
-// that radius and 1/24 of the smallest extent; a checkpoint keeps the levels it started with.
+// (at most the smallest seed's radius when the model grows from the balls), doublings of it first
+// while they stay within half that radius and 1/24 of the smallest extent; seeds too small for
+// any coarse level are grown on the voxels first, and the model starts from those regions at
+// 1.5 voxels; a checkpoint keeps the levels it started with.
 TEST(SegmentationTest, DefaultLevelsFollowTheSeedsAndTheVolume) {
   const volume::Phantom ph = volume::SpherePhantom(Grid(96, {1, 1, 1.25}));
   struct Case {
     std::vector<SphereSeed> seeds;
-    std::vector<double> levels;  // Coarsest first, the final last.
+    std::vector<double> levels;  // Coarsest first, the final last (grow_seeds off).
+    std::vector<double> grown;   // The same with grow_seeds on (the default).
   };
   const std::vector<Case> cases = {
-      // r = 19: half is 9.5, 96/24 = 4: 3 then 1.5.
-      {{{{48, 48, 60}, 19, 1}}, {3, 1.5}},
+      // r = 19: half is 9.5, 96/24 = 4: 3 then 1.5 (no growth: coarse levels).
+      {{{{48, 48, 60}, 19, 1}}, {3, 1.5}, {3, 1.5}},
       // The smallest seed (r = 5) rules: 1.25 allows no doubling of 1.5.
-      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 5, 2}}, {1.5}},
-      // A seed thinner than the default edge: h = its radius (and no coarse level).
-      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 1.2, 2}}, {1.2}},
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 5, 2}}, {1.5}, {1.5}},
+      // A seed thinner than the default edge: from the balls, h = its radius (and no coarse
+      // level); grown, 1.5 voxels.
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 1.2, 2}}, {1.2}, {1.5}},
       // Never below the voxel.
-      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 0.3, 2}}, {1}},
+      {{{{48, 48, 60}, 19, 1}, {{20, 20, 60}, 0.3, 2}}, {1}, {1.5}},
   };
-  for (const Case& c : cases) {
-    SegmentationOptions o;
-    o.convergence.max_iterations = 3;
-    auto seg = Segmentation::FromSeeds(ph.image, c.seeds, o);
-    ASSERT_TRUE(seg.ok()) << seg.status();
-    EXPECT_EQ((*seg)->level_edge_length(), c.levels.front()) << c.seeds.back().radius;
-    const SegmentationState state = (*seg)->ExportState();
-    EXPECT_EQ(state.levels, c.levels) << c.seeds.back().radius;
-    // Resumed with options that would choose nothing (FromState has no seeds): the state's.
-    auto resumed = Segmentation::FromState(ph.image, o, state);
-    ASSERT_TRUE(resumed.ok()) << resumed.status();
-    EXPECT_EQ((*resumed)->ExportState().levels, c.levels);
+  for (const bool grow : {false, true}) {
+    for (const Case& c : cases) {
+      SegmentationOptions o;
+      o.grow_seeds = grow;
+      o.convergence.max_iterations = 3;
+      const std::vector<double>& levels = grow ? c.grown : c.levels;
+      auto seg = Segmentation::FromSeeds(ph.image, c.seeds, o);
+      ASSERT_TRUE(seg.ok()) << seg.status();
+      EXPECT_EQ((*seg)->level_edge_length(), levels.front()) << c.seeds.back().radius;
+      const SegmentationState state = (*seg)->ExportState();
+      EXPECT_EQ(state.levels, levels) << c.seeds.back().radius << " grow " << grow;
+      // Resumed with options that would choose nothing (FromState has no seeds): the state's.
+      auto resumed = Segmentation::FromState(ph.image, o, state);
+      ASSERT_TRUE(resumed.ok()) << resumed.status();
+      EXPECT_EQ((*resumed)->ExportState().levels, levels);
+    }
   }
   SegmentationOptions one;
   one.automatic_levels = false;

@@ -319,6 +319,7 @@ HeadPhantom MakeHeadPhantom(const HeadPhantomOptions& o) {
   ph.white_matter = {c[0] + 30, c[1], c[2] + 22};
   ph.grey_matter = head.CortexPoint();
   ph.ventricle = {c[0] + 9, c[1] - 5, c[2] + 6};
+  ph.csf = {c[0], c[1], c[2] + Head::kBrainRadii[2] + 1.5};  // The 3 mm layer's middle.
   return ph;
 }
 

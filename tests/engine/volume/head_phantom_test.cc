@@ -146,6 +146,8 @@ TEST(HeadPhantomTest, TheGridIsObliqueAndAnisotropicAndTheSeedPointsAreInTheirTi
   EXPECT_EQ(tissue_at(ph.grey_matter), kGreyMatter);
   EXPECT_EQ(tissue_at(ph.ventricle), kCsf);
   EXPECT_EQ(NearestLabel(ph.brain, ph.ventricle), 1);  // Ventricles are brain.
+  EXPECT_EQ(tissue_at(ph.csf), kCsf);
+  EXPECT_EQ(NearestLabel(ph.brain, ph.csf), 0);  // Outside the brain's surface.
 }
 
 TEST(HeadPhantomTest, TheSameSeedGivesTheSameImage) {

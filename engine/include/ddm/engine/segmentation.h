@@ -33,6 +33,12 @@ struct ConvergenceOptions {
   // displacement_tolerance·step·h (dimensionless, in steps; above 1, since a vertex that
   // settled may still alternate by one step across its boundary) ...
   double displacement_tolerance = 2.5;
+  // ... but for this fraction of the vertices (dimensionless, in [0, 1)), which may exceed it up
+  // to twice the tolerance (and less than 0.75·window steps: a front still moving travels about
+  // `window` steps per window). On a large noisy interface a few vertices always wander by two
+  // or three steps (head phantom, three materials: 10–20 of 170 000 from the 16th iteration
+  // on), and the strict rule never ended the run.
+  double outlier_fraction = 0.001;
   // ... and no label's volume changed by more than this fraction (dimensionless).
   double volume_tolerance = 0.002;
   // A coarse level ends with looser tolerances (dimensionless; displacement in steps, as above):
@@ -67,7 +73,8 @@ struct SegmentationOptions {
   // Training examples for the intensity models (FromSeeds also moves label-0 seeds here).
   ExampleOptions examples;
   // Final target edge length h, mm; 0: 1.5 times the smallest voxel spacing, but no more than the
-  // smallest material seed's radius (FromSeeds; and no less than the smallest spacing).
+  // smallest material seed's radius (FromSeeds, when the model starts from the balls; and no
+  // less than the smallest spacing).
   double edge_length = 0.0;
   // Coarse-to-fine: the edge lengths of the levels run before the final one, mm, coarsest
   // first (each > edge_length). A level ends when it converges.
@@ -87,6 +94,13 @@ struct SegmentationOptions {
   // bridge out of an object; a coarse mesh does not see them). Skipped (the model grows from
   // the balls) when off, with no region term or with a balloon force.
   bool grow_seeds = true;
+  // FromSeeds (and FromState, given the seeds as examples.seeds): the region term's smoothing
+  // forces.region_sigma is at most this fraction of the smallest material seed's radius
+  // (dimensionless; 0: no cap). A seed says how thin its structure is: a 1.2 mm seed in a
+  // 2.5 mm cortex, smoothed over 1 mm, reads its own tissue blended with its neighbours' and
+  // gives them the layer (head phantom, three materials: CSF Dice 0.70 at σ = 1 mm, 0.87 at
+  // 0.5 mm). The default 1 mm holds for seeds of 4 mm and more.
+  double region_sigma_per_seed_radius = 0.25;
   // Regions with their own edge length (paper Fig. 5); scaled with the levels.
   std::vector<SizingRegion> sizing_regions;
   // Curvature-adaptive sizing at the final level (overrides edge_length and sizing_regions

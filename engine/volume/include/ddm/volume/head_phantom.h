@@ -50,6 +50,7 @@ struct HeadPhantom {
   Point3 white_matter;  // A point in the centrum semiovale (white matter), mm.
   Point3 grey_matter;   // A point in the cortex at the vertex, mid-thickness, mm.
   Point3 ventricle;     // A point in the left lateral ventricle's body, mm.
+  Point3 csf;           // A point in the CSF over the vertex, mid-layer, mm.
 };
 
 // Field of view 176 × 232 × 200 mm around the head (grid axes), centred at the physical origin.
