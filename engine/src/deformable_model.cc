@@ -144,6 +144,9 @@ struct DeformableModel::Impl {
   std::vector<VertexHandle> next_verts;
   std::vector<float> next_attributes;
   InterfaceMesh next_mesh;
+  // Reindex's triangles with their labels, to be sorted (capacity kept between iterations).
+  std::vector<std::pair<std::array<uint32_t, 3>, std::array<int32_t, 2>>> next_triangles;
+  std::vector<uint32_t> triangle_starts;  // Reindex's counting sort: per slot (capacity kept).
 
   explicit Impl(const ModelOptions& o) : options(o) {
     sizing = o.sizing ? o.sizing : std::make_shared<UniformSizing>(o.edge_length);
@@ -352,10 +355,37 @@ struct DeformableModel::Impl {
           return c->vertex(CGAL::Triangulation_utils_3::vertex_triple_index(i, k))->info().slot -
                  num_frame;
         };
-        mesh.triangles.push_back({slot(0), slot(2), slot(1)});
-        mesh.triangle_labels.push_back({ln, lc});
+        std::array<uint32_t, 3> t = {slot(0), slot(2), slot(1)};
+        // The smallest slot first, the orientation kept.
+        std::rotate(t.begin(), std::min_element(t.begin(), t.end()), t.end());
+        next_triangles.push_back({t, {ln, lc}});
       }
     }
+    // In slot order, not the cells' (which depends on how the triangulation was built: a
+    // resumed copy's would sum the triangles' contributions to a vertex in another order, and
+    // differ in the last bits).
+    // A counting sort by the first slot, then each vertex's few triangles by the other two.
+    const size_t nt = next_triangles.size();
+    triangle_starts.assign(others.size() + 1, 0);
+    for (const auto& [t, labels] : next_triangles) ++triangle_starts[t[0] + 1];
+    for (size_t v = 0; v < others.size(); ++v) triangle_starts[v + 1] += triangle_starts[v];
+    mesh.triangles.resize(nt);
+    mesh.triangle_labels.resize(nt);
+    for (const auto& [t, labels] : next_triangles) {
+      const uint32_t at = triangle_starts[t[0]]++;
+      mesh.triangles[at] = t;
+      mesh.triangle_labels[at] = labels;
+    }
+    // triangle_starts[v] is now the end of v's triangles: v's are [end(v − 1), end(v)).
+    for (size_t v = 0, begin = 0; v < others.size(); begin = triangle_starts[v++]) {
+      for (size_t a = begin + 1; a < triangle_starts[v]; ++a) {  // Insertion sort: a few each.
+        for (size_t b = a; b > begin && mesh.triangles[b] < mesh.triangles[b - 1]; --b) {
+          std::swap(mesh.triangles[b], mesh.triangles[b - 1]);
+          std::swap(mesh.triangle_labels[b], mesh.triangle_labels[b - 1]);
+        }
+      }
+    }
+    next_triangles.clear();
     MaybeFail(internal::StepStage::kInReindex);
     std::swap(this->mesh, next_mesh);
     std::swap(this->attributes, next_attributes);

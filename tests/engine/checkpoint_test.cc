@@ -2,8 +2,10 @@
 // original, and a state that does not fit is refused with DataLoss.
 #include <algorithm>
 #include <array>
+#include <cmath>
 
 #include "ddm/engine/deformable_model.h"
+#include "ddm/engine/geometry.h"
 #include "ddm/engine/segmentation.h"
 #include "ddm/volume/phantoms.h"
 #include "gtest/gtest.h"
@@ -77,6 +79,44 @@ TEST(CheckpointTest, RestoredModelContinuesIdentically) {
   EXPECT_GT(a.counters.merges + a.counters.removed_vertices, 0);
   ExpectSameSnapshot(a, b);
   EXPECT_EQ((*model)->attributes(), (*copy)->attributes());
+}
+
+// A model built from a label image removes the samples off the interface from its
+// triangulation, which leaves the cells in another order than a copy rebuilt from its state;
+// the interface's triangles are listed in slot order all the same, so that sums over them (the
+// velocities) agree to the bit and the copy replays the original exactly.
+TEST(CheckpointTest, ALabelImageModelContinuesIdentically) {
+  volume::LabelImage image;
+  image.frame.size = {24, 24, 24};
+  image.frame.spacing = {0.04, 0.04, 0.04};
+  for (int k = 0; k < 24; ++k) {
+    for (int j = 0; j < 24; ++j) {
+      for (int i = 0; i < 24; ++i) {
+        const double x = i - 11.5, y = j - 11.5, z = k - 11.5;
+        int32_t l = x * x + y * y + z * z < 49 ? 1 : 0;
+        if (l == 0 && std::abs(x - 6) < 3 && std::abs(y) < 3 && std::abs(z) < 3) l = 2;
+        // Specks of one voxel, thinner than an edge: their samples end up off the interface.
+        if (l == 0 && (i * 7 + j * 13 + k * 29) % 37 == 0) l = 1;
+        image.voxels.push_back(l);
+      }
+    }
+  }
+  ModelOptions options;
+  options.domain = BoundsOf(image.frame);
+  options.edge_length = 0.06;
+  auto model = DeformableModel::FromLabelImage(options, image);
+  ASSERT_TRUE(model.ok()) << model.status();
+  const ModelState state = (*model)->ExportState();
+  auto copy = DeformableModel::FromState(options, state);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  EXPECT_EQ((*model)->mesh().triangles, (*copy)->mesh().triangles);
+  EXPECT_EQ((*model)->mesh().triangle_labels, (*copy)->mesh().triangle_labels);
+  const testing::ConvergingField field(0.5, 1.0);
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+    ASSERT_TRUE((*copy)->Step(field, 0.01).ok());
+  }
+  ExpectSameSnapshot((*model)->TakeSnapshot(), (*copy)->TakeSnapshot());
 }
 
 TEST(CheckpointTest, CorruptStateIsDataLoss) {
