@@ -79,7 +79,9 @@ ABSL_FLAG(std::vector<std::string>, coarse_levels, {},
           "Coarse edge lengths run first, mm, coarsest first; none: one level (default: "
           "chosen from the seeds' radii and the volume's extent)");
 ABSL_FLAG(bool, grow_seeds, true,
-          "Seeds too small for coarse levels: grow their regions on the voxels first");
+          "Seeds too small for coarse levels: grow their regions on the voxels first; with "
+          "background seeds (label 0): all seeds compete on the voxels first (Slicer's Grow "
+          "from seeds)");
 ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge length");
 ABSL_FLAG(double, coarse_step, 0.6, "Step at coarse levels (0: --step)");
 ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <deque>
 #include <limits>
+#include <queue>
+#include <utility>
 
 namespace ddm::engine {
 namespace {
@@ -17,12 +19,12 @@ constexpr double kPocketMargin = 4.6;
 
 }  // namespace
 
-void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels) {
+void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels, bool background) {
   const volume::ImageFrame& f = labels->frame;
   if (labels->voxels.size() != f.num_voxels()) return;
   std::vector<uint8_t> painted(labels->voxels.size(), 0);
   for (const SphereSeed& s : seeds) {
-    if (s.label <= 0) continue;
+    if (s.label < 0 || (s.label == 0 && !background)) continue;
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
     for (int c = 0; c < 8; ++c) {
       const volume::Point3 q = f.PhysicalToIndex({s.center.x + ((c & 1) ? s.radius : -s.radius),
@@ -199,4 +201,67 @@ std::optional<volume::LabelImage> GrowRegions(const ImageForces& forces,
   return out;
 }
 
+std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
+                                               const volume::LabelImage& sources,
+                                               const ShouldStop& stop) {
+  const volume::ImageFrame& f = sources.frame;
+  const size_t n = f.num_voxels();
+  volume::LabelImage out;
+  out.frame = f;
+  out.voxels.assign(n, 0);
+  if (sources.voxels.size() != n || n > std::numeric_limits<uint32_t>::max()) return out;
+  const int nc = forces.num_channels();
+  std::vector<const float*> channel(nc);
+  std::vector<float> scale(nc);
+  for (int c = 0; c < nc; ++c) {
+    const volume::Volume& v = forces.channel(c);
+    if (v.voxels.size() != n) return out;  // Not the image's grid.
+    channel[c] = v.voxels.data();
+    const double noise = NoiseSigma(v);
+    // A noiseless channel (a synthetic image): its steps count in its own units.
+    scale[c] = static_cast<float>(noise > 0 && std::isfinite(noise) ? 1 / noise : 1.0);
+  }
+  // Dijkstra's algorithm with lazy deletion: (cost, offset) entries, least cost first and, at
+  // equal costs, the smaller offset.
+  using Entry = std::pair<float, uint32_t>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+  std::vector<float> cost(n, std::numeric_limits<float>::infinity());
+  std::vector<uint8_t> done(n, 0);
+  for (size_t o = 0; o < n; ++o) {
+    if (sources.voxels[o] < 0) continue;
+    out.voxels[o] = sources.voxels[o];
+    cost[o] = 0;
+    queue.push({0.0f, static_cast<uint32_t>(o)});
+  }
+  const int nx = f.size[0], ny = f.size[1], nz = f.size[2];
+  const size_t sy = static_cast<size_t>(nx), sz = sy * ny;
+  size_t visited = 0;
+  while (!queue.empty()) {
+    const auto [c0, o] = queue.top();
+    queue.pop();
+    if (done[o]) continue;
+    done[o] = 1;
+    if ((++visited & ((1 << 20) - 1)) == 0 && stop && stop()) return std::nullopt;
+    const int i = static_cast<int>(o % sy), j = static_cast<int>((o / sy) % ny),
+              k = static_cast<int>(o / sz);
+    auto relax = [&](size_t p) {
+      if (done[p]) return;
+      float step = 0;
+      for (int c = 0; c < nc; ++c) step += std::fabs(channel[c][p] - channel[c][o]) * scale[c];
+      const float next = c0 + step;
+      if (next < cost[p]) {  // False for NaN intensities: such a voxel is never entered.
+        cost[p] = next;
+        out.voxels[p] = out.voxels[o];
+        queue.push({next, static_cast<uint32_t>(p)});
+      }
+    };
+    if (i > 0) relax(o - 1);
+    if (i + 1 < nx) relax(o + 1);
+    if (j > 0) relax(o - sy);
+    if (j + 1 < ny) relax(o + sy);
+    if (k > 0) relax(o - sz);
+    if (k + 1 < nz) relax(o + sz);
+  }
+  return out;
+}
 }  // namespace ddm::engine

@@ -184,16 +184,18 @@ std::vector<double> ChooseLevels(const SegmentationOptions& o, const volume::Ima
                                  const std::vector<SphereSeed>& materials);
 
 // Whether FromSeeds grows the seeds' regions on the voxel grid first: the seeds are too small
-// for any automatic coarse level (a seed in a thin structure), none is given, and the region
-// term alone decides where a region goes (no balloon pushes it on). Seeds large enough for
+// for any automatic coarse level (a seed in a thin structure) or background seeds are given
+// (then all the seeds compete), no level is given, and the region term alone decides where a
+// region goes (no balloon pushes it on). Seeds large enough for
 // coarse levels keep them: a flood on voxels follows every partial-volume bridge out of an
 // object, a coarse mesh does not see them.
 bool GrowthApplies(const SegmentationOptions& o, const volume::ImageFrame& frame,
-                   const std::vector<SphereSeed>& materials) {
+                   const std::vector<SphereSeed>& materials, bool background_seeds) {
   if (!o.grow_seeds || !(o.forces.region_weight > 0) || !o.coarse_levels.empty()) return false;
   for (const auto& [label, speed] : o.forces.balloon) {
     if (speed != 0) return false;
   }
+  if (background_seeds) return true;  // The seeds compete (CompeteSeeds).
   SegmentationOptions automatic = o;
   automatic.automatic_levels = true;
   return ChooseLevels(automatic, frame, materials).size() == 1;
@@ -500,6 +502,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   std::set<int32_t> labels;
   // Label-0 seeds are background examples: they train, they are not painted.
   std::vector<SphereSeed> materials;
+  bool compete = false;  // Background seeds: with grow_seeds, all the seeds compete.
   SegmentationOptions with_examples = options;
   for (size_t i = 0; i < seeds.size(); ++i) {
     if (seeds[i].label < 0 || seeds[i].label > kMaxLabel) {
@@ -518,6 +521,7 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
                        seeds[i].center.z, ") mm is outside the volume"));
     }
     if (seeds[i].label == 0) {
+      compete = true;
       with_examples.examples.balls.push_back(seeds[i]);
     } else {
       labels.insert(seeds[i].label);
@@ -534,12 +538,15 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   with_examples.examples.seeds = materials;
   std::unique_ptr<Segmentation> s(new Segmentation(image, WithSeedScale(with_examples, materials)));
   s->levels_ = ChooseLevels(options, image.frame, materials);
-  const bool grow = GrowthApplies(options, image.frame, materials);
-  if (grow && !(options.edge_length > 0)) {
+  const bool grow = GrowthApplies(options, image.frame, materials, compete);
+  if (grow) {
     // The model starts from the grown regions, not from the balls: its edge length need not
-    // fit the smallest ball.
-    const auto& sp = image.frame.spacing;
-    s->levels_.back() = kDefaultEdgeVoxels * std::min({sp[0], sp[1], sp[2]});
+    // fit the smallest ball, and the competition of the seeds did the coarse levels' work.
+    if (!(options.edge_length > 0)) {
+      const auto& sp = image.frame.spacing;
+      s->levels_.back() = kDefaultEdgeVoxels * std::min({sp[0], sp[1], sp[2]});
+    }
+    s->levels_.erase(s->levels_.begin(), s->levels_.end() - 1);
   }
   const ModelOptions m = ModelOptionsFor(image, s->levels_);
   // A ball larger than the volume's diagonal labels the same voxels as one of that radius (the
@@ -559,7 +566,13 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromSpheres(m, clamped, stop));
-  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop, grow ? &materials : nullptr));
+  std::vector<SphereSeed> all = materials;
+  if (compete) {
+    for (const SphereSeed& seed : seeds) {
+      if (seed.label == 0) all.push_back(seed);
+    }
+  }
+  DDM_RETURN_IF_ERROR(s->Init(std::move(model), stop, grow ? &all : nullptr));
   return s;
 }
 
@@ -605,12 +618,17 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const Sh
 }
 
 absl::Status Segmentation::GrowSeeds(const std::vector<SphereSeed>& seeds, const ShouldStop& stop) {
+  // Background seeds among them: all the seeds compete (CompeteSeeds), once.
+  const bool compete =
+      std::any_of(seeds.begin(), seeds.end(), [](const SphereSeed& s) { return s.label == 0; });
   volume::LabelImage start;
   start.frame = image_.frame;
-  start.voxels.assign(image_.frame.num_voxels(), 0);
-  PaintSeeds(seeds, &start);
+  start.voxels.assign(image_.frame.num_voxels(), compete ? -1 : 0);
+  PaintSeeds(seeds, &start, compete);
   std::set<int32_t> materials;
-  for (const SphereSeed& s : seeds) materials.insert(s.label);
+  for (const SphereSeed& s : seeds) {
+    if (s.label > 0) materials.insert(s.label);
+  }
   const std::vector<int32_t> labels(materials.begin(), materials.end());
   // The grown regions on the estimation grid (a sub-grid of the image's: every stride-th voxel).
   const int stride =
@@ -633,13 +651,15 @@ absl::Status Segmentation::GrowSeeds(const std::vector<SphereSeed>& seeds, const
   volume::LabelImage grown;
   int64_t last = -1;
   for (int round = 0; round < kGrowthRounds; ++round) {
-    std::optional<volume::LabelImage> g = GrowRegions(*forces_, start, labels, stop);
+    std::optional<volume::LabelImage> g =
+        compete ? CompeteSeeds(*forces_, start, stop) : GrowRegions(*forces_, start, labels, stop);
     if (!g) return ConstructionStopped();
     grown = std::move(*g);
     int64_t count = 0;
     for (const int32_t l : grown.voxels) count += l > 0;
     forces_->EstimateModels(subsample(grown), materials);
     if (StopNow(stop)) return ConstructionStopped();
+    if (compete) break;  // The competition does not read the models.
     if (last >= 0 && std::abs(count - last) <= 0.01 * last) break;
     last = count;
   }

@@ -56,11 +56,15 @@ const SphereSeed kObject{{14, 24, 24}, 3, 1};
 
 TEST(ExamplesTest, ABackgroundSeedKeepsItsTissueInTheBackground) {
   const volume::Volume image = TwoLookAlikes();
-  auto plain = Segmentation::FromSeeds(image, {kObject}, Options());
+  // Label-0 seeds only train here: with growth they also compete on the voxels first
+  // (CompeteSeeds), and the air, which no seed marks, would be shared between the two balls.
+  SegmentationOptions o = Options();
+  o.grow_seeds = false;
+  auto plain = Segmentation::FromSeeds(image, {kObject}, o);
   ASSERT_TRUE(plain.ok()) << plain.status();
   // Without examples tissue A is the object's: the background keeps only its floor of it.
   const double before = Energy(**plain, 0, 120);
-  auto shown = Segmentation::FromSeeds(image, {kObject, {{36, 24, 24}, 5, 0}}, Options());
+  auto shown = Segmentation::FromSeeds(image, {kObject, {{36, 24, 24}, 5, 0}}, o);
   ASSERT_TRUE(shown.ok()) << shown.status();
   const double after = Energy(**shown, 0, 120);
   EXPECT_LT(after, before - 2);  // A is background too: far likelier there.
@@ -104,6 +108,9 @@ TEST(ExamplesTest, AnExamplesImageOnItsOwnGridTrainsItsLabels) {
 }
 
 TEST(ExamplesTest, ASegmentationWithExamplesResumesIdentically) {
+  // The background seed makes the seeds compete first: the model starts from a label image
+  // (whose construction removes samples off the interface, leaving the cells in another order
+  // than a rebuilt copy's; the interface's triangles are in slot order so that both sum alike).
   // A checkpoint keeps no examples: the caller gives them again (the server: the label-0 seeds
   // of the request as options.examples.balls, its material seeds as options.examples.seeds —
   // they also cap the region term's smoothing — and the examples volume as

@@ -259,5 +259,138 @@ TEST(SeedGrowthSegmentationTest, AGrownSegmentationResumesIdentically) {
   EXPECT_EQ((*seg)->model().mesh().ids, (*copy)->model().mesh().ids);
 }
 
+// Seeds that compete (CompeteSeeds): a head in miniature — a core (the brain, 100) inside a dark
+// ring (20) inside a bright shell of the core's intensity (the scalp, 100), air outside — with
+// a bridge of partial volume (60) through the ring along +x, 3 × 3 voxels, noise σ 8.
+constexpr double kCoreOut = 11, kRingOut = 14, kScalpOut = 18;
+struct Head {
+  volume::Volume image;
+  volume::LabelImage core, scalp;  // Truths: 1 inside.
+};
+Head MakeHead() {
+  Head h;
+  volume::ImageFrame f;
+  f.size = {kN, kN, kN};
+  h.image.frame = h.core.frame = h.scalp.frame = f;
+  h.image.voxels.resize(f.num_voxels());
+  h.core.voxels.assign(f.num_voxels(), 0);
+  h.scalp.voxels.assign(f.num_voxels(), 0);
+  std::mt19937 rng(5);
+  std::normal_distribution<float> gauss(0, 8);
+  for (int k = 0; k < kN; ++k) {
+    for (int j = 0; j < kN; ++j) {
+      for (int i = 0; i < kN; ++i) {
+        const size_t o = f.Offset(i, j, k);
+        const double r = Radius(i, j, k);
+        const bool tunnel =
+            i > kCentre && std::abs(j - kCentre) < 1.5 && std::abs(k - kCentre) < 1.5;
+        float v = 0;
+        if (r < kCoreOut)
+          v = 100;
+        else if (r < kRingOut && tunnel)
+          v = 60;
+        else if (r < kRingOut)
+          v = 20;
+        else if (r < kScalpOut)
+          v = 100;
+        h.image.voxels[o] = v + gauss(rng);
+        h.core.voxels[o] = r < kCoreOut ? 1 : 0;
+        h.scalp.voxels[o] = r >= kRingOut && r < kScalpOut ? 1 : 0;
+      }
+    }
+  }
+  return h;
+}
+const SphereSeed kCoreSeed = {{kCentre, kCentre, kCentre}, 4, 1};
+// Background seeds on the scalp, one on each side (as a user clicks around a head).
+const std::vector<SphereSeed> kScalpSeeds = {
+    {{kCentre + 16, kCentre, kCentre}, 1.5, 0}, {{kCentre - 16, kCentre, kCentre}, 1.5, 0},
+    {{kCentre, kCentre + 16, kCentre}, 1.5, 0}, {{kCentre, kCentre - 16, kCentre}, 1.5, 0},
+    {{kCentre, kCentre, kCentre + 16}, 1.5, 0}, {{kCentre, kCentre, kCentre - 16}, 1.5, 0}};
+std::vector<SphereSeed> AllSeeds() {
+  std::vector<SphereSeed> all = {kCoreSeed};
+  all.insert(all.end(), kScalpSeeds.begin(), kScalpSeeds.end());
+  return all;
+}
+
+// Label-1 voxels of `l` in the truth's region.
+double Share(const volume::LabelImage& l, const volume::LabelImage& truth) {
+  double in = 0, all = 0;
+  for (size_t o = 0; o < l.voxels.size(); ++o) {
+    all += truth.voxels[o] == 1;
+    in += truth.voxels[o] == 1 && l.voxels[o] == 1;
+  }
+  return in / all;
+}
+
+TEST(CompeteSeedsTest, BackgroundSeedsKeepTheScalpOutWhereAFloodGoesThroughTheBridge) {
+  const Head h = MakeHead();
+  auto forces = Forces(h.image, {{1, 100, 8}, {0, 0, 8}});
+  ASSERT_NE(forces, nullptr);
+  volume::LabelImage sources;
+  sources.frame = h.image.frame;
+  sources.voxels.assign(h.image.frame.num_voxels(), -1);
+  PaintSeeds(AllSeeds(), &sources, /*background=*/true);
+  EXPECT_EQ(sources.At(39, 23, 23), 0);  // The background seed is painted.
+  const auto competed = CompeteSeeds(*forces, sources);
+  ASSERT_TRUE(competed.has_value());
+  for (const int32_t l : competed->voxels) ASSERT_TRUE(l == 0 || l == 1);
+  // The core is the material's; the scalp the background's. (The ring, of neither's
+  // intensity, goes to whichever seed is nearer along the noise.)
+  EXPECT_GT(Share(*competed, h.core), 0.95);
+  EXPECT_LT(Share(*competed, h.scalp), 0.05);
+  // Again: the same labels.
+  EXPECT_EQ(CompeteSeeds(*forces, sources)->voxels, competed->voxels);
+  // The flood of voxels the material's model explains best takes the scalp through the bridge.
+  const auto flooded = GrowRegions(*forces, Seeds(h.image.frame, {kCoreSeed}), {1});
+  ASSERT_TRUE(flooded.has_value());
+  EXPECT_GT(Share(*flooded, h.scalp), 0.9);
+}
+
+TEST(CompeteSeedsTest, StopsWhenAsked) {
+  volume::Volume image;
+  image.frame.size = {110, 110, 110};
+  image.voxels.assign(image.frame.num_voxels(), 100.f);
+  auto forces = Forces(image, {{1, 100, 15}, {0, 0, 15}});
+  ASSERT_NE(forces, nullptr);
+  volume::LabelImage sources;
+  sources.frame = image.frame;
+  sources.voxels.assign(image.frame.num_voxels(), -1);
+  PaintSeeds({{{50, 50, 50}, 1, 1}, {{5, 5, 5}, 1, 0}}, &sources, true);
+  int polls = 0;
+  EXPECT_FALSE(CompeteSeeds(*forces, sources, [&polls] { return ++polls >= 1; }).has_value());
+  EXPECT_EQ(polls, 1);
+}
+
+// Through a segmentation: a background seed makes the seeds compete first, and the model,
+// started from the result at the final edge length, keeps the scalp out; the same core seed
+// alone (its balls grown by the mesh over coarse levels) takes the scalp through the bridge.
+TEST(CompeteSeedsTest, ASegmentationWithBackgroundSeedsKeepsTheScalpOut) {
+  const Head h = MakeHead();
+  SegmentationOptions o;
+  o.convergence.max_iterations = 150;
+  auto with = Segmentation::FromSeeds(h.image, AllSeeds(), o);
+  ASSERT_TRUE(with.ok()) << with.status();
+  EXPECT_EQ((*with)->levels().size(), 1u);
+  EXPECT_GT(Share((*with)->Labels(), h.core), 0.95);
+  auto r = (*with)->Run();
+  ASSERT_TRUE(r.ok()) << r.status();
+  const volume::LabelImage labels = (*with)->Labels();
+  auto without = Segmentation::FromSeeds(h.image, {kCoreSeed}, o);
+  ASSERT_TRUE(without.ok()) << without.status();
+  ASSERT_TRUE((*without)->Run().ok());
+  const volume::LabelImage alone = (*without)->Labels();
+  std::printf(
+      "core and scalp shares: with the background seeds %.3f, %.3f (%s after %lld "
+      "iterations); without %.3f, %.3f\n",
+      Share(labels, h.core), Share(labels, h.scalp), StopReasonName(*r),
+      static_cast<long long>((*with)->model().ExportState().iteration), Share(alone, h.core),
+      Share(alone, h.scalp));
+  EXPECT_EQ(*r, StopReason::kConverged);
+  EXPECT_GT(Share(labels, h.core), 0.95);
+  EXPECT_LT(Share(labels, h.scalp), 0.1);
+  EXPECT_GT(Share(alone, h.scalp), 0.5);
+}
+
 }  // namespace
 }  // namespace ddm::engine

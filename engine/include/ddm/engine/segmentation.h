@@ -91,8 +91,12 @@ struct SegmentationOptions {
   // 1 %); the model then starts from that label image. A thin sheet (a cortex, a CSF space)
   // from a seed of a millimetre is found in seconds, not in hundreds of iterations. Seeds
   // large enough for coarse levels keep those (a flood on voxels follows every partial-volume
-  // bridge out of an object; a coarse mesh does not see them). Skipped (the model grows from
-  // the balls) when off, with no region term or with a balloon force.
+  // bridge out of an object; a coarse mesh does not see them). With background seeds (label 0)
+  // among the seeds, whatever their sizes, the seeds compete instead (CompeteSeeds: each voxel
+  // to the seed of least intensity-change path, as 3D Slicer's "Grow from seeds"), the models
+  // are estimated from the result and the model starts from it at the final edge length. Both
+  // skipped (the model grows from the balls) when off, with no region term, with a balloon
+  // force or with coarse_levels given.
   bool grow_seeds = true;
   // FromSeeds (and FromState, given the seeds as examples.seeds): the region term's smoothing
   // forces.region_sigma is at most this fraction of the smallest material seed's radius
@@ -158,6 +162,8 @@ class Segmentation {
   StopReason stop_reason() const { return stop_; }
   // Coarse-to-fine level (0-based; the last is the final edge length) and its edge length, mm.
   int level() const { return level_; }
+  // The levels' edge lengths, coarsest first, mm (the last is the final edge length).
+  const std::vector<double>& levels() const { return levels_; }
   double level_edge_length() const;
   // Wall time spent in Step() so far, s.
   double elapsed_seconds() const { return seconds_; }
@@ -166,11 +172,13 @@ class Segmentation {
 
  private:
   Segmentation(const volume::Volume& image, const SegmentationOptions& options);
-  // `grow_from` (FromSeeds with grow_seeds): the material seeds whose regions are grown first.
+  // `grow_from` (FromSeeds with grow_seeds): the seeds whose regions are grown first (with
+  // background seeds among them: all of them compete).
   absl::Status Init(std::unique_ptr<DeformableModel> model, const ShouldStop& stop,
                     const std::vector<SphereSeed>* grow_from = nullptr);
-  // The seeds' regions grown on the image's grid with re-estimated models (grow_seeds), and the
-  // model rebuilt from them.
+  // The seeds' regions grown on the image's grid with re-estimated models (grow_seeds), or the
+  // competition of all the seeds when background seeds are among them, and the model rebuilt
+  // from them.
   absl::Status GrowSeeds(const std::vector<SphereSeed>& seeds, const ShouldStop& stop);
   // Takes the model, creates the forces and applies `level` (no model estimation).
   absl::Status Attach(std::unique_ptr<DeformableModel> model, int level,
