@@ -21,8 +21,26 @@ constexpr double kPocketMargin = 4.6;
 
 void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels, bool background) {
   const volume::ImageFrame& f = labels->frame;
-  if (labels->voxels.size() != f.num_voxels()) return;
-  std::vector<uint8_t> painted(labels->voxels.size(), 0);
+  if (labels->voxels.size() != f.num_voxels() || f.num_voxels() == 0) return;
+  const uint32_t nx = static_cast<uint32_t>(f.size[0]);
+  // Per row, the first voxel at or after i not painted yet: next[o] == i while o is unpainted,
+  // and painting i links it to i + 1 (nx: the row's end). Each ball walks only its rows and the
+  // voxels it paints (path halving), so thousands of balls the size of the volume cost their
+  // rows, not their voxels, each.
+  std::vector<uint32_t> next(labels->voxels.size());
+  for (size_t o = 0; o < next.size(); ++o) next[o] = static_cast<uint32_t>(o % nx);
+  auto find = [&](size_t row, uint32_t i) {
+    while (i < nx && next[row + i] != i) {
+      const uint32_t up = next[row + i];
+      next[row + i] = up < nx ? next[row + up] : up;
+      i = next[row + i];
+    }
+    return i;
+  };
+  auto paint = [&](size_t row, uint32_t i, int32_t label) {
+    labels->voxels[row + i] = label;
+    next[row + i] = i + 1;
+  };
   for (const SphereSeed& s : seeds) {
     if (s.label < 0 || (s.label == 0 && !background)) continue;
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
@@ -41,28 +59,50 @@ void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels
       from[a] = static_cast<int>(std::clamp(std::floor(lo[a]), 0.0, f.size[a] - 1.0));
       to[a] = static_cast<int>(std::clamp(std::ceil(hi[a]), 0.0, f.size[a] - 1.0));
     }
-    auto paint = [&](size_t o) {
-      if (painted[o]) return;
-      labels->voxels[o] = s.label;
-      painted[o] = 1;
+    auto inside = [&](int i, int j, int k) {
+      return Norm(ToVec3(f.IndexToPhysical(i, j, k)) - s.center) < s.radius;
     };
+    const volume::Point3 origin = f.IndexToPhysical(0, 0, 0), step = f.IndexToPhysical(1, 0, 0);
+    const Vec3 u = ToVec3(step) - ToVec3(origin);  // One voxel along i, mm.
+    const double a2 = Dot(u, u);
     for (int k = from[2]; k <= to[2]; ++k) {
       for (int j = from[1]; j <= to[1]; ++j) {
-        for (int i = from[0]; i <= to[0]; ++i) {
-          if (Norm(ToVec3(f.IndexToPhysical(i, j, k)) - s.center) < s.radius) {
-            paint(f.Offset(i, j, k));
-          }
+        // The row's voxels in the ball: |d + i·u| < r, an interval of i (the ball is convex),
+        // its ends checked by the exact test.
+        const Vec3 d = ToVec3(f.IndexToPhysical(0, j, k)) - s.center;
+        const double b = Dot(d, u), c = Dot(d, d) - s.radius * s.radius;
+        const double disc = b * b - a2 * c;
+        if (!(disc >= 0) || !(a2 > 0)) continue;
+        const double root = std::sqrt(disc);
+        int i0 = static_cast<int>(std::clamp(std::ceil((-b - root) / a2), -1.0, 1.0 * nx));
+        int i1 = static_cast<int>(std::clamp(std::floor((-b + root) / a2), -1.0, 1.0 * nx));
+        i0 = std::max(i0, 0);
+        i1 = std::min(i1, static_cast<int>(nx) - 1);
+        while (i0 > 0 && inside(i0 - 1, j, k)) --i0;
+        while (i0 <= i1 && !inside(i0, j, k)) ++i0;
+        while (i1 + 1 < static_cast<int>(nx) && inside(i1 + 1, j, k)) ++i1;
+        while (i1 >= i0 && !inside(i1, j, k)) --i1;
+        if (i0 > i1) continue;
+        const size_t row = f.Offset(0, j, k);
+        for (uint32_t i = find(row, static_cast<uint32_t>(i0)); i <= static_cast<uint32_t>(i1);
+             i = find(row, i + 1)) {
+          paint(row, i, s.label);
         }
       }
     }
     const volume::Point3 c = f.PhysicalToIndex({s.center.x, s.center.y, s.center.z});
     int at[3];
-    bool inside = true;
+    bool in_grid = true;
     for (int a = 0; a < 3; ++a) {
-      inside &= c[a] >= -0.5 && c[a] < f.size[a] - 0.5;  // False for NaN.
-      at[a] = inside ? static_cast<int>(std::lround(c[a])) : 0;
+      in_grid &= c[a] >= -0.5 && c[a] < f.size[a] - 0.5;  // False for NaN.
+      at[a] = in_grid ? static_cast<int>(std::lround(c[a])) : 0;
     }
-    if (inside) paint(f.Offset(at[0], at[1], at[2]));
+    if (in_grid) {
+      const size_t row = f.Offset(0, at[1], at[2]);
+      if (next[row + at[0]] == static_cast<uint32_t>(at[0])) {
+        paint(row, static_cast<uint32_t>(at[0]), s.label);
+      }
+    }
   }
 }
 
@@ -226,7 +266,6 @@ std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
   using Entry = std::pair<float, uint32_t>;
   std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
   std::vector<float> cost(n, std::numeric_limits<float>::infinity());
-  std::vector<uint8_t> done(n, 0);
   for (size_t o = 0; o < n; ++o) {
     if (sources.voxels[o] < 0) continue;
     out.voxels[o] = sources.voxels[o];
@@ -239,13 +278,11 @@ std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
   while (!queue.empty()) {
     const auto [c0, o] = queue.top();
     queue.pop();
-    if (done[o]) continue;
-    done[o] = 1;
+    if (c0 > cost[o]) continue;  // A stale entry: o was reached cheaper since.
     if ((++visited & ((1 << 20) - 1)) == 0 && stop && stop()) return std::nullopt;
     const int i = static_cast<int>(o % sy), j = static_cast<int>((o / sy) % ny),
               k = static_cast<int>(o / sz);
     auto relax = [&](size_t p) {
-      if (done[p]) return;
       float step = 0;
       for (int c = 0; c < nc; ++c) step += std::fabs(channel[c][p] - channel[c][o]) * scale[c];
       const float next = c0 + step;

@@ -33,7 +33,8 @@ void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels
 // `sources`: on the image's grid, −1 where no seed is, else the seed's label. Every voxel
 // reachable from a seed gets a label (ties: the voxel of smaller offset first, so the result
 // is the same on every run); the others are 0. Polls `stop` every 2^20 voxels and returns
-// nullopt once it returns true. Memory: 9 bytes a voxel and the queue's 8 per entry.
+// nullopt once it returns true. Memory: 8 bytes a voxel (the result and the costs) and the
+// queue's 8 per entry (one to two per voxel).
 std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
                                                const volume::LabelImage& sources,
                                                const ShouldStop& stop = {});
