@@ -903,6 +903,7 @@ int HeadPhantom(const std::string& out) {
   seed("grey matter", p.grey_matter);
   seed("ventricle", p.ventricle);
   seed("CSF", p.csf);
+  for (const volume::Point3& q : p.skull) seed("skull", q);  // Background clicks (label 0).
   return 0;
 }
 

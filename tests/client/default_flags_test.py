@@ -1,11 +1,14 @@
 """Default flags, as a user runs them, against a real ddm-server: `ddm phantom`, then `ddm
-segment` with one seed and nothing else; the run must end CONVERGED.
+segment` with the seeds and nothing else; the run must end CONVERGED.
 
   head:    the head phantom, one seed (radius 15 mm) at the brain's centre: the brain (inside
            its outer surface, ventricles included), Dice >= 0.93 against its mask, one piece.
   head3:   the head phantom, three materials from one seed each at the points `ddm phantom`
            prints: CSF (radius 1.2 mm, in the 3 mm layer over the vertex), grey matter (1.2 mm,
            in the 2.5 mm cortex), white matter (10 mm): each Dice >= 0.85 against the tissues.
+  head_bg: the head phantom, the brain seed and six background seeds (label 0, radius 2 mm) at
+           the skull points `ddm phantom head` prints (as a Slicer user clicks the background):
+           the seeds compete on the voxels first; brain Dice >= 0.95, one piece.
   tori128: the noisy linked tori at 128³, one seed (radius 19 mm) at the centre, overlapping
            both: Dice >= 0.99, two components of genus 1 (χ 0).
 
@@ -42,7 +45,7 @@ def make_phantom(case, cli, work):
             return None
         seeds = [points[0] + ",1.2,1", points[1] + ",1.2,2", points[2] + ",10,3"]
         return head, os.path.join(work, "head_truth.nii.gz"), seeds
-    if case == "head":
+    if case in ("head", "head_bg"):
         head = os.path.join(work, "head.nii.gz")
         phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
                                  text=True, timeout=300, check=False)
@@ -54,8 +57,15 @@ def make_phantom(case, cli, work):
         if not centre:
             print("no brain centre in:", phantom.stdout, file=sys.stderr)
             return None
-        return (head, os.path.join(work, "head_brain.nii.gz"),
-                [",".join(centre.groups()) + ",15,1"])
+        seeds = [",".join(centre.groups()) + ",15,1"]
+        if case == "head_bg":
+            skull = re.findall(r"skull\s+--seed ([-0-9.]+,[-0-9.]+,[-0-9.]+),R,LABEL",
+                               phantom.stdout)
+            if len(skull) != 6:
+                print("not six skull points in:", phantom.stdout, file=sys.stderr)
+                return None
+            seeds += [point + ",2,0" for point in skull]
+        return head, os.path.join(work, "head_brain.nii.gz"), seeds
     tori = os.path.join(work, "tori.nii.gz")
     phantom = subprocess.run([cli, "phantom", "tori", "--size", "128", "--out", tori],
                              capture_output=True, text=True, timeout=300, check=False)
@@ -77,9 +87,10 @@ def check(case, summary):
         return problems
     dice = summary["dice"]["1"]
     label = summary["labels"][0]
-    if case == "head":
-        if dice < 0.93:
-            problems.append("brain Dice %.4f < 0.93" % dice)
+    if case in ("head", "head_bg"):
+        least = 0.93 if case == "head" else 0.95
+        if dice < least:
+            problems.append("brain Dice %.4f < %.2f" % (dice, least))
         if label["components"] != 1:
             problems.append("%d components" % label["components"])
     else:
@@ -93,7 +104,7 @@ def check(case, summary):
 
 def main():
     case, server_bin, cli, work = sys.argv[1:5]
-    if case not in ("head", "head3", "tori128"):
+    if case not in ("head", "head3", "head_bg", "tori128"):
         print("unknown case", case, file=sys.stderr)
         return 2
     shutil.rmtree(work, ignore_errors=True)

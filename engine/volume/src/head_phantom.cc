@@ -320,6 +320,13 @@ HeadPhantom MakeHeadPhantom(const HeadPhantomOptions& o) {
   ph.grey_matter = head.CortexPoint();
   ph.ventricle = {c[0] + 9, c[1] - 5, c[2] + 6};
   ph.csf = {c[0], c[1], c[2] + Head::kBrainRadii[2] + 1.5};  // The 3 mm layer's middle.
+  for (int a = 0; a < 3; ++a) {
+    for (int side = 0; side < 2; ++side) {
+      Point3 q = c;
+      q[a] += (side == 0 ? 1 : -1) * (Head::kBrainRadii[a] + 4);  // The inner table: 3–5 mm.
+      ph.skull[2 * a + side] = q;
+    }
+  }
   return ph;
 }
 

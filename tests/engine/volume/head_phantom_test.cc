@@ -148,6 +148,7 @@ TEST(HeadPhantomTest, TheGridIsObliqueAndAnisotropicAndTheSeedPointsAreInTheirTi
   EXPECT_EQ(NearestLabel(ph.brain, ph.ventricle), 1);  // Ventricles are brain.
   EXPECT_EQ(tissue_at(ph.csf), kCsf);
   EXPECT_EQ(NearestLabel(ph.brain, ph.csf), 0);  // Outside the brain's surface.
+  for (const Point3& q : ph.skull) EXPECT_EQ(tissue_at(q), kSkull);
 }
 
 TEST(HeadPhantomTest, TheSameSeedGivesTheSameImage) {

@@ -51,6 +51,9 @@ struct HeadPhantom {
   Point3 grey_matter;   // A point in the cortex at the vertex, mid-thickness, mm.
   Point3 ventricle;     // A point in the left lateral ventricle's body, mm.
   Point3 csf;           // A point in the CSF over the vertex, mid-layer, mm.
+  // Points in the skull's inner table, 4 mm out of the brain's envelope along ±x, ±y, ±z (left,
+  // right, behind, in front, above, below), mm: where a user clicks background seeds.
+  std::array<Point3, 6> skull;
 };
 
 // Field of view 176 × 232 × 200 mm around the head (grid axes), centred at the physical origin.
