@@ -343,6 +343,7 @@ struct DeformableModel::Impl {
     }
     mesh.triangles.clear();
     mesh.triangle_labels.clear();
+    next_triangles.clear();  // Not left empty by a call that threw (std::bad_alloc) midway.
     for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
       const int32_t lc = c->info().label;
       if (lc == 0) continue;

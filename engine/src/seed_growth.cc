@@ -41,6 +41,18 @@ void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels
     labels->voxels[row + i] = label;
     next[row + i] = i + 1;
   };
+  // Rows and slices painted through: a ball skips them without solving (4096 balls the size of
+  // a 512³ volume would otherwise solve 10⁹ rows).
+  const int ny = f.size[1], nz = f.size[2];
+  std::vector<uint8_t> row_full(static_cast<size_t>(ny) * nz, 0);
+  std::vector<int> rows_left(nz, ny);
+  auto note_full = [&](int j, int k, size_t row) {
+    uint8_t& full = row_full[static_cast<size_t>(k) * ny + j];
+    if (!full && find(row, 0) == nx) {
+      full = 1;
+      --rows_left[k];
+    }
+  };
   for (const SphereSeed& s : seeds) {
     if (s.label < 0 || (s.label == 0 && !background)) continue;
     double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
@@ -66,7 +78,9 @@ void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels
     const Vec3 u = ToVec3(step) - ToVec3(origin);  // One voxel along i, mm.
     const double a2 = Dot(u, u);
     for (int k = from[2]; k <= to[2]; ++k) {
+      if (rows_left[k] == 0) continue;
       for (int j = from[1]; j <= to[1]; ++j) {
+        if (row_full[static_cast<size_t>(k) * ny + j]) continue;
         // The row's voxels in the ball: |d + i·u| < r, an interval of i (the ball is convex),
         // its ends checked by the exact test.
         const Vec3 d = ToVec3(f.IndexToPhysical(0, j, k)) - s.center;
@@ -88,19 +102,21 @@ void PaintSeeds(const std::vector<SphereSeed>& seeds, volume::LabelImage* labels
              i = find(row, i + 1)) {
           paint(row, i, s.label);
         }
+        note_full(j, k, row);
       }
     }
     const volume::Point3 c = f.PhysicalToIndex({s.center.x, s.center.y, s.center.z});
     int at[3];
     bool in_grid = true;
     for (int a = 0; a < 3; ++a) {
-      in_grid &= c[a] >= -0.5 && c[a] < f.size[a] - 0.5;  // False for NaN.
+      in_grid &= c[a] > -0.5 && c[a] < f.size[a] - 0.5;  // False for NaN; lround(−0.5) is −1.
       at[a] = in_grid ? static_cast<int>(std::lround(c[a])) : 0;
     }
     if (in_grid) {
       const size_t row = f.Offset(0, at[1], at[2]);
       if (next[row + at[0]] == static_cast<uint32_t>(at[0])) {
         paint(row, static_cast<uint32_t>(at[0]), s.label);
+        note_full(at[1], at[2], row);
       }
     }
   }
@@ -249,7 +265,11 @@ std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
   volume::LabelImage out;
   out.frame = f;
   out.voxels.assign(n, 0);
-  if (sources.voxels.size() != n || n > std::numeric_limits<uint32_t>::max()) return out;
+  if (sources.voxels.size() != n) return out;
+  // The seeds themselves, where the competition cannot run (more voxels than its 32-bit queue
+  // entries address: beyond the server's limit).
+  for (size_t o = 0; o < n; ++o) out.voxels[o] = std::max(sources.voxels[o], 0);
+  if (n > std::numeric_limits<uint32_t>::max()) return out;
   const int nc = forces.num_channels();
   std::vector<const float*> channel(nc);
   std::vector<float> scale(nc);
@@ -266,14 +286,21 @@ std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
   using Entry = std::pair<float, uint32_t>;
   std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
   std::vector<float> cost(n, std::numeric_limits<float>::infinity());
-  for (size_t o = 0; o < n; ++o) {
-    if (sources.voxels[o] < 0) continue;
-    out.voxels[o] = sources.voxels[o];
-    cost[o] = 0;
-    queue.push({0.0f, static_cast<uint32_t>(o)});
-  }
   const int nx = f.size[0], ny = f.size[1], nz = f.size[2];
   const size_t sy = static_cast<size_t>(nx), sz = sy * ny;
+  // The seeds' voxels cost 0; only those with a neighbour outside the seeds start the queue
+  // (balls as large as the volume would otherwise queue every voxel).
+  for (size_t o = 0; o < n; ++o) {
+    if (sources.voxels[o] < 0) continue;
+    cost[o] = 0;
+    const int i = static_cast<int>(o % sy), j = static_cast<int>((o / sy) % ny),
+              k = static_cast<int>(o / sz);
+    const bool frontier =
+        (i > 0 && sources.voxels[o - 1] < 0) || (i + 1 < nx && sources.voxels[o + 1] < 0) ||
+        (j > 0 && sources.voxels[o - sy] < 0) || (j + 1 < ny && sources.voxels[o + sy] < 0) ||
+        (k > 0 && sources.voxels[o - sz] < 0) || (k + 1 < nz && sources.voxels[o + sz] < 0);
+    if (frontier) queue.push({0.0f, static_cast<uint32_t>(o)});
+  }
   size_t visited = 0;
   while (!queue.empty()) {
     const auto [c0, o] = queue.top();

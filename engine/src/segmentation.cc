@@ -659,7 +659,10 @@ absl::Status Segmentation::GrowSeeds(const std::vector<SphereSeed>& seeds, const
     for (const int32_t l : grown.voxels) count += l > 0;
     forces_->EstimateModels(subsample(grown), materials);
     if (StopNow(stop)) return ConstructionStopped();
-    if (compete) break;  // The competition does not read the models.
+    if (compete) {  // The competition does not read the models.
+      std::vector<int32_t>().swap(start.voxels);
+      break;
+    }
     if (last >= 0 && std::abs(count - last) <= 0.01 * last) break;
     last = count;
   }

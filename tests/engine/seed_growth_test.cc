@@ -102,6 +102,14 @@ TEST(PaintSeedsTest, ABallSmallerThanAVoxelMarksTheVoxelNearestItsCentre) {
   EXPECT_EQ(l.At(3, 4, 5), 3);
 }
 
+TEST(PaintSeedsTest, ACentreHalfAVoxelOutsideTheGridMarksNothing) {
+  // Index −0.5 rounds to −1: the voxel "nearest" it would be the previous row's last.
+  volume::ImageFrame f;
+  f.size = {8, 8, 8};
+  const volume::LabelImage l = Seeds(f, {{{-0.5, 3, 3}, 0.1, 1}});
+  for (const int32_t v : l.voxels) EXPECT_EQ(v, 0);
+}
+
 TEST(PaintSeedsTest, TheFirstSeedWinsAndBackgroundSeedsAreNotPainted) {
   volume::ImageFrame f;
   f.size = {12, 12, 12};
