@@ -500,7 +500,8 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromSeeds(
   if (seeds.empty()) return absl::InvalidArgumentError("seeds: at least one seed is needed");
   const Box3 bounds = BoundsOf(image.frame);
   std::set<int32_t> labels;
-  // Label-0 seeds are background examples: they train, they are not painted.
+  // Label-0 seeds are background seeds: they train and are not painted; with grow_seeds all the
+  // seeds compete on the voxels first (GrowSeeds).
   std::vector<SphereSeed> materials;
   bool compete = false;  // Background seeds: with grow_seeds, all the seeds compete.
   SegmentationOptions with_examples = options;

@@ -17,7 +17,7 @@ struct SessionSpec {
   std::string labels_volume_id;                 // Initial label image (empty: seeds only).
   std::string examples_volume_id;               // Training examples (empty: none).
   std::vector<std::string> channel_volume_ids;  // Further channels on volume_id's grid.
-  std::vector<engine::SphereSeed> seeds;        // Label 0: background examples (not painted).
+  std::vector<engine::SphereSeed> seeds;        // Label 0: background seeds (not painted).
   engine::SegmentationOptions options;          // Server limits applied to the caps.
   std::string name;
   ddm::v1::CreateSessionRequest request;  // The request as given (persisted).

@@ -131,8 +131,9 @@ const char* StopReasonName(StopReason reason);
 
 class Segmentation {
  public:
-  // Seeds in physical mm; label 0 seeds are background examples (options.examples.balls), the
-  // others the initial regions. InvalidArgument names the bad field: seeds[i].center outside
+  // Seeds in physical mm; label 0 seeds are background seeds (options.examples.balls: they
+  // train, and with grow_seeds all the seeds compete on the voxels first), the others the
+  // initial regions. InvalidArgument names the bad field: seeds[i].center outside
   // the volume, no seed of a material, an intensity model or an example for a label no seed
   // has, examples outside the volume, NaN parameters. Both constructors poll `stop` (optional)
   // while they filter the image and build the model, and return Cancelled once it returns true.
