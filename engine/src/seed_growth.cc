@@ -303,7 +303,9 @@ std::optional<volume::LabelImage> CompeteSeeds(const ImageForces& forces,
   }
   size_t visited = 0;
   while (!queue.empty()) {
-    const auto [c0, o] = queue.top();
+    // Not a structured binding: the lambda below captures them (C++17 forbids it; clang says so).
+    const float c0 = queue.top().first;
+    const uint32_t o = queue.top().second;
     queue.pop();
     if (c0 > cost[o]) continue;  // A stale entry: o was reached cheaper since.
     if ((++visited & ((1 << 20) - 1)) == 0 && stop && stop()) return std::nullopt;
