@@ -32,13 +32,14 @@ def phantom_seed(stdout, what):
 
 def make_phantom(case, cli, work):
     """Writes the case's volume; returns (volume, truth, seeds) or None."""
-    if case == "head3":
+    if case in ("head", "head3", "head_bg"):
         head = os.path.join(work, "head.nii.gz")
         phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
                                  text=True, timeout=300, check=False)
         if phantom.returncode != 0:
             print("ddm phantom head failed:", phantom.stderr, file=sys.stderr)
             return None
+    if case == "head3":
         points = [phantom_seed(phantom.stdout, w) for w in ("CSF", "grey matter", "white matter")]
         if None in points:
             print("missing seed points in:", phantom.stdout, file=sys.stderr)
@@ -46,12 +47,6 @@ def make_phantom(case, cli, work):
         seeds = [points[0] + ",1.2,1", points[1] + ",1.2,2", points[2] + ",10,3"]
         return head, os.path.join(work, "head_truth.nii.gz"), seeds
     if case in ("head", "head_bg"):
-        head = os.path.join(work, "head.nii.gz")
-        phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
-                                 text=True, timeout=300, check=False)
-        if phantom.returncode != 0:
-            print("ddm phantom head failed:", phantom.stderr, file=sys.stderr)
-            return None
         centre = re.search(r"brain centre\s+--seed ([-0-9.]+),([-0-9.]+),([-0-9.]+),R,LABEL",
                            phantom.stdout)
         if not centre:
