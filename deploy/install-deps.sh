@@ -55,6 +55,8 @@ if [ "$test" -eq 1 ]; then
     python3 python3-vtk9 python3-grpcio python3-protobuf
     # Deployment tests: the gateway (nginx), script and manifest checks.
     nginx shellcheck python3-yaml
+    # A real T1 head scan and its BET brain for the real-scan test (Colin27, mricron-data).
+    mricron-data
     # CI's fuzz preset: clang with libFuzzer and its sanitizer runtimes (GCC's ASan, UBSan and
     # TSan runtimes come with build-essential).
     clang-14 libclang-rt-14-dev

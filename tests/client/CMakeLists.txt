@@ -28,8 +28,10 @@ if(NOT DDM_SANITIZER)
   # Default flags from one seed (release only): the real-scan path, the brain on the head
   # phantom (about 10 s of evolution), three materials on it (CSF, grey and white matter from
   # a seed each: about 2 min), the brain from its seed and six background clicks on the skull
-  # (the seeds compete on the voxels first: about 1 min), and the linked tori at 128³ (5 s).
-  foreach(case head head3 head_bg tori128)
+  # (the seeds compete on the voxels first: about 1 min), the brain of a real T1 scan (Colin27,
+  # from Debian's mricron-data) from its seed and eight background clicks (about 70 s), and the
+  # linked tori at 128³ (5 s).
+  foreach(case head head3 head_bg ch2_bg tori128)
     add_test(NAME default_flags_${case}
              COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/default_flags_test.py ${case}
                      $<TARGET_FILE:ddm-server> $<TARGET_FILE:ddm>

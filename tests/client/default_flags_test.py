@@ -9,15 +9,21 @@ segment` with the seeds and nothing else; the run must end CONVERGED.
   head_bg: the head phantom, the brain seed and six background seeds (label 0, radius 2 mm) at
            the skull points `ddm phantom head` prints (as a Slicer user clicks the background):
            the seeds compete on the voxels first; brain Dice >= 0.95, one piece.
+  ch2_bg:  a real T1 scan we did not make: Colin27 (ch2.nii.gz of Debian's mricron-data, 1 mm,
+           181x217x181), one brain seed (radius 15 voxels) and eight background clicks (label 0,
+           radius 3 voxels) on the scalp, skull and neck around it, in voxel units; brain Dice
+           >= 0.94 against the package's BET brain (ch2bet.nii.gz > 0), one piece.
   tori128: the noisy linked tori at 128³, one seed (radius 19 mm) at the centre, overlapping
            both: Dice >= 0.99, two components of genus 1 (χ 0).
 
     default_flags_test.py CASE DDM_SERVER DDM_CLI WORKDIR
 """
+import gzip
 import json
 import os
 import re
 import shutil
+import struct
 import subprocess
 import sys
 import time
@@ -30,8 +36,40 @@ def phantom_seed(stdout, what):
     return ",".join(found.groups()) if found else None
 
 
+MRICRON_TEMPLATES = "/usr/share/mricron/templates"
+
+# ch2_bg's seeds, voxel indices and radii in voxels: the brain's centre, then background clicks
+# above the vertex, left, right, behind, in front, and three in the neck below.
+CH2_SEEDS = ["90.6,103.6,80.8,15,1", "110,103,161,3,0", "14,103,80,3,0", "168,103,80,3,0",
+             "110,200,80,3,0", "110,15,80,3,0", "55,95,12,3,0", "125,95,12,3,0", "90,150,12,3,0"]
+
+
+def brain_mask(bet, out):
+    """Writes the label image bet > 0 (1 = brain) from a uint8 NIfTI; False if it is not one."""
+    with gzip.open(bet, "rb") as f:
+        data = f.read()
+    if len(data) < 352 or struct.unpack("<i", data[:4])[0] != 348:
+        return False
+    datatype, = struct.unpack("<h", data[70:72])
+    offset = int(struct.unpack("<f", data[108:112])[0])
+    if datatype != 2:  # DT_UNSIGNED_CHAR: one byte a voxel, so bytes map to labels directly.
+        return False
+    with gzip.open(out, "wb") as f:
+        f.write(data[:offset] + data[offset:].translate(bytes([0] + [1] * 255)))
+    return True
+
+
 def make_phantom(case, cli, work):
     """Writes the case's volume; returns (volume, truth, seeds) or None."""
+    if case == "ch2_bg":
+        scan = os.path.join(MRICRON_TEMPLATES, "ch2.nii.gz")
+        truth = os.path.join(work, "ch2_brain.nii.gz")
+        if not os.path.exists(scan) or not brain_mask(os.path.join(MRICRON_TEMPLATES,
+                                                                   "ch2bet.nii.gz"), truth):
+            print("no Colin27 T1 in", MRICRON_TEMPLATES, "(deploy/install-deps.sh installs "
+                  "mricron-data)", file=sys.stderr)
+            return None
+        return scan, truth, CH2_SEEDS
     if case in ("head", "head3", "head_bg"):
         head = os.path.join(work, "head.nii.gz")
         phantom = subprocess.run([cli, "phantom", "head", "--out", head], capture_output=True,
@@ -82,8 +120,8 @@ def check(case, summary):
         return problems
     dice = summary["dice"]["1"]
     label = summary["labels"][0]
-    if case in ("head", "head_bg"):
-        least = 0.93 if case == "head" else 0.95
+    if case in ("head", "head_bg", "ch2_bg"):
+        least = {"head": 0.93, "head_bg": 0.95, "ch2_bg": 0.94}[case]
         if dice < least:
             problems.append("brain Dice %.4f < %.2f" % (dice, least))
         if label["components"] != 1:
@@ -99,7 +137,7 @@ def check(case, summary):
 
 def main():
     case, server_bin, cli, work = sys.argv[1:5]
-    if case not in ("head", "head3", "head_bg", "tori128"):
+    if case not in ("head", "head3", "head_bg", "ch2_bg", "tori128"):
         print("unknown case", case, file=sys.stderr)
         return 2
     shutil.rmtree(work, ignore_errors=True)
@@ -121,8 +159,9 @@ def main():
             port = f.read().strip()
         out = os.path.join(work, "out")
         seed_flags = [flag for seed in seeds for flag in ("--seed", seed)]
+        units = ["--seed_units", "voxel"] if case == "ch2_bg" else []
         run = subprocess.run([cli, "segment", "--server", "127.0.0.1:" + port, "--volume", volume]
-                             + seed_flags + ["--truth", truth, "--out", out, "--quiet"],
+                             + units + seed_flags + ["--truth", truth, "--out", out, "--quiet"],
                              capture_output=True, text=True, timeout=900, check=False)
         sys.stderr.write(run.stderr[-3000:])
         if run.returncode != 0:
