@@ -3,6 +3,8 @@
 //   ddm_bench iteration   one iteration vs interface vertex count, per step, and its ratio to a
 //                         bare CGAL Delaunay build of the same points measured in the same run
 //   ddm_bench enright     Enright's deformation test: volume change at T/2 and T per edge length
+//   ddm_bench sizing      the iteration with curvature-adaptive sizing vs uniform sizing, same
+//                         balls, same run
 #include <CGAL/Delaunay_triangulation_3.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 
@@ -21,6 +23,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "ddm/engine/deformable_model.h"
+#include "ddm/engine/sizing_field.h"
 #include "ddm/engine/velocity_fields.h"
 
 ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
@@ -32,6 +35,7 @@ ABSL_FLAG(double, cfl, 0.25, "enright: largest displacement per step, in units o
 
 namespace {
 
+using ddm::engine::CurvatureSizing;
 using ddm::engine::DeformableModel;
 using ddm::engine::ModelOptions;
 using ddm::engine::Snapshot;
@@ -71,6 +75,17 @@ double BareBuild(const std::vector<Vec3>& positions, const std::vector<Vec3>& fr
   return s;
 }
 
+// Four balls of radius 0.15 in the unit cube (labels 1, 2, 3, 1), and the edge length that gives
+// them about `vertices` interface vertices: area 4·4π r², (√3/2) h² per vertex.
+const std::vector<ddm::engine::SphereSeed> kFourBalls = {{{0.3, 0.3, 0.5}, 0.15, 1},
+                                                         {{0.7, 0.3, 0.5}, 0.15, 2},
+                                                         {{0.3, 0.7, 0.5}, 0.15, 3},
+                                                         {{0.7, 0.7, 0.5}, 0.15, 1}};
+double FourBallsEdgeLength(double vertices) {
+  const double area = 4 * 4 * M_PI * 0.15 * 0.15;
+  return std::sqrt(area / (vertices * std::sqrt(3.0) / 2));
+}
+
 std::string RunIteration() {
   std::string json = "\"iteration\": [";
   std::printf("## One iteration vs interface vertex count (rotation, median of %d)\n\n",
@@ -82,15 +97,10 @@ std::string RunIteration() {
   std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
-    // Four balls of radius 0.15: area 4·4π r², (√3/2) h² per vertex.
-    const double area = 4 * 4 * M_PI * 0.15 * 0.15;
     ModelOptions options;
     options.domain = {{0, 0, 0}, {1, 1, 1}};
-    options.edge_length = std::sqrt(area / (target * std::sqrt(3.0) / 2));
-    auto model = DeformableModel::FromSpheres(options, {{{0.3, 0.3, 0.5}, 0.15, 1},
-                                                        {{0.7, 0.3, 0.5}, 0.15, 2},
-                                                        {{0.3, 0.7, 0.5}, 0.15, 3},
-                                                        {{0.7, 0.7, 0.5}, 0.15, 1}});
+    options.edge_length = FourBallsEdgeLength(target);
+    auto model = DeformableModel::FromSpheres(options, kFourBalls);
     if (!model.ok()) {
       std::fprintf(stderr, "%s\n", model.status().ToString().c_str());
       continue;
@@ -126,6 +136,79 @@ std::string RunIteration() {
                                     "\"bare_build_s\": %.6f, \"ratio\": %.4f}",
                                     s.num_vertices, s.num_cells, Median(steps[8]), Median(steps[4]),
                                     Median(steps[5]), Median(bare), Median(ratio)));
+    first = false;
+  }
+  std::printf("\n");
+  return json + "]";
+}
+
+// The four rotating balls of RunIteration, twice from the same start: one model with uniform
+// sizing, one with curvature sizing (h_min = h/2, h_max = 4h, accuracy set so that the balls'
+// curvature asks for h: the same vertex count), updated every iteration as the segmentation does.
+// The iterations alternate between the two models, so the noise hits both alike.
+std::string RunSizing() {
+  std::string json = "\"sizing\": [";
+  std::printf("## Curvature-adaptive vs uniform sizing (rotation, median of %d)\n\n",
+              absl::GetFlag(FLAGS_repeats));
+  std::printf(
+      "| vertices (uniform) | vertices (adaptive) | uniform iteration (s) | adaptive iteration "
+      "(s) | of which Update (s) | EdgeLength (µs/call) | ratio |\n");
+  std::printf("|---:|---:|---:|---:|---:|---:|---:|\n");
+  bool first = true;
+  for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
+    ModelOptions options;
+    options.domain = {{0, 0, 0}, {1, 1, 1}};
+    const double h = FourBallsEdgeLength(target);
+    options.edge_length = h;
+    auto uniform = DeformableModel::FromSpheres(options, kFourBalls);
+    auto adaptive = DeformableModel::FromSpheres(options, kFourBalls);
+    if (!uniform.ok() || !adaptive.ok()) {
+      std::fprintf(stderr, "%s\n", (uniform.ok() ? adaptive : uniform).status().ToString().c_str());
+      continue;
+    }
+    // κ = 1/r on a ball of radius r, and h_v = accuracy/κ.
+    auto sizing = std::make_shared<CurvatureSizing>(h / 2, 4 * h, h / 0.15);
+    sizing->Update((*adaptive)->mesh());
+    if (!(*adaptive)->SetSizing(sizing).ok()) continue;
+    const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
+    const double dt = 0.25 * h / 0.3;
+    std::vector<double> uniform_s, adaptive_s, update_s, query_us, ratio;
+    for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
+      auto t0 = Clock::now();
+      if (!(*uniform)->Step(field, dt).ok()) break;
+      const double u = Since(t0);
+      t0 = Clock::now();
+      sizing->Update((*adaptive)->mesh());
+      const double up = Since(t0);
+      if (!(*adaptive)->Step(field, dt).ok()) break;
+      const double a = Since(t0);
+      // EdgeLength at every edge's midpoint (what resampling asks), timed alone.
+      const auto& mesh = (*adaptive)->mesh();
+      t0 = Clock::now();
+      double sum = 0;
+      for (const auto& t : mesh.triangles) {
+        for (int k = 0; k < 3; ++k) {
+          sum += sizing->EdgeLength((mesh.positions[t[k]] + mesh.positions[t[(k + 1) % 3]]) * 0.5);
+        }
+      }
+      const double calls = 3.0 * mesh.triangles.size();
+      query_us.push_back(Since(t0) / calls * 1e6 + (sum < 0 ? 1 : 0));
+      uniform_s.push_back(u);
+      adaptive_s.push_back(a);
+      update_s.push_back(up);
+      ratio.push_back(a / u);
+    }
+    const size_t nu = (*uniform)->mesh().num_vertices(), na = (*adaptive)->mesh().num_vertices();
+    std::printf("| %zu | %zu | %.4f | %.4f | %.4f | %.3f | %.2f |\n", nu, na, Median(uniform_s),
+                Median(adaptive_s), Median(update_s), Median(query_us), Median(ratio));
+    std::fflush(stdout);
+    absl::StrAppend(&json, first ? "" : ",",
+                    absl::StrFormat("{\"vertices_uniform\": %d, \"vertices_adaptive\": %d, "
+                                    "\"uniform_s\": %.6f, \"adaptive_s\": %.6f, "
+                                    "\"update_s\": %.6f, \"edge_length_us\": %.4f, "
+                                    "\"ratio\": %.4f}",
+                                    nu, na, Median(uniform_s), Median(adaptive_s), Median(update_s),
+                                    Median(query_us), Median(ratio)));
     first = false;
   }
   std::printf("\n");
@@ -208,8 +291,10 @@ int main(int argc, char** argv) {
       json += RunIteration();
     } else if (what[i] == "enright") {
       json += RunEnright();
+    } else if (what[i] == "sizing") {
+      json += RunSizing();
     } else {
-      std::fprintf(stderr, "ddm_bench: unknown benchmark %s (iteration, enright)\n",
+      std::fprintf(stderr, "ddm_bench: unknown benchmark %s (iteration, enright, sizing)\n",
                    what[i].c_str());
       return 2;
     }

@@ -3,6 +3,7 @@
 #ifndef DDM_ENGINE_SIZING_FIELD_H_
 #define DDM_ENGINE_SIZING_FIELD_H_
 
+#include <cmath>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -64,9 +65,16 @@ class RegionSizing final : public SizingField {
 };
 
 // Curvature-adaptive sizing: at each interface vertex h_v = clamp(accuracy / κ_v, h_min, h_max)
-// with κ_v its mean curvature (|Δx|/2, averaged with its neighbours), graded so that h rises by
-// at most `grading` mm per mm away from a vertex: h(x) = min(h_max, min_v h_v + grading·|x − p_v|).
-// Update() recomputes it from the current interface (the segmentation does, every iteration).
+// with κ_v its mean curvature (integrated over the vertex's two-ring), graded so that h rises by
+// at most `grading` mm per mm away from a vertex. The grading runs along the interface: each
+// vertex gets H_v = min_u (h_u + grading·d(u, v)) with d the shortest path over the mesh's edges
+// and the hops between vertices within an edge length (Dijkstra's algorithm), and a point x gets
+// min(h_max, min_u H_u + grading·|x − p_u|) over the vertices u within an edge length of it in
+// each coordinate (found in the 2×2×2 nearest cells of a hashed grid of two edge lengths), or
+// the nearest shell of cells holding any when there are none; at a vertex that is H_v. Update() is
+// O(n log n) and EdgeLength() O(1) (a few dozen vertices), where the envelope over all vertices
+// in reach cost hundreds. Update() recomputes it from the current interface (the segmentation
+// does, every iteration).
 class CurvatureSizing final : public SizingField {
  public:
   // accuracy: the target h·κ (dimensionless; the chord error is about h²κ/8).
@@ -78,14 +86,51 @@ class CurvatureSizing final : public SizingField {
   void SetScale(double factor) { scale_ = factor; }
 
  private:
-  uint64_t Key(int64_t x, int64_t y, int64_t z) const;
+  struct Cell {
+    uint64_t key = kEmpty;  // Packed cell coordinates; kEmpty marks a free slot.
+    uint32_t begin = 0;     // The cell's vertices: packed_[begin, end).
+    uint32_t end = 0;
+  };
+  struct Packed {
+    Vec3 p;    // A vertex's position, mm...
+    double h;  // ... and its H_v, mm; in cell order.
+  };
+  static constexpr uint64_t kEmpty = ~uint64_t{0};
+  static uint64_t Key(int64_t x, int64_t y, int64_t z);
+  static uint64_t Hash(uint64_t key);
+  const Cell* Find(uint64_t key) const;
+  // Whether q is within half a cell of p in each coordinate.
+  bool Near(const Vec3& q, const Vec3& p) const {
+    const double half = 0.5 * cell_;
+    return std::abs(q.x - p.x) <= half && std::abs(q.y - p.y) <= half &&
+           std::abs(q.z - p.z) <= half;
+  }
+  // *h = min(*h, v.h + grading·|p − v.p|), with the square root only when it lowers *h.
+  void Lower(const Packed& v, const Vec3& p, double* h) const {
+    const double gap = *h - v.h;
+    if (gap <= 0) return;
+    const Vec3 d = p - v.p;
+    const double d2 = Dot(d, d);
+    if (grading_ * grading_ * d2 < gap * gap) *h = v.h + grading_ * std::sqrt(d2);
+  }
+  // Calls visit(cell) for the 2×2×2 cells nearest p that hold vertices; false if none does.
+  template <typename Visit>
+  bool ForNearCells(const Vec3& p, Visit&& visit) const;
+  void Index(const InterfaceMesh& mesh);
+  void Grade(const InterfaceMesh& mesh);
+
   double h_min_, h_max_, accuracy_, grading_;
   double scale_ = 1.0;
-  double cell_ = 1.0;  // Hash-grid cell size, mm: the reach of a vertex's grading.
-  std::vector<Vec3> positions_;
-  std::vector<double> h_;
-  std::vector<uint64_t> keys_;   // Sorted cell keys of the vertices...
-  std::vector<uint32_t> order_;  // ... and the vertex indices in that order.
+  double cell_ = 1.0;           // Grid cell size, mm: twice the mesh's mean edge length.
+  std::vector<Cell> table_;     // Open addressing, a power of two of slots.
+  std::vector<Packed> packed_;  // The vertices in cell order (the grid's cells are ranges).
+  // Update()'s scratch, kept between calls.
+  std::vector<uint32_t> order_, rank_;  // Cell order → vertex index, and back.
+  std::vector<Vec3> laplacian_, normals_;
+  std::vector<double> area_, curvature_, next_area_, next_curvature_;
+  std::vector<uint32_t> offsets_, neighbours_, fill_;  // The mesh's edges, CSR in cell order.
+  std::vector<uint64_t> keys_;
+  std::vector<std::pair<double, uint32_t>> heap_;
 };
 
 }  // namespace ddm::engine
