@@ -5,7 +5,6 @@
 
 #include <CGAL/Spatial_sort_traits_adapter_3.h>
 #include <CGAL/Triangulation_utils_3.h>
-#include <CGAL/hilbert_sort.h>
 #include <CGAL/property_map.h>
 #include <CGAL/spatial_sort.h>
 
@@ -24,6 +23,7 @@
 #include "absl/strings/str_cat.h"
 #include "cgal_types.h"
 #include "ddm/engine/status_macros.h"
+#include "hilbert_order.h"
 #include "moved_domain.h"
 #include "predicates.h"
 #include "resampler.h"
@@ -139,6 +139,7 @@ struct DeformableModel::Impl {
   std::vector<CellHandle> cells;
   std::vector<VertexHandle> useless;
   std::vector<std::pair<Point, CellHandle>> queries;
+  std::vector<uint64_t> query_order, query_scratch;  // Hilbert key << 32 | query index.
   std::vector<uint8_t> on_interface;  // By slot.
   // Reindex's spare buffers (swapped with verts, attributes, mesh).
   std::vector<VertexHandle> next_verts;
@@ -263,11 +264,18 @@ struct DeformableModel::Impl {
                                           c->vertex(2)->point(), c->vertex(3)->point());
       queries.push_back({ToPoint(options.domain.Clamp(ToVec(cc))), c});
     }
-    using Map = CGAL::First_of_pair_property_map<std::pair<Point, CellHandle>>;
-    CGAL::hilbert_sort(queries.begin(), queries.end(),
-                       CGAL::Spatial_sort_traits_adapter_3<internal::Kernel, Map>());
+    // Hilbert order in O(n): keys on a grid over the domain, then a radix sort.
+    query_order.resize(queries.size());
+    for (size_t i = 0; i < queries.size(); ++i) {
+      const uint64_t key =
+          internal::HilbertIndex(internal::HilbertCell(ToVec(queries[i].first), options.domain),
+                                 internal::kHilbertBits);
+      query_order[i] = key << 32 | i;
+    }
+    internal::RadixSortByKey(&query_order, &query_scratch);
     CellHandle hint;
-    for (auto& [x, c] : queries) {
+    for (const uint64_t k : query_order) {
+      const auto& [x, c] = queries[k & 0xffffffffu];
       if (hint == CellHandle()) {
         // Start from an old cell around the vertex that one of c's vertices came from.
         hint = verts[c->vertex(0)->info().origin]->cell();
