@@ -21,7 +21,7 @@ target_include_directories(ddm_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                       PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(ddm_engine
   PUBLIC ddm::volume absl::status absl::statusor absl::strings
-  PRIVATE CGAL::CGAL absl::flat_hash_map)
+  PRIVATE CGAL::CGAL absl::flat_hash_map Threads::Threads)
 target_compile_options(ddm_engine PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # The engine demo: evolves a sample under an analytic field and writes a ParaView series.

@@ -25,6 +25,7 @@
 #include "ddm/engine/status_macros.h"
 #include "hilbert_order.h"
 #include "moved_domain.h"
+#include "parallel.h"
 #include "predicates.h"
 #include "resampler.h"
 #include "seeding.h"
@@ -92,6 +93,9 @@ absl::Status ValidateOptions(const ModelOptions& o) {
   if (!std::isfinite(o.seed_jitter) || o.seed_jitter < 0 || o.seed_jitter > 0.5) {
     return absl::InvalidArgumentError("options.seed_jitter must be in [0, 0.5]");
   }
+  if (o.threads < 1 || o.threads > 256) {
+    return absl::InvalidArgumentError("options.threads must be in [1, 256]");
+  }
   return absl::OkStatus();
 }
 
@@ -139,7 +143,9 @@ struct DeformableModel::Impl {
   std::vector<CellHandle> cells;
   std::vector<VertexHandle> useless;
   std::vector<std::pair<Point, CellHandle>> queries;
-  std::vector<uint64_t> query_order, query_scratch;  // Hilbert key << 32 | query index.
+  std::vector<uint64_t> query_order, query_scratch;    // Hilbert key << 32 | query index.
+  std::vector<internal::MovedDomain::Walker> walkers;  // Labelling's, one per chunk.
+  std::vector<StepCounters> chunk_counters;
   std::vector<uint8_t> on_interface;  // By slot.
   // Reindex's spare buffers (swapped with verts, attributes, mesh).
   std::vector<VertexHandle> next_verts;
@@ -253,35 +259,62 @@ struct DeformableModel::Impl {
   // Labels the cells of `next` by Ω_{n+1} at their circumcentres (projected onto the domain).
   // Circumcentres are visited in Hilbert order, each walk starting where the previous one
   // ended, so that walks stay short (interior cells' circumcentres are far from their vertices).
+  // The cells' circumcentres, their keys and the walks run on options.threads threads, in
+  // contiguous chunks of the order; labels do not depend on the split (each point lies in one
+  // place), and each chunk's first walk starts near its first query.
   void LabelByMovedDomain(Delaunay* next) {
     queries.clear();
     for (auto c = next->finite_cells_begin(); c != next->finite_cells_end(); ++c) {
       c->info().label = 0;
-      bool frame_cell = false;
-      for (int i = 0; i < 4; ++i) frame_cell |= c->vertex(i)->info().slot < num_frame;
-      if (frame_cell) continue;
-      const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
-                                          c->vertex(2)->point(), c->vertex(3)->point());
-      queries.push_back({ToPoint(options.domain.Clamp(ToVec(cc))), c});
+      queries.push_back({Point(), c});
     }
-    // Hilbert order in O(n): keys on a grid over the domain, then a radix sort.
+    const int threads = options.threads;
+    static constexpr uint64_t kFrameCell = ~uint64_t{0} >> 32;  // Above every Hilbert key.
     query_order.resize(queries.size());
-    for (size_t i = 0; i < queries.size(); ++i) {
-      const uint64_t key =
-          internal::HilbertIndex(internal::HilbertCell(ToVec(queries[i].first), options.domain),
-                                 internal::kHilbertBits);
-      query_order[i] = key << 32 | i;
-    }
-    internal::RadixSortByKey(&query_order, &query_scratch);
-    CellHandle hint;
-    for (const uint64_t k : query_order) {
-      const auto& [x, c] = queries[k & 0xffffffffu];
-      if (hint == CellHandle()) {
-        // Start from an old cell around the vertex that one of c's vertices came from.
-        hint = verts[c->vertex(0)->info().origin]->cell();
-        if (tr.is_infinite(hint)) hint = hint->neighbor(hint->index(tr.infinite_vertex()));
+    internal::ForEachChunk(queries.size(), threads, [&](int, size_t begin, size_t end) {
+      for (size_t i = begin; i < end; ++i) {
+        const CellHandle c = queries[i].second;
+        bool frame_cell = false;
+        for (int k = 0; k < 4; ++k) frame_cell |= c->vertex(k)->info().slot < num_frame;
+        uint64_t key = kFrameCell;
+        if (!frame_cell) {
+          const Point cc = CGAL::circumcenter(c->vertex(0)->point(), c->vertex(1)->point(),
+                                              c->vertex(2)->point(), c->vertex(3)->point());
+          const Vec3 x = options.domain.Clamp(ToVec(cc));
+          queries[i].first = ToPoint(x);
+          // Hilbert order in O(n): keys on a grid over the domain, then a radix sort.
+          key = internal::HilbertIndex(internal::HilbertCell(x, options.domain),
+                                       internal::kHilbertBits);
+        }
+        query_order[i] = key << 32 | i;
       }
-      c->info().label = omega.LabelAt(x, &hint, &counters);
+    });
+    // Frame cells stay background: out of the order before it is sorted.
+    query_order.erase(std::remove_if(query_order.begin(), query_order.end(),
+                                     [](uint64_t k) { return k >> 32 == kFrameCell; }),
+                      query_order.end());
+    internal::RadixSortByKey(&query_order, &query_scratch);
+    const size_t num_queries = query_order.size();
+    const int chunks = internal::ChunkCount(num_queries, threads);
+    walkers.resize(chunks);
+    chunk_counters.assign(chunks, StepCounters{});
+    internal::ForEachChunk(num_queries, threads, [&](int chunk, size_t begin, size_t end) {
+      CellHandle hint;
+      for (size_t k = begin; k < end; ++k) {
+        const auto& [x, c] = queries[query_order[k] & 0xffffffffu];
+        if (hint == CellHandle()) {
+          // Start from an old cell around the vertex that one of c's vertices came from.
+          hint = verts[c->vertex(0)->info().origin]->cell();
+          if (tr.is_infinite(hint)) hint = hint->neighbor(hint->index(tr.infinite_vertex()));
+        }
+        c->info().label = omega.LabelAt(x, &hint, &walkers[chunk], &chunk_counters[chunk]);
+      }
+    });
+    for (const StepCounters& k : chunk_counters) {
+      counters.ambiguous_queries += k.ambiguous_queries;
+      counters.walk_steps += k.walk_steps;
+      counters.walk_fallbacks += k.walk_fallbacks;
+      counters.collisions += k.collisions;
     }
   }
 

@@ -34,6 +34,7 @@ void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   inverted_boxes_.clear();
   overlap_.clear();
   labelled_.clear();
+  labelled_ready_ = false;
   overlap_boxes_.clear();
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
     const CGAL::Orientation o = CGAL::orientation(P(c, 0), P(c, 1), P(c, 2), P(c, 3));
@@ -143,7 +144,8 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
   return best < 0 ? 0 : labels[best];
 }
 
-int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* counters) {
+int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, Walker* walker,
+                             StepCounters* counters) const {
   // Inside an inverted cell: several positive cells overlap here.
   if (!inverted_tree_.empty()) {
     bool ambiguous = false;
@@ -153,12 +155,12 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* cou
     });
     if (ambiguous) {
       ++counters->ambiguous_queries;
-      scratch_.clear();
-      overlap_tree_.ForEachContaining(ToVec(x), [this](uint32_t i) {
-        scratch_.push_back(overlap_[i]);
+      walker->scratch.clear();
+      overlap_tree_.ForEachContaining(ToVec(x), [this, walker](uint32_t i) {
+        walker->scratch.push_back(overlap_[i]);
         return true;
       });
-      return LabelFromOverlaps(x, scratch_, counters);
+      return LabelFromOverlaps(x, walker->scratch, counters);
     }
   }
   // Elsewhere exactly one positive moved cell contains x: walk to it. The facet tried first is
@@ -166,8 +168,8 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* cou
   CellHandle c = *hint;
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     if (tr_->is_infinite(c)) break;
-    rng_ = rng_ * 6364136223846793005ull + 1442695040888963407ull;
-    const int i = Separating(c, x, static_cast<unsigned>(rng_ >> 62));
+    walker->rng = walker->rng * 6364136223846793005ull + 1442695040888963407ull;
+    const int i = Separating(c, x, static_cast<unsigned>(walker->rng >> 62));
     if (i < 0) {
       if (c->info().moved <= 0) break;  // Not for non-positive cells: their signs disagree.
       *hint = c;
@@ -178,9 +180,13 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, StepCounters* cou
   }
   // The walk did not settle (tangled neighbourhood): answer from all labelled cells.
   ++counters->walk_fallbacks;
-  if (labelled_.empty()) {
-    for (auto it = tr_->finite_cells_begin(); it != tr_->finite_cells_end(); ++it) {
-      if (it->info().label != 0 && it->info().moved > 0) labelled_.push_back(it);
+  {
+    const std::lock_guard<std::mutex> lock(labelled_mutex_);
+    if (!labelled_ready_) {
+      for (auto it = tr_->finite_cells_begin(); it != tr_->finite_cells_end(); ++it) {
+        if (it->info().label != 0 && it->info().moved > 0) labelled_.push_back(it);
+      }
+      labelled_ready_ = true;
     }
   }
   return LabelFromOverlaps(x, labelled_, counters);

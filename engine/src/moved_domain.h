@@ -4,6 +4,7 @@
 #define DDM_ENGINE_SRC_MOVED_DOMAIN_H_
 
 #include <cstdint>
+#include <mutex>
 #include <vector>
 
 #include "box_tree.h"
@@ -27,9 +28,17 @@ class MovedDomain {
   // cells' info and indexes the inverted cells.
   void Build(const Delaunay& tr, StepCounters* counters);
 
+  // One thread's walk state: the walks' pseudo-random facet order and scratch space. Answers do
+  // not depend on it (every point is in exactly one place), only the walks' paths do.
+  struct Walker {
+    uint64_t rng = 0x9E3779B97F4A7C15ull;
+    std::vector<CellHandle> scratch;
+  };
+
   // Label of Ω_{n+1} at `x`, walking from the old cell `*hint`; on return `*hint` is the moved
-  // cell that contains x when the walk found one (a good start for a nearby query).
-  int32_t LabelAt(const Point& x, CellHandle* hint, StepCounters* counters);
+  // cell that contains x when the walk found one (a good start for a nearby query). Threads may
+  // call it at once, each with its own walker and counters.
+  int32_t LabelAt(const Point& x, CellHandle* hint, Walker* walker, StepCounters* counters) const;
 
  private:
   // +1 when x lies in the moved cell c (perturbed), else the index of a facet that separates.
@@ -46,9 +55,10 @@ class MovedDomain {
   std::vector<CellHandle> overlap_;   // Positive labelled cells whose boxes meet inverted ones.
   std::vector<Box3> overlap_boxes_;   // Their bounding boxes.
   BoxTree overlap_tree_;              // Over overlap_boxes_.
-  std::vector<CellHandle> labelled_;  // All positive labelled cells (for walk fallbacks).
-  std::vector<CellHandle> scratch_;
-  uint64_t rng_ = 0x9E3779B97F4A7C15ull;
+  // All positive labelled cells (for walk fallbacks), listed by the first fallback.
+  mutable std::mutex labelled_mutex_;
+  mutable bool labelled_ready_ = false;
+  mutable std::vector<CellHandle> labelled_;
 };
 
 }  // namespace ddm::engine::internal

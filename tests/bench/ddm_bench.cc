@@ -29,6 +29,7 @@
 ABSL_FLAG(std::string, json, "", "also write the results as JSON to this file");
 ABSL_FLAG(int, repeats, 7, "iteration: iterations measured per size (median reported)");
 ABSL_FLAG(std::string, vertices, "5000,20000,80000", "iteration: target interface vertex counts");
+ABSL_FLAG(std::string, threads, "1,2", "iteration: threads per step, one table row each");
 ABSL_FLAG(std::string, edge_lengths, "0.02,0.01,0.005", "enright: edge lengths (unit cube)");
 ABSL_FLAG(double, period, 3.0, "enright: period T of the field");
 ABSL_FLAG(double, cfl, 0.25, "enright: largest displacement per step, in units of h");
@@ -91,52 +92,58 @@ std::string RunIteration() {
   std::printf("## One iteration vs interface vertex count (rotation, median of %d)\n\n",
               absl::GetFlag(FLAGS_repeats));
   std::printf(
-      "| vertices | cells | velocity | advect | resample | omega | delaunay | labelling "
+      "| vertices | threads | cells | velocity | advect | resample | omega | delaunay | labelling "
       "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell "
       "| snapshot (s) |\n");
-  std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf(
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
-    ModelOptions options;
-    options.domain = {{0, 0, 0}, {1, 1, 1}};
-    options.edge_length = FourBallsEdgeLength(target);
-    auto model = DeformableModel::FromSpheres(options, kFourBalls);
-    if (!model.ok()) {
-      std::fprintf(stderr, "%s\n", model.status().ToString().c_str());
-      continue;
+    for (const double threads : ParseList(absl::GetFlag(FLAGS_threads))) {
+      ModelOptions options;
+      options.domain = {{0, 0, 0}, {1, 1, 1}};
+      options.edge_length = FourBallsEdgeLength(target);
+      options.threads = static_cast<int>(threads);
+      auto model = DeformableModel::FromSpheres(options, kFourBalls);
+      if (!model.ok()) {
+        std::fprintf(stderr, "%s\n", model.status().ToString().c_str());
+        continue;
+      }
+      // A rotation about the domain's centre moving the vertices by about h/4 per iteration.
+      const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
+      const double dt = 0.25 * options.edge_length / 0.3;
+      std::vector<double> steps[9], bare, ratio, walk, snapshot;
+      Snapshot s;
+      for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
+        if (!(*model)->Step(field, dt).ok()) break;
+        const auto t0 = Clock::now();
+        s = (*model)->TakeSnapshot();
+        snapshot.push_back(Since(t0));
+        const auto& t = s.timings;
+        const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
+                                  t.labelling, t.cleanup, t.interface, t.total};
+        for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
+        const double b = BareBuild(s.mesh.positions, (*model)->FramePoints());
+        bare.push_back(b);
+        ratio.push_back(t.total / b);
+        walk.push_back(static_cast<double>(s.counters.walk_steps) / s.num_cells);
+      }
+      std::printf("| %lld | %d | %lld |", static_cast<long long>(s.num_vertices), options.threads,
+                  static_cast<long long>(s.num_cells));
+      for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
+      std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f |\n", Median(steps[8]), Median(bare),
+                  Median(ratio), Median(walk), Median(snapshot));
+      std::fflush(stdout);
+      absl::StrAppend(
+          &json, first ? "" : ",",
+          absl::StrFormat("{\"vertices\": %d, \"threads\": %d, \"cells\": %d, "
+                          "\"total_s\": %.6f, \"delaunay_s\": %.6f, "
+                          "\"labelling_s\": %.6f, \"bare_build_s\": %.6f, "
+                          "\"ratio\": %.4f}",
+                          s.num_vertices, options.threads, s.num_cells, Median(steps[8]),
+                          Median(steps[4]), Median(steps[5]), Median(bare), Median(ratio)));
+      first = false;
     }
-    // A rotation about the domain's centre moving the vertices by about h/4 per iteration.
-    const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
-    const double dt = 0.25 * options.edge_length / 0.3;
-    std::vector<double> steps[9], bare, ratio, walk, snapshot;
-    Snapshot s;
-    for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
-      if (!(*model)->Step(field, dt).ok()) break;
-      const auto t0 = Clock::now();
-      s = (*model)->TakeSnapshot();
-      snapshot.push_back(Since(t0));
-      const auto& t = s.timings;
-      const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
-                                t.labelling, t.cleanup, t.interface, t.total};
-      for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
-      const double b = BareBuild(s.mesh.positions, (*model)->FramePoints());
-      bare.push_back(b);
-      ratio.push_back(t.total / b);
-      walk.push_back(static_cast<double>(s.counters.walk_steps) / s.num_cells);
-    }
-    std::printf("| %lld | %lld |", static_cast<long long>(s.num_vertices),
-                static_cast<long long>(s.num_cells));
-    for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
-    std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f |\n", Median(steps[8]), Median(bare),
-                Median(ratio), Median(walk), Median(snapshot));
-    std::fflush(stdout);
-    absl::StrAppend(&json, first ? "" : ",",
-                    absl::StrFormat("{\"vertices\": %d, \"cells\": %d, \"total_s\": %.6f, "
-                                    "\"delaunay_s\": %.6f, \"labelling_s\": %.6f, "
-                                    "\"bare_build_s\": %.6f, \"ratio\": %.4f}",
-                                    s.num_vertices, s.num_cells, Median(steps[8]), Median(steps[4]),
-                                    Median(steps[5]), Median(bare), Median(ratio)));
-    first = false;
   }
   std::printf("\n");
   return json + "]";

@@ -9,16 +9,41 @@
 namespace ddm::engine {
 namespace {
 
-Snapshot RunScenario() {
+Snapshot RunScenario(double edge_length = 0.025, int threads = 1, int steps = 10) {
   ModelOptions options;
   options.domain = {{0, 0, 0}, {1, 1, 1}};
-  options.edge_length = 0.025;
+  options.edge_length = edge_length;
+  options.threads = threads;
   auto model = DeformableModel::FromSpheres(
       options, {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 2}});
   EXPECT_TRUE(model.ok());
   const testing::ConvergingField field(0.5, 1.0);
-  for (int i = 0; i < 10; ++i) EXPECT_TRUE((*model)->Step(field, 0.01).ok());
+  for (int i = 0; i < steps; ++i) EXPECT_TRUE((*model)->Step(field, 0.01).ok());
   return (*model)->TakeSnapshot();
+}
+
+void ExpectSameModel(const Snapshot& a, const Snapshot& b) {
+  ASSERT_EQ(a.mesh.ids, b.mesh.ids);
+  ASSERT_EQ(a.mesh.num_vertices(), b.mesh.num_vertices());
+  for (size_t i = 0; i < a.mesh.num_vertices(); ++i) {
+    ASSERT_TRUE(a.mesh.positions[i] == b.mesh.positions[i]) << "vertex " << i;
+  }
+  EXPECT_EQ(a.mesh.triangles, b.mesh.triangles);
+  EXPECT_EQ(a.mesh.triangle_labels, b.mesh.triangle_labels);
+  EXPECT_EQ(a.num_cells, b.num_cells);
+}
+
+TEST(DeterminismTest, TheThreadCountChangesNothing) {
+  // Enough cells that labelling splits into chunks (4096 queries at least per chunk): the same
+  // vertex ids, positions and triangles with 1, 2 and 3 threads (checkpoints, rewinds and
+  // failover replay on whatever machine they land).
+  const Snapshot one = RunScenario(0.01, 1, 6);
+  ASSERT_GT(one.num_cells, 3 * 4096);
+  EXPECT_GT(one.counters.merges + one.counters.removed_vertices, 0);
+  for (const int threads : {2, 3}) {
+    SCOPED_TRACE(threads);
+    ExpectSameModel(one, RunScenario(0.01, threads, 6));
+  }
 }
 
 TEST(DeterminismTest, SameInputSameOutput) {

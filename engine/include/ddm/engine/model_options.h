@@ -35,6 +35,9 @@ struct ModelOptions {
   // Radial jitter of seed samples, as a fraction of h (dimensionless); keeps samples off exactly
   // co-spherical positions (CGAL's slow path).
   double seed_jitter = 0.05;
+  // Threads one step may use (1: the caller's only). The results do not depend on it: the same
+  // vertex ids and positions with any number.
+  int threads = 1;
 };
 
 }  // namespace ddm::engine

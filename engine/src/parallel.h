@@ -1,0 +1,54 @@
+// Splitting one step's loops over the threads a model may use: contiguous chunks of an index
+// range, one per thread, the calling thread running the first. Results must not depend on the
+// split; callers keep per-chunk state (walk hints, counters) and merge it in chunk order.
+#ifndef DDM_ENGINE_SRC_PARALLEL_H_
+#define DDM_ENGINE_SRC_PARALLEL_H_
+
+#include <algorithm>
+#include <cstddef>
+#include <exception>
+#include <thread>
+#include <vector>
+
+namespace ddm::engine::internal {
+
+// Below this many items a loop is not split (a thread's start costs about 20 µs).
+inline constexpr size_t kMinItemsPerThread = 4096;
+
+// The chunks `fn` is called with for n items on `threads` threads: min(threads, n / min) ≥ 1.
+inline int ChunkCount(size_t n, int threads) {
+  const size_t most = std::max<size_t>(1, n / kMinItemsPerThread);
+  return static_cast<int>(std::clamp<size_t>(static_cast<size_t>(std::max(threads, 1)), 1, most));
+}
+
+// Calls fn(chunk, begin, end) for the ChunkCount(n, threads) contiguous chunks of [0, n), each on
+// its own thread (chunk 0 on the caller's). An exception thrown by any chunk is rethrown here,
+// after every chunk has finished.
+template <typename Fn>
+void ForEachChunk(size_t n, int threads, Fn&& fn) {
+  const int chunks = ChunkCount(n, threads);
+  if (chunks == 1) {
+    fn(0, size_t{0}, n);
+    return;
+  }
+  std::vector<std::exception_ptr> errors(chunks);
+  std::vector<std::thread> workers;
+  workers.reserve(chunks - 1);
+  const auto run = [&](int k) {
+    try {
+      fn(k, n * k / chunks, n * (k + 1) / chunks);
+    } catch (...) {
+      errors[k] = std::current_exception();
+    }
+  };
+  for (int k = 1; k < chunks; ++k) workers.emplace_back(run, k);
+  run(0);
+  for (std::thread& w : workers) w.join();
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+}
+
+}  // namespace ddm::engine::internal
+
+#endif  // DDM_ENGINE_SRC_PARALLEL_H_
