@@ -780,6 +780,10 @@ absl::Status DeformableModel::SetSizing(std::shared_ptr<const SizingField> sizin
 
 const SizingField& DeformableModel::sizing() const { return *impl_->sizing; }
 
+void DeformableModel::SetThreads(int threads) {
+  impl_->options.threads = std::clamp(threads, 1, 256);
+}
+
 int32_t DeformableModel::LabelAt(const Vec3& p) const {
   if (!IsFinite(p) || !impl_->options.domain.Contains(p)) return 0;
   const CellHandle c = impl_->tr.locate(ToPoint(p));

@@ -14,6 +14,7 @@
 #include "ddm/engine/status_macros.h"
 #include "ddm/engine/velocity_fields.h"
 #include "ddm/volume/filters.h"
+#include "parallel.h"
 
 namespace ddm::engine {
 namespace {
@@ -615,21 +616,23 @@ absl::Status ImageForces::Displacements(const InterfaceMesh& mesh, double, doubl
   std::vector<Vec3> grad_g(n);
   const double delta =
       0.5 * std::min({image_.frame.spacing[0], image_.frame.spacing[1], image_.frame.spacing[2]});
-  for (size_t i = 0; i < n; ++i) {
-    const Vec3& p = mesh.positions[i];
-    h[i] = sizing_ ? sizing_->EdgeLength(p) : 1.0;
-    for (int c = 0; c < nc; ++c) {
-      intensity[i * nc + c] = volume::SampleTrilinear(channels_[c].region_image(), ToPoint3(p));
+  internal::ForEachChunk(n, threads_, [&](int, size_t begin, size_t end) {
+    for (size_t i = begin; i < end; ++i) {
+      const Vec3& p = mesh.positions[i];
+      h[i] = sizing_ ? sizing_->EdgeLength(p) : 1.0;
+      for (int c = 0; c < nc; ++c) {
+        intensity[i * nc + c] = volume::SampleTrilinear(channels_[c].region_image(), ToPoint3(p));
+      }
+      if (edges) {
+        g[i] = volume::SampleTrilinear(g_, ToPoint3(p), 1.0f);
+        auto at = [&](const Vec3& q) { return volume::SampleTrilinear(g_, ToPoint3(q), 1.0f); };
+        grad_g[i] = Vec3{at(p + Vec3{delta, 0, 0}) - at(p - Vec3{delta, 0, 0}),
+                         at(p + Vec3{0, delta, 0}) - at(p - Vec3{0, delta, 0}),
+                         at(p + Vec3{0, 0, delta}) - at(p - Vec3{0, 0, delta})} *
+                    (0.5 / delta);
+      }
     }
-    if (edges) {
-      g[i] = volume::SampleTrilinear(g_, ToPoint3(p), 1.0f);
-      auto at = [&](const Vec3& q) { return volume::SampleTrilinear(g_, ToPoint3(q), 1.0f); };
-      grad_g[i] = Vec3{at(p + Vec3{delta, 0, 0}) - at(p - Vec3{delta, 0, 0}),
-                       at(p + Vec3{0, delta, 0}) - at(p - Vec3{0, delta, 0}),
-                       at(p + Vec3{0, 0, delta}) - at(p - Vec3{0, 0, delta})} *
-                  (0.5 / delta);
-    }
-  }
+  });
   // Data speed per vertex: the area-weighted sum of facet forces along the facet normals.
   std::vector<Vec3> speed(n);
   std::vector<double> area(n, 0.0);

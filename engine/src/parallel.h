@@ -12,8 +12,9 @@
 
 namespace ddm::engine::internal {
 
-// Below this many items a loop is not split (a thread's start costs about 20 µs).
-inline constexpr size_t kMinItemsPerThread = 4096;
+// Below this many items a thread is not worth starting (that costs about 20 µs; an item, a
+// circumcentre's walk or a vertex's image samples, about 0.3 µs).
+inline constexpr size_t kMinItemsPerThread = 1024;
 
 // The chunks `fn` is called with for n items on `threads` threads: min(threads, n / min) ≥ 1.
 inline int ChunkCount(size_t n, int threads) {

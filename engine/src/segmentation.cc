@@ -822,7 +822,14 @@ double Segmentation::CurrentStep() const {
   return coarse && options_.coarse_step > 0 ? options_.coarse_step : options_.step;
 }
 
+void Segmentation::SetThreads(int threads) {
+  threads_ = std::clamp(threads, 1, 256);
+  if (model_) model_->SetThreads(threads_);
+  if (forces_) forces_->set_threads(threads_);
+}
+
 void Segmentation::ApplyLevel() {
+  SetThreads(threads_);  // A new model (growth, a rolled-back level) takes the thread count.
   const double h = levels_[level_];
   adaptive_.reset();
   if (options_.adaptive.enabled && level_ + 1 == static_cast<int>(levels_.size())) {

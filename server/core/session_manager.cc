@@ -550,10 +550,14 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
   while (true) {
     if (s->deleted_) return;
     bool stopping, others_wait;
+    int threads;
     {
       absl::MutexLock lock(&mu_);
       stopping = stopping_;
       others_wait = !queue_.empty();
+      // The workers' threads shared by the sessions that want them: a session alone uses all.
+      const int sessions = running_ + static_cast<int>(queue_.size());
+      threads = std::max(1, options_.workers / std::max(1, sessions));
     }
     if (stopping) {
       Checkpoint(*s).IgnoreError();  // Still RUNNING on disk: resumed after the restart.
@@ -570,6 +574,7 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
     int64_t iteration = 0;
     {
       absl::MutexLock lock(&s->engine_mu_);
+      s->segmentation_->SetThreads(threads);
       absl::StatusOr<engine::StopReason> r = s->segmentation_->Step();
       if (!r.ok()) {
         ending = EndState{ddm::v1::SESSION_STATE_FAILED, std::string(r.status().ToString())};

@@ -33,7 +33,8 @@ struct ManagerOptions {
   std::string data_dir;
   // This replica's id: the prefix of every volume and session id it creates.
   std::string replica_id = "r0";
-  // Worker threads running evolutions (one session per worker at a time).
+  // Worker threads running evolutions (one session per worker at a time). A session running
+  // alone also uses the idle workers' share: its iterations run on workers / sessions threads.
   int workers = 2;
   ServerLimits limits;
   // How uploaded files are decoded (ddm-decode, its limits).

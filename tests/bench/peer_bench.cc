@@ -56,6 +56,7 @@ ABSL_FLAG(bool, ddm_fixed_edge, false, "keep ddm's edge length in voxels at ever
 ABSL_FLAG(std::string, ddm_levels, "3", "ddm's coarse levels as multiples of h, coarsest first");
 ABSL_FLAG(double, ddm_coarse_step, 0.8, "ddm's step at the coarse levels (fraction of h)");
 ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
+ABSL_FLAG(int, ddm_threads, 2, "threads of ddm's iterations (ITK's filters use every core)");
 ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
 ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
 ABSL_FLAG(std::string, cases, "",
@@ -134,6 +135,7 @@ Result RunDdm(const Phantom& ph, int n, double target) {
     std::fprintf(stderr, "ddm: %s\n", seg.status().ToString().c_str());
     return r;
   }
+  (*seg)->SetThreads(absl::GetFlag(FLAGS_ddm_threads));
   while (true) {
     absl::StatusOr<ddm::engine::StopReason> reason = (*seg)->Step();
     watch.Pause();
@@ -395,6 +397,7 @@ CaseResult CaseDdm(const Case& c) {
     Set(r.stop, std::string(seg.status().message()));
     return r;
   }
+  (*seg)->SetThreads(absl::GetFlag(FLAGS_ddm_threads));
   auto reason = (*seg)->Run();
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
   Set(r.stop, reason.ok() ? ddm::engine::StopReasonName(*reason) : "error");

@@ -267,12 +267,13 @@ TEST(SegmentationTest, AMaterialThatVanishesAtACoarseLevelGoesOnAtTheNext) {
   EXPECT_EQ((*resumed)->Labels().voxels, (*seg)->Labels().voxels);
 }
 
-TEST(SegmentationTest, CurvatureAdaptiveSizing) {
-  // A big ball (r = 18 mm) and a small one (r = 5 mm): finer edges where the curvature is high.
+// A big ball (r = 18 mm, centre `big`) and a small one (r = 5 mm, centre `small`), noisy, 64³.
+constexpr Vec3 kBig{31.5, 31.5, 31.5}, kSmall{52, 52, 52};
+volume::Phantom TwoBallsPhantom() {
+  const Vec3 small = kSmall;
   volume::PhantomOptions o = Grid(64);
   o.noise_sigma = 10;
   volume::Phantom ph = volume::SpherePhantom(o);
-  const Vec3 big{31.5, 31.5, 31.5}, small{52, 52, 52};
   for (int k = 0; k < 64; ++k) {
     for (int j = 0; j < 64; ++j) {
       for (int i = 0; i < 64; ++i) {
@@ -285,6 +286,13 @@ TEST(SegmentationTest, CurvatureAdaptiveSizing) {
       }
     }
   }
+  return ph;
+}
+
+TEST(SegmentationTest, CurvatureAdaptiveSizing) {
+  // Finer edges where the curvature is high.
+  const volume::Phantom ph = TwoBallsPhantom();
+  const Vec3 big = kBig, small = kSmall;
   SegmentationOptions options;
   options.edge_length = 2;
   options.adaptive.enabled = true;
@@ -315,6 +323,34 @@ TEST(SegmentationTest, CurvatureAdaptiveSizing) {
   ASSERT_TRUE(dice.ok());
   EXPECT_GE((*dice)[0].dice, 0.95);
   EXPECT_EQ((*seg)->model().TakeSnapshot().labels[0].components, 2);
+}
+
+TEST(SegmentationTest, TheThreadCountChangesNothing) {
+  // The two balls with adaptive sizing (its queries from every thread), 40 iterations on 1 and
+  // on 2 threads: the same vertex ids and positions, bit for bit.
+  const volume::Phantom ph = TwoBallsPhantom();
+  SegmentationOptions options;
+  options.edge_length = 1.5;
+  options.adaptive.enabled = true;
+  options.adaptive.min_edge = 0.7;
+  options.adaptive.max_edge = 1.4;
+  options.adaptive.accuracy = 0.3;
+  options.convergence.max_iterations = 40;
+  InterfaceMesh meshes[2];
+  for (const int threads : {1, 2}) {
+    auto seg = Segmentation::FromSeeds(ph.image, {{kBig, 6, 1}, {kSmall, 2.5, 1}}, options);
+    ASSERT_TRUE(seg.ok()) << seg.status();
+    (*seg)->SetThreads(threads);
+    ASSERT_TRUE((*seg)->Run().ok());
+    meshes[threads - 1] = (*seg)->model().mesh();
+  }
+  // Big enough that the steps split (1024 items a thread at least).
+  ASSERT_GT(meshes[0].num_vertices(), 2 * 1024);
+  ASSERT_EQ(meshes[0].ids, meshes[1].ids);
+  for (size_t i = 0; i < meshes[0].num_vertices(); ++i) {
+    ASSERT_TRUE(meshes[0].positions[i] == meshes[1].positions[i]) << "vertex " << i;
+  }
+  EXPECT_EQ(meshes[0].triangles, meshes[1].triangles);
 }
 
 TEST(SegmentationTest, GeodesicActiveContourWithBalloon) {

@@ -69,6 +69,8 @@ class DeformableModel {
   // Replaces the sizing field used by the next iterations' resampling (coarse-to-fine);
   // null restores the uniform options().edge_length.
   absl::Status SetSizing(std::shared_ptr<const SizingField> sizing);
+  // Threads the next steps may use (clamped to 1..256); the results do not depend on it.
+  void SetThreads(int threads);
   const SizingField& sizing() const;
 
   // Everything FromState() needs to rebuild this model.

@@ -4,6 +4,7 @@
 #ifndef DDM_ENGINE_IMAGE_FORCES_H_
 #define DDM_ENGINE_IMAGE_FORCES_H_
 
+#include <algorithm>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -90,6 +91,8 @@ class ImageForces final : public VelocityModel {
 
   // The sizing field giving h (not owned; must outlive the calls). Default: h = 1 mm.
   void set_sizing(const SizingField* sizing) { sizing_ = sizing; }
+  // Threads Displacements() may use for its per-vertex image samples (≥ 1).
+  void set_threads(int threads) { threads_ = std::max(1, threads); }
   // Re-estimates the automatic intensity models (median and 1.4826·MAD, robust to partial
   // volume) from the voxels of each label in `regions`, on the image's grid or a sub-grid of it.
   // `present`: the materials that have a region now (the labels on the interface mesh). One of
@@ -185,6 +188,7 @@ class ImageForces final : public VelocityModel {
   std::vector<IntensityModel> models_;
   std::vector<uint8_t> given_;  // Parallel to models_: user-given (never re-estimated).
   const SizingField* sizing_ = nullptr;
+  int threads_ = 1;
   mutable double last_max_displacement_ = 0;
 };
 

@@ -153,6 +153,9 @@ class Segmentation {
   // Everything FromState() needs (a checkpoint).
   SegmentationState ExportState() const;
 
+  // Threads the next iterations may use (labelling and the per-vertex image samples; clamped to
+  // 1..256). The results do not depend on it. A server sets it from the sessions running.
+  void SetThreads(int threads);
   // One iteration; returns the stop reason (kRunning while it goes on).
   absl::StatusOr<StopReason> Step();
   // Iterates until a stop; `on_iteration` (optional) sees every iteration's snapshot.
@@ -203,6 +206,7 @@ class Segmentation {
   std::shared_ptr<const SizingField> sizing_;
   std::shared_ptr<CurvatureSizing> adaptive_;  // Set at the final level when enabled.
   std::vector<double> levels_;
+  int threads_ = 1;
   volume::ImageFrame estimation_grid_;  // Sub-grid of the image for intensity statistics.
   int level_ = 0;
   int in_window_ = 0;
