@@ -268,6 +268,9 @@ struct DeformableModel::Impl {
       c->info().label = 0;
       queries.push_back({Point(), c});
     }
+    // Query indices are packed in 32 bits below the keys (a server's vertex cap keeps the
+    // cells far below); Step turns this into an error, leaving the model as it was.
+    if (queries.size() > 0xffffffffu) throw std::length_error("more than 2^32 cells to label");
     const int threads = options.threads;
     static constexpr uint64_t kFrameCell = ~uint64_t{0} >> 32;  // Above every Hilbert key.
     query_order.resize(queries.size());

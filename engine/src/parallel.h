@@ -42,8 +42,13 @@ void ForEachChunk(size_t n, int threads, Fn&& fn) {
       errors[k] = std::current_exception();
     }
   };
-  for (int k = 1; k < chunks; ++k) workers.emplace_back(run, k);
+  int started = 1;
+  try {
+    for (; started < chunks; ++started) workers.emplace_back(run, started);
+  } catch (...) {  // No thread to be had (std::system_error): the caller runs the rest.
+  }
   run(0);
+  for (int k = started; k < chunks; ++k) run(k);
   for (std::thread& w : workers) w.join();
   for (const std::exception_ptr& e : errors) {
     if (e) std::rethrow_exception(e);

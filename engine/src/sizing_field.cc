@@ -45,7 +45,13 @@ RegionSizing RegionSizing::Scaled(double factor) const {
 }
 
 CurvatureSizing::CurvatureSizing(double h_min, double h_max, double accuracy, double grading)
-    : h_min_(h_min), h_max_(h_max), accuracy_(accuracy), grading_(grading) {}
+    : h_min_(h_min), h_max_(h_max), accuracy_(accuracy), grading_(std::max(grading, 0.01)) {}
+
+int64_t CurvatureSizing::CellIndex(double x) const {
+  // Clamped far beyond any domain (and NaN to 0): the cast stays defined.
+  const double c = x / cell_;
+  return static_cast<int64_t>(std::floor(std::isfinite(c) ? std::clamp(c, -1e15, 1e15) : 0.0));
+}
 
 uint64_t CurvatureSizing::Key(int64_t x, int64_t y, int64_t z) {
   return (static_cast<uint64_t>(x & 0x1fffff) << 42) | (static_cast<uint64_t>(y & 0x1fffff) << 21) |
@@ -72,28 +78,25 @@ const CurvatureSizing::Cell* CurvatureSizing::Find(uint64_t key) const {
 
 void CurvatureSizing::Update(const InterfaceMesh& mesh) {
   const size_t n = mesh.num_vertices();
-  // κ per vertex as the mean curvature integrated over a patch (the vertex, its neighbours and
-  // theirs): Σ A_u (Δx_u · n_u) / 2 Σ A_u. The cotangent Laplacian of one vertex does not
-  // converge on an irregular mesh (on a restricted Delaunay mesh of a ball its κ·r spreads over
-  // 0.02–2.4); over the patch it is within ±15 %. A_u is the barycentric area, n_u the normal.
+  // κ per vertex from the mean-curvature normal integrated over a patch (the vertex, its
+  // neighbours and theirs): |Σ A_u Δx_u| / 2 Σ A_u, A_u the barycentric area. The cotangent
+  // Laplacian of one vertex does not converge on an irregular mesh (on a restricted Delaunay mesh
+  // of a ball its κ·r spreads over 0.02–2.4); over the patch it is within ±15 %. The sum is of
+  // vectors, which have no orientation: sheets of different label pairs meeting at a junction
+  // add up instead of cancelling.
   MeanCurvatureFlow::Laplacian(mesh, &laplacian_);
-  normals_.assign(n, Vec3{});
   area_.assign(n, 0.0);
   double edge_sum = 0;
   for (const auto& t : mesh.triangles) {
-    const Vec3 a = Cross(mesh.positions[t[1]] - mesh.positions[t[0]],
-                         mesh.positions[t[2]] - mesh.positions[t[0]]);
+    const double a = Norm(Cross(mesh.positions[t[1]] - mesh.positions[t[0]],
+                                mesh.positions[t[2]] - mesh.positions[t[0]]));
     for (int k = 0; k < 3; ++k) {
-      normals_[t[k]] += a;
-      area_[t[k]] += Norm(a) / 6;
+      area_[t[k]] += a / 6;
       edge_sum += Norm(mesh.positions[t[k]] - mesh.positions[t[(k + 1) % 3]]);
     }
   }
   curvature_.resize(n);
-  for (size_t v = 0; v < n; ++v) {
-    const double length = Norm(normals_[v]);
-    curvature_[v] = area_[v] * (length > 0 ? Dot(laplacian_[v], normals_[v]) / length : 0.0);
-  }
+  for (size_t v = 0; v < n; ++v) curvature_[v] = laplacian_[v] * area_[v];
   for (int pass = 0; pass < 2; ++pass) {
     next_curvature_ = curvature_;
     next_area_ = area_;
@@ -106,15 +109,15 @@ void CurvatureSizing::Update(const InterfaceMesh& mesh) {
     curvature_.swap(next_curvature_);
     area_.swap(next_area_);
   }
-  // Cells of two edge lengths: the 2×2×2 of them nearest a point hold every vertex within an
-  // edge length of it.
+  // Cells of 1.5 mean edge lengths: the 2×2×2 of them nearest a point hold every vertex within
+  // 0.75 of an edge length of it in each coordinate (an edge's midpoint finds its ends).
   const double mean_edge =
       mesh.triangles.empty() ? h_max_ : edge_sum / (3.0 * mesh.triangles.size());
   cell_ = 1.5 * std::max(h_min_, mean_edge);
   Index(mesh);
   for (size_t k = 0; k < n; ++k) {
     const uint32_t v = order_[k];
-    const double kappa = area_[v] > 0 ? 0.5 * std::abs(curvature_[v]) / area_[v] : 0.0;
+    const double kappa = area_[v] > 0 ? 0.5 * Norm(curvature_[v]) / area_[v] : 0.0;
     packed_[k] = {mesh.positions[v],
                   std::clamp(kappa > 0 ? accuracy_ / kappa : h_max_, h_min_, h_max_)};
   }
@@ -131,9 +134,7 @@ void CurvatureSizing::Index(const InterfaceMesh& mesh) {
   packed_.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const Vec3& p = mesh.positions[i];
-    keys_[i] = Key(static_cast<int64_t>(std::floor(p.x / cell_)),
-                   static_cast<int64_t>(std::floor(p.y / cell_)),
-                   static_cast<int64_t>(std::floor(p.z / cell_)));
+    keys_[i] = Key(CellIndex(p.x), CellIndex(p.y), CellIndex(p.z));
   }
   std::iota(order_.begin(), order_.end(), 0u);
   std::sort(order_.begin(), order_.end(), [this](uint32_t a, uint32_t b) {
@@ -162,9 +163,7 @@ template <typename Visit>
 bool CurvatureSizing::ForNearCells(const Vec3& p, Visit&& visit) const {
   // The 2×2×2 cells overlapping the cube of side cell_ centred at p.
   const double half = 0.5 * cell_;
-  const int64_t x0 = static_cast<int64_t>(std::floor((p.x - half) / cell_)),
-                y0 = static_cast<int64_t>(std::floor((p.y - half) / cell_)),
-                z0 = static_cast<int64_t>(std::floor((p.z - half) / cell_));
+  const int64_t x0 = CellIndex(p.x - half), y0 = CellIndex(p.y - half), z0 = CellIndex(p.z - half);
   bool found = false;
   for (int64_t z = z0; z <= z0 + 1; ++z) {
     for (int64_t y = y0; y <= y0 + 1; ++y) {
@@ -234,8 +233,8 @@ void CurvatureSizing::Grade(const InterfaceMesh& mesh) {
     };
     for (uint32_t k = offsets_[v]; k < offsets_[v + 1]; ++k) relax(neighbours_[k]);
     // And through space to every vertex within half a cell of v in each coordinate (those the
-    // query at p_v reads): other sheets within an edge length (across a crease, a thin gap) are
-    // graded like space, and EdgeLength(p_u) = H_u exactly.
+    // query at p_v reads): other sheets that close (across a crease, a thin gap) are graded like
+    // space, and EdgeLength(p_u) = H_u exactly.
     ForNearCells(p, [&](const Cell& c) {
       for (uint32_t k = c.begin; k < c.end; ++k) {
         if (Near(packed_[k].p, p)) relax(k);
@@ -249,7 +248,7 @@ double CurvatureSizing::EdgeLength(const Vec3& p) const {
   // 2×2×2 cells nearest p), or, if there are none, those of the shells of cells around p's cell,
   // growing until the cones could no longer reach below h_max.
   double h = h_max_;
-  if (packed_.empty()) return scale_ * h;
+  if (packed_.empty() || !std::isfinite(p.x + p.y + p.z)) return scale_ * h;
   bool near = false;
   ForNearCells(p, [&](const Cell& c) {
     for (uint32_t k = c.begin; k < c.end; ++k) {
@@ -259,18 +258,16 @@ double CurvatureSizing::EdgeLength(const Vec3& p) const {
     }
   });
   if (near) return scale_ * h;
-  const int64_t cx = static_cast<int64_t>(std::floor(p.x / cell_)),
-                cy = static_cast<int64_t>(std::floor(p.y / cell_)),
-                cz = static_cast<int64_t>(std::floor(p.z / cell_));
-  bool found = false;
-  // Shell r holds vertices at least (r − 1)·cell_ from p.
-  for (int64_t r = 1; !found && grading_ * (r - 1) * cell_ < h_max_ - h_min_; ++r) {
+  // Far from the interface: the exact envelope, shell by shell of cells around p's own (shell 0),
+  // while a shell's vertices, at least (r − 1) cells away, could still lower h.
+  const int64_t cx = CellIndex(p.x), cy = CellIndex(p.y), cz = CellIndex(p.z);
+  for (int64_t r = 0; r <= 1 || h_min_ + grading_ * (r - 1) * cell_ < h; ++r) {
     for (int64_t dz = -r; dz <= r; ++dz) {
       for (int64_t dy = -r; dy <= r; ++dy) {
         const bool face = std::abs(dz) == r || std::abs(dy) == r;
-        for (int64_t dx = -r; dx <= r; dx += face ? 1 : 2 * r) {  // Only the shell at r.
+        // Only the shell at r (its faces in z and y, and the two ends of the rows between).
+        for (int64_t dx = -r; dx <= r; dx += (face || r == 0) ? 1 : 2 * r) {
           if (const Cell* c = Find(Key(cx + dx, cy + dy, cz + dz)); c != nullptr) {
-            found = true;
             for (uint32_t k = c->begin; k < c->end; ++k) Lower(packed_[k], p, &h);
           }
         }

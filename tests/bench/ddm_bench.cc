@@ -8,6 +8,8 @@
 #include <CGAL/Delaunay_triangulation_3.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -44,6 +46,13 @@ using ddm::engine::Vec3;
 using Clock = std::chrono::steady_clock;
 using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using BareDelaunay = CGAL::Delaunay_triangulation_3<Kernel>;
+
+// The process's peak resident set so far, MB (rows run in increasing size: each row's peak).
+double PeakRssMb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss / 1024.0;
+}
 
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -94,9 +103,9 @@ std::string RunIteration() {
   std::printf(
       "| vertices | threads | cells | velocity | advect | resample | omega | delaunay | labelling "
       "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell "
-      "| snapshot (s) |\n");
+      "| snapshot (s) | peak RSS (MB) |\n");
   std::printf(
-      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
     for (const double threads : ParseList(absl::GetFlag(FLAGS_threads))) {
@@ -131,8 +140,8 @@ std::string RunIteration() {
       std::printf("| %lld | %d | %lld |", static_cast<long long>(s.num_vertices), options.threads,
                   static_cast<long long>(s.num_cells));
       for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
-      std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f |\n", Median(steps[8]), Median(bare),
-                  Median(ratio), Median(walk), Median(snapshot));
+      std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f | %.0f |\n", Median(steps[8]), Median(bare),
+                  Median(ratio), Median(walk), Median(snapshot), PeakRssMb());
       std::fflush(stdout);
       absl::StrAppend(
           &json, first ? "" : ",",

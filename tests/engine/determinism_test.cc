@@ -34,7 +34,7 @@ void ExpectSameModel(const Snapshot& a, const Snapshot& b) {
 }
 
 TEST(DeterminismTest, TheThreadCountChangesNothing) {
-  // Enough cells that labelling splits into chunks (4096 queries at least per chunk): the same
+  // Enough cells that labelling splits into chunks (1024 queries at least per chunk): the same
   // vertex ids, positions and triangles with 1, 2 and 3 threads (checkpoints, rewinds and
   // failover replay on whatever machine they land).
   const Snapshot one = RunScenario(0.01, 1, 6);

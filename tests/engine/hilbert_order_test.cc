@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <random>
+#include <set>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -35,6 +36,23 @@ TEST(HilbertOrderTest, TheCurveVisitsEveryCellOnceByFaceSteps) {
       ASSERT_EQ(steps, 1) << "bits " << bits << ", index " << i;
     }
   }
+}
+
+TEST(HilbertOrderTest, AtTheProductionResolutionIndicesAreDistinctAndInRange) {
+  // 2^30 cells cannot all be listed: 200k random distinct cells get distinct indices < 2^30 (the
+  // curve's face steps are checked on whole grids above).
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<uint32_t> c(0, (1u << kHilbertBits) - 1);
+  std::set<std::array<uint32_t, 3>> cells;
+  std::set<uint64_t> indices;
+  while (cells.size() < 200000) {
+    const std::array<uint32_t, 3> x{c(rng), c(rng), c(rng)};
+    if (!cells.insert(x).second) continue;
+    const uint64_t i = HilbertIndex(x, kHilbertBits);
+    ASSERT_LT(i, uint64_t{1} << (3 * kHilbertBits));
+    ASSERT_TRUE(indices.insert(i).second) << "two cells with index " << i;
+  }
+  EXPECT_EQ(HilbertIndex({0, 0, 0}, kHilbertBits), 0u);
 }
 
 TEST(HilbertOrderTest, TheRadixSortIsAStableSortByKey) {

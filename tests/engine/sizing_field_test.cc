@@ -141,6 +141,62 @@ TEST_F(FarBallsTest, AgreesWithTheEnvelopeOfConesOverAllVertices) {
   EXPECT_LT(off, n / 10);  // Mostly exact: the nearest vertices' cones are the lowest.
 }
 
+TEST_F(FarBallsTest, AwayFromTheInterfaceItIsTheExactEnvelope) {
+  // Points one to three cells off the surface: where no vertex is near, the answer is the
+  // envelope over every vertex exactly (the shells around the point), never above it.
+  std::vector<double> at_vertex;
+  for (const Vec3& p : mesh_.positions) at_vertex.push_back(sizing_.EdgeLength(p));
+  int far = 0;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(0.02, 0.06);
+  for (const Vec3& base : NearPoints(mesh_, 0.0, 1500, 29)) {
+    const Vec3 x = base + Vec3{u(rng), -u(rng), u(rng)};
+    double envelope = 0.06, nearest_inf = 1e9;
+    for (size_t v = 0; v < mesh_.num_vertices(); ++v) {
+      const Vec3 d = x - mesh_.positions[v];
+      envelope = std::min(envelope, at_vertex[v] + kGrading * Norm(d));
+      nearest_inf = std::min(nearest_inf, std::max({std::abs(d.x), std::abs(d.y), std::abs(d.z)}));
+    }
+    const double h = sizing_.EdgeLength(x);
+    ASSERT_GE(h, envelope - 1e-12);
+    if (nearest_inf > 0.02) {  // Farther than any cell's half (1.5 mean edges ≤ 0.027).
+      ++far;
+      ASSERT_NEAR(h, envelope, 1e-12);
+    }
+  }
+  EXPECT_GT(far, 500);
+}
+
+TEST(CurvatureSizingTest, SheetsMeetingAtAJunctionDoNotCancel) {
+  // Two overlapping balls of labels 1 and 2: their outer sheets (0|1, 0|2) meet the flat 1|2
+  // disk along a circle of triple junctions. The curvature there adds up across the sheets
+  // (whose normals point different ways): the junction is no coarser than the balls.
+  const InterfaceMesh mesh = MeshOf({{{0.4, 0.5, 0.5}, 0.15, 1}, {{0.6, 0.5, 0.5}, 0.15, 2}}, 0.01);
+  CurvatureSizing sizing(0.002, 0.2, 0.3, kGrading);  // Asks for 0.3 · 0.15 = 0.045 on the balls.
+  sizing.Update(mesh);
+  std::vector<int> pairs(mesh.num_vertices(), 0);  // Bit 0: 0|1, bit 1: 0|2, bit 2: 1|2.
+  for (size_t t = 0; t < mesh.num_triangles(); ++t) {
+    const auto& l = mesh.triangle_labels[t];
+    const int bit = l[0] == 0 ? (l[1] == 1 ? 1 : 2) : 4;
+    for (const uint32_t v : mesh.triangles[t]) pairs[v] |= bit;
+  }
+  std::vector<double> outer;
+  double junction = 0;
+  int junctions = 0;
+  for (size_t v = 0; v < mesh.num_vertices(); ++v) {
+    const double h = sizing.EdgeLength(mesh.positions[v]);
+    if (pairs[v] == 7) {
+      junction = std::max(junction, h);
+      ++junctions;
+    } else if (pairs[v] != 4 && std::abs(mesh.positions[v].x - 0.5) > 0.08) {
+      outer.push_back(h);
+    }
+  }
+  ASSERT_GT(junctions, 20);
+  EXPECT_NEAR(Median(outer), 0.045, 0.045 * 0.2);
+  EXPECT_LE(junction, 1.2 * Median(outer));
+}
+
 // One region made of a small ball and a big one that overlap: fine on the small ball, coarse on
 // the big one, graded in between along the surface (across the crease where they meet).
 class UnionOfBallsTest : public ::testing::Test {

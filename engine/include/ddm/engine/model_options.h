@@ -36,7 +36,7 @@ struct ModelOptions {
   // co-spherical positions (CGAL's slow path).
   double seed_jitter = 0.05;
   // Threads one step may use (1: the caller's only). The results do not depend on it: the same
-  // vertex ids and positions with any number.
+  // vertex ids and positions with any number (only the walk counters of StepCounters do).
   int threads = 1;
 };
 

@@ -68,16 +68,18 @@ class RegionSizing final : public SizingField {
 // with κ_v its mean curvature (integrated over the vertex's two-ring), graded so that h rises by
 // at most `grading` mm per mm away from a vertex. The grading runs along the interface: each
 // vertex gets H_v = min_u (h_u + grading·d(u, v)) with d the shortest path over the mesh's edges
-// and the hops between vertices within an edge length (Dijkstra's algorithm), and a point x gets
-// min(h_max, min_u H_u + grading·|x − p_u|) over the vertices u within an edge length of it in
-// each coordinate (found in the 2×2×2 nearest cells of a hashed grid of two edge lengths), or
-// the nearest shell of cells holding any when there are none; at a vertex that is H_v. Update() is
-// O(n log n) and EdgeLength() O(1) (a few dozen vertices), where the envelope over all vertices
-// in reach cost hundreds. Update() recomputes it from the current interface (the segmentation
-// does, every iteration).
+// and the hops between "near" vertices (Dijkstra's algorithm), and a point x gets
+// min(h_max, min_u H_u + grading·|x − p_u|) over the vertices near it — within half a cell in
+// each coordinate, on a hashed grid of 1.5 mean edge lengths (they lie in the 2×2×2 cells
+// nearest x) — or over all vertices when none is near (shells of cells around x, as far as a
+// cone could still lower h); at a vertex that is H_v. Update() is O(n log n) and EdgeLength()
+// O(1) near the interface (a dozen vertices), where the envelope over all vertices in reach
+// cost hundreds. Update() recomputes it from the current interface (the segmentation does,
+// every iteration).
 class CurvatureSizing final : public SizingField {
  public:
-  // accuracy: the target h·κ (dimensionless; the chord error is about h²κ/8).
+  // accuracy: the target h·κ (dimensionless; the chord error is about h²κ/8); grading: mm per mm,
+  // at least 0.01. Meshes of fewer than 2^32 vertices (a server caps them at millions).
   CurvatureSizing(double h_min, double h_max, double accuracy = 0.5, double grading = 0.3);
   void Update(const InterfaceMesh& mesh);
   double EdgeLength(const Vec3& p) const override;
@@ -97,6 +99,7 @@ class CurvatureSizing final : public SizingField {
   };
   static constexpr uint64_t kEmpty = ~uint64_t{0};
   static uint64_t Key(int64_t x, int64_t y, int64_t z);
+  int64_t CellIndex(double x) const;  // The grid cell of coordinate x.
   static uint64_t Hash(uint64_t key);
   const Cell* Find(uint64_t key) const;
   // Whether q is within half a cell of p in each coordinate.
@@ -126,8 +129,8 @@ class CurvatureSizing final : public SizingField {
   std::vector<Packed> packed_;  // The vertices in cell order (the grid's cells are ranges).
   // Update()'s scratch, kept between calls.
   std::vector<uint32_t> order_, rank_;  // Cell order → vertex index, and back.
-  std::vector<Vec3> laplacian_, normals_;
-  std::vector<double> area_, curvature_, next_area_, next_curvature_;
+  std::vector<Vec3> laplacian_, curvature_, next_curvature_;
+  std::vector<double> area_, next_area_;
   std::vector<uint32_t> offsets_, neighbours_, fill_;  // The mesh's edges, CSR in cell order.
   std::vector<uint64_t> keys_;
   std::vector<std::pair<double, uint32_t>> heap_;
