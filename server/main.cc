@@ -18,7 +18,7 @@
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051", "host:port to listen on (port 0: any free)");
 ABSL_FLAG(std::string, data_dir, "./ddm-data", "Directory of volumes, sessions and checkpoints");
 ABSL_FLAG(std::string, replica_id, "r0", "This replica's id (prefix of its volume/session ids)");
-ABSL_FLAG(int, workers, 2, "Worker threads running evolutions");
+ABSL_FLAG(int, workers, 2, "Worker threads running evolutions (a lone session uses them all)");
 ABSL_FLAG(int, rpc_threads, 4, "Threads for slow RPC work (decoding, model building, results)");
 ABSL_FLAG(int, max_uploads, 16, "Uploads in progress, all tokens together");
 ABSL_FLAG(int, max_uploads_per_owner, 4, "Uploads in progress per token entry");
