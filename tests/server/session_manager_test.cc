@@ -142,6 +142,9 @@ TEST_F(SessionManagerTest, EndedStateAndFinalSnapshotAreSeenTogether) {
       }
       ASSERT_LT(polls, 10'000'000);
     }
+    // The subscribers are woken after the state and the final snapshot change together (outside
+    // the session's lock), so the poller can get here first: wait for the wake-up (10 s at most).
+    for (int i = 0; i < 10'000 && finals.load() == 0; ++i) absl::SleepFor(absl::Milliseconds(1));
     (*session)->buffer().Unsubscribe(h);
     EXPECT_EQ(ended_without_final, 0);
     EXPECT_EQ(final_seen_while_active.load(), 0);
