@@ -50,13 +50,7 @@ TEST(DeterminismTest, SameInputSameOutput) {
   const Snapshot a = RunScenario();
   const Snapshot b = RunScenario();
   EXPECT_GT(a.counters.merges + a.counters.removed_vertices + a.counters.inverted_cells, 0);
-  ASSERT_EQ(a.mesh.ids, b.mesh.ids);
-  ASSERT_EQ(a.mesh.num_vertices(), b.mesh.num_vertices());
-  for (size_t i = 0; i < a.mesh.num_vertices(); ++i) {
-    EXPECT_TRUE(a.mesh.positions[i] == b.mesh.positions[i]) << "vertex " << i;
-  }
-  EXPECT_EQ(a.mesh.triangles, b.mesh.triangles);
-  EXPECT_EQ(a.mesh.triangle_labels, b.mesh.triangle_labels);
+  ExpectSameModel(a, b);
   ASSERT_EQ(a.labels.size(), b.labels.size());
   for (size_t l = 0; l < a.labels.size(); ++l) {
     EXPECT_EQ(a.labels[l].volume, b.labels[l].volume);
