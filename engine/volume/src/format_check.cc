@@ -86,27 +86,25 @@ class FiniteScan {
       : bpv_(is_float ? bytes_per_voxel : 0), swap_(swap) {}
   void Feed(const char* data, size_t n) {
     if (bpv_ == 0 || bad_ >= 0) return;
-    for (size_t i = 0; i < n; ++i) {
-      carry_[have_++] = data[i];
-      if (have_ < bpv_) continue;
+    // The rest of a voxel split across two blocks first; then whole voxels in place, and the
+    // start of the next split one kept (have_ < bpv_ <= 8 bytes always).
+    if (have_ > 0) {
+      const size_t take = std::min(n, static_cast<size_t>(bpv_ - have_));
+      std::memcpy(carry_ + have_, data, take);
+      have_ += static_cast<int>(take);
+      data += take;
+      n -= take;
+      if (have_ < bpv_) return;
       have_ = 0;
-      if (swap_) std::reverse(carry_, carry_ + bpv_);
-      bool finite;
-      if (bpv_ == 4) {
-        float v;
-        std::memcpy(&v, carry_, 4);
-        finite = std::isfinite(v);
-      } else {
-        double v;
-        std::memcpy(&v, carry_, 8);
-        finite = std::isfinite(v);
-      }
-      if (!finite) {
-        bad_ = index_;
-        return;
-      }
-      ++index_;
+      if (!Check(carry_)) return;
     }
+    const size_t whole = n / static_cast<size_t>(bpv_);
+    for (size_t i = 0; i < whole; ++i) {
+      if (!Check(data + i * bpv_)) return;
+    }
+    const size_t rest = n - whole * bpv_;
+    std::memcpy(carry_, data + whole * bpv_, rest);
+    have_ = static_cast<int>(rest);
   }
   absl::Status Result(FileFormat f) const {
     if (bad_ < 0) return absl::OkStatus();
@@ -114,6 +112,30 @@ class FiniteScan {
   }
 
  private:
+  // Whether the voxel at `p` (bpv_ bytes, in the file's byte order) is finite: its exponent
+  // bits are not all ones. False (and bad_ set) when not.
+  bool Check(const char* p) {
+    char v[8];
+    std::memcpy(v, p, bpv_);
+    if (swap_) std::reverse(v, v + bpv_);
+    bool finite;
+    if (bpv_ == 4) {
+      uint32_t bits;
+      std::memcpy(&bits, v, 4);
+      finite = (bits & 0x7f800000u) != 0x7f800000u;
+    } else {
+      uint64_t bits;
+      std::memcpy(&bits, v, 8);
+      finite = (bits & 0x7ff0000000000000ull) != 0x7ff0000000000000ull;
+    }
+    if (!finite) {
+      bad_ = index_;
+      return false;
+    }
+    ++index_;
+    return true;
+  }
+
   int bpv_ = 0;
   bool swap_ = false;
   char carry_[8];

@@ -333,6 +333,13 @@ TEST(FormatCheckTest, CorruptCompressedDataIsRefused) {
   ExpectInvalid(Check(Write("crc.nii.gz", gz), FileFormat::kNifti), "corrupt");
 }
 
+// The format WriteVolume writes for these extensions.
+FileFormat FormatOf(const std::string& ext) {
+  return ext == ".nrrd"  ? FileFormat::kNrrd
+         : ext == ".mha" ? FileFormat::kMetaImage
+                         : FileFormat::kNifti;
+}
+
 // NaN and infinite voxels are found in the files' own bytes (ITK turned them into 0: a second
 // hostile-tenant run uploaded an all-NaN float NIfTI as an all-zero volume).
 TEST(FormatCheckTest, NonFiniteVoxelsAreRefused) {
@@ -344,14 +351,27 @@ TEST(FormatCheckTest, NonFiniteVoxelsAreRefused) {
     v.voxels[9] = std::numeric_limits<float>::infinity();
     const std::string path = TempPath("nan" + ext);
     ASSERT_TRUE(WriteVolume(path, v).ok()) << ext;
-    const FileFormat f = ext == ".nrrd"  ? FileFormat::kNrrd
-                         : ext == ".mha" ? FileFormat::kMetaImage
-                                         : FileFormat::kNifti;
+    const FileFormat f = FormatOf(ext);
     ExpectInvalid(Check(path, f), "voxel 7 is not finite");
     ExpectInvalid(ReadVolume(path).status(), "voxel 7 is not finite");
     v.voxels[7] = v.voxels[9] = 1.0f;  // And without them, fine.
     ASSERT_TRUE(WriteVolume(path, v).ok());
     EXPECT_TRUE(Check(path, f).ok()) << ext;
+  }
+}
+
+// Past the first blocks the scan reads (256 KiB, which the header's read need not align with
+// the voxels): the voxel is still found, and its index is right.
+TEST(FormatCheckTest, NonFiniteVoxelFarInTheDataIsFound) {
+  for (const std::string ext : {".nii", ".nii.gz", ".nrrd", ".mha"}) {
+    Volume v;
+    v.frame.size = {64, 64, 40};
+    v.voxels.assign(64 * 64 * 40, 1.5f);
+    v.voxels[65537 * 2 + 3] = -std::numeric_limits<float>::infinity();
+    const std::string path = TempPath("far_nan" + ext);
+    ASSERT_TRUE(WriteVolume(path, v).ok()) << ext;
+    const FileFormat f = FormatOf(ext);
+    ExpectInvalid(Check(path, f), "voxel 131077 is not finite");
   }
 }
 
