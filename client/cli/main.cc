@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <optional>
 #include <string>
 #include <thread>
@@ -439,9 +440,12 @@ class Interrupts {
 };
 
 // Streams a session into `out` (Evolve when `start`, else Watch) and writes the results.
+// `truth` (optional): --truth, read already; else Follow reads it at the end. `started`: when the
+// command started (summary.json's wall time runs from it to the summary's writing).
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
-           const std::string& volume_path, const volume::Volume* input, double t0_seconds) {
-  const auto t0 = std::chrono::steady_clock::now();
+           const std::string& volume_path, const volume::Volume* input,
+           std::chrono::steady_clock::time_point started,
+           const volume::LabelImage* truth = nullptr) {
   auto labels = LabelsFromFlags();
   if (!labels.ok()) return Fail(labels.status());
   OutputOptions oo;
@@ -514,13 +518,13 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   info.server = absl::GetFlag(FLAGS_server);
   info.session_id = session_id;
   info.volume = volume_path;
-  info.wall_seconds =
-      t0_seconds + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
-  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
-    truth = volume::ReadLabelImage(t);
-    if (!truth.ok()) return Fail(truth.status());
-    info.truth = &*truth;
+  info.started = started;
+  absl::StatusOr<volume::LabelImage> read_truth = absl::NotFoundError("");
+  info.truth = truth;
+  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty() && truth == nullptr) {
+    read_truth = volume::ReadLabelImage(t);
+    if (!read_truth.ok()) return Fail(read_truth.status());
+    info.truth = &*read_truth;
   }
   auto files = (*writer)->Finish(*result, input, info);
   if (!files.ok()) return Fail(files.status());
@@ -663,6 +667,13 @@ int Segment() {
     x->set_label(s.label);
   }
   *req.mutable_parameters() = *params;
+  // --truth is read while the volume uploads (it is needed at the end only) and checked before
+  // the session is created. Started here, after the local checks and the connection: an error
+  // return waits for the read to end.
+  std::future<absl::StatusOr<volume::LabelImage>> truth_read;
+  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
+    truth_read = std::async(std::launch::async, [t] { return volume::ReadLabelImage(t); });
+  }
   auto volume = (*client)->UploadFile(path);
   if (!volume.ok()) return Fail(Explain(volume.status()));
   req.set_volume_id(volume->volume_id());
@@ -707,6 +718,20 @@ int Segment() {
     }
     req.set_examples_volume_id(uploaded->volume_id());
   }
+  std::optional<volume::LabelImage> truth;
+  if (truth_read.valid()) {
+    auto t = truth_read.get();
+    absl::Status st = t.status();
+    if (st.ok()) {  // Dice compares voxel by voxel.
+      st = t->frame.MatchesGrid(input->frame, absl::StrCat("--truth ", absl::GetFlag(FLAGS_truth),
+                                                           " is not on ", path, "'s grid"));
+    }
+    if (!st.ok()) {
+      discard();
+      return Fail(st);
+    }
+    truth = *std::move(t);
+  }
   auto session = (*client)->CreateSession(req);
   if (!session.ok()) {
     discard();
@@ -717,8 +742,8 @@ int Segment() {
                             absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
                             " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
-  return Follow(**client, session->session_id(), true, 0, path, &*input,
-                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return Follow(**client, session->session_id(), true, 0, path, &*input, t0,
+                truth ? &*truth : nullptr);
 }
 
 int WatchOrResult(const std::vector<char*>& args, bool watch) {
@@ -735,7 +760,7 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   }
   if (watch) {
     return Follow(**client, id, false, absl::GetFlag(FLAGS_from), FirstVolume(),
-                  input.ok() ? &*input : nullptr, 0);
+                  input.ok() ? &*input : nullptr, std::chrono::steady_clock::now());
   }
   absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
   if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {

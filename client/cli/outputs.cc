@@ -1,9 +1,11 @@
 // OutputWriter: meshes, label image, label tables, overlays and the run summary.
 #include "outputs.h"
 
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <map>
 
 #include "absl/strings/str_cat.h"
@@ -155,28 +157,50 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
                                                               const RunInfo& info) {
   std::vector<std::string> files;
   if (!series_.empty()) files.push_back("evolution.pvd");
-  const engine::InterfaceMesh mesh = MeshFromProto(result.snapshot.mesh());
-  if (auto st = mesh_io::WriteVtp(Path("final.vtp"), mesh); !st.ok()) return st;
-  files.push_back("final.vtp");
-  for (const std::string& f : options_.mesh_formats) {
-    if (f == "ply") {
-      if (auto st = mesh_io::WritePly(Path("final.ply"), mesh); !st.ok()) return st;
-      files.push_back("final.ply");
-    } else if (f == "obj") {
-      if (auto st = mesh_io::WriteObj(Path("final.obj"), mesh); !st.ok()) return st;
-      files.push_back("final.obj");
-    } else {
-      for (const int32_t l : mesh_io::MeshLabels(mesh)) {
-        const std::string name = absl::StrCat("final_label_", l, ".stl");
-        if (auto st = mesh_io::WriteStl(Path(name), mesh, l); !st.ok()) return st;
-        files.push_back(name);
+  // The meshes and the label image (its compression) are written on threads of their own while
+  // this one writes the tables and the overlays; errors are reported in the files' order.
+  std::vector<std::string> mesh_files;
+  auto meshes = std::async(std::launch::async, [&]() -> absl::Status {
+    const engine::InterfaceMesh mesh = MeshFromProto(result.snapshot.mesh());
+    if (auto st = mesh_io::WriteVtp(Path("final.vtp"), mesh); !st.ok()) return st;
+    mesh_files.push_back("final.vtp");
+    for (const std::string& f : options_.mesh_formats) {
+      if (f == "ply") {
+        if (auto st = mesh_io::WritePly(Path("final.ply"), mesh); !st.ok()) return st;
+        mesh_files.push_back("final.ply");
+      } else if (f == "obj") {
+        if (auto st = mesh_io::WriteObj(Path("final.obj"), mesh); !st.ok()) return st;
+        mesh_files.push_back("final.obj");
+      } else {
+        for (const int32_t l : mesh_io::MeshLabels(mesh)) {
+          const std::string name = absl::StrCat("final_label_", l, ".stl");
+          if (auto st = mesh_io::WriteStl(Path(name), mesh, l); !st.ok()) return st;
+          mesh_files.push_back(name);
+        }
       }
     }
-  }
-  if (auto st = volume::WriteLabelImage(Path("labels.nii.gz"), result.labels); !st.ok()) {
+    return absl::OkStatus();
+  });
+  auto label_image = std::async(std::launch::async, [&] {
+    return volume::WriteLabelImage(Path("labels.nii.gz"), result.labels);
+  });
+  absl::Status tables_and_overlays = WriteTablesAndOverlays(result, input);
+  if (auto st = meshes.get(); !st.ok()) {
+    label_image.wait();
     return st;
   }
+  files.insert(files.end(), mesh_files.begin(), mesh_files.end());
+  if (auto st = label_image.get(); !st.ok()) return st;
   files.push_back("labels.nii.gz");
+  if (!tables_and_overlays.ok()) return tables_and_overlays;
+  files.insert(files.end(), overlay_files_.begin(), overlay_files_.end());
+  return WriteSummary(result, info, std::move(files));
+}
+
+absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,
+                                                  const volume::Volume* input) {
+  overlay_files_.clear();
+  std::vector<std::string>& files = overlay_files_;
   // Label tables: every label of the result plus the named ones.
   std::vector<int32_t> labels;
   for (const auto& l : result.snapshot.labels()) labels.push_back(l.label());
@@ -217,6 +241,15 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
       files.push_back(names[axis]);
     }
   }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<std::string>> OutputWriter::WriteSummary(
+    const Result& result, const RunInfo& info, std::vector<std::string> files) {
+  const double wall_seconds =
+      info.started
+          ? std::chrono::duration<double>(std::chrono::steady_clock::now() - *info.started).count()
+          : info.wall_seconds;
   const ddm::v1::Snapshot& s = result.snapshot;
   std::string json = "{\n";
   absl::StrAppendFormat(&json, "  \"server\": %s,\n  \"session_id\": %s,\n  \"volume\": %s,\n",
@@ -227,7 +260,7 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
                         "%d,\n  \"wall_seconds\": %.3f,\n  \"evolution_seconds\": %.3f,\n  "
                         "\"vertices\": %d,\n  \"triangles\": %d,\n  \"labels\": [",
                         StateName(s.state()), StopName(s.stop_reason()), s.iteration(),
-                        info.wall_seconds, s.elapsed_seconds(), s.mesh().ids_size(),
+                        wall_seconds, s.elapsed_seconds(), s.mesh().ids_size(),
                         s.mesh().triangles_size() / 3);
   for (int i = 0; i < s.labels_size(); ++i) {
     const auto& l = s.labels(i);

@@ -5,7 +5,9 @@
 #ifndef DDM_CLIENT_CLI_OUTPUTS_H_
 #define DDM_CLIENT_CLI_OUTPUTS_H_
 
+#include <chrono>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -31,7 +33,9 @@ struct RunInfo {
   std::string server;
   std::string session_id;
   std::string volume;       // The input file.
-  double wall_seconds = 0;  // Client-side wall time of the run.
+  double wall_seconds = 0;  // Client-side wall time of the run before Finish(), s.
+  // When set: wall_seconds is instead the time from it to the summary's writing (the last file).
+  std::optional<std::chrono::steady_clock::time_point> started;
   // Optional ground truth on the result's grid: summary.json then has per-label Dice.
   const volume::LabelImage* truth = nullptr;
 };
@@ -58,8 +62,13 @@ class OutputWriter {
   std::string Path(const std::string& name) const;
   std::string NameOf(int32_t label) const;
   std::array<uint8_t, 3> ColourOf(int32_t label) const;
+  // Finish()'s label tables and overlays (their names into overlay_files_), then its summary.
+  absl::Status WriteTablesAndOverlays(const Result& result, const volume::Volume* input);
+  absl::StatusOr<std::vector<std::string>> WriteSummary(const Result& result, const RunInfo& info,
+                                                        std::vector<std::string> files);
 
   OutputOptions options_;
+  std::vector<std::string> overlay_files_;  // WriteTablesAndOverlays()'s files, in order.
   std::vector<mesh_io::PvdEntry> series_;
 };
 

@@ -479,6 +479,17 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
                  "--intensity: the channel must be a whole number");
   expect_failure("segment" + srv + in + " --seed 12,12,12,3 --intensity 1e12:180:15",
                  "--intensity: the label must be a whole number");
+  // --truth: a missing file, and one on another grid, fail before the session exists (read
+  // while the volume uploads; the upload is not left behind).
+  expect_failure("segment" + srv + in + " --seed 12,12,12,3 --truth /nonexistent_truth.nii.gz",
+                 "/nonexistent_truth.nii.gz");
+  const fs::path small = dir_ / "small.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 20 --out ", small.string())), dir_).code,
+            0);
+  expect_failure(
+      "segment" + srv + in + " --seed 12,12,12,3 --truth " + (dir_ / "small_truth.nii.gz").string(),
+      "--truth " + (dir_ / "small_truth.nii.gz").string() + " is not on " + input.string() +
+          "'s grid: its size (20, 20, 20) differs from (24, 24, 24)");
   const Outcome dangling = Shell(Ddm("segment" + srv + " --seed 12,12,12,3 --volume"), dir_);
   EXPECT_EQ(dangling.code, 2);
   EXPECT_THAT(dangling.err, HasSubstr("--volume needs a value"));
