@@ -881,7 +881,16 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
 
 absl::StatusOr<StopReason> Segmentation::Step() {
   if (stop_ != StopReason::kRunning) return stop_;
+  // All of Step() counts in elapsed_seconds(), as it says: the convergence window's
+  // measurements and a new level's resampling too (they used to be left out).
   const auto t0 = std::chrono::steady_clock::now();
+  struct Clock {
+    std::chrono::steady_clock::time_point t0;
+    double* seconds;
+    ~Clock() {
+      *seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    }
+  } clock{t0, &seconds_};
   const int64_t it = model_->iteration();
   if (options_.reestimate_every > 0 && it > 0 && it % options_.reestimate_every == 0) {
     forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
@@ -903,7 +912,6 @@ absl::StatusOr<StopReason> Segmentation::Step() {
       }
     }
   }
-  seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!rolled_back && ++in_window_ >= c.window) {
     std::vector<LabelStats> now = model_->TakeSnapshot().labels;
     const bool converged = WindowConverged(now);
@@ -925,7 +933,9 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     stop_ = StopReason::kMaxIterations;
   } else if (static_cast<int64_t>(model_->mesh().num_vertices()) > c.max_vertices) {
     stop_ = StopReason::kMaxVertices;
-  } else if (seconds_ > c.max_seconds) {
+  } else if (seconds_ +
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >
+             c.max_seconds) {
     stop_ = StopReason::kMaxTime;
   }
   return stop_;
