@@ -19,6 +19,18 @@ set(DDM_SANITIZER "" CACHE STRING "Sanitizer build: empty, asan (ASan + UBSan) o
 find_package(absl CONFIG REQUIRED)
 # CGAL is header-only; keep its includes inside engine/src (a compile firewall).
 find_package(CGAL CONFIG REQUIRED)
+# TBB (libtbb-dev) for CGAL's parallel Delaunay construction. Off under ThreadSanitizer: Debian's
+# TBB is not instrumented, so its task joins would look like races (that build uses CGAL's
+# sequential triangulation; the engine's own threads are still checked).
+if(DDM_SANITIZER STREQUAL "tsan")
+  set(DDM_USE_TBB_DEFAULT OFF)
+else()
+  set(DDM_USE_TBB_DEFAULT ON)
+endif()
+option(DDM_USE_TBB "Build the Delaunay triangulation in parallel (TBB)" ${DDM_USE_TBB_DEFAULT})
+if(DDM_USE_TBB)
+  find_package(TBB CONFIG REQUIRED COMPONENTS tbb tbbmalloc)
+endif()
 # ITK for images (readers, writers, filters); its config needs the C language enabled.
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
                                          ITKIOGDCM ITKIOPNG ITKSmoothing ITKImageGradient

@@ -37,8 +37,8 @@ if [ "$build" -eq 1 ]; then
   packages+=(
     # Toolchain.
     build-essential cmake ninja-build pkg-config git ca-certificates
-    # Geometry: CGAL is header-only on top of GMP/MPFR/Boost.
-    libcgal-dev libgmp-dev libmpfr-dev libboost-dev
+    # Geometry: CGAL is header-only on top of GMP/MPFR/Boost; TBB for its parallel Delaunay.
+    libcgal-dev libgmp-dev libmpfr-dev libboost-dev libtbb-dev
     # Images: ITK (its link needs FFTW named explicitly).
     libinsighttoolkit5-dev libfftw3-dev
     # Wire: gRPC and Protobuf.
@@ -66,7 +66,7 @@ if [ "$runtime" -eq 1 ]; then
   packages+=(
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
-    libgmp10 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
+    libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
     libexpat1 libuuid1 zlib1g ca-certificates
   )
 fi

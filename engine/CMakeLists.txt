@@ -2,6 +2,16 @@
 # the public headers in include/ are plain value types. ddm::volume (volume/) is the ITK side.
 add_subdirectory(volume)
 add_subdirectory(mesh_io)
+# CGAL as the engine's sources see it: every translation unit that includes engine/src's CGAL
+# types must agree on CGAL_LINKED_WITH_TBB (it changes the triangulation's type).
+add_library(ddm_engine_cgal INTERFACE)
+target_link_libraries(ddm_engine_cgal INTERFACE CGAL::CGAL)
+if(DDM_USE_TBB)
+  target_compile_definitions(ddm_engine_cgal INTERFACE CGAL_LINKED_WITH_TBB NOMINMAX
+                                                       DDM_HAVE_TBB)
+  target_link_libraries(ddm_engine_cgal INTERFACE TBB::tbb TBB::tbbmalloc)
+endif()
+
 add_library(ddm_engine
   src/deformable_model.cc
   src/image_forces.cc
@@ -21,7 +31,7 @@ target_include_directories(ddm_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                       PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(ddm_engine
   PUBLIC ddm::volume absl::status absl::statusor absl::strings
-  PRIVATE CGAL::CGAL absl::flat_hash_map Threads::Threads)
+  PRIVATE ddm_engine_cgal absl::flat_hash_map Threads::Threads)
 target_compile_options(ddm_engine PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # The engine demo: evolves a sample under an analytic field and writes a ParaView series.

@@ -1,5 +1,6 @@
 // CGAL typedefs of the engine (internal: never included by public headers).
-// A 3D Delaunay triangulation on Epick whose vertices carry ids and slots and cells labels.
+// A 3D Delaunay triangulation on Epick whose vertices carry ids and slots and cells labels;
+// with DDM_HAVE_TBB (TBB) one that several threads can build.
 #ifndef DDM_ENGINE_SRC_CGAL_TYPES_H_
 #define DDM_ENGINE_SRC_CGAL_TYPES_H_
 
@@ -7,6 +8,9 @@
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Triangulation_cell_base_with_info_3.h>
 #include <CGAL/Triangulation_vertex_base_with_info_3.h>
+#ifdef DDM_HAVE_TBB
+#include <CGAL/Spatial_lock_grid_3.h>
+#endif
 
 #include <cstdint>
 #include <limits>
@@ -36,8 +40,19 @@ using Vb = CGAL::Triangulation_vertex_base_with_info_3<VertexInfo, Kernel>;
 using Cb =
     CGAL::Triangulation_cell_base_with_info_3<CellInfo, Kernel,
                                               CGAL::Delaunay_triangulation_cell_base_3<Kernel>>;
+#ifdef DDM_HAVE_TBB
+// With TBB (DDM_USE_TBB): a triangulation that threads may build together (CGAL's concurrent
+// containers and a grid of spatial locks, set only while Triangulate() inserts in parallel);
+// every other operation runs on one thread as with the sequential type.
+inline constexpr bool kParallelDelaunay = true;
+using Tds = CGAL::Triangulation_data_structure_3<Vb, Cb, CGAL::Parallel_tag>;
+using LockGrid = CGAL::Spatial_lock_grid_3<CGAL::Tag_priority_blocking>;
+using Delaunay = CGAL::Delaunay_triangulation_3<Kernel, Tds, CGAL::Default, LockGrid>;
+#else
+inline constexpr bool kParallelDelaunay = false;
 using Tds = CGAL::Triangulation_data_structure_3<Vb, Cb>;
 using Delaunay = CGAL::Delaunay_triangulation_3<Kernel, Tds>;
+#endif
 using VertexHandle = Delaunay::Vertex_handle;
 using CellHandle = Delaunay::Cell_handle;
 

@@ -3,6 +3,14 @@
 #include "ddm/engine/deformable_model.h"
 #include "ddm/engine/internal/fault_injection.h"
 
+#ifdef DDM_HAVE_TBB
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/info.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+#endif
+
 #include <CGAL/Spatial_sort_traits_adapter_3.h>
 #include <CGAL/Triangulation_utils_3.h>
 #include <CGAL/property_map.h>
@@ -13,9 +21,12 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <iterator>
 #include <numeric>
+#include <optional>
 #include <stdexcept>
+#include <thread>
 #include <unordered_set>
 #include <utility>
 
@@ -48,6 +59,15 @@ using Clock = std::chrono::steady_clock;
 
 // Points inserted or cells labelled between two polls of a construction's ShouldStop.
 constexpr size_t kPollEvery = 16384;
+// Points from which a build on several threads inserts them in parallel: below, the locks and
+// the threads' hand-offs cost about what they save (CGAL's parallel insertion of points near
+// spheres on 2 threads vs its sequential one: 5k points 1.0×, 9k 1.4×, 20k 1.7×, 80k 1.9×).
+constexpr size_t kMinParallelInsert = 8192;
+// The first points of a parallel build, inserted on one thread: a 3D triangulation to start
+// from (CGAL's own parallel range insertion does the same).
+constexpr size_t kSequentialPrefix = 100;
+// Grid cells per axis of the spatial locks over the domain (CGAL's examples use 50).
+constexpr int kLockGridCells = 50;
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
@@ -140,6 +160,11 @@ struct DeformableModel::Impl {
   std::vector<Point> insert_points;  // Triangulate()'s input, reused across iterations.
   std::vector<VertexInfo> insert_infos;
   std::vector<size_t> insert_order;
+#ifdef DDM_HAVE_TBB
+  std::unique_ptr<internal::LockGrid> lock_grid;  // Over the domain; made at the first use.
+  std::unique_ptr<tbb::task_arena> arena;         // options.threads threads.
+  int arena_threads = 0;
+#endif
   std::vector<CellHandle> cells;
   std::vector<VertexHandle> useless;
   std::vector<std::pair<Point, CellHandle>> queries;
@@ -201,11 +226,12 @@ struct DeformableModel::Impl {
     next_id = num_frame;
   }
 
-  // The Delaunay triangulation of the frame and `s` into `out`; vertex slots index the sample
-  // (num_frame + i), origins are slots of the current triangulation.
   // The Delaunay triangulation of the frame and `s` into the empty `out`, as CGAL's range
   // insertion builds it (spatial sort, then each point located from the previous one), polling
-  // `stop` every kPollEvery points. False when stopped (`out` then holds part of the points).
+  // `stop` every kPollEvery points; vertex slots index the sample (num_frame + i), origins are
+  // slots of the current triangulation. On several threads (options.threads, with TBB) large
+  // samples are sorted and inserted in parallel: the same triangulation. False when stopped
+  // (`out` then holds part of the points).
   bool Triangulate(const internal::PointSample& s, Delaunay* out, const ShouldStop& stop = {}) {
     insert_points.clear();
     insert_infos.clear();
@@ -219,12 +245,23 @@ struct DeformableModel::Impl {
                               s.origins[i] == kNoSlot ? kNoSlot : num_frame + s.origins[i]});
     }
     insert_order.resize(insert_points.size());
-    std::iota(insert_order.begin(), insert_order.end(), size_t{0});
     using Map = CGAL::Pointer_property_map<Point>::type;
-    CGAL::spatial_sort<CGAL::Sequential_tag>(
-        insert_order.begin(), insert_order.end(),
-        CGAL::Spatial_sort_traits_adapter_3<internal::Kernel, Map>(
-            CGAL::make_property_map(insert_points), out->geom_traits()));
+    const CGAL::Spatial_sort_traits_adapter_3<internal::Kernel, Map> traits(
+        CGAL::make_property_map(insert_points), out->geom_traits());
+#ifdef DDM_HAVE_TBB
+    if (options.threads > 1 && insert_order.size() >= kMinParallelInsert) {
+      std::iota(insert_order.begin(), insert_order.end(), size_t{0});
+      Arena().execute([&] {
+        CGAL::spatial_sort<CGAL::Parallel_tag>(insert_order.begin(), insert_order.end(), traits);
+      });
+      const std::optional<bool> done = InsertInParallel(out, stop);
+      if (done) return *done;
+      // Coincident points: which of their ids survives is the sequential order's choice.
+      out->clear();
+    }
+#endif
+    std::iota(insert_order.begin(), insert_order.end(), size_t{0});
+    CGAL::spatial_sort<CGAL::Sequential_tag>(insert_order.begin(), insert_order.end(), traits);
     VertexHandle hint;
     for (size_t k = 0; k < insert_order.size(); ++k) {
       if (k % kPollEvery == kPollEvery - 1 && StopNow(stop)) return false;
@@ -234,6 +271,99 @@ struct DeformableModel::Impl {
     }
     return true;
   }
+
+#ifdef DDM_HAVE_TBB
+  // The task arena of options.threads threads, at most the machine's (made again when they
+  // change; TBB warns on stderr about an arena larger than its pool).
+  tbb::task_arena& Arena() {
+    const int threads = std::clamp(options.threads, 1, tbb::info::default_concurrency());
+    if (!arena || arena_threads != threads) {
+      arena = std::make_unique<tbb::task_arena>(threads);
+      arena_threads = threads;
+    }
+    return *arena;
+  }
+
+  // Triangulate()'s insertion of insert_points in insert_order on options.threads threads: the
+  // first points on this one, then the rest by TBB's tasks, each point's conflict zone locked on
+  // a grid over the domain (CGAL's parallel range insertion, polling `stop` between rounds).
+  // The result is the triangulation a sequential insertion builds (Delaunay, symbolically
+  // perturbed: unique); only its cells are stored in another order, on which nothing
+  // downstream depends. False when stopped; nullopt when two points coincide (a sequential
+  // insertion keeps the id its order says; here the threads' race would).
+  std::optional<bool> InsertInParallel(Delaunay* out, const ShouldStop& stop) {
+    const size_t n = insert_order.size();
+    VertexHandle hint;
+    size_t k = 0;
+    for (; k < n && (k < kSequentialPrefix || out->dimension() < 3); ++k) {
+      const size_t i = insert_order[k];
+      const VertexHandle v = out->insert(insert_points[i], hint);
+      if (v->info().slot != kNoSlot) return std::nullopt;  // Not a new vertex.
+      v->info() = insert_infos[i];
+      hint = v;
+    }
+    if (!lock_grid) {
+      const Box3& d = options.domain;  // Points outside count in its border cells.
+      lock_grid = std::make_unique<internal::LockGrid>(
+          CGAL::Bbox_3(d.lo.x, d.lo.y, d.lo.z, d.hi.x, d.hi.y, d.hi.z), kLockGridCells);
+    }
+    struct Unlock {  // The lock grid is set only while this runs (also when CGAL throws).
+      Delaunay* t;
+      std::unique_ptr<internal::LockGrid>* grid;
+      ~Unlock() {
+        t->set_lock_data_structure(nullptr);
+        // After a throw a thread may have died holding locks it had not let go of yet: a
+        // fresh grid next time, never one with cells nobody will release.
+        if (std::uncaught_exceptions() > 0) grid->reset();
+      }
+    } unlock{out, &lock_grid};
+    out->set_lock_data_structure(lock_grid.get());
+    std::atomic<bool> coincident{false};
+    tbb::enumerable_thread_specific<VertexHandle> hints(hint);
+    const size_t round = kPollEvery * static_cast<size_t>(Arena().max_concurrency());
+    auto insert_range = [&](const tbb::blocked_range<size_t>& r) {
+      VertexHandle& h = hints.local();
+      for (size_t j = r.begin(); j != r.end(); ++j) {
+        const size_t i = insert_order[j];
+        const Point& p = insert_points[i];
+        while (true) {
+          bool locked = false;
+          VertexHandle v;
+          try {
+            if (out->try_lock_vertex(h) && out->try_lock_point(p)) {
+              MaybeFail(internal::StepStage::kInParallelInsert);
+              v = out->insert(p, h, &locked);
+            }
+          } catch (...) {
+            out->unlock_all_elements();  // This thread's locks, before the exception leaves it.
+            throw;
+          }
+          if (locked) {
+            // Still under the zone's locks: a thread meeting this vertex again (a coincident
+            // point) has to take them first.
+            if (v->info().slot == kNoSlot) {
+              v->info() = insert_infos[i];
+            } else {
+              coincident.store(true, std::memory_order_relaxed);
+            }
+            h = v;
+          }
+          out->unlock_all_elements();
+          if (locked) break;
+          std::this_thread::yield();  // Another thread holds part of the zone: let it go on.
+        }
+      }
+    };
+    while (k < n) {
+      const size_t end = std::min(n, k + round);
+      Arena().execute([&] { tbb::parallel_for(tbb::blocked_range<size_t>(k, end), insert_range); });
+      k = end;
+      if (coincident.load()) return std::nullopt;
+      if (k < n && StopNow(stop)) return false;
+    }
+    return true;
+  }
+#endif
 
   // Cells with a frame vertex are background; the others get `label_at(x, cell)` where x is
   // their circumcentre projected onto the domain (cells near the box's faces have theirs
@@ -477,8 +607,9 @@ struct DeformableModel::Impl {
     }
     sample.Clear();
     for (size_t i = 0; i < n; ++i) {
-      if (!IsFinite(state.positions[i]) || (i > 0 && state.ids[i] <= state.ids[i - 1]) ||
-          state.ids[i] < num_frame || state.ids[i] >= state.next_id) {
+      if (!IsFinite(state.positions[i]) || !options.domain.Contains(state.positions[i]) ||
+          (i > 0 && state.ids[i] <= state.ids[i - 1]) || state.ids[i] < num_frame ||
+          state.ids[i] >= state.next_id) {
         return absl::DataLossError(absl::StrCat("model state: bad vertex ", i));
       }
       sample.positions.push_back(state.positions[i]);
@@ -883,12 +1014,23 @@ Snapshot DeformableModel::TakeSnapshot() const {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];
     return x;
   };
-  std::vector<double> volume(num_labels + 1, 0.0);
+  // Volumes do not depend on how the triangulation was built (threads, a restore: the order of
+  // the cells and of each cell's vertices), since convergence tests compare them: each cell's is
+  // computed from its vertices in slot order, and they are summed in fixed point (units of 2^-62
+  // of the domain's volume, which holds every labelled cell).
+  const Vec3 extent = im.options.domain.Extent();
+  const double quantum = extent.x * extent.y * extent.z * 0x1p-62;
+  std::vector<__int128> volume_units(num_labels + 1, 0);
   for (const CellHandle& c : cells) {
     const int32_t l = c->info().label;
     if (l == 0) continue;
-    volume[index_of(l)] += CGAL::volume(c->vertex(0)->point(), c->vertex(1)->point(),
-                                        c->vertex(2)->point(), c->vertex(3)->point());
+    std::array<VertexHandle, 4> v = {c->vertex(0), c->vertex(1), c->vertex(2), c->vertex(3)};
+    std::sort(v.begin(), v.end(), [](const VertexHandle& a, const VertexHandle& b) {
+      return a->info().slot < b->info().slot;
+    });
+    const double cell_volume =
+        std::fabs(CGAL::volume(v[0]->point(), v[1]->point(), v[2]->point(), v[3]->point()));
+    volume_units[index_of(l)] += static_cast<__int128>(std::llround(cell_volume / quantum));
     for (int i = 0; i < 4; ++i) {
       const CellHandle n = c->neighbor(i);
       if (tr.is_infinite(n) || n->info().label != l) continue;
@@ -1023,7 +1165,7 @@ Snapshot DeformableModel::TakeSnapshot() const {
     for (uint32_t v = 0; v < unique_vertices; ++v) bad_vertices += pinched[v];
     LabelStats ls;
     ls.label = present[k];
-    ls.volume = volume[k];
+    ls.volume = static_cast<double>(volume_units[k]) * quantum;
     ls.area = area[k];
     ls.components = components[k];
     ls.boundary_facets = facets;

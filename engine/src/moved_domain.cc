@@ -88,16 +88,22 @@ namespace {
 // How deep `x` lies inside the positive cell `c`: its smallest barycentric coordinate (0 on the
 // boundary, 1/4 at the centroid). Used only to break ties between labels, so plain doubles do.
 double Depth(CellHandle c, const Point& x) {
+  // The vertices in slot order: the same rounding whatever order the cell stores them in (it
+  // depends on how the triangulation was built), so that tied depths stay tied.
+  VertexHandle v[4] = {c->vertex(0), c->vertex(1), c->vertex(2), c->vertex(3)};
+  std::sort(v, v + 4, [](const VertexHandle& a, const VertexHandle& b) {
+    return a->info().slot < b->info().slot;
+  });
   const Point* p[4];
-  for (int i = 0; i < 4; ++i) p[i] = &c->vertex(i)->point();
+  for (int i = 0; i < 4; ++i) p[i] = &v[i]->point();
   auto vol = [](const Point& a, const Point& b, const Point& c, const Point& d) {
     const double bx = b.x() - a.x(), by = b.y() - a.y(), bz = b.z() - a.z();
     const double cx = c.x() - a.x(), cy = c.y() - a.y(), cz = c.z() - a.z();
     const double dx = d.x() - a.x(), dy = d.y() - a.y(), dz = d.z() - a.z();
     return bx * (cy * dz - cz * dy) - by * (cx * dz - cz * dx) + bz * (cx * dy - cy * dx);
   };
-  const double total = vol(*p[0], *p[1], *p[2], *p[3]);
-  if (!(total > 0)) return 0;
+  const double total = vol(*p[0], *p[1], *p[2], *p[3]);  // Its sign: the sorted order's parity.
+  if (!(total != 0) || !std::isfinite(total)) return 0;
   double depth = 1;
   for (int i = 0; i < 4; ++i) {
     const Point* q[4] = {p[0], p[1], p[2], p[3]};
@@ -124,10 +130,17 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
     int k = 0;
     while (k < n && labels[k] != l) ++k;
     if (k == n) {
-      if (n == 8) continue;  // More than eight labels over one point: keep the first eight.
-      labels[n] = l;
-      counts[n] = 0;
-      depths[n++] = -1;
+      if (n == 8) {
+        // More than eight labels over one point: the eight smallest compete, whatever order the
+        // candidates come in (a label pushed out is larger than every one kept, and stays so).
+        k = static_cast<int>(std::max_element(labels, labels + 8) - labels);
+        if (l > labels[k]) continue;
+      } else {
+        ++n;
+      }
+      labels[k] = l;
+      counts[k] = 0;
+      depths[k] = -1;
     }
     ++counts[k];
     depths[k] = std::max(depths[k], Depth(c, x));

@@ -1,6 +1,6 @@
 // Splitting one step's loops over the threads a model may use: contiguous chunks of an index
-// range, one per thread, the calling thread running the first. Results must not depend on the
-// split; callers keep per-chunk state (walk hints, counters) and merge it in chunk order.
+// range, one per thread. Results must not depend on the split; callers keep per-chunk state
+// (walk hints, counters) and merge it in chunk order.
 #ifndef DDM_ENGINE_SRC_PARALLEL_H_
 #define DDM_ENGINE_SRC_PARALLEL_H_
 
@@ -9,6 +9,12 @@
 #include <exception>
 #include <thread>
 #include <vector>
+
+#ifdef DDM_HAVE_TBB
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/partitioner.h>
+#endif
 
 namespace ddm::engine::internal {
 
@@ -23,8 +29,9 @@ inline int ChunkCount(size_t n, int threads) {
 }
 
 // Calls fn(chunk, begin, end) for the ChunkCount(n, threads) contiguous chunks of [0, n), each on
-// its own thread (chunk 0 on the caller's). An exception thrown by any chunk is rethrown here,
-// after every chunk has finished.
+// its own thread (with TBB: tasks of its thread pool, which the triangulation's parallel
+// insertion uses too; else threads started here, chunk 0 on the caller's). An exception thrown
+// by a chunk is rethrown here, once the chunks that started have finished.
 template <typename Fn>
 void ForEachChunk(size_t n, int threads, Fn&& fn) {
   const int chunks = ChunkCount(n, threads);
@@ -32,6 +39,15 @@ void ForEachChunk(size_t n, int threads, Fn&& fn) {
     fn(0, size_t{0}, n);
     return;
   }
+#ifdef DDM_HAVE_TBB
+  // One task per chunk (grain 1, never split): at most `chunks` threads work on it.
+  tbb::parallel_for(
+      tbb::blocked_range<int>(0, chunks, 1),
+      [&](const tbb::blocked_range<int>& r) {
+        for (int k = r.begin(); k != r.end(); ++k) fn(k, n * k / chunks, n * (k + 1) / chunks);
+      },
+      tbb::simple_partitioner());
+#else
   std::vector<std::exception_ptr> errors(chunks);
   std::vector<std::thread> workers;
   workers.reserve(chunks - 1);
@@ -53,6 +69,7 @@ void ForEachChunk(size_t n, int threads, Fn&& fn) {
   for (const std::exception_ptr& e : errors) {
     if (e) std::rethrow_exception(e);
   }
+#endif
 }
 
 }  // namespace ddm::engine::internal

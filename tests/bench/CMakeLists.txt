@@ -1,6 +1,6 @@
 # Benchmarks (Release): ddm_bench prints Markdown tables; see tests/bench/README.md.
 add_executable(ddm_bench ddm_bench.cc)
-target_link_libraries(ddm_bench PRIVATE ddm::engine CGAL::CGAL absl::flags absl::flags_parse
+target_link_libraries(ddm_bench PRIVATE ddm::engine ddm_engine_cgal absl::flags absl::flags_parse
                                         absl::strings absl::str_format)
 
 # ddm vs ITK's level sets on the linked-tori phantom (see tests/bench/README.md).

@@ -18,8 +18,10 @@ ddm_engine_test(step_guarantee_test)
 # The engine's internal predicates, tested directly (their header lives in engine/src).
 ddm_engine_test(predicates_test)
 target_include_directories(predicates_test PRIVATE ${PROJECT_SOURCE_DIR}/engine/src)
+target_link_libraries(predicates_test PRIVATE ddm_engine_cgal)
 ddm_engine_test(hilbert_order_test)
 target_include_directories(hilbert_order_test PRIVATE ${PROJECT_SOURCE_DIR}/engine/src)
+target_link_libraries(hilbert_order_test PRIVATE ddm_engine_cgal)
 target_link_libraries(validation_test PRIVATE GTest::gmock)
 
 # The demo's output parses back with a real VTK reader (Debian's python3-vtk9).

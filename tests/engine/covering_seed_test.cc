@@ -40,7 +40,10 @@ TEST(CoveringSeedTest, IterationsAndLabelsStayBoundedOnDomainFaceSlivers) {
   const volume::LabelImage labels = (*s)->Labels();
   const int64_t grown = PeakRssMiB() - before;
   EXPECT_GT(inverted, 100);  // The face slivers do flip (the case this test is about).
-  EXPECT_LT(grown, 400) << "MiB of peak memory for two iterations and the labels";
+  // The bucket grid this guards against took 5.3 GiB here. Now: 196 MiB (release, sequential
+  // triangulation), 235 MiB (release, TBB's concurrent one, whose allocator keeps freed blocks),
+  // 420 MiB under ASan with TBB.
+  EXPECT_LT(grown, 600) << "MiB of peak memory for two iterations and the labels";
   // Two steps of at most 0.3 edge lengths in from the domain's faces (the outermost voxel
   // centres): every voxel inside the outermost layer is still label 1.
   int64_t inner = 0, inner_ones = 0;

@@ -80,6 +80,38 @@ TEST(DegenerateInputTest, DuplicatePointsAndSeeds) {
   ExpectConsistent(**twice);
 }
 
+TEST(DegenerateInputTest, LatticeAndDuplicatesBuiltByTwoThreadsAreTheSequentialModel) {
+  // Over 8192 points, so that two threads insert them together (with TBB): a co-spherical
+  // lattice (every insertion meets ties that the symbolic perturbation breaks) gives the
+  // triangulation one thread builds; with every point twice, the ids one thread keeps.
+  std::vector<Vec3> points = CubeLattice(0.4 / 48);
+  ASSERT_GT(points.size(), 8192u);
+  for (const bool twice : {false, true}) {
+    SCOPED_TRACE(twice ? "every point twice" : "once");
+    std::vector<Vec3> input = points;
+    if (twice) input.insert(input.end(), points.begin(), points.end());
+    Snapshot s[2];
+    for (const int threads : {1, 2}) {
+      ModelOptions options = UnitCube(0.4 / 48);
+      options.threads = threads;
+      auto model = DeformableModel::FromPoints(options, input, InCube);
+      ASSERT_TRUE(model.ok()) << model.status();
+      const TranslationField field({1, 0, 0});
+      ASSERT_TRUE((*model)->Step(field, 0.4 / 48).ok());  // One lattice step: still a lattice.
+      EXPECT_TRUE((*model)->IsValid());
+      s[threads - 1] = (*model)->TakeSnapshot();
+    }
+    EXPECT_EQ(s[0].mesh.num_vertices(), points.size());
+    EXPECT_EQ(s[0].mesh.ids, s[1].mesh.ids);
+    EXPECT_EQ(s[0].mesh.triangles, s[1].mesh.triangles);
+    EXPECT_EQ(s[0].num_cells, s[1].num_cells);
+    ASSERT_EQ(s[0].labels.size(), 1u);
+    ASSERT_EQ(s[1].labels.size(), 1u);
+    EXPECT_NEAR(s[0].labels[0].volume, 0.064, 1e-9);  // The cube, moved by a lattice step.
+    EXPECT_EQ(s[0].labels[0].volume, s[1].labels[0].volume);
+  }
+}
+
 TEST(DegenerateInputTest, SeedTouchingTheDomainBox) {
   // A ball centred on the face x = 0 and one sticking out of a corner.
   auto model = DeformableModel::FromSpheres(

@@ -33,16 +33,27 @@ void ExpectSameModel(const Snapshot& a, const Snapshot& b) {
   EXPECT_EQ(a.num_cells, b.num_cells);
 }
 
+void ExpectSameVolumes(const Snapshot& a, const Snapshot& b) {
+  ASSERT_EQ(a.labels.size(), b.labels.size());
+  for (size_t l = 0; l < a.labels.size(); ++l) {
+    EXPECT_EQ(a.labels[l].volume, b.labels[l].volume) << "label " << a.labels[l].label;
+  }
+}
+
 TEST(DeterminismTest, TheThreadCountChangesNothing) {
-  // Enough cells that labelling splits into chunks (1024 queries at least per chunk): the same
-  // vertex ids, positions and triangles with 1, 2 and 3 threads (checkpoints, rewinds and
-  // failover replay on whatever machine they land).
-  const Snapshot one = RunScenario(0.01, 1, 6);
-  ASSERT_GT(one.num_cells, 3 * 4096);
+  // Enough cells that labelling splits into chunks (1024 queries at least per chunk) and enough
+  // points (over 8192) that the triangulation is built by several threads, which stores its
+  // cells in an order of their race: the same vertex ids, positions, triangles and volumes (bit
+  // for bit) with 1, 2 and 3 threads, and from one 2-thread run to the next (checkpoints,
+  // rewinds and failover replay on whatever machine they land).
+  const Snapshot one = RunScenario(0.005, 1, 6);
+  ASSERT_GT(one.num_vertices, 8192);
   EXPECT_GT(one.counters.merges + one.counters.removed_vertices, 0);
-  for (const int threads : {2, 3}) {
+  for (const int threads : {2, 3, 2}) {
     SCOPED_TRACE(threads);
-    ExpectSameModel(one, RunScenario(0.01, threads, 6));
+    const Snapshot other = RunScenario(0.005, threads, 6);
+    ExpectSameModel(one, other);
+    ExpectSameVolumes(one, other);
   }
 }
 
@@ -51,10 +62,7 @@ TEST(DeterminismTest, SameInputSameOutput) {
   const Snapshot b = RunScenario();
   EXPECT_GT(a.counters.merges + a.counters.removed_vertices + a.counters.inverted_cells, 0);
   ExpectSameModel(a, b);
-  ASSERT_EQ(a.labels.size(), b.labels.size());
-  for (size_t l = 0; l < a.labels.size(); ++l) {
-    EXPECT_EQ(a.labels[l].volume, b.labels[l].volume);
-  }
+  ExpectSameVolumes(a, b);
 }
 
 TEST(LabelImageTest, BallImageInitialisesABall) {

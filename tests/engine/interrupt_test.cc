@@ -3,6 +3,7 @@
 // point where it polls; one that is never stopped builds the same model as without a predicate.
 #include <cstdint>
 
+#include "ddm/engine/deformable_model.h"
 #include "ddm/engine/interrupt.h"
 #include "ddm/engine/segmentation.h"
 #include "ddm/volume/filters.h"
@@ -64,6 +65,32 @@ TEST(InterruptTest, EveryPollOfASeedConstructionStopsIt) {
     // before they throw ProcessAborted.
     EXPECT_GE(at.calls, k);
     EXPECT_LE(at.calls, k + 5) << "poll " << k;
+  }
+}
+
+TEST(InterruptTest, ATwoThreadConstructionStopsAtEveryPoll) {
+  // 45 000 points inserted by two threads (with TBB) poll between rounds of 32 768; every poll
+  // stops the construction, and one never stopped builds the one-thread model.
+  ModelOptions o;
+  o.domain = {{0, 0, 0}, {48, 48, 48}};
+  o.edge_length = 0.22;
+  const std::vector<SphereSeed> seeds = {{{24, 24, 24}, 12, 1}};
+  auto one = DeformableModel::FromSpheres(o, seeds);
+  ASSERT_TRUE(one.ok()) << one.status();
+  ASSERT_GT((*one)->mesh().num_vertices(), 40000u);
+  o.threads = 2;
+  CountingStop never;
+  auto two = DeformableModel::FromSpheres(o, seeds, never.Get());
+  ASSERT_TRUE(two.ok()) << two.status();
+  EXPECT_EQ((*two)->mesh().ids, (*one)->mesh().ids);
+  EXPECT_EQ((*two)->mesh().positions, (*one)->mesh().positions);
+  EXPECT_EQ((*two)->mesh().triangles, (*one)->mesh().triangles);
+  ASSERT_GE(never.calls, 2);
+  for (int64_t k = 1; k <= never.calls; ++k) {
+    CountingStop at{0, k};
+    auto s = DeformableModel::FromSpheres(o, seeds, at.Get());
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kCancelled) << "poll " << k;
+    EXPECT_EQ(at.calls, k) << "poll " << k;
   }
 }
 

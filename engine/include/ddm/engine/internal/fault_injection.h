@@ -15,6 +15,8 @@ enum class StepStage {
   kAfterSwap,       // It has replaced the old one.
   kAfterCleanup,    // Useless vertices are removed.
   kInReindex,       // The interface mesh is being extracted.
+  // A thread inserting points in parallel (threads > 1, TBB), holding its conflict zone's locks.
+  kInParallelInsert,
 };
 
 // The next Step()s throw std::runtime_error at `stage` (kNone: never). Process-wide.
