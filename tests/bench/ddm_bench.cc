@@ -107,6 +107,20 @@ std::string RunIteration() {
   std::printf(
       "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   bool first = true;
+  // Warm-up, untimed: the first triangulations of a process pay for the heap's growth (page
+  // faults; the first row's bare builds took 25-40 % longer than the same builds a row later).
+  {
+    const std::vector<double> targets = ParseList(absl::GetFlag(FLAGS_vertices));
+    ModelOptions options;
+    options.domain = {{0, 0, 0}, {1, 1, 1}};
+    options.edge_length = FourBallsEdgeLength(*std::max_element(targets.begin(), targets.end()));
+    auto model = DeformableModel::FromSpheres(options, kFourBalls);
+    const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
+    for (int r = 0; r < 2 && model.ok(); ++r) {
+      if (!(*model)->Step(field, 0.25 * options.edge_length / 0.3).ok()) break;
+      BareBuild((*model)->TakeSnapshot().mesh.positions, (*model)->FramePoints());
+    }
+  }
   for (const double target : ParseList(absl::GetFlag(FLAGS_vertices))) {
     for (const double threads : ParseList(absl::GetFlag(FLAGS_threads))) {
       ModelOptions options;
@@ -132,7 +146,9 @@ std::string RunIteration() {
         const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
                                   t.labelling, t.cleanup, t.interface, t.total};
         for (int k = 0; k < 9; ++k) steps[k].push_back(values[k]);
-        const double b = BareBuild(s.mesh.positions, (*model)->FramePoints());
+        // The faster of two builds: the machine's noise only ever slows one down.
+        const double b = std::min(BareBuild(s.mesh.positions, (*model)->FramePoints()),
+                                  BareBuild(s.mesh.positions, (*model)->FramePoints()));
         bare.push_back(b);
         ratio.push_back(t.total / b);
         walk.push_back(static_cast<double>(s.counters.walk_steps) / s.num_cells);

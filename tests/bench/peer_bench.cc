@@ -398,8 +398,49 @@ CaseResult CaseDdm(const Case& c) {
     return r;
   }
   (*seg)->SetThreads(absl::GetFlag(FLAGS_ddm_threads));
-  auto reason = (*seg)->Run();
+  const double setup = std::chrono::duration<double>(Clock::now() - t0).count();
+  // Per level: iterations, wall time of Step(), the model's phases, the last vertex count.
+  struct Level {
+    int iterations = 0;
+    double step = 0;
+    ddm::engine::StepTimings t;
+    int64_t vertices = 0;
+  };
+  std::vector<Level> levels((*seg)->levels().size());
+  double last_elapsed = 0;
+  auto reason = (*seg)->Run([&](const ddm::engine::Snapshot& s) {
+    Level& l = levels[(*seg)->level()];
+    ++l.iterations;
+    l.step += (*seg)->elapsed_seconds() - last_elapsed;
+    last_elapsed = (*seg)->elapsed_seconds();
+    const ddm::engine::StepTimings& t = s.timings;
+    l.t.velocity += t.velocity;
+    l.t.advect += t.advect;
+    l.t.resample += t.resample;
+    l.t.omega += t.omega;
+    l.t.delaunay += t.delaunay;
+    l.t.labelling += t.labelling;
+    l.t.cleanup += t.cleanup;
+    l.t.interface += t.interface;
+    l.t.total += t.total;
+    l.vertices = s.num_vertices;
+  });
   r.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (absl::GetFlag(FLAGS_verbose)) {
+    std::fprintf(stderr, "ddm on %s: setup %.3f s (smoothing, models, seeds, model)\n",
+                 c.name.c_str(), setup);
+    std::fprintf(stderr,
+                 "| level | h (mm) | iterations | vertices | Step (s) | model (s) | velocity | "
+                 "delaunay | labelling | other model | outside model (s) |\n");
+    for (size_t i = 0; i < levels.size(); ++i) {
+      const Level& l = levels[i];
+      const double other = l.t.total - l.t.velocity - l.t.delaunay - l.t.labelling;
+      std::fprintf(stderr,
+                   "| %zu | %.2f | %d | %lld | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n",
+                   i, (*seg)->levels()[i], l.iterations, static_cast<long long>(l.vertices), l.step,
+                   l.t.total, l.t.velocity, l.t.delaunay, l.t.labelling, other, l.step - l.t.total);
+    }
+  }
   Set(r.stop, reason.ok() ? ddm::engine::StopReasonName(*reason) : "error");
   r.iterations = static_cast<int>((*seg)->model().iteration());
   r.dice = Dice((*seg)->Labels(), c.ph.truth);
