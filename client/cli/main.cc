@@ -791,8 +791,11 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
 void PrintSession(const ddm::v1::Session& s) {
   std::string labels;
   for (const auto& l : s.labels()) {
-    absl::StrAppend(&labels, " label ", l.label(), ": ", l.volume(), " mm³ (", l.components(),
-                    " components, χ ", l.euler_characteristic(), ")");
+    absl::StrAppend(&labels, " label ", l.label(), ": ", l.volume(), " mm³");
+    if (l.has_components()) {  // Measured in the session's final snapshot (or when streamed).
+      absl::StrAppend(&labels, " (", l.components(), " components, χ ", l.euler_characteristic(),
+                      ")");
+    }
   }
   std::printf("%s  %-9s %-14s iteration %ld  %ld vertices  %.1f s%s%s%s\n", s.session_id().c_str(),
               ddm::v1::SessionState_Name(s.state()).substr(14).c_str(),

@@ -955,13 +955,14 @@ bool DeformableModel::IsValid() const {
   return true;
 }
 
-Snapshot DeformableModel::TakeSnapshot() const {
+Snapshot DeformableModel::TakeSnapshot(const SnapshotParts& parts) const {
   const Impl& im = *impl_;
   const Delaunay& tr = im.tr;
   Snapshot s;
   s.iteration = im.iteration;
   s.time = im.time;
-  s.mesh = im.mesh;
+  if (parts.mesh) s.mesh = im.mesh;
+  s.has_topology = parts.topology;
   s.num_vertices = static_cast<int64_t>(im.mesh.num_vertices());
   s.num_cells = static_cast<int64_t>(tr.number_of_finite_cells());
   s.num_interface_facets = static_cast<int64_t>(im.mesh.num_triangles());
@@ -1001,54 +1002,70 @@ Snapshot DeformableModel::TakeSnapshot() const {
     return last_index;
   };
 
-  // Region volumes and components (union-find over cells joined through same-label facets).
-  std::vector<CellHandle> cells;
-  cells.reserve(tr.number_of_finite_cells());
-  for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
-    c->info().index = static_cast<uint32_t>(cells.size());
-    cells.push_back(c);
-  }
-  std::vector<uint32_t> parent(cells.size());
-  std::iota(parent.begin(), parent.end(), 0u);
-  auto find = [&parent](uint32_t x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
-  // Volumes do not depend on how the triangulation was built (threads, a restore: the order of
-  // the cells and of each cell's vertices), since convergence tests compare them: each cell's is
-  // computed from its vertices in slot order, and they are summed in fixed point (units of 2^-62
-  // of the domain's volume, which holds every labelled cell).
-  const Vec3 extent = im.options.domain.Extent();
-  const double quantum = extent.x * extent.y * extent.z * 0x1p-62;
+  // Region volumes from their boundaries (divergence theorem): every labelled region is bounded
+  // by interface triangles only (the frame cells around the domain are background), each
+  // oriented towards its front label, so V(l) = Σ_back det/6 − Σ_front det/6 with the domain's
+  // centre as origin — a pass over the triangles instead of the cells. The result does not
+  // depend on how the model was built (threads, a restore: the order of the triangles), since
+  // convergence tests compare volumes: each triangle's term is computed from its vertices
+  // starting at the lexicographically smallest position, and the terms are summed in fixed
+  // point (units of 2^-62 of R³, R the domain's half diagonal, which bounds every |det|).
+  const InterfaceMesh& m = im.mesh;
+  const Vec3 origin = 0.5 * (im.options.domain.lo + im.options.domain.hi);
+  const double radius = 0.5 * Norm(im.options.domain.Extent());
+  const double quantum = radius * radius * radius * 0x1p-62;
   std::vector<__int128> volume_units(num_labels + 1, 0);
-  for (const CellHandle& c : cells) {
-    const int32_t l = c->info().label;
-    if (l == 0) continue;
-    std::array<VertexHandle, 4> v = {c->vertex(0), c->vertex(1), c->vertex(2), c->vertex(3)};
-    std::sort(v.begin(), v.end(), [](const VertexHandle& a, const VertexHandle& b) {
-      return a->info().slot < b->info().slot;
-    });
-    const double cell_volume =
-        std::fabs(CGAL::volume(v[0]->point(), v[1]->point(), v[2]->point(), v[3]->point()));
-    volume_units[index_of(l)] += static_cast<__int128>(std::llround(cell_volume / quantum));
-    for (int i = 0; i < 4; ++i) {
-      const CellHandle n = c->neighbor(i);
-      if (tr.is_infinite(n) || n->info().label != l) continue;
-      const uint32_t a = find(c->info().index), b = find(n->info().index);
-      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  auto before = [](const Vec3& a, const Vec3& b) {
+    return a.x != b.x ? a.x < b.x : a.y != b.y ? a.y < b.y : a.z < b.z;
+  };
+  for (size_t t = 0; t < m.triangles.size(); ++t) {
+    const auto& tri = m.triangles[t];
+    int first_vertex = 0;
+    for (int i = 1; i < 3; ++i) {
+      if (before(m.positions[tri[i]], m.positions[tri[first_vertex]])) first_vertex = i;
     }
+    const Vec3 a = m.positions[tri[first_vertex]] - origin;
+    const Vec3 b = m.positions[tri[(first_vertex + 1) % 3]] - origin;
+    const Vec3 c = m.positions[tri[(first_vertex + 2) % 3]] - origin;
+    const __int128 units = std::llround(Dot(a, Cross(b, c)) / (6 * quantum));
+    const auto& lab = m.triangle_labels[t];
+    if (lab[0] != 0) volume_units[index_of(lab[0])] -= units;
+    if (lab[1] != 0) volume_units[index_of(lab[1])] += units;
   }
+  // Components: union-find over the labelled cells joined through same-label facets.
   std::vector<int> components(num_labels + 1, 0);
-  for (const CellHandle& c : cells) {
-    const int32_t l = c->info().label;
-    if (l != 0 && find(c->info().index) == c->info().index) ++components[index_of(l)];
+  if (parts.topology) {
+    std::vector<CellHandle> cells;
+    for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+      if (c->info().label == 0) continue;
+      c->info().index = static_cast<uint32_t>(cells.size());
+      cells.push_back(c);
+    }
+    std::vector<uint32_t> parent(cells.size());
+    std::iota(parent.begin(), parent.end(), 0u);
+    auto find = [&parent](uint32_t x) {
+      while (parent[x] != x) x = parent[x] = parent[parent[x]];
+      return x;
+    };
+    for (const CellHandle& c : cells) {
+      const int32_t l = c->info().label;
+      for (int i = 0; i < 4; ++i) {
+        const CellHandle n = c->neighbor(i);
+        // A labelled neighbour is finite (labelled cells never touch the frame).
+        if (n->info().label != l) continue;
+        const uint32_t a = find(c->info().index), b = find(n->info().index);
+        if (a != b) parent[std::max(a, b)] = std::min(a, b);
+      }
+    }
+    for (const CellHandle& c : cells) {
+      if (find(c->info().index) == c->info().index) ++components[index_of(c->info().label)];
+    }
   }
   // Boundary surfaces: area, facets and V − E + F per label, over each label's own triangles.
   // Unique vertices and edges are counted without sorting the whole list: vertices get a
   // per-label local number (a stamp), edges (u < v) are grouped by u in a counting sort (CSR)
   // and deduplicated within each u's short list.
-  const InterfaceMesh& m = im.mesh;
-  const size_t nv = m.num_vertices();
+  const size_t nv = parts.topology ? m.num_vertices() : 0;
   std::vector<double> area(num_labels, 0.0);
   std::vector<uint32_t> first(num_labels + 1, 0);  // CSR of the triangles of each label.
   for (const auto& lab : m.triangle_labels) {
@@ -1075,7 +1092,15 @@ Snapshot DeformableModel::TakeSnapshot() const {
   std::vector<uint8_t> pinched;
   for (size_t k = 0; k < num_labels; ++k) {
     const int64_t facets = first[k + 1] - first[k];
-    if (components[k] == 0 && facets == 0) continue;
+    LabelStats ls;
+    ls.label = present[k];
+    ls.volume = static_cast<double>(volume_units[k]) * quantum;
+    ls.area = area[k];
+    ls.boundary_facets = facets;
+    if (!parts.topology) {
+      s.labels.push_back(ls);
+      continue;
+    }
     uint32_t unique_vertices = 0;
     for (uint32_t i = first[k]; i < first[k + 1]; ++i) {
       for (const uint32_t v : m.triangles[tris[i]]) {
@@ -1163,12 +1188,7 @@ Snapshot DeformableModel::TakeSnapshot() const {
     }
     int64_t bad_vertices = 0;
     for (uint32_t v = 0; v < unique_vertices; ++v) bad_vertices += pinched[v];
-    LabelStats ls;
-    ls.label = present[k];
-    ls.volume = static_cast<double>(volume_units[k]) * quantum;
-    ls.area = area[k];
     ls.components = components[k];
-    ls.boundary_facets = facets;
     ls.euler_characteristic = static_cast<int>(unique_vertices - unique_edges + facets);
     ls.non_manifold_edges = bad_edges;
     ls.non_manifold_vertices = bad_vertices;

@@ -17,6 +17,9 @@
 namespace ddm::engine {
 namespace {
 
+// The convergence window compares volumes only.
+constexpr SnapshotParts kVolumesOnly{/*mesh=*/false, /*topology=*/false};
+
 // Passes the image forces through and sums each vertex's velocity displacement by id: its
 // normal component (tangential sliding does not change the shape), or all of it on junctions
 // where facets of several label pairs meet.
@@ -613,7 +616,7 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const Sh
   forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   if (StopNow(stop)) return ConstructionStopped();
   if (grow_from != nullptr) DDM_RETURN_IF_ERROR(GrowSeeds(*grow_from, stop));
-  window_start_ = model_->TakeSnapshot().labels;
+  window_start_ = model_->TakeSnapshot(kVolumesOnly).labels;
   SaveLevelStart();
   return absl::OkStatus();
 }
@@ -700,7 +703,7 @@ absl::Status Segmentation::RollBackLevel() {
   ApplyLevel();
   in_window_ = 0;
   moved_.clear();
-  window_start_ = model_->TakeSnapshot().labels;
+  window_start_ = model_->TakeSnapshot(kVolumesOnly).labels;
   if (level_ + 1 < static_cast<int>(levels_.size())) {
     level_start_->model = std::move(s);  // The next level starts there too.
   } else {
@@ -913,7 +916,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     }
   }
   if (!rolled_back && ++in_window_ >= c.window) {
-    std::vector<LabelStats> now = model_->TakeSnapshot().labels;
+    std::vector<LabelStats> now = model_->TakeSnapshot(kVolumesOnly).labels;
     const bool converged = WindowConverged(now);
     moved_.clear();
     in_window_ = 0;

@@ -357,13 +357,14 @@ engine::StopReason StopReasonFromProto(ddm::v1::StopReason r) {
   }
 }
 
-void LabelStatsToProto(const engine::LabelStats& s, ddm::v1::LabelStats* out) {
+void LabelStatsToProto(const engine::LabelStats& s, bool topology, ddm::v1::LabelStats* out) {
   out->set_label(s.label);
   out->set_volume(s.volume);
   out->set_area(s.area);
+  out->set_boundary_facets(s.boundary_facets);
+  if (!topology) return;
   out->set_components(s.components);
   out->set_euler_characteristic(s.euler_characteristic);
-  out->set_boundary_facets(s.boundary_facets);
   out->set_non_manifold_edges(s.non_manifold_edges);
   out->set_non_manifold_vertices(s.non_manifold_vertices);
 }
@@ -387,7 +388,9 @@ void SnapshotToProto(const engine::Snapshot& s, const ddm::v1::SnapshotOptions& 
   out->set_time(s.time);
   out->set_num_vertices(s.num_vertices);
   out->set_num_cells(s.num_cells);
-  for (const engine::LabelStats& l : s.labels) LabelStatsToProto(l, out->add_labels());
+  for (const engine::LabelStats& l : s.labels) {
+    LabelStatsToProto(l, s.has_topology, out->add_labels());
+  }
   ddm::v1::StepTimings* t = out->mutable_timings();
   t->set_velocity(s.timings.velocity);
   t->set_advect(s.timings.advect);
@@ -468,7 +471,9 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
     out->add_moved(d.y);
     out->add_moved(d.z);
   }
-  for (const engine::LabelStats& l : s.window_start) LabelStatsToProto(l, out->add_window_start());
+  for (const engine::LabelStats& l : s.window_start) {
+    LabelStatsToProto(l, /*topology=*/false, out->add_window_start());  // Volumes only.
+  }
   for (const engine::IntensityModel& im : s.models) {
     ddm::v1::IntensityModel* p = out->add_models();
     p->set_label(im.label);

@@ -24,7 +24,8 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
 
 ddm::v1::StopReason StopReasonToProto(engine::StopReason r);
 engine::StopReason StopReasonFromProto(ddm::v1::StopReason r);
-void LabelStatsToProto(const engine::LabelStats& s, ddm::v1::LabelStats* out);
+// `topology`: whether the components, χ and non-manifold counts were measured (else absent).
+void LabelStatsToProto(const engine::LabelStats& s, bool topology, ddm::v1::LabelStats* out);
 engine::LabelStats LabelStatsFromProto(const ddm::v1::LabelStats& s);
 
 // The engine snapshot's mesh and measurements into `out` (session fields are the caller's).

@@ -66,7 +66,9 @@ ddm::v1::Session Session::Info() const {
     out.set_iteration(latest->iteration());
     if (latest->snapshot) {
       out.set_num_vertices(latest->snapshot->num_vertices);
-      for (const auto& l : latest->snapshot->labels) LabelStatsToProto(l, out.add_labels());
+      for (const auto& l : latest->snapshot->labels) {
+        LabelStatsToProto(l, latest->snapshot->has_topology, out.add_labels());
+      }
     }
     out.set_elapsed_seconds(latest->elapsed_seconds);
     out.set_level(latest->level);
@@ -77,9 +79,15 @@ ddm::v1::Session Session::Info() const {
 
 void Session::PublishLocked(bool final) { buffer_.Publish(MakeEntryLocked(final, nullptr)); }
 
-std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndState* ending) {
+std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndState* ending,
+                                                        bool topology) {
   auto e = std::make_shared<SnapshotEntry>();
-  e->snapshot = std::make_shared<const engine::Snapshot>(segmentation_->model().TakeSnapshot());
+  // The topology (a pass over the labelled cells, ~10 % of an iteration) only when it is the
+  // last snapshot or a stream asked for it; GetResult completes a snapshot that lacks it.
+  engine::SnapshotParts parts;
+  parts.topology = topology || final || buffer_.WantsTopology();
+  e->snapshot =
+      std::make_shared<const engine::Snapshot>(segmentation_->model().TakeSnapshot(parts));
   if (ending != nullptr) {
     e->state = ending->state;
     e->error = ending->error;

@@ -52,8 +52,10 @@ class Session {
 
   // Publishes the engine's current snapshot with the session's fields (engine_mu_ held).
   void PublishLocked(bool final) ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
-  // The engine's current snapshot with the session's fields, or with `ending`'s state.
-  std::shared_ptr<SnapshotEntry> MakeEntryLocked(bool final, const EndState* ending)
+  // The engine's current snapshot with the session's fields, or with `ending`'s state. The
+  // labels' topology is measured when `topology`, `final` or a subscriber wants it.
+  std::shared_ptr<SnapshotEntry> MakeEntryLocked(bool final, const EndState* ending,
+                                                 bool topology = false)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
   // Sets the end state and makes `final_entry` (if any) the latest snapshot in one step: whoever
   // sees one sees the other (GetSession, ListSessions, a stream's final snapshot).

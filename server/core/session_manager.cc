@@ -484,6 +484,10 @@ absl::StatusOr<SessionResult> SessionManager::Result(const std::string& owner,
         absl::StrCat("session ", id, " has no model: ", (*s)->Info().error()));
   }
   r.snapshot = (*s)->buffer().Latest();
+  if (r.snapshot && r.snapshot->snapshot && !r.snapshot->snapshot->has_topology) {
+    // The same iteration (engine_mu_ is held), measured in full.
+    r.snapshot = (*s)->MakeEntryLocked(/*final=*/false, nullptr, /*topology=*/true);
+  }
   if (labels) r.labels = (*s)->segmentation_->Labels();
   return r;
 }

@@ -50,7 +50,7 @@ bool SnapshotBuffer::closed() const {
   return closed_;
 }
 
-uint64_t SnapshotBuffer::Subscribe(Waker waker) {
+uint64_t SnapshotBuffer::Subscribe(Waker waker, bool topology) {
   uint64_t h;
   std::shared_ptr<const SnapshotEntry> latest;
   bool closed;
@@ -58,6 +58,7 @@ uint64_t SnapshotBuffer::Subscribe(Waker waker) {
     absl::MutexLock lock(&mu_);
     h = next_handle_++;
     wakers_[h] = waker;
+    if (topology) topology_handles_.insert(h);
     latest = latest_;
     closed = closed_;
   }
@@ -68,6 +69,12 @@ uint64_t SnapshotBuffer::Subscribe(Waker waker) {
 void SnapshotBuffer::Unsubscribe(uint64_t handle) {
   absl::MutexLock lock(&mu_);
   wakers_.erase(handle);
+  topology_handles_.erase(handle);
+}
+
+bool SnapshotBuffer::WantsTopology() const {
+  absl::MutexLock lock(&mu_);
+  return !topology_handles_.empty();
 }
 
 int SnapshotBuffer::num_subscribers() const {

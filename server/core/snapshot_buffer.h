@@ -8,6 +8,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 
 #include "absl/base/thread_annotations.h"
@@ -52,9 +53,12 @@ class SnapshotBuffer {
   bool closed() const;
 
   // Returns a handle for Unsubscribe. The waker is called once at once with the current state.
-  uint64_t Subscribe(Waker waker);
+  // `topology`: the subscriber wants the labels' topology measured in the next snapshots.
+  uint64_t Subscribe(Waker waker, bool topology = false);
   void Unsubscribe(uint64_t handle);
   int num_subscribers() const;
+  // Whether a subscriber wants the topology (the publisher measures it only then).
+  bool WantsTopology() const;
 
   // Blocks until there is a snapshot with iteration >= `from` (or a final one, or the buffer is
   // closed, or the timeout passes); returns it, or null on close/timeout. For plain C++ users.
@@ -64,6 +68,7 @@ class SnapshotBuffer {
   mutable absl::Mutex mu_;
   std::shared_ptr<const SnapshotEntry> latest_ ABSL_GUARDED_BY(mu_);
   std::map<uint64_t, Waker> wakers_ ABSL_GUARDED_BY(mu_);
+  std::set<uint64_t> topology_handles_ ABSL_GUARDED_BY(mu_);  // Subscribers wanting topology.
   uint64_t next_handle_ ABSL_GUARDED_BY(mu_) = 1;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
 };

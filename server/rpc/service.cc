@@ -133,7 +133,8 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
     const uint64_t handle = stream->session_->buffer().Subscribe(
         [weak](const std::shared_ptr<const SnapshotEntry>& latest, bool closed) {
           if (auto s = weak.lock()) s->OnWake(latest, closed);
-        });
+        },
+        stream->options_.topology());
     bool done;
     {
       absl::MutexLock lock(&stream->mu_);

@@ -103,9 +103,10 @@ std::string RunIteration() {
   std::printf(
       "| vertices | threads | cells | velocity | advect | resample | omega | delaunay | labelling "
       "| cleanup | interface | total (s) | bare CGAL build (s) | ratio | walk steps/cell "
-      "| snapshot (s) | peak RSS (MB) |\n");
+      "| snapshot (s) | volumes only (s) | peak RSS (MB) |\n");
   std::printf(
-      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+      "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+      "\n");
   bool first = true;
   // Warm-up, untimed: the first triangulations of a process pay for the heap's growth (page
   // faults; the first row's bare builds took 25-40 % longer than the same builds a row later).
@@ -135,13 +136,18 @@ std::string RunIteration() {
       // A rotation about the domain's centre moving the vertices by about h/4 per iteration.
       const ddm::engine::RotationField field({0.5, 0.5, 0.5}, {0.3, 0.4, 1.0}, 1.0);
       const double dt = 0.25 * options.edge_length / 0.3;
-      std::vector<double> steps[9], bare, ratio, walk, snapshot;
+      std::vector<double> steps[9], bare, ratio, walk, snapshot, volumes_only;
       Snapshot s;
       for (int r = 0; r < absl::GetFlag(FLAGS_repeats); ++r) {
         if (!(*model)->Step(field, dt).ok()) break;
         const auto t0 = Clock::now();
         s = (*model)->TakeSnapshot();
         snapshot.push_back(Since(t0));
+        // What a convergence test or a stats-only stream asks for: no mesh copy, no topology.
+        const auto t1 = Clock::now();
+        const Snapshot light = (*model)->TakeSnapshot({/*mesh=*/false, /*topology=*/false});
+        volumes_only.push_back(Since(t1));
+        if (light.labels.size() != s.labels.size()) std::abort();
         const auto& t = s.timings;
         const double values[9] = {t.velocity,  t.advect,  t.resample,  t.omega, t.delaunay,
                                   t.labelling, t.cleanup, t.interface, t.total};
@@ -156,8 +162,9 @@ std::string RunIteration() {
       std::printf("| %lld | %d | %lld |", static_cast<long long>(s.num_vertices), options.threads,
                   static_cast<long long>(s.num_cells));
       for (int k = 0; k < 8; ++k) std::printf(" %.4f |", Median(steps[k]));
-      std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f | %.0f |\n", Median(steps[8]), Median(bare),
-                  Median(ratio), Median(walk), Median(snapshot), PeakRssMb());
+      std::printf(" %.4f | %.4f | %.2f | %.2f | %.4f | %.4f | %.0f |\n", Median(steps[8]),
+                  Median(bare), Median(ratio), Median(walk), Median(snapshot), Median(volumes_only),
+                  PeakRssMb());
       std::fflush(stdout);
       absl::StrAppend(
           &json, first ? "" : ",",

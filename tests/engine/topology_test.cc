@@ -187,5 +187,45 @@ TEST(TopologyTest, ThreeLabelsInContactHaveTripleJunctions) {
   EXPECT_TRUE((*model)->IsValid());
 }
 
+TEST(TopologyTest, VolumesFromTheBoundaryAreTheSumOfTheCells) {
+  // The snapshot's volumes come from the interface (divergence theorem); the exported state lists
+  // the labelled cells themselves. Three labels in contact (triple junctions), a second
+  // component of label 1 away from them, some steps of motion.
+  auto model = DeformableModel::FromSpheres(UnitCube(0.03), {{{0.37, 0.42, 0.5}, 0.17, 1},
+                                                             {{0.63, 0.42, 0.5}, 0.17, 2},
+                                                             {{0.5, 0.645, 0.5}, 0.17, 3},
+                                                             {{0.2, 0.2, 0.2}, 0.12, 1}});
+  ASSERT_TRUE(model.ok()) << model.status();
+  const RotationField field({0.5, 0.5, 0.5}, {0.3, 0.2, 1.0}, 2.0);
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE((*model)->Step(field, 0.01).ok());
+  const ModelState state = (*model)->ExportState();
+  std::map<int32_t, double> cells;
+  for (size_t c = 0; c < state.cells.size(); ++c) {
+    const auto& v = state.cells[c];
+    const Vec3 a = state.positions[v[0]];
+    const double det =
+        Dot(state.positions[v[1]] - a, Cross(state.positions[v[2]] - a, state.positions[v[3]] - a));
+    cells[state.cell_labels[c]] += std::fabs(det) / 6;
+  }
+  const Snapshot full = (*model)->TakeSnapshot();
+  const Snapshot light = (*model)->TakeSnapshot({/*mesh=*/false, /*topology=*/false});
+  EXPECT_TRUE(full.has_topology);
+  EXPECT_FALSE(light.has_topology);
+  EXPECT_TRUE(light.mesh.triangles.empty());
+  ASSERT_EQ(full.labels.size(), 3u);
+  ASSERT_EQ(light.labels.size(), 3u);
+  for (size_t k = 0; k < 3; ++k) {
+    const LabelStats& l = full.labels[k];
+    SCOPED_TRACE(absl::StrCat("label ", l.label));
+    ASSERT_EQ(cells.count(l.label), 1u);
+    EXPECT_NEAR(l.volume, cells[l.label], 1e-12 * cells[l.label]);
+    EXPECT_EQ(light.labels[k].volume, l.volume);
+    EXPECT_EQ(light.labels[k].area, l.area);
+    EXPECT_EQ(light.labels[k].boundary_facets, l.boundary_facets);
+    EXPECT_EQ(l.components, l.label == 1 ? 2 : 1);
+    EXPECT_EQ(light.labels[k].components, 0);  // Not measured.
+  }
+}
+
 }  // namespace
 }  // namespace ddm::engine

@@ -966,6 +966,87 @@ TEST_F(ServiceTest, EveryKthIterationAndStatsOnly) {
   EXPECT_EQ(r.snapshots.back().iteration(), 20);
 }
 
+TEST_F(ServiceTest, TopologyIsMeasuredWhenAStreamAsksForItAndAlwaysAtTheEnd) {
+  StartServer();
+  // Nobody asks: running snapshots carry volumes and areas only, the final one everything.
+  {
+    const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 6); });
+    const StreamResult r = Evolve(id);
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    ASSERT_GE(r.snapshots.size(), 2u);
+    for (const auto& s : r.snapshots) {
+      ASSERT_EQ(s.labels_size(), 1) << s.iteration();
+      EXPECT_GT(s.labels(0).volume(), 0);
+      EXPECT_GT(s.labels(0).area(), 0);
+      EXPECT_EQ(s.labels(0).has_components(), s.final()) << s.iteration();
+      EXPECT_EQ(s.labels(0).has_euler_characteristic(), s.final()) << s.iteration();
+    }
+    const ddm::v1::LabelStats& last = r.snapshots.back().labels(0);
+    EXPECT_EQ(last.components(), 1);
+    EXPECT_EQ(last.euler_characteristic(), 2);
+    EXPECT_EQ(last.non_manifold_edges(), 0);
+  }
+  // A watcher asks (subscribed before the evolution starts): every snapshot after the first
+  // has it, while the stats-only Evolve stream beside it costs nothing more.
+  {
+    const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 6); });
+    grpc::ClientContext wctx;
+    ddm::v1::WatchSessionRequest wreq;
+    wreq.set_session_id(id);
+    wreq.mutable_snapshots()->set_stats_only(true);
+    wreq.mutable_snapshots()->set_topology(true);
+    auto watch = stub_->WatchSession(&wctx, wreq);
+    ddm::v1::Snapshot first;
+    ASSERT_TRUE(watch->Read(&first));  // Delivered on subscription: the watcher is in.
+    EXPECT_EQ(first.iteration(), 0);
+    StreamResult watched;
+    std::thread reader([&] { watched = Drain(watch); });
+    grpc::ClientContext ctx;
+    ddm::v1::EvolveRequest req;
+    req.set_session_id(id);
+    req.mutable_snapshots()->set_stats_only(true);
+    auto evolve = stub_->Evolve(&ctx, req);
+    const StreamResult evolved = Drain(evolve);
+    reader.join();
+    ASSERT_TRUE(evolved.status.ok()) << evolved.status.error_message();
+    ASSERT_TRUE(watched.status.ok()) << watched.status.error_message();
+    ASSERT_FALSE(watched.snapshots.empty());
+    EXPECT_TRUE(watched.snapshots.back().final());
+    for (const auto& s : watched.snapshots) {
+      ASSERT_EQ(s.labels_size(), 1);
+      EXPECT_TRUE(s.labels(0).has_components()) << s.iteration();
+      EXPECT_EQ(s.labels(0).components(), 1) << s.iteration();
+      EXPECT_EQ(s.labels(0).euler_characteristic(), 2) << s.iteration();
+    }
+  }
+  // GetResult in the middle of a run measures what the latest snapshot left out.
+  {
+    const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 5000); });
+    grpc::ClientContext ctx;
+    ddm::v1::EvolveRequest req;
+    req.set_session_id(id);
+    req.mutable_snapshots()->set_stats_only(true);
+    auto reader = stub_->Evolve(&ctx, req);
+    ddm::v1::Snapshot snap;
+    for (int i = 0; i < 3; ++i) ASSERT_TRUE(reader->Read(&snap));
+    EXPECT_FALSE(snap.labels(0).has_components());
+    const ResultParts fetched = FetchResult(*stub_, id);
+    ASSERT_TRUE(fetched.status.ok()) << fetched.status.error_message();
+    EXPECT_FALSE(fetched.snapshot.final());
+    EXPECT_GE(fetched.snapshot.iteration(), snap.iteration());
+    ASSERT_EQ(fetched.snapshot.labels_size(), 1);
+    EXPECT_EQ(fetched.snapshot.labels(0).components(), 1);
+    EXPECT_EQ(fetched.snapshot.labels(0).euler_characteristic(), 2);
+    EXPECT_GT(fetched.snapshot.mesh().ids_size(), 0);
+    grpc::ClientContext cctx;
+    ddm::v1::CancelSessionRequest c;
+    c.set_session_id(id);
+    ddm::v1::Session cancelled;
+    ASSERT_TRUE(stub_->CancelSession(&cctx, c, &cancelled).ok());
+    EXPECT_TRUE(Drain(reader).status.ok());
+  }
+}
+
 TEST_F(ServiceTest, CancelMidRunEndsTheStreamWithACancelledFinalSnapshot) {
   StartServer();
   const std::string id = NewSession(40, nullptr, [](auto* r) { NeverConverges(r, 5000); });

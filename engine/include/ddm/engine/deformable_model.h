@@ -54,9 +54,11 @@ class DeformableModel {
 
   // The current interface (cheap: kept up to date by every iteration).
   const InterfaceMesh& mesh() const;
-  // A full snapshot: interface, per-label volume/area/components/Euler characteristic, counts,
-  // the last iteration's timings and counters.
-  Snapshot TakeSnapshot() const;
+  // A snapshot: per-label volume, area and facets, counts, the last iteration's timings and
+  // counters; the interface and the labels' topology (components, Euler characteristic,
+  // non-manifold counts) as `parts` asks. Volumes cost a pass over the interface, the topology
+  // one over the labelled cells too.
+  Snapshot TakeSnapshot(const SnapshotParts& parts = {}) const;
 
   int64_t iteration() const;
   double time() const;

@@ -13,11 +13,12 @@ namespace ddm::engine {
 // Measurements of one material (label > 0).
 struct LabelStats {
   int32_t label = 0;
-  double volume = 0.0;           // Sum of the volumes of the label's cells, mm³.
-  double area = 0.0;             // Area of the label's boundary surface, mm².
+  double volume = 0.0;          // Volume of the label's cells, mm³ (from their boundary).
+  double area = 0.0;            // Area of the label's boundary surface, mm².
+  int64_t boundary_facets = 0;  // Interface facets with this label on one side.
+  // Topology (0 unless Snapshot::has_topology):
   int components = 0;            // Connected components of the region (cells joined by facets).
   int euler_characteristic = 0;  // V − E + F of the label's boundary surface.
-  int64_t boundary_facets = 0;   // Interface facets with this label on one side.
   // Where the label's boundary is not a 2-manifold: edges not on exactly two of its triangles,
   // and vertices whose triangles form more than one fan (or that end such an edge). Both 0 for
   // a region bounded by closed surfaces.
@@ -50,11 +51,18 @@ struct StepCounters {
   int64_t collisions = 0;         // Circumcentres covered by two different labels.
 };
 
+// What DeformableModel::TakeSnapshot() measures beyond the counts, volumes and areas.
+struct SnapshotParts {
+  bool mesh = true;      // A copy of the interface mesh.
+  bool topology = true;  // Components, Euler characteristics, non-manifold edges and vertices.
+};
+
 struct Snapshot {
   int64_t iteration = 0;           // Iterations done so far.
   double time = 0.0;               // Model time after them (sum of the steps' dt).
   InterfaceMesh mesh;              // The interface.
   std::vector<LabelStats> labels;  // One entry per label > 0 present, sorted by label.
+  bool has_topology = false;       // The labels' components, χ and non-manifold counts are set.
   int64_t num_vertices = 0;        // Non-frame vertices of the triangulation.
   int64_t num_cells = 0;           // Finite cells.
   int64_t num_interface_facets = 0;
