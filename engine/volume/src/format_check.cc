@@ -505,24 +505,29 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
       auto got = z->Read(offset - have, has_ext ? &region : nullptr, f);
       if (!got.ok()) return got.status();
       if (*got < offset - have) return CheckDataBytes(f, 0, info.data_bytes);
-      auto data = z->Read(info.data_bytes, nullptr, f, &scan);
-      if (!data.ok()) return data.status();
-      available = *data;
+      if (limits.check_data) {
+        auto data = z->Read(info.data_bytes, nullptr, f, &scan);
+        if (!data.ok()) return data.status();
+        available = *data;
+      }
     } else {
       if (has_ext) region = hdr.substr(0, static_cast<size_t>(offset));
       const int64_t already =
           std::min(have - offset, info.data_bytes);  // Inflated with the header.
       scan.Feed(hdr.data() + offset, static_cast<size_t>(already));
-      auto data = z->Read(std::max<int64_t>(0, info.data_bytes - already), nullptr, f, &scan);
-      if (!data.ok()) return data.status();
-      available = already + *data;
+      if (limits.check_data) {
+        auto data = z->Read(std::max<int64_t>(0, info.data_bytes - already), nullptr, f, &scan);
+        if (!data.ok()) return data.status();
+        available = already + *data;
+      }
     }
+    if (!limits.check_data) available = info.data_bytes;  // Not read: the caller's scan says.
   } else {
     if (has_ext) region = file->Read(0, offset);
     available = file->size() - offset;
-    ScanFileBytes(file, offset, std::min(available, info.data_bytes), &scan);
+    if (limits.check_data) ScanFileBytes(file, offset, std::min(available, info.data_bytes), &scan);
   }
-  if (gz && available >= info.data_bytes) {
+  if (gz && limits.check_data && available >= info.data_bytes) {
     if (auto s = z->Finish(f); !s.ok()) return s;
   }
   if (has_ext) {

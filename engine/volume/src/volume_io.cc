@@ -15,8 +15,10 @@
 
 #include <cmath>
 #include <filesystem>
+#include <future>
 #include <mutex>
 #include <optional>
+#include <system_error>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
@@ -120,9 +122,16 @@ struct Given {
   FormatLimits limits;
 };
 
-absl::Status CheckHeader(const std::string& path, const Given* given) {
+// `data`: FormatLimits::check_data, honoured for NIfTI only; `*data_left` (if given) says whether
+// the voxel bytes are left unchecked.
+absl::Status CheckHeader(const std::string& path, const Given* given, bool data,
+                         bool* data_left = nullptr) {
+  if (data_left != nullptr) *data_left = false;
   if (given != nullptr) {
-    auto info = CheckImageFile(path, given->format, given->limits);
+    FormatLimits limits = given->limits;
+    limits.check_data = data || given->format != FileFormat::kNifti;
+    if (data_left != nullptr) *data_left = !limits.check_data;
+    auto info = CheckImageFile(path, given->format, limits);
     if (!info.ok()) {
       return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
     }
@@ -145,6 +154,8 @@ absl::Status CheckHeader(const std::string& path, const Given* given) {
     format = *sniffed;
   }
   if (!format) return absl::OkStatus();  // Not one of ours: ITK's readers decide.
+  limits.check_data = data || *format != FileFormat::kNifti;
+  if (data_left != nullptr) *data_left = !limits.check_data;
   auto info = CheckImageFile(path, *format, limits);
   if (!info.ok())
     return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
@@ -177,15 +188,39 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
       reader->Update();
       return FromItk<T>(reader->GetOutput());
     }
-    if (absl::Status s = CheckHeader(path, given); !s.ok()) return s;
-    if (absl::Status s = Inspect(path); !s.ok()) return s;
-    auto reader = itk::ImageFileReader<ItkImage<T>>::New();
-    reader->SetFileName(path);
-    reader->Update();
-    return FromItk<T>(reader->GetOutput());
   } catch (const itk::ExceptionObject& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
   }
+  // The header first (ITK aborts on some corrupt ones); then the voxel bytes are checked on a
+  // thread of their own while ITK reads them (a NIfTI file is inflated twice at once, not one
+  // after the other; for NRRD and MetaImage the header check reads them already). A failed
+  // check wins over ITK's answer: it names what is wrong (truncated data, a NaN voxel).
+  bool data_left = false;
+  if (absl::Status s = CheckHeader(path, given, /*data=*/false, &data_left); !s.ok()) return s;
+  std::future<absl::Status> data_check;
+  if (data_left) {
+    try {
+      data_check =
+          std::async(std::launch::async, [&path, given] { return CheckHeader(path, given, true); });
+    } catch (const std::system_error&) {  // No thread to be had: one after the other.
+      if (absl::Status s = CheckHeader(path, given, true); !s.ok()) return s;
+    }
+  }
+  absl::StatusOr<Image<T>> read = [&]() -> absl::StatusOr<Image<T>> {
+    try {
+      if (absl::Status s = Inspect(path); !s.ok()) return s;
+      auto reader = itk::ImageFileReader<ItkImage<T>>::New();
+      reader->SetFileName(path);
+      reader->Update();
+      return FromItk<T>(reader->GetOutput());
+    } catch (const itk::ExceptionObject& e) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
+    }
+  }();
+  if (data_check.valid()) {
+    if (absl::Status s = data_check.get(); !s.ok()) return s;
+  }
+  return read;
 }
 
 template <typename T>

@@ -298,7 +298,23 @@ TEST(FormatCheckTest, TruncatedFilesAreRefusedNotZeroFilled) {
     EXPECT_TRUE(absl::StrContains(s.message(), "truncated") ||
                 absl::StrContains(s.message(), "corrupt"))
         << name << ": " << s;
-    EXPECT_EQ(ReadVolume(path).status().code(), absl::StatusCode::kInvalidArgument) << name;
+    // ReadVolume checks a NIfTI file's voxel bytes while ITK reads them: the check's answer
+    // (not ITK's zero-filled volume, nor its own message) is the one returned.
+    const absl::Status read = ReadVolume(path).status();
+    EXPECT_EQ(read.code(), absl::StatusCode::kInvalidArgument) << name;
+    EXPECT_TRUE(absl::StrContains(read.message(), "truncated") ||
+                absl::StrContains(read.message(), "corrupt"))
+        << name << ": " << read;
+    // Without check_data a NIfTI file's data is left to the caller (an uncompressed one's size
+    // is still checked); NRRD and MetaImage data are read in full all the same.
+    FormatLimits header_only;
+    header_only.check_data = false;
+    const absl::Status header = Check(path, format, header_only);
+    if (std::string(name) == "cut.nii.gz") {
+      EXPECT_TRUE(header.ok()) << name << ": " << header;
+    } else {
+      EXPECT_EQ(header.code(), absl::StatusCode::kInvalidArgument) << name << ": " << header;
+    }
   }
   // vox_offset past the end of the data.
   std::string bytes = Slurp(Written("offset.nii"));
@@ -372,6 +388,14 @@ TEST(FormatCheckTest, NonFiniteVoxelFarInTheDataIsFound) {
     ASSERT_TRUE(WriteVolume(path, v).ok()) << ext;
     const FileFormat f = FormatOf(ext);
     ExpectInvalid(Check(path, f), "voxel 131077 is not finite");
+    ExpectInvalid(ReadVolume(path).status(), "voxel 131077 is not finite");
+    FormatLimits header_only;
+    header_only.check_data = false;
+    if (f == FileFormat::kNifti) {
+      EXPECT_TRUE(Check(path, f, header_only).ok()) << ext;
+    } else {
+      ExpectInvalid(Check(path, f, header_only), "voxel 131077 is not finite");
+    }
   }
 }
 

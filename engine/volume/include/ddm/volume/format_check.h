@@ -26,6 +26,11 @@ struct FormatLimits {
   // Whether a header may name a separate data file (.nhdr/.mhd read by the client from its
   // user's own files). Never for uploads: a server must read nothing but the uploaded bytes.
   bool allow_external_data = false;
+  // Whether a NIfTI file's voxel bytes are read (every byte present, none NaN or infinite).
+  // false: its header, extensions and (uncompressed) size only, for a caller that scans the
+  // data beside ITK's read of it. NRRD and MetaImage data are always read in full first: ITK's
+  // readers can loop for ever on a bad compressed stream.
+  bool check_data = true;
 };
 
 // What a checked header says about its image.
