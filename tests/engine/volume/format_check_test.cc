@@ -347,6 +347,39 @@ TEST(FormatCheckTest, CorruptCompressedDataIsRefused) {
   std::string gz = Slurp(Written("crc.nii.gz"));
   gz[gz.size() - 6] = static_cast<char>(gz[gz.size() - 6] ^ 0xff);
   ExpectInvalid(Check(Write("crc.nii.gz", gz), FileFormat::kNifti), "corrupt");
+  // ITK reads a .nii.gz while its data is checked (ReadVolume): damaged deflate data, a
+  // zeroed block and garbage after a cut, all past the header, end as the sequential check
+  // does (with its error), without hanging.
+  Volume big;
+  big.frame.size = {64, 64, 40};
+  big.voxels.resize(big.frame.num_voxels());
+  uint32_t random = 12345;  // Noise, so that the deflate stream is long.
+  for (float& v : big.voxels) {
+    random = random * 1103515245u + 12345u;
+    v = static_cast<float>((random >> 8) % 1000);
+  }
+  const std::string big_path = TempPath("damaged.nii.gz");
+  ASSERT_TRUE(WriteVolume(big_path, big).ok());
+  const std::string good = Slurp(big_path);
+  ASSERT_GT(good.size(), 20000u);
+  std::vector<std::string> damaged(3, good);
+  for (size_t i = good.size() / 2; i + 8 < good.size(); i += 3) damaged[0][i] ^= 0x5a;
+  for (size_t i = good.size() / 3; i < 2 * good.size() / 3; ++i) damaged[1][i] = 0;
+  damaged[2].resize(good.size() / 2);
+  damaged[2] += std::string(good.size(), '\x7f');
+  for (size_t k = 0; k < damaged.size(); ++k) {
+    const std::string path = Write("damaged.nii.gz", damaged[k]);
+    FormatLimits header_only;
+    header_only.check_data = false;
+    EXPECT_TRUE(Check(path, FileFormat::kNifti, header_only).ok()) << k;
+    SCOPED_TRACE(absl::StrCat("damage ", k));
+    const absl::Status checked = Check(path, FileFormat::kNifti);
+    const absl::Status read = ReadVolume(path).status();
+    EXPECT_EQ(read.code(), checked.code()) << read << " / " << checked;
+    // Garbage after a cut may inflate to bytes (the check bounds what follows the voxels, it
+    // does not demand the stream's end there): only the first two are refused.
+    if (k < 2) ExpectInvalid(read, "corrupt");
+  }
 }
 
 // The format WriteVolume writes for these extensions.
