@@ -127,38 +127,34 @@ struct Given {
 absl::Status CheckHeader(const std::string& path, const Given* given, bool data,
                          bool* data_left = nullptr) {
   if (data_left != nullptr) *data_left = false;
-  if (given != nullptr) {
-    FormatLimits limits = given->limits;
-    limits.check_data = data || given->format != FileFormat::kNifti;
-    if (data_left != nullptr) *data_left = !limits.check_data;
-    auto info = CheckImageFile(path, given->format, limits);
-    if (!info.ok()) {
-      return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
-    }
-    return absl::OkStatus();
-  }
-  const std::string name = absl::AsciiStrToLower(std::filesystem::path(path).filename().string());
-  FormatLimits limits;
-  // Only the two-file spellings may name a data file; a .nrrd or .mha that does is refused.
-  limits.allow_external_data =
-      absl::EndsWith(name, ".hdr") || absl::EndsWith(name, ".nhdr") || absl::EndsWith(name, ".mhd");
   std::optional<FileFormat> format;
-  if (absl::EndsWith(name, ".nii") || absl::EndsWith(name, ".nii.gz") ||
-      absl::EndsWith(name, ".hdr")) {
-    format = FileFormat::kNifti;
-  } else if (absl::EndsWith(name, ".nrrd") || absl::EndsWith(name, ".nhdr")) {
-    format = FileFormat::kNrrd;
-  } else if (absl::EndsWith(name, ".mha") || absl::EndsWith(name, ".mhd")) {
-    format = FileFormat::kMetaImage;
-  } else if (auto sniffed = SniffImageFile(path); sniffed.ok()) {
-    format = *sniffed;
+  FormatLimits limits;
+  if (given != nullptr) {
+    format = given->format;
+    limits = given->limits;
+  } else {
+    const std::string name = absl::AsciiStrToLower(std::filesystem::path(path).filename().string());
+    // Only the two-file spellings may name a data file; a .nrrd or .mha that does is refused.
+    limits.allow_external_data = absl::EndsWith(name, ".hdr") || absl::EndsWith(name, ".nhdr") ||
+                                 absl::EndsWith(name, ".mhd");
+    if (absl::EndsWith(name, ".nii") || absl::EndsWith(name, ".nii.gz") ||
+        absl::EndsWith(name, ".hdr")) {
+      format = FileFormat::kNifti;
+    } else if (absl::EndsWith(name, ".nrrd") || absl::EndsWith(name, ".nhdr")) {
+      format = FileFormat::kNrrd;
+    } else if (absl::EndsWith(name, ".mha") || absl::EndsWith(name, ".mhd")) {
+      format = FileFormat::kMetaImage;
+    } else if (auto sniffed = SniffImageFile(path); sniffed.ok()) {
+      format = *sniffed;
+    }
+    if (!format) return absl::OkStatus();  // Not one of ours: ITK's readers decide.
   }
-  if (!format) return absl::OkStatus();  // Not one of ours: ITK's readers decide.
   limits.check_data = data || *format != FileFormat::kNifti;
   if (data_left != nullptr) *data_left = !limits.check_data;
   auto info = CheckImageFile(path, *format, limits);
-  if (!info.ok())
+  if (!info.ok()) {
     return absl::Status(info.status().code(), absl::StrCat(path, ": ", info.status().message()));
+  }
   return absl::OkStatus();
 }
 
