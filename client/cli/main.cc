@@ -108,6 +108,8 @@ ABSL_FLAG(std::string, adaptive, "", "Curvature-adaptive sizing min_edge:max_edg
 ABSL_FLAG(std::vector<std::string>, sizing_region, {},
           "Regions with their own edge length: box:x0:y0:z0:x1:y1:z1:h or half:nx:ny:nz:offset:h");
 ABSL_FLAG(int, window, 8, "Iterations per convergence window");
+ABSL_FLAG(int, check_every, 1,
+          "Iterations between checks of the convergence window (over its last --window)");
 ABSL_FLAG(double, displacement_tolerance, 2.5, "Convergence: displacement per window, steps");
 ABSL_FLAG(double, volume_tolerance, 0.002, "Convergence: relative volume change per window");
 ABSL_FLAG(double, outlier_fraction, 0.001,
@@ -334,6 +336,7 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
   if (Given("reestimate_every")) p.set_reestimate_every(absl::GetFlag(FLAGS_reestimate_every));
   ddm::v1::ConvergenceParameters* c = p.mutable_convergence();
   if (Given("window")) c->set_window(absl::GetFlag(FLAGS_window));
+  if (Given("check_every")) c->set_check_every(absl::GetFlag(FLAGS_check_every));
   if (Given("displacement_tolerance")) {
     c->set_displacement_tolerance(absl::GetFlag(FLAGS_displacement_tolerance));
   }

@@ -20,12 +20,13 @@ namespace {
 // The convergence window compares volumes only.
 constexpr SnapshotParts kVolumesOnly{/*mesh=*/false, /*topology=*/false};
 
-// Passes the image forces through and sums each vertex's velocity displacement by id: its
-// normal component (tangential sliding does not change the shape), or all of it on junctions
-// where facets of several label pairs meet.
+// Passes the image forces through and adds each vertex's velocity displacement to `moved`'s
+// sum for its id: its normal component (tangential sliding does not change the shape), or all of
+// it on junctions where facets of several label pairs meet. In floats (plenty for a tolerance
+// of steps), rounded as they are recorded: a checkpoint stores them exactly.
 class RecordingVelocity final : public VelocityModel {
  public:
-  RecordingVelocity(const ImageForces& forces, std::unordered_map<uint64_t, Vec3>* moved)
+  RecordingVelocity(const ImageForces& forces, Segmentation::Displacements* moved)
       : forces_(forces), moved_(moved) {}
   absl::Status Displacements(const InterfaceMesh& mesh, double t, double dt,
                              std::vector<Vec3>* displacement) const override {
@@ -44,22 +45,45 @@ class RecordingVelocity final : public VelocityModel {
         junction_[v] |= pairs_[v] != mesh.triangle_labels[t];
       }
     }
+    // Merged into the sums so far; both lists by ascending id (the mesh's order).
+    Segmentation::Displacements& sum = *moved_;
+    merged_.ids.clear();
+    merged_.d.clear();
+    size_t j = 0;
     for (size_t i = 0; i < n; ++i) {
       const Vec3& d = (*displacement)[i];
       const double len = Norm(normals_[i]);
-      if (junction_[i] || !(len > 0)) {
-        (*moved_)[mesh.ids[i]] += d;
-      } else {
+      Vec3 m = d;
+      if (!junction_[i] && len > 0) {
         const Vec3 u = normals_[i] * (1.0 / len);
-        (*moved_)[mesh.ids[i]] += u * Dot(d, u);
+        m = u * Dot(d, u);
       }
+      const uint64_t id = mesh.ids[i];
+      for (; j < sum.ids.size() && sum.ids[j] < id; ++j) {
+        merged_.ids.push_back(sum.ids[j]);
+        merged_.d.push_back(sum.d[j]);
+      }
+      std::array<float, 3> f = {static_cast<float>(m.x), static_cast<float>(m.y),
+                                static_cast<float>(m.z)};
+      if (j < sum.ids.size() && sum.ids[j] == id) {
+        for (int k = 0; k < 3; ++k) f[k] += sum.d[j][k];
+        ++j;
+      }
+      merged_.ids.push_back(id);
+      merged_.d.push_back(f);
     }
+    for (; j < sum.ids.size(); ++j) {
+      merged_.ids.push_back(sum.ids[j]);
+      merged_.d.push_back(sum.d[j]);
+    }
+    std::swap(sum, merged_);
     return absl::OkStatus();
   }
 
  private:
   const ImageForces& forces_;
-  std::unordered_map<uint64_t, Vec3>* moved_;
+  Segmentation::Displacements* moved_;
+  mutable Segmentation::Displacements merged_;
   mutable std::vector<Vec3> normals_;
   mutable std::vector<std::array<int32_t, 2>> pairs_;
   mutable std::vector<uint8_t> junction_;
@@ -143,6 +167,9 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (o.reestimate_every < 0) return absl::InvalidArgumentError("reestimate_every must be >= 0");
   const ConvergenceOptions& c = o.convergence;
   if (c.window < 1) return absl::InvalidArgumentError("convergence.window must be >= 1");
+  if (c.check_every < 1) {
+    return absl::InvalidArgumentError("convergence.check_every must be >= 1");
+  }
   if (!std::isfinite(c.displacement_tolerance) || c.displacement_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.displacement_tolerance must be >= 0");
   }
@@ -616,7 +643,7 @@ absl::Status Segmentation::Init(std::unique_ptr<DeformableModel> model, const Sh
   forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   if (StopNow(stop)) return ConstructionStopped();
   if (grow_from != nullptr) DDM_RETURN_IF_ERROR(GrowSeeds(*grow_from, stop));
-  window_start_ = model_->TakeSnapshot(kVolumesOnly).labels;
+  RestartWindow();
   SaveLevelStart();
   return absl::OkStatus();
 }
@@ -701,9 +728,7 @@ absl::Status Segmentation::RollBackLevel() {
   forces_->RestoreModels(level_start_->models);
   ++level_;
   ApplyLevel();
-  in_window_ = 0;
-  moved_.clear();
-  window_start_ = model_->TakeSnapshot(kVolumesOnly).labels;
+  RestartWindow();
   if (level_ + 1 < static_cast<int>(levels_.size())) {
     level_start_->model = std::move(s);  // The next level starts there too.
   } else {
@@ -768,8 +793,21 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
     return absl::DataLossError(absl::StrCat("segmentation state: level ", state.level,
                                             " but the options have ", s->levels_.size()));
   }
-  if (state.in_window < 0 || state.in_window >= options.convergence.window) {
+  if (state.window.empty() &&
+      (state.in_window < 0 || state.in_window >= options.convergence.window)) {
     return absl::DataLossError("segmentation state: in_window out of range");
+  }
+  // Segments of at most `window` iterations, covering less than window + check_every.
+  int64_t covered = 0;
+  for (const WindowSegment& w : state.window) {
+    if (w.iterations < 0 || w.iterations > options.convergence.window) {
+      return absl::DataLossError("segmentation state: a window segment's iterations out of range");
+    }
+    covered += w.iterations;
+  }
+  if (covered >= static_cast<int64_t>(options.convergence.window) +
+                     std::min(options.convergence.check_every, options.convergence.window)) {
+    return absl::DataLossError("segmentation state: the window covers too many iterations");
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
                        DeformableModel::FromState(m, state.model));
@@ -782,10 +820,24 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
     }
   }
   s->forces_->RestoreModels(state.models);
-  s->in_window_ = state.in_window;
-  s->moved_.clear();
-  for (const auto& [id, d] : state.moved) s->moved_[id] = d;
-  s->window_start_ = state.window_start;
+  s->window_.clear();
+  auto restore = [&](int iterations, std::vector<std::pair<uint64_t, Vec3>> moved,
+                     const std::vector<LabelStats>& start) {
+    std::sort(moved.begin(), moved.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    Segment& w = s->window_.emplace_back();
+    w.iterations = iterations;
+    w.start = start;
+    for (const auto& [id, d] : moved) {
+      if (!w.moved.ids.empty() && w.moved.ids.back() == id) continue;  // A duplicate id.
+      w.moved.ids.push_back(id);
+      w.moved.d.push_back(
+          {static_cast<float>(d.x), static_cast<float>(d.y), static_cast<float>(d.z)});
+    }
+  };
+  // An older checkpoint: its window is one segment.
+  if (state.window.empty()) restore(state.in_window, state.moved, state.window_start);
+  for (const WindowSegment& w : state.window) restore(w.iterations, w.moved, w.start);
   s->stop_ = state.stop;
   s->seconds_ = state.seconds;
   if (state.level_start && state.level + 1 < static_cast<int>(s->levels_.size())) {
@@ -806,11 +858,15 @@ SegmentationState Segmentation::ExportState() const {
   s.model = model_->ExportState();
   s.level = level_;
   s.levels = levels_;
-  s.in_window = in_window_;
-  s.moved.assign(moved_.begin(), moved_.end());
-  std::sort(s.moved.begin(), s.moved.end(),
-            [](const auto& a, const auto& b) { return a.first < b.first; });
-  s.window_start = window_start_;
+  for (const Segment& w : window_) {
+    WindowSegment& out = s.window.emplace_back();
+    out.iterations = w.iterations;
+    out.moved.reserve(w.moved.ids.size());
+    for (size_t i = 0; i < w.moved.ids.size(); ++i) {
+      out.moved.push_back({w.moved.ids[i], {w.moved.d[i][0], w.moved.d[i][1], w.moved.d[i][2]}});
+    }
+    out.start = w.start;
+  }
   s.models = forces_->models();
   s.stop = stop_;
   s.seconds = seconds_;
@@ -850,7 +906,12 @@ void Segmentation::ApplyLevel() {
   forces_->set_sizing(sizing_.get());
 }
 
-bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
+void Segmentation::RestartWindow() {
+  window_.clear();
+  window_.push_back({0, {}, model_->TakeSnapshot(kVolumesOnly).labels});
+}
+
+bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) const {
   const bool coarse = level_ + 1 < static_cast<int>(levels_.size());
   const double volume_tolerance =
       coarse ? options_.convergence.coarse_volume_tolerance : options_.convergence.volume_tolerance;
@@ -863,18 +924,31 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
   const double hard = std::min(2 * displacement_tolerance, 0.75 * options_.convergence.window);
   const double allowed = options_.convergence.outlier_fraction * mesh.num_vertices();
   size_t over = 0;
+  // A cursor per segment through its ids (ascending, as the mesh's).
+  std::vector<size_t> at(window_.size(), 0);
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
-    auto it = moved_.find(mesh.ids[i]);
-    if (it == moved_.end()) continue;
+    const uint64_t id = mesh.ids[i];
+    Vec3 sum{};
+    bool seen = false;
+    for (size_t s = 0; s < window_.size(); ++s) {  // Oldest first: the same sum on every replay.
+      const Displacements& w = window_[s].moved;
+      size_t& j = at[s];
+      while (j < w.ids.size() && w.ids[j] < id) ++j;
+      if (j == w.ids.size() || w.ids[j] != id) continue;
+      sum += Vec3{w.d[j][0], w.d[j][1], w.d[j][2]};
+      seen = true;
+    }
+    if (!seen) continue;
     const double h = sizing_->EdgeLength(mesh.positions[i]);
-    const double moved = Norm(it->second) / (CurrentStep() * h);  // Steps.
+    const double moved = Norm(sum) / (CurrentStep() * h);  // Steps.
     if (moved > hard) return false;
     if (moved > displacement_tolerance && ++over > allowed) return false;
   }
-  if (now.size() != window_start_.size()) return false;
+  const std::vector<LabelStats>& start = window_.front().start;
+  if (now.size() != start.size()) return false;
   for (size_t i = 0; i < now.size(); ++i) {
-    if (now[i].label != window_start_[i].label) return false;
-    const double change = std::fabs(now[i].volume - window_start_[i].volume);
+    if (now[i].label != start[i].label) return false;
+    const double change = std::fabs(now[i].volume - start[i].volume);
     if (change > volume_tolerance * std::max(now[i].volume, 1e-300)) {
       return false;
     }
@@ -899,7 +973,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   }
   if (adaptive_) adaptive_->Update(model_->mesh());
-  RecordingVelocity velocity(*forces_, &moved_);
+  RecordingVelocity velocity(*forces_, &window_.back().moved);
   DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));
   const ConvergenceOptions& c = options_.convergence;
   bool rolled_back = false;
@@ -915,13 +989,15 @@ absl::StatusOr<StopReason> Segmentation::Step() {
       }
     }
   }
-  if (!rolled_back && ++in_window_ >= c.window) {
+  const int stride = std::min(c.check_every, c.window);
+  if (!rolled_back && ++window_.back().iterations >= stride) {
+    // A check over the last `window` iterations (and up to stride - 1 more).
     std::vector<LabelStats> now = model_->TakeSnapshot(kVolumesOnly).labels;
-    const bool converged = WindowConverged(now);
-    moved_.clear();
-    in_window_ = 0;
-    window_start_ = std::move(now);
-    if (converged) {
+    int covered = 0;
+    for (const Segment& w : window_) covered += w.iterations;
+    if (covered >= c.window && WindowConverged(now)) {
+      window_.clear();
+      window_.push_back({0, {}, std::move(now)});
       if (level_ + 1 < static_cast<int>(levels_.size())) {
         ++level_;
         ApplyLevel();
@@ -930,6 +1006,13 @@ absl::StatusOr<StopReason> Segmentation::Step() {
         stop_ = StopReason::kConverged;
         return stop_;
       }
+    } else {
+      // Keep what the next check needs: `window` iterations once `stride` more are done.
+      while (!window_.empty() && covered - window_.front().iterations >= c.window - stride) {
+        covered -= window_.front().iterations;
+        window_.pop_front();
+      }
+      window_.push_back({0, {}, std::move(now)});
     }
   }
   if (model_->iteration() >= c.max_iterations) {

@@ -112,7 +112,9 @@ absl::Status ConvergenceFromProto(const ddm::v1::ConvergenceParameters& p,
   }
   if (p.has_coarse_volume_tolerance()) c->coarse_volume_tolerance = p.coarse_volume_tolerance();
   if (p.has_outlier_fraction()) c->outlier_fraction = p.outlier_fraction();
+  if (p.has_check_every()) c->check_every = p.check_every();
   if (c->window < 1) return InvalidArgumentError(f + "window must be >= 1");
+  if (c->check_every < 1) return InvalidArgumentError(f + "check_every must be >= 1");
   if (!(c->outlier_fraction >= 0 && c->outlier_fraction < 1)) {
     return InvalidArgumentError(f + "outlier_fraction must be in [0, 1)");
   }
@@ -464,15 +466,20 @@ void SegmentationStateToProto(const engine::SegmentationState& s,
   out->set_time(m.time);
   out->set_level(s.level);
   out->mutable_levels()->Add(s.levels.begin(), s.levels.end());
-  out->set_in_window(s.in_window);
-  for (const auto& [id, d] : s.moved) {
-    out->add_moved_ids(id);
-    out->add_moved(d.x);
-    out->add_moved(d.y);
-    out->add_moved(d.z);
-  }
-  for (const engine::LabelStats& l : s.window_start) {
-    LabelStatsToProto(l, /*topology=*/false, out->add_window_start());  // Volumes only.
+  for (const engine::WindowSegment& w : s.window) {
+    ddm::storage::v1::WindowSegment* pw = out->add_window();
+    pw->set_iterations(w.iterations);
+    pw->mutable_moved_ids()->Reserve(static_cast<int>(w.moved.size()));
+    pw->mutable_moved()->Reserve(static_cast<int>(3 * w.moved.size()));
+    for (const auto& [id, d] : w.moved) {
+      pw->add_moved_ids(id);
+      pw->add_moved(d.x);
+      pw->add_moved(d.y);
+      pw->add_moved(d.z);
+    }
+    for (const engine::LabelStats& l : w.start) {
+      LabelStatsToProto(l, /*topology=*/false, pw->add_start());  // Volumes only.
+    }
   }
   for (const engine::IntensityModel& im : s.models) {
     ddm::v1::IntensityModel* p = out->add_models();
@@ -527,6 +534,19 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
     s.moved.push_back({p.moved_ids(i), {p.moved(3 * i), p.moved(3 * i + 1), p.moved(3 * i + 2)}});
   }
   for (const auto& l : p.window_start()) s.window_start.push_back(LabelStatsFromProto(l));
+  for (const ddm::storage::v1::WindowSegment& pw : p.window()) {
+    if (pw.moved_size() != 3 * pw.moved_ids_size()) {
+      return absl::DataLossError("checkpoint: a window segment's array sizes do not match");
+    }
+    engine::WindowSegment& w = s.window.emplace_back();
+    w.iterations = pw.iterations();
+    w.moved.reserve(pw.moved_ids_size());
+    for (int i = 0; i < pw.moved_ids_size(); ++i) {
+      w.moved.push_back(
+          {pw.moved_ids(i), {pw.moved(3 * i), pw.moved(3 * i + 1), pw.moved(3 * i + 2)}});
+    }
+    for (const auto& l : pw.start()) w.start.push_back(LabelStatsFromProto(l));
+  }
   if (p.densities_size() != 0 && p.densities_size() != p.models_size()) {
     return absl::DataLossError("checkpoint: densities do not match the models");
   }

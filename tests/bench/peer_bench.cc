@@ -37,8 +37,10 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
 #include "ddm/engine/metrics.h"
 #include "ddm/engine/segmentation.h"
 #include "ddm/volume/head_phantom.h"
@@ -56,12 +58,14 @@ ABSL_FLAG(bool, ddm_fixed_edge, false, "keep ddm's edge length in voxels at ever
 ABSL_FLAG(std::string, ddm_levels, "3", "ddm's coarse levels as multiples of h, coarsest first");
 ABSL_FLAG(double, ddm_coarse_step, 0.8, "ddm's step at the coarse levels (fraction of h)");
 ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
+ABSL_FLAG(int, ddm_check_every, 0,
+          "--cases: iterations between ddm's convergence checks (0: the default)");
 ABSL_FLAG(int, ddm_threads, 2, "threads of ddm's iterations (ITK's filters use every core)");
 ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
 ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
 ABSL_FLAG(std::string, cases, "",
-          "instead of the time-to-Dice table: these cases (tori128, head), each method to its "
-          "own stop with what a user would give it");
+          "instead of the time-to-Dice table: these cases (tori<N>: tori128, tori256; head), each "
+          "method to its own stop with what a user would give it");
 
 namespace {
 
@@ -386,10 +390,15 @@ CaseResult RunToStop(typename Filter::Pointer filter, const Case& c, Clock::time
 
 CaseResult CaseDdm(const Case& c) {
   CaseResult r;
-  Set(r.flags, "defaults");
+  Set(r.flags, absl::GetFlag(FLAGS_ddm_check_every) > 0
+                   ? absl::StrCat("defaults, check_every ", absl::GetFlag(FLAGS_ddm_check_every))
+                   : "defaults");
   const auto t0 = Clock::now();
   ddm::engine::SegmentationOptions options;  // The defaults.
   options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
+  if (absl::GetFlag(FLAGS_ddm_check_every) > 0) {
+    options.convergence.check_every = absl::GetFlag(FLAGS_ddm_check_every);
+  }
   auto seg = ddm::engine::Segmentation::FromSeeds(
       c.ph.image, {{{c.seed.center[0], c.seed.center[1], c.seed.center[2]}, c.seed.radius, 1}},
       options);
@@ -431,14 +440,16 @@ CaseResult CaseDdm(const Case& c) {
                  c.name.c_str(), setup);
     std::fprintf(stderr,
                  "| level | h (mm) | iterations | vertices | Step (s) | model (s) | velocity | "
-                 "delaunay | labelling | other model | outside model (s) |\n");
+                 "advect | resample | omega | delaunay | labelling | cleanup | interface | "
+                 "outside model (s) |\n");
     for (size_t i = 0; i < levels.size(); ++i) {
       const Level& l = levels[i];
-      const double other = l.t.total - l.t.velocity - l.t.delaunay - l.t.labelling;
       std::fprintf(stderr,
-                   "| %zu | %.2f | %d | %lld | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f |\n",
+                   "| %zu | %.2f | %d | %lld | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | %.3f | "
+                   "%.3f | %.3f | %.3f | %.3f |\n",
                    i, (*seg)->levels()[i], l.iterations, static_cast<long long>(l.vertices), l.step,
-                   l.t.total, l.t.velocity, l.t.delaunay, l.t.labelling, other, l.step - l.t.total);
+                   l.t.total, l.t.velocity, l.t.advect, l.t.resample, l.t.omega, l.t.delaunay,
+                   l.t.labelling, l.t.cleanup, l.t.interface, l.step - l.t.total);
     }
   }
   Set(r.stop, reason.ok() ? ddm::engine::StopReasonName(*reason) : "error");
@@ -518,12 +529,13 @@ int RunCases() {
   for (absl::string_view name : absl::StrSplit(absl::GetFlag(FLAGS_cases), ',')) {
     Case c;
     c.name = std::string(name);
-    if (name == "tori128") {
+    int n = 0;
+    if (absl::ConsumePrefix(&name, "tori") && absl::SimpleAtoi(name, &n) && n >= 16) {
       ddm::volume::PhantomOptions o;
-      o.frame.size = {128, 128, 128};
+      o.frame.size = {n, n, n};
       o.noise_sigma = 15;
       c.ph = ddm::volume::LinkedToriPhantom(o);
-      c.seed = SphereFor(128);
+      c.seed = SphereFor(n);
     } else if (name == "head") {
       ddm::volume::HeadPhantom head = ddm::volume::MakeHeadPhantom({});
       c.ph.image = std::move(head.image);

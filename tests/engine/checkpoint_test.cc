@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
 
 #include "ddm/engine/deformable_model.h"
 #include "ddm/engine/geometry.h"
@@ -148,11 +149,20 @@ TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
   options.convergence.max_iterations = 200;
   auto seg = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 4, 1}}, options);
   ASSERT_TRUE(seg.ok()) << seg.status();
-  // Stop mid-window (window 8), after a re-estimation of the intensity models.
+  // Stop with a full window (8 iterations) behind, after a re-estimation of the models.
   for (int i = 0; i < 13; ++i) ASSERT_TRUE((*seg)->Step().ok());
   const SegmentationState state = (*seg)->ExportState();
-  EXPECT_EQ(state.in_window, 13 % options.convergence.window);
-  EXPECT_FALSE(state.moved.empty());
+  int covered = 0;
+  for (const WindowSegment& w : state.window) {
+    covered += w.iterations;
+    EXPECT_EQ(w.moved.empty(), w.iterations == 0);  // The last one fills from the next step.
+    EXPECT_TRUE(std::is_sorted(w.moved.begin(), w.moved.end(),
+                               [](const auto& a, const auto& b) { return a.first < b.first; }));
+  }
+  // Still at the coarse level (the window did not converge yet), it holds the last 7 iterations:
+  // the next check, after one more, looks at 8.
+  ASSERT_EQ((*seg)->level(), 0);
+  EXPECT_EQ(covered, options.convergence.window - 1);
   auto copy = Segmentation::FromState(ph.image, options, state);
   ASSERT_TRUE(copy.ok()) << copy.status();
   auto a = (*seg)->Run();
@@ -166,10 +176,60 @@ TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
   for (size_t m = 0; m < (*seg)->forces().models().size(); ++m) {
     EXPECT_EQ((*seg)->forces().models()[m].mean, (*copy)->forces().models()[m].mean);
   }
-  // A state from other options is refused.
+  // A state from other options is refused, and so is a window longer than the options'.
   SegmentationState bad = state;
   bad.level = 5;
   EXPECT_EQ(Segmentation::FromState(ph.image, options, bad).status().code(),
+            absl::StatusCode::kDataLoss);
+  SegmentationState long_window = state;
+  long_window.window.push_back(state.window.front());
+  long_window.window.push_back(state.window.front());
+  EXPECT_EQ(Segmentation::FromState(ph.image, options, long_window).status().code(),
+            absl::StatusCode::kDataLoss);
+}
+
+// A checkpoint written before the window had segments (one window laid end to end: in_window,
+// moved, window_start) still resumes, and converges as the live run does.
+TEST(CheckpointTest, AStateWithTheOlderWindowResumes) {
+  volume::PhantomOptions o;
+  o.frame.size = {40, 40, 40};
+  o.frame.spacing = {1, 1, 1};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  SegmentationOptions options;
+  options.coarse_levels = {5.0};
+  options.convergence.max_iterations = 200;
+  auto seg = Segmentation::FromSeeds(ph.image, {{{21, 18, 20}, 4, 1}}, options);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE((*seg)->Step().ok());
+  SegmentationState state = (*seg)->ExportState();
+  // The older form: the window's sums over the iterations so far, its volumes at their start.
+  int covered = 0;
+  std::map<uint64_t, Vec3> sums;
+  for (const WindowSegment& w : state.window) {
+    covered += w.iterations;
+    for (const auto& [id, d] : w.moved) sums[id] += d;
+  }
+  ASSERT_EQ(covered, 5);
+  state.in_window = covered;
+  state.moved.assign(sums.begin(), sums.end());
+  state.window_start = state.window.front().start;
+  state.window.clear();
+  auto copy = Segmentation::FromState(ph.image, options, state);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  auto a = (*seg)->Run();
+  auto b = (*copy)->Run();
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(*a, StopReason::kConverged);
+  EXPECT_EQ(*b, StopReason::kConverged);
+  EXPECT_EQ((*copy)->level(), static_cast<int>((*copy)->levels().size()) - 1);
+  // Not bit for bit (the older window is checked less often), the same sphere.
+  const Snapshot sa = (*seg)->model().TakeSnapshot(), sb = (*copy)->model().TakeSnapshot();
+  ASSERT_EQ(sa.labels.size(), 1u);
+  ASSERT_EQ(sb.labels.size(), 1u);
+  EXPECT_NEAR(sb.labels[0].volume, sa.labels[0].volume, 0.02 * sa.labels[0].volume);
+  // An older window longer than the options' is refused.
+  state.in_window = options.convergence.window;
+  EXPECT_EQ(Segmentation::FromState(ph.image, options, state).status().code(),
             absl::StatusCode::kDataLoss);
 }
 

@@ -55,6 +55,47 @@ TEST(SegmentationTest, SpherePhantomFromSmallOffCentreSeed) {
   EXPECT_EQ(reason, StopReason::kConverged);
 }
 
+// Convergence checks do not change the evolution: the window checked after every iteration ends
+// the run no later than windows laid end to end (check_every = window), at an iteration of the
+// same trajectory; checks every 3 iterations end it at a multiple of 3.
+TEST(SegmentationTest, ASlidingWindowEndsNoLaterThanWindowsEndToEnd) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(48));
+  SegmentationOptions options;
+  options.automatic_levels = false;  // One level, from the ball: no growth on the voxels.
+  options.grow_seeds = false;
+  options.convergence.max_iterations = 300;
+  auto run = [&](int check_every, std::vector<double>* volumes) -> int64_t {
+    SegmentationOptions o = options;
+    o.convergence.check_every = check_every;
+    auto seg = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 5, 1}}, o);
+    EXPECT_TRUE(seg.ok()) << seg.status();
+    if (!seg.ok()) return -1;
+    auto reason = (*seg)->Run([&](const Snapshot& s) {
+      if (volumes) volumes->push_back(s.labels.empty() ? 0.0 : s.labels[0].volume);
+    });
+    EXPECT_TRUE(reason.ok() && *reason == StopReason::kConverged);
+    auto dice = DiceScores((*seg)->Labels(), ph.truth);
+    EXPECT_TRUE(dice.ok() && dice->size() == 1 && (*dice)[0].dice >= 0.97);
+    return (*seg)->model().iteration();
+  };
+  const int window = options.convergence.window;
+  std::vector<double> end_to_end, sliding;
+  const int64_t a = run(window, &end_to_end);
+  const int64_t b = run(1, &sliding);
+  const int64_t c = run(3, nullptr);
+  std::printf("converged after %lld (checks every %d), %lld (every 1), %lld (every 3)\n",
+              static_cast<long long>(a), window, static_cast<long long>(b),
+              static_cast<long long>(c));
+  EXPECT_EQ(a % window, 0);
+  EXPECT_GE(b, window);
+  EXPECT_LE(b, a);
+  EXPECT_LE(c, a + 2);
+  EXPECT_EQ(c % 3, 0);
+  ASSERT_EQ(sliding.size(), static_cast<size_t>(b));
+  ASSERT_GE(end_to_end.size(), sliding.size());
+  for (size_t i = 0; i < sliding.size(); ++i) EXPECT_EQ(sliding[i], end_to_end[i]) << i;
+}
+
 TEST(SegmentationTest, PhysicalFrameMatters) {
   // The same sphere in an anisotropic (1 × 1 × 2.5 mm) grid with an oblique direction matrix and
   // an origin far from 0: seeds in physical mm, meshes and label images in the volume's frame.

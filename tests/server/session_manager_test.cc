@@ -510,5 +510,54 @@ TEST(CheckpointProtoTest, ALevelStartRoundTripsAndBadOnesAreDataLoss) {
   }
 }
 
+TEST(CheckpointProtoTest, TheWindowsSegmentsRoundTripAndBadOnesAreDataLoss) {
+  const volume::Phantom ph = SpherePhantom(40);
+  engine::SegmentationOptions o;
+  o.edge_length = 2;
+  o.automatic_levels = false;
+  o.grow_seeds = false;
+  auto seg = engine::Segmentation::FromSeeds(ph.image, {{{20, 20, 20}, 8, 1}}, o);
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE((*seg)->Step().ok());
+  const engine::SegmentationState state = (*seg)->ExportState();
+  ASSERT_EQ(state.window.size(), 6u);  // One per iteration, and the one filling.
+  ddm::storage::v1::SegmentationState p;
+  SegmentationStateToProto(state, &p);
+  EXPECT_EQ(p.moved_ids_size(), 0);  // The older fields are no longer written.
+  auto back = SegmentationStateFromProto(p);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ASSERT_EQ(back->window.size(), state.window.size());
+  for (size_t i = 0; i < state.window.size(); ++i) {
+    const engine::WindowSegment &a = state.window[i], &b = back->window[i];
+    EXPECT_EQ(b.iterations, a.iterations);
+    ASSERT_EQ(b.moved.size(), a.moved.size());
+    for (size_t j = 0; j < a.moved.size(); ++j) {
+      EXPECT_EQ(b.moved[j].first, a.moved[j].first);
+      EXPECT_EQ(b.moved[j].second.x, a.moved[j].second.x);  // Floats: exact.
+      EXPECT_EQ(b.moved[j].second.z, a.moved[j].second.z);
+    }
+    ASSERT_EQ(b.start.size(), a.start.size());
+    for (size_t j = 0; j < a.start.size(); ++j) EXPECT_EQ(b.start[j].volume, a.start[j].volume);
+  }
+  // The resumed run and the live one end alike.
+  auto copy = engine::Segmentation::FromState(ph.image, o, *back);
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  auto ra = (*seg)->Run();
+  auto rb = (*copy)->Run();
+  ASSERT_TRUE(ra.ok() && rb.ok());
+  EXPECT_EQ((*seg)->model().iteration(), (*copy)->model().iteration());
+  const auto &pa = (*seg)->model().mesh().positions, &pb = (*copy)->model().mesh().positions;
+  ASSERT_EQ(pa.size(), pb.size());
+  for (size_t i = 0; i < pa.size(); ++i) {
+    ASSERT_EQ(pa[i].x, pb[i].x) << i;
+    ASSERT_EQ(pa[i].y, pb[i].y) << i;
+    ASSERT_EQ(pa[i].z, pb[i].z) << i;
+  }
+  // Sums without their ids: refused.
+  ddm::storage::v1::SegmentationState q = p;
+  q.mutable_window(0)->add_moved(1.0f);
+  EXPECT_EQ(SegmentationStateFromProto(q).status().code(), absl::StatusCode::kDataLoss);
+}
+
 }  // namespace
 }  // namespace ddm::server

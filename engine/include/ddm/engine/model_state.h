@@ -39,13 +39,24 @@ struct LevelStart {
   std::vector<int32_t> materials;      // The materials present then (on the interface), sorted.
 };
 
+// A run of consecutive iterations of the convergence window (ConvergenceOptions::check_every
+// of them once complete).
+struct WindowSegment {
+  int iterations = 0;                            // Iterations it covers.
+  std::vector<std::pair<uint64_t, Vec3>> moved;  // Summed displacement per id, mm; ids ascending.
+  std::vector<LabelStats> start;                 // Per-label volumes at its start.
+};
+
 struct SegmentationState {
   ModelState model;
   int level = 0;               // Coarse-to-fine level.
   std::vector<double> levels;  // The levels' edge lengths, mm (empty: the options').
-  int in_window = 0;           // Iterations into the current convergence window.
-  std::vector<std::pair<uint64_t, Vec3>> moved;  // Summed displacement per id in the window, mm.
-  std::vector<LabelStats> window_start;          // Per-label measurements at the window's start.
+  // The convergence window's segments, oldest first, the last one filling. Empty in checkpoints
+  // from before segments: then the three fields below are its only segment.
+  std::vector<WindowSegment> window;
+  int in_window = 0;                             // Older checkpoints: iterations into the window.
+  std::vector<std::pair<uint64_t, Vec3>> moved;  // Older checkpoints: summed displacement per id.
+  std::vector<LabelStats> window_start;          // Older checkpoints: volumes at its start.
   std::vector<IntensityModel> models;            // Intensity models in use.
   StopReason stop = StopReason::kRunning;
   double seconds = 0.0;                   // Wall time spent iterating so far, s.

@@ -4,6 +4,7 @@
 #ifndef DDM_ENGINE_SEGMENTATION_H_
 #define DDM_ENGINE_SEGMENTATION_H_
 
+#include <array>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -11,7 +12,6 @@
 #include <memory>
 #include <optional>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -28,6 +28,12 @@ namespace ddm::engine {
 struct ConvergenceOptions {
   // Iterations per convergence window (K).
   int window = 8;
+  // Iterations between two checks of the window (>= 1; at most `window` is used): every check
+  // looks at the last `window` iterations (up to check_every - 1 more), so a level ends as soon
+  // as its last `window` iterations qualify, not at the end of the next window laid end to end
+  // (check_every = window, the rule before). Tori, default flags, checks every 8 / 2 / 1:
+  // 128³ 88 / 74 / 71 iterations, 256³ 96 / 92 / 84, the same Dice.
+  int check_every = 1;
   // Converged when, over a window, no vertex's summed velocity displacement (resampling moves
   // and tangential sliding excluded; all of it on junction vertices) exceeds
   // displacement_tolerance·step·h (dimensionless, in steps; above 1, since a vertex that
@@ -161,6 +167,12 @@ class Segmentation {
   // Iterates until a stop; `on_iteration` (optional) sees every iteration's snapshot.
   absl::StatusOr<StopReason> Run(const std::function<void(const Snapshot&)>& on_iteration = {});
 
+  // Summed velocity displacements by vertex id (ids ascending), mm.
+  struct Displacements {
+    std::vector<uint64_t> ids;
+    std::vector<std::array<float, 3>> d;  // Parallel to `ids`.
+  };
+
   const DeformableModel& model() const { return *model_; }
   const ImageForces& forces() const { return *forces_; }
   StopReason stop_reason() const { return stop_; }
@@ -194,7 +206,9 @@ class Segmentation {
   absl::Status RollBackLevel();
   double CurrentStep() const;
   // Whether the window that ends with per-label measurements `now` converged.
-  bool WindowConverged(const std::vector<LabelStats>& now);
+  bool WindowConverged(const std::vector<LabelStats>& now) const;
+  // A new window from here, whose first segment starts with the current volumes.
+  void RestartWindow();
 
   // GrowSeeds: growths (each after the models' re-estimation from the last) at most.
   static constexpr int kGrowthRounds = 4;
@@ -209,9 +223,14 @@ class Segmentation {
   int threads_ = 1;
   volume::ImageFrame estimation_grid_;  // Sub-grid of the image for intensity statistics.
   int level_ = 0;
-  int in_window_ = 0;
-  std::unordered_map<uint64_t, Vec3> moved_;  // Summed velocity displacement per id.
-  std::vector<LabelStats> window_start_;
+  // The convergence window's segments, oldest first: the last one gathers the iterations until
+  // the next check. Each sums the velocity displacement per vertex id.
+  struct Segment {
+    int iterations = 0;
+    Displacements moved;
+    std::vector<LabelStats> start;  // Per-label volumes at its start.
+  };
+  std::deque<Segment> window_;
   StopReason stop_ = StopReason::kRunning;
   double seconds_ = 0;
   std::optional<LevelStart> level_start_;  // At a coarse level: where it began.
