@@ -445,6 +445,10 @@ class Interrupts {
 // Streams a session into `out` (Evolve when `start`, else Watch) and writes the results.
 // `truth` (optional): --truth, read already; else Follow reads it at the end. `started`: when the
 // command started (summary.json's wall time runs from it to the summary's writing).
+// `ddm segment`'s phases so far (summary.json's phases_seconds): name and end.
+std::vector<std::pair<std::string, std::chrono::steady_clock::time_point>> g_phases;
+void PhaseEnds(const char* name) { g_phases.emplace_back(name, std::chrono::steady_clock::now()); }
+
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
            const std::string& volume_path, const volume::Volume* input,
            std::chrono::steady_clock::time_point started,
@@ -464,7 +468,10 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   interrupts.Follow(&client, session_id, detach);
   absl::Status write_error;
   ddm::v1::Snapshot last;
+  bool first_snapshot = true;
   auto on_snapshot = [&](const ddm::v1::Snapshot& s) {
+    if (first_snapshot && start) PhaseEnds("first_snapshot");
+    first_snapshot = false;
     progress.Update(s);
     if (write_error.ok()) write_error = (*writer)->AddSnapshot(s);
     last = s;
@@ -510,6 +517,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     return 0;
   }
   if (!st.ok()) return Fail(Explain(st));
+  if (start) PhaseEnds("evolution_stream");
   auto result = client.GetResult(session_id);
   absl::Status result_status = result.status();
   reconnect(result_status, [&] {
@@ -517,11 +525,13 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     return result.status();
   });
   if (!result.ok()) return Fail(Explain(result.status()));
+  if (start) PhaseEnds("result");
   RunInfo info;
   info.server = absl::GetFlag(FLAGS_server);
   info.session_id = session_id;
   info.volume = volume_path;
   info.started = started;
+  if (start) info.phases = g_phases;
   absl::StatusOr<volume::LabelImage> read_truth = absl::NotFoundError("");
   info.truth = truth;
   if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty() && truth == nullptr) {
@@ -627,6 +637,7 @@ int Segment() {
   // The volume is read here too: overlays, voxel-unit seeds, and a clear error before uploading.
   auto input = volume::ReadVolume(path);
   if (!input.ok()) return Fail(input.status());
+  PhaseEnds("read");
   // Further channels: read once here for a clear error (which file, what differs) before
   // anything is uploaded.
   for (const std::string& c : channel_paths) {
@@ -735,11 +746,13 @@ int Segment() {
     }
     truth = *std::move(t);
   }
+  PhaseEnds("upload");  // With the channels, labels and examples, and --truth read.
   auto session = (*client)->CreateSession(req);
   if (!session.ok()) {
     discard();
     return Fail(Explain(session.status()));
   }
+  PhaseEnds("create");
   progress.Say(absl::StrCat("ddm: uploaded ", path, " (", volume->grid().size(0), "×",
                             volume->grid().size(1), "×", volume->grid().size(2), " voxels) to ",
                             absl::GetFlag(FLAGS_server), "; session ", session->session_id(),

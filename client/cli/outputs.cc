@@ -280,6 +280,19 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::WriteSummary(
     }
     json += "},\n";
   }
+  if (info.started && !info.phases.empty()) {
+    // Where the client's wall time went (the evolution's own time is evolution_seconds).
+    json += "  \"phases_seconds\": {";
+    auto last = *info.started;
+    for (const auto& [name, at] : info.phases) {
+      absl::StrAppendFormat(&json, "%s: %.3f, ", JsonString(name),
+                            std::chrono::duration<double>(at - last).count());
+      last = at;
+    }
+    absl::StrAppendFormat(
+        &json, "\"write\": %.3f},\n",
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - last).count());
+  }
   json += "  \"files\": [";
   files.push_back("summary.json");
   for (size_t i = 0; i < files.size(); ++i) {

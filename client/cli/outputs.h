@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -38,6 +39,10 @@ struct RunInfo {
   std::optional<std::chrono::steady_clock::time_point> started;
   // Optional ground truth on the result's grid: summary.json then has per-label Dice.
   const volume::LabelImage* truth = nullptr;
+  // With `started`: the client's phases as they ended (name, time), in order; summary.json
+  // gives each one's duration from the previous (the first from `started`) and "write" from
+  // the last to the summary.
+  std::vector<std::pair<std::string, std::chrono::steady_clock::time_point>> phases;
 };
 
 // Dice coefficient of each label > 0 present in `a` or `b` (same grid), ascending by label.

@@ -303,6 +303,17 @@ void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   if (regions.voxels.size() != f.num_voxels()) return;
   const bool same = f.SameGrid(image.frame);
+  // The estimation grid is a sub-grid of the image's (every stride-th voxel along each axis, the
+  // same origin and axes): its voxel (i, j, k) is the image's (i, j, k)·stride, without the
+  // physical round trip.
+  int stride[3] = {0, 0, 0};
+  bool sub_grid = !same && f.origin == image.frame.origin && f.direction == image.frame.direction;
+  for (int a = 0; a < 3 && sub_grid; ++a) {
+    const double ratio = f.spacing[a] / image.frame.spacing[a];
+    stride[a] = static_cast<int>(std::lround(ratio));
+    sub_grid = stride[a] >= 1 && std::fabs(ratio - stride[a]) < 1e-9 &&
+               static_cast<int64_t>(f.size[a] - 1) * stride[a] < image.frame.size[a];
+  }
   // Multi-modal models learn from the regions' interiors only: the band along the interface
   // would otherwise become a component of whichever label holds it, and that label would then
   // take the band and beyond. For a Parzen density (of the smoothed image) the band is the
@@ -373,6 +384,11 @@ void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions
         int a = i, b = j, d = k;
         if (same) {
           v = source.voxels[o];
+        } else if (sub_grid) {
+          a = i * stride[0];
+          b = j * stride[1];
+          d = k * stride[2];
+          v = source.At(a, b, d);
         } else {
           const volume::Point3 c = image.frame.PhysicalToIndex(f.IndexToPhysical(i, j, k));
           a = static_cast<int>(std::lround(c[0]));
@@ -519,15 +535,20 @@ void ImageForces::EstimateChannel(int channel, const volume::LabelImage& regions
     // The background's Gaussian (kAuto) then learns from its own classes' voxels only.
     if (automatic && std::find(bg_owned.begin(), bg_owned.end(), 1) != bg_owned.end()) {
       std::vector<float> kept;
+      std::vector<double> constant(nc);  // Each class's log(w / σ), once.
+      for (size_t c = 0; c < nc; ++c) {
+        constant[c] = std::log(ch.classes[c].weight / ch.classes[c].sigma);
+      }
       for (const float x : all_values[0]) {
         size_t best = 0;
-        for (size_t c = 1; c < nc; ++c) {
-          const double zb = (x - ch.classes[best].mean) / ch.classes[best].sigma;
-          const double zc = (x - ch.classes[c].mean) / ch.classes[c].sigma;
-          const double lb =
-              std::log(ch.classes[best].weight / ch.classes[best].sigma) - 0.5 * zb * zb;
-          const double lc = std::log(ch.classes[c].weight / ch.classes[c].sigma) - 0.5 * zc * zc;
-          best = lc > lb ? c : best;
+        double best_log = -std::numeric_limits<double>::infinity();
+        for (size_t c = 0; c < nc; ++c) {
+          const double z = (x - ch.classes[c].mean) / ch.classes[c].sigma;
+          const double l = constant[c] - 0.5 * z * z;
+          if (c == 0 || l > best_log) {
+            best = c;
+            best_log = l;
+          }
         }
         if (!bg_owned[best]) kept.push_back(x);
       }

@@ -257,10 +257,26 @@ std::vector<GaussianComponent> ReweightClasses(const std::vector<GaussianCompone
                                                double min_weight) {
   std::vector<GaussianComponent> out = classes;
   if (classes.empty()) return out;
-  std::vector<double> w(classes.size(), 0.0), r(classes.size());
+  const size_t nc = classes.size();
+  // Responsibilities with each class's constant part once (log w - log σ - log √2π), not per
+  // value: one exponential per value and class (every value of every region, each
+  // re-estimation).
+  std::vector<double> w(nc, 0.0), r(nc), constant(nc), inv_sigma(nc);
+  for (size_t c = 0; c < nc; ++c) {
+    constant[c] = std::log(classes[c].weight) - std::log(classes[c].sigma) - kHalfLog2Pi;
+    inv_sigma[c] = 1.0 / classes[c].sigma;
+  }
   for (const float v : values) {
-    Responsibilities(v, classes.data(), classes.size(), r.data());
-    for (size_t c = 0; c < classes.size(); ++c) w[c] += r[c];
+    double mx = -std::numeric_limits<double>::infinity();
+    for (size_t c = 0; c < nc; ++c) {
+      const double z = (v - classes[c].mean) * inv_sigma[c];
+      r[c] = constant[c] - 0.5 * z * z;
+      mx = std::max(mx, r[c]);
+    }
+    double sum = 0;
+    for (size_t c = 0; c < nc; ++c) sum += (r[c] = std::exp(r[c] - mx));
+    const double inv = 1.0 / sum;
+    for (size_t c = 0; c < nc; ++c) w[c] += r[c] * inv;
   }
   const double n = static_cast<double>(values.size());
   double total = 0;
