@@ -12,3 +12,8 @@ gtest_discover_tests(format_check_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT $
 add_executable(head_phantom_test head_phantom_test.cc)
 target_link_libraries(head_phantom_test PRIVATE ddm::volume GTest::gmock GTest::gtest_main)
 gtest_discover_tests(head_phantom_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(filters_test filters_test.cc)
+target_include_directories(filters_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
+target_link_libraries(filters_test PRIVATE ddm::volume ${ITK_LIBRARIES} GTest::gtest_main)
+gtest_discover_tests(filters_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
