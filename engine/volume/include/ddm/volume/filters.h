@@ -18,8 +18,8 @@ absl::StatusOr<Volume> GradientMagnitude(const Volume& image, double sigma_mm,
 
 // G_σ ∗ I, σ in mm (> 0), on the same grid: a separable convolution with the sampled Gaussian
 // out to ±4σ along each axis, the border voxels repeated beyond the image (up to σ = 8 voxels;
-// wider: ITK's recursive Gaussian, whose cost does not grow with σ). 7× faster than ITK's
-// recursive filter at σ = 1 voxel (128³: 0.136 s of CPU), and the exact Gaussian's weights.
+// wider: ITK's recursive Gaussian, whose cost does not grow with σ). A segmentation's setup on
+// a 256³ volume: 1.23 s with ITK's filter on one thread, 0.32 s with this one.
 absl::StatusOr<Volume> GaussianSmooth(const Volume& image, double sigma_mm,
                                       const std::function<bool()>& stop = {});
 
