@@ -634,9 +634,33 @@ int Segment() {
   } else if (!absl::GetFlag(FLAGS_examples_labels).empty()) {
     return Usage("--examples_labels needs --examples FILE");
   }
-  // The volume is read here too: overlays, voxel-unit seeds, and a clear error before uploading.
-  auto input = volume::ReadVolume(path);
-  if (!input.ok()) return Fail(input.status());
+  // The volume is read here too (overlays, and a clear error naming the file): its header now
+  // (voxel-unit seeds and their checks need the grid), its voxels while it uploads. Joined
+  // before the session is created; an upload that fails reports a local error first.
+  std::future<absl::StatusOr<volume::Volume>> input_read;
+  std::optional<absl::StatusOr<volume::Volume>> input;
+  absl::StatusOr<volume::ImageFrame> header = volume::ReadImageFrame(path);
+  if (header.ok()) {
+    try {
+      input_read = std::async(std::launch::async, [path] { return volume::ReadVolume(path); });
+    } catch (const std::system_error&) {  // No thread: read it now.
+      input = volume::ReadVolume(path);
+    }
+  } else if (absl::IsUnimplemented(header.status())) {  // A DICOM directory: read it all now.
+    input = volume::ReadVolume(path);
+    header = input->ok() ? absl::StatusOr<volume::ImageFrame>((*input)->frame) : input->status();
+  }
+  if (!header.ok()) return Fail(header.status());
+  auto join_input = [&]() -> absl::Status {
+    if (!input) input = input_read.get();
+    const volume::ImageFrame* read = input->ok() ? &(*input)->frame : nullptr;
+    if (read != nullptr &&
+        !(read->size == header->size && read->origin == header->origin &&
+          read->spacing == header->spacing && read->direction == header->direction)) {
+      return absl::InternalError(absl::StrCat(path, ": its header and its data disagree"));
+    }
+    return input->status();
+  };
   PhaseEnds("read");
   // Further channels: read once here for a clear error (which file, what differs) before
   // anything is uploaded.
@@ -644,7 +668,7 @@ int Segment() {
     auto channel = volume::ReadVolume(c);
     if (!channel.ok()) return Fail(channel.status());
     if (auto st = channel->frame.MatchesGrid(
-            input->frame, absl::StrCat("--volume ", c, " is not on ", path, "'s grid"));
+            *header, absl::StrCat("--volume ", c, " is not on ", path, "'s grid"));
         !st.ok()) {
       return Fail(st);
     }
@@ -655,7 +679,7 @@ int Segment() {
   ddm::v1::CreateSessionRequest req;
   req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
                                                  : absl::GetFlag(FLAGS_name));
-  const volume::ImageFrame& f = input->frame;
+  const volume::ImageFrame& f = *header;
   const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
   for (const SeedSpec& s : seeds) {
     auto* x = req.add_seeds();
@@ -689,7 +713,10 @@ int Segment() {
     truth_read = std::async(std::launch::async, [t] { return volume::ReadLabelImage(t); });
   }
   auto volume = (*client)->UploadFile(path);
-  if (!volume.ok()) return Fail(Explain(volume.status()));
+  if (!volume.ok()) {
+    if (absl::Status local = join_input(); !local.ok()) return Fail(local);
+    return Fail(Explain(volume.status()));
+  }
   req.set_volume_id(volume->volume_id());
   // Uploads that no session uses are removed again when creation fails.
   auto discard = [&] {
@@ -732,13 +759,17 @@ int Segment() {
     }
     req.set_examples_volume_id(uploaded->volume_id());
   }
+  if (absl::Status local = join_input(); !local.ok()) {
+    discard();
+    return Fail(local);
+  }
   std::optional<volume::LabelImage> truth;
   if (truth_read.valid()) {
     auto t = truth_read.get();
     absl::Status st = t.status();
     if (st.ok()) {  // Dice compares voxel by voxel.
-      st = t->frame.MatchesGrid(input->frame, absl::StrCat("--truth ", absl::GetFlag(FLAGS_truth),
-                                                           " is not on ", path, "'s grid"));
+      st = t->frame.MatchesGrid(*header, absl::StrCat("--truth ", absl::GetFlag(FLAGS_truth),
+                                                      " is not on ", path, "'s grid"));
     }
     if (!st.ok()) {
       discard();
@@ -758,7 +789,7 @@ int Segment() {
                             absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
                             " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
-  return Follow(**client, session->session_id(), true, 0, path, &*input, t0,
+  return Follow(**client, session->session_id(), true, 0, path, &**input, t0,
                 truth ? &*truth : nullptr);
 }
 

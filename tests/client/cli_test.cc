@@ -202,6 +202,26 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   EXPECT_THAT(seg.err, HasSubstr("iteration"));  // Progress lines (stderr is not a TTY).
   EXPECT_THAT(seg.err, HasSubstr("FINISHED"));
   ExpectOutputs(out, {*image, *truth}, 0.98);
+  // Where the wall time went: the client's phases in order, which add up to it, the evolution
+  // inside the stream's.
+  {
+    const std::string summary = Slurp(out / "summary.json");
+    auto number = [&](const std::string& key) {
+      std::smatch m;
+      EXPECT_TRUE(std::regex_search(summary, m, std::regex("\"" + key + "\": ([0-9.]+)"))) << key;
+      return m.empty() ? -1.0 : std::stod(m[1]);
+    };
+    double sum = 0;
+    for (const char* phase :
+         {"read", "upload", "create", "first_snapshot", "evolution_stream", "result", "write"}) {
+      const double t = number(phase);
+      EXPECT_GE(t, 0) << phase;
+      sum += t;
+    }
+    EXPECT_NEAR(sum, number("wall_seconds"), 0.01);
+    EXPECT_GE(number("evolution_stream") + 0.002, number("evolution_seconds"));
+    EXPECT_THAT(summary, ::testing::ContainsRegex("\"phases_seconds\": \\{\"read\""));
+  }
   EXPECT_TRUE(fs::exists(out / "final_label_1.stl"));
   EXPECT_TRUE(fs::exists(out / "final.ply"));
   EXPECT_TRUE(fs::exists(out / "final.obj"));
@@ -490,6 +510,15 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
       "segment" + srv + in + " --seed 12,12,12,3 --truth " + (dir_ / "small_truth.nii.gz").string(),
       "--truth " + (dir_ / "small_truth.nii.gz").string() + " is not on " + input.string() +
           "'s grid: its size (20, 20, 20) differs from (24, 24, 24)");
+  // A volume whose header is whole but whose voxels are cut short: the local read's error
+  // (read while the volume uploads) names the file, and the upload is not left behind.
+  {
+    const std::string bytes = Slurp(input);
+    const fs::path cut = dir_ / "cut.nii.gz";
+    std::ofstream(cut, std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+    expect_failure("segment" + srv + " --volume " + cut.string() + " --seed 12,12,12,3",
+                   cut.string());
+  }
   const Outcome dangling = Shell(Ddm("segment" + srv + " --seed 12,12,12,3 --volume"), dir_);
   EXPECT_EQ(dangling.code, 2);
   EXPECT_THAT(dangling.err, HasSubstr("--volume needs a value"));

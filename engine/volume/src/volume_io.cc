@@ -261,6 +261,38 @@ absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
   return ReadAs<float>(path, &given);
 }
 
+absl::StatusOr<ImageFrame> ReadImageFrame(const std::string& path) {
+  RegisterItkImageIo();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) {
+    return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
+  }
+  if (std::filesystem::is_directory(path, ec)) {
+    return absl::UnimplementedError(absl::StrCat(path, ": a directory (read the series)"));
+  }
+  // NIfTI: the header and extensions only. (NRRD and MetaImage: with their data, as always.)
+  if (absl::Status s = CheckHeader(path, nullptr, /*data=*/false); !s.ok()) return s;
+  try {
+    if (absl::Status s = Inspect(path); !s.ok()) return s;
+    itk::ImageIOBase::Pointer io = itk::ImageIOFactory::CreateImageIO(
+        path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
+    io->SetFileName(path);
+    io->ReadImageInformation();
+    ImageFrame f;
+    for (int a = 0; a < 3; ++a) {
+      f.size[a] = static_cast<int>(io->GetDimensions(a));
+      f.spacing[a] = io->GetSpacing(a);
+      f.origin[a] = io->GetOrigin(a);
+      const std::vector<double> axis = io->GetDirection(a);  // Column a of the matrix.
+      for (int r = 0; r < 3; ++r)
+        f.direction[3 * r + a] = r < static_cast<int>(axis.size()) ? axis[r] : 0;
+    }
+    return f;
+  } catch (const itk::ExceptionObject& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
+  }
+}
+
 absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path) {
   // Read as float to check that every value is a non-negative integer.
   absl::StatusOr<Volume> v = ReadAs<float>(path);

@@ -67,6 +67,21 @@ TEST_P(RoundTripTest, KeepsVoxelsAndFrame) {
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], b[i], 1e-4);
 }
 
+// The header alone gives the frame the whole read gives, bit for bit (a client places its seeds
+// with it while the voxels are still being read).
+TEST_P(RoundTripTest, TheHeadersFrameIsTheVolumes) {
+  const Volume v = Oblique();
+  const std::string path = TempPath("frame" + GetParam());
+  ASSERT_TRUE(WriteVolume(path, v).ok());
+  absl::StatusOr<Volume> r = ReadVolume(path);
+  absl::StatusOr<ImageFrame> f = ReadImageFrame(path);
+  ASSERT_TRUE(r.ok() && f.ok()) << r.status() << " " << f.status();
+  EXPECT_EQ(f->size, r->frame.size);
+  EXPECT_EQ(f->origin, r->frame.origin);
+  EXPECT_EQ(f->spacing, r->frame.spacing);
+  EXPECT_EQ(f->direction, r->frame.direction);
+}
+
 INSTANTIATE_TEST_SUITE_P(Formats, RoundTripTest,
                          ::testing::Values(".nii", ".nii.gz", ".nrrd", ".mha", ".mhd"));
 
@@ -158,6 +173,26 @@ TEST(VolumeIoTest, DicomSeriesDirectory) {
   EXPECT_NEAR(r->frame.origin[0], -10.0, 1e-3);
   EXPECT_NEAR(r->frame.origin[2], 5.0, 1e-3);
   EXPECT_EQ(r->At(4, 3, 2), 100.0f * 2 + 3 * 6 + 4);
+}
+
+TEST(VolumeIoTest, TheFrameAloneOfNothingOrADirectoryOrABadHeaderIsAnError) {
+  EXPECT_EQ(ReadImageFrame(TempPath("missing.nii.gz")).status().code(),
+            absl::StatusCode::kNotFound);
+  const std::string dir = TempPath("a_directory");
+  std::filesystem::create_directories(dir);
+  EXPECT_EQ(ReadImageFrame(dir).status().code(), absl::StatusCode::kUnimplemented);
+  // A NIfTI header whose first dimension is zero.
+  const std::string path = TempPath("zero_dim.nii");
+  ASSERT_TRUE(WriteVolume(path, Oblique()).ok());
+  {
+    std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(42);  // dim[1], int16.
+    const int16_t zero = 0;
+    f.write(reinterpret_cast<const char*>(&zero), sizeof zero);
+  }
+  const auto bad = ReadImageFrame(path);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(bad.status().message(), HasSubstr(path));
 }
 
 TEST(VolumeIoTest, ErrorsNameTheFileAndTheReason) {

@@ -24,6 +24,13 @@ absl::StatusOr<Volume> ReadVolume(const std::string& path);
 absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
                                   const FormatLimits& limits);
 
+// The frame of the image ReadVolume(path) would return, from its header only (our header check
+// and ITK's image information; the voxels are neither read nor checked), for a caller that
+// needs the grid before the voxels (a client placing seeds while it uploads). NRRD and
+// MetaImage files are checked with their data, as by ReadVolume. A directory (a DICOM series):
+// Unimplemented (read the volume instead).
+absl::StatusOr<ImageFrame> ReadImageFrame(const std::string& path);
+
 // Reads a 3D scalar image as integer labels (values must be integers >= 0).
 absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path);
 
