@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <future>
 #include <optional>
 #include <string>
@@ -442,17 +443,20 @@ class Interrupts {
   std::atomic<bool> interrupted_{false};
 };
 
-// Streams a session into `out` (Evolve when `start`, else Watch) and writes the results.
-// `truth` (optional): --truth, read already; else Follow reads it at the end. `started`: when the
-// command started (summary.json's wall time runs from it to the summary's writing).
 // `ddm segment`'s phases so far (summary.json's phases_seconds): name and end.
 std::vector<std::pair<std::string, std::chrono::steady_clock::time_point>> g_phases;
 void PhaseEnds(const char* name) { g_phases.emplace_back(name, std::chrono::steady_clock::now()); }
 
+// Streams a session into `out` (Evolve when `start`, else Watch) and writes the results.
+// `input`: the volume for the overlays (or nullptr), asked for when they are written. `truth`
+// (optional): --truth's label image, asked for at the end (else Follow reads the file then); a
+// truth that cannot be read leaves the outputs written without Dice, and the command fails.
+// `started`: when the command started (summary.json's wall time runs from it to the summary's
+// writing).
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
-           const std::string& volume_path, const volume::Volume* input,
+           const std::string& volume_path, const std::function<const volume::Volume*()>& input,
            std::chrono::steady_clock::time_point started,
-           const volume::LabelImage* truth = nullptr) {
+           const std::function<absl::StatusOr<volume::LabelImage>()>& truth = {}) {
   auto labels = LabelsFromFlags();
   if (!labels.ok()) return Fail(labels.status());
   OutputOptions oo;
@@ -533,13 +537,11 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   info.started = started;
   if (start) info.phases = g_phases;
   absl::StatusOr<volume::LabelImage> read_truth = absl::NotFoundError("");
-  info.truth = truth;
-  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty() && truth == nullptr) {
-    read_truth = volume::ReadLabelImage(t);
-    if (!read_truth.ok()) return Fail(read_truth.status());
-    info.truth = &*read_truth;
+  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
+    read_truth = truth ? truth() : volume::ReadLabelImage(t);
+    if (read_truth.ok()) info.truth = &*read_truth;
   }
-  auto files = (*writer)->Finish(*result, input, info);
+  auto files = (*writer)->Finish(*result, input ? input() : nullptr, info);
   if (!files.ok()) return Fail(files.status());
   const ddm::v1::Snapshot& s = result->snapshot;
   progress.Say(absl::StrCat(
@@ -552,6 +554,11 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
       absl::StrAppend(&dice, " label ", l, ": ", absl::StrFormat("%.4f", d));
     }
     progress.Say(absl::StrCat("ddm: Dice against ", absl::GetFlag(FLAGS_truth), ":", dice));
+  }
+  if (!absl::GetFlag(FLAGS_truth).empty() && !read_truth.ok()) {
+    return Fail(absl::Status(read_truth.status().code(), absl::StrCat(read_truth.status().message(),
+                                                                      " (no Dice; the outputs "
+                                                                      "are written)")));
   }
   progress.Say(absl::StrCat("ddm: open ", oo.dir,
                             "/evolution.pvd or final.vtp in ParaView; labels.nii.gz (with "
@@ -634,32 +641,34 @@ int Segment() {
   } else if (!absl::GetFlag(FLAGS_examples_labels).empty()) {
     return Usage("--examples_labels needs --examples FILE");
   }
-  // The volume is read here too (overlays, and a clear error naming the file): its header now
-  // (voxel-unit seeds and their checks need the grid), its voxels while it uploads. Joined
-  // before the session is created; an upload that fails reports a local error first.
+  // The volume is read here too: its header now (voxel-unit seeds and their checks need the
+  // grid). Its voxels (the overlays, at the end) once it has uploaded, while the server builds
+  // the session on one core, and unchecked: the server checked the bytes it decoded (one
+  // inflate here, not two). An upload that fails is read here in full, checked, and a local
+  // error reported first.
   std::future<absl::StatusOr<volume::Volume>> input_read;
   std::optional<absl::StatusOr<volume::Volume>> input;
   absl::StatusOr<volume::ImageFrame> header = volume::ReadImageFrame(path);
-  if (header.ok()) {
-    try {
-      input_read = std::async(std::launch::async, [path] { return volume::ReadVolume(path); });
-    } catch (const std::system_error&) {  // No thread: read it now.
-      input = volume::ReadVolume(path);
-    }
-  } else if (absl::IsUnimplemented(header.status())) {  // A DICOM directory: read it all now.
+  if (absl::IsUnimplemented(header.status())) {  // A DICOM directory: read it all now.
     input = volume::ReadVolume(path);
     header = input->ok() ? absl::StatusOr<volume::ImageFrame>((*input)->frame) : input->status();
   }
   if (!header.ok()) return Fail(header.status());
-  auto join_input = [&]() -> absl::Status {
-    if (!input) input = input_read.get();
+  // The voxels, once read (nullptr: they could not be; the error is said then).
+  auto join_input = [&]() -> const volume::Volume* {
+    if (!input) input = input_read.valid() ? input_read.get() : volume::ReadVolumeUnchecked(path);
+    absl::Status st = input->status();
     const volume::ImageFrame* read = input->ok() ? &(*input)->frame : nullptr;
     if (read != nullptr &&
         !(read->size == header->size && read->origin == header->origin &&
           read->spacing == header->spacing && read->direction == header->direction)) {
-      return absl::InternalError(absl::StrCat(path, ": its header and its data disagree"));
+      st = absl::InternalError(absl::StrCat(path, ": its header and its data disagree"));
     }
-    return input->status();
+    if (!st.ok()) {
+      std::fprintf(stderr, "ddm: no overlays: %s\n", std::string(st.message()).c_str());
+      return nullptr;
+    }
+    return &**input;
   };
   PhaseEnds("read");
   // Further channels: read once here for a clear error (which file, what differs) before
@@ -705,19 +714,42 @@ int Segment() {
     x->set_label(s.label);
   }
   *req.mutable_parameters() = *params;
-  // --truth is read while the volume uploads (it is needed at the end only) and checked before
-  // the session is created. Started here, after the local checks and the connection: an error
-  // return waits for the read to end.
+  // --truth: its grid checked now (from its header; nothing is uploaded for a wrong one), its
+  // labels read once the volume has uploaded, beside the session's building, and needed at the
+  // end only.
   std::future<absl::StatusOr<volume::LabelImage>> truth_read;
-  if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
-    truth_read = std::async(std::launch::async, [t] { return volume::ReadLabelImage(t); });
+  const std::string truth_path = absl::GetFlag(FLAGS_truth);
+  if (!truth_path.empty()) {
+    absl::StatusOr<volume::ImageFrame> t = volume::ReadImageFrame(truth_path);
+    absl::Status st = t.status();
+    if (absl::IsUnimplemented(st)) {  // A DICOM directory: its frame from the whole read.
+      auto whole = volume::ReadLabelImage(truth_path);
+      st = whole.status();
+      if (whole.ok()) t = whole->frame;
+    }
+    if (st.ok()) {  // Dice compares voxel by voxel.
+      st = t->MatchesGrid(*header,
+                          absl::StrCat("--truth ", truth_path, " is not on ", path, "'s grid"));
+    }
+    if (!st.ok()) return Fail(st);
   }
   auto volume = (*client)->UploadFile(path);
   if (!volume.ok()) {
-    if (absl::Status local = join_input(); !local.ok()) return Fail(local);
+    if (absl::Status local = volume::ReadVolume(path).status(); !local.ok()) return Fail(local);
     return Fail(Explain(volume.status()));
   }
   req.set_volume_id(volume->volume_id());
+  try {
+    if (!input) {
+      input_read =
+          std::async(std::launch::async, [path] { return volume::ReadVolumeUnchecked(path); });
+    }
+    if (!truth_path.empty()) {
+      truth_read = std::async(std::launch::async,
+                              [truth_path] { return volume::ReadLabelImage(truth_path); });
+    }
+  } catch (const std::system_error&) {  // No thread: each is read when it is needed.
+  }
   // Uploads that no session uses are removed again when creation fails.
   auto discard = [&] {
     (*client)->DeleteVolume(req.volume_id()).IgnoreError();
@@ -759,25 +791,7 @@ int Segment() {
     }
     req.set_examples_volume_id(uploaded->volume_id());
   }
-  if (absl::Status local = join_input(); !local.ok()) {
-    discard();
-    return Fail(local);
-  }
-  std::optional<volume::LabelImage> truth;
-  if (truth_read.valid()) {
-    auto t = truth_read.get();
-    absl::Status st = t.status();
-    if (st.ok()) {  // Dice compares voxel by voxel.
-      st = t->frame.MatchesGrid(*header, absl::StrCat("--truth ", absl::GetFlag(FLAGS_truth),
-                                                      " is not on ", path, "'s grid"));
-    }
-    if (!st.ok()) {
-      discard();
-      return Fail(st);
-    }
-    truth = *std::move(t);
-  }
-  PhaseEnds("upload");  // With the channels, labels and examples, and --truth read.
+  PhaseEnds("upload");  // With the channels, labels and examples.
   auto session = (*client)->CreateSession(req);
   if (!session.ok()) {
     discard();
@@ -789,8 +803,9 @@ int Segment() {
                             absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
                             " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
-  return Follow(**client, session->session_id(), true, 0, path, &**input, t0,
-                truth ? &*truth : nullptr);
+  std::function<absl::StatusOr<volume::LabelImage>()> truth;
+  if (truth_read.valid()) truth = [&truth_read] { return truth_read.get(); };
+  return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth);
 }
 
 int WatchOrResult(const std::vector<char*>& args, bool watch) {
@@ -806,8 +821,10 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
     if (!input.ok()) return Fail(input.status());
   }
   if (watch) {
-    return Follow(**client, id, false, absl::GetFlag(FLAGS_from), FirstVolume(),
-                  input.ok() ? &*input : nullptr, std::chrono::steady_clock::now());
+    return Follow(
+        **client, id, false, absl::GetFlag(FLAGS_from), FirstVolume(),
+        [&]() -> const volume::Volume* { return input.ok() ? &*input : nullptr; },
+        std::chrono::steady_clock::now());
   }
   absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
   if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {

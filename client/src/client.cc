@@ -148,14 +148,20 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
     if (!image.ok()) return image.status();
     return UploadVolume(*image, name, route);
   }
+  // Read in one piece into a string of the file's size (a stringstream copied it twice: 0.2 s
+  // for 59 MB).
+  const auto size = std::filesystem::file_size(path, ec);
   std::ifstream in(path, std::ios::binary);
-  if (!in) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
-  std::stringstream bytes;
-  bytes << in.rdbuf();
+  if (!in || ec) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+  std::string bytes(size, '\0');
+  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)) ||
+      in.gcount() != static_cast<std::streamsize>(size)) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+  }
   ddm::v1::UploadHeader h;
   h.set_format(format);
   h.set_name(name);
-  auto v = UploadBytes(std::move(h), bytes.str(), route);
+  auto v = UploadBytes(std::move(h), bytes, route);
   if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
   }

@@ -327,6 +327,29 @@ TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   ExpectOutputs(out, ph, 0.97);
 }
 
+// --truth on the right grid but not a label image (read once the volume has uploaded): the run
+// finishes, its outputs are written without Dice, and the command fails naming the file.
+TEST_F(CliTest, ATruthThatIsNoLabelImageLeavesTheOutputsWithoutDice) {
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 32 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "run";
+  const Outcome seg =
+      Shell(Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ",
+                             input.string(), " --seed_units voxel --seed 16,16,16,4,1 --truth ",
+                             input.string(), " --out ", out.string())),
+            dir_);
+  EXPECT_EQ(seg.code, 1);
+  EXPECT_THAT(seg.err, HasSubstr(input.string()));
+  EXPECT_THAT(seg.err, HasSubstr("labels are integers >= 0"));
+  EXPECT_THAT(seg.err, HasSubstr("the outputs are written"));
+  const std::string summary = Slurp(out / "summary.json");
+  EXPECT_THAT(summary, HasSubstr("\"state\": \"finished\""));
+  EXPECT_THAT(summary, ::testing::Not(HasSubstr("\"dice\"")));
+  EXPECT_TRUE(fs::exists(out / "labels.nii.gz"));
+}
+
 TEST_F(CliTest, WatchAfterAKilledClientContinues) {
   Server server(dir_);
   const fs::path input = dir_ / "sphere.nii.gz";

@@ -158,8 +158,10 @@ absl::Status CheckHeader(const std::string& path, const Given* given, bool data,
   return absl::OkStatus();
 }
 
+// `check_data` false: a NIfTI file's voxel bytes are left to ITK (ReadVolumeUnchecked).
 template <typename T>
-absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nullptr) {
+absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nullptr,
+                                bool check_data = true) {
   RegisterItkImageIo();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
@@ -194,7 +196,7 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
   bool data_left = false;
   if (absl::Status s = CheckHeader(path, given, /*data=*/false, &data_left); !s.ok()) return s;
   std::future<absl::Status> data_check;
-  if (data_left) {
+  if (data_left && check_data) {
     try {
       data_check =
           std::async(std::launch::async, [&path, given] { return CheckHeader(path, given, true); });
@@ -259,6 +261,10 @@ absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
                                   const FormatLimits& limits) {
   const Given given{format, limits};
   return ReadAs<float>(path, &given);
+}
+
+absl::StatusOr<Volume> ReadVolumeUnchecked(const std::string& path) {
+  return ReadAs<float>(path, nullptr, /*check_data=*/false);
 }
 
 absl::StatusOr<ImageFrame> ReadImageFrame(const std::string& path) {

@@ -24,6 +24,11 @@ absl::StatusOr<Volume> ReadVolume(const std::string& path);
 absl::StatusOr<Volume> ReadVolume(const std::string& path, FileFormat format,
                                   const FormatLimits& limits);
 
+// As ReadVolume(path), but a NIfTI file's voxel bytes are left to ITK, not checked (missing
+// bytes read as zeros, NaN voxels pass; the header is checked): one inflate, not two, for a
+// caller that has the same file checked elsewhere (a client whose server decodes its upload).
+absl::StatusOr<Volume> ReadVolumeUnchecked(const std::string& path);
+
 // The frame of the image ReadVolume(path) would return, from its header only (our header check
 // and ITK's image information; the voxels are neither read nor checked), for a caller that
 // needs the grid before the voxels (a client placing seeds while it uploads). NRRD and
