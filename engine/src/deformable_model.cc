@@ -9,6 +9,7 @@
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 #endif
 
 #include <CGAL/Spatial_sort_traits_adapter_3.h>
@@ -270,6 +271,34 @@ struct DeformableModel::Impl {
       if (hint != VertexHandle()) hint->info() = insert_infos[i];
     }
     return true;
+  }
+
+  // Runs `first` and `second`, which share no data, and returns when both have: with TBB and
+  // several threads `first` as a task beside `second` (an exception of either is rethrown once
+  // both are done), else one after the other.
+  template <typename First, typename Second>
+  void BesideEachOther(First&& first, Second&& second) {
+#ifdef DDM_HAVE_TBB
+    if (options.threads > 1) {
+      Arena().execute([&] {
+        tbb::task_group group;
+        group.run([&] { first(); });
+        try {
+          second();
+        } catch (...) {
+          try {
+            group.wait();
+          } catch (...) {  // The first's exception goes with the second's.
+          }
+          throw;
+        }
+        group.wait();
+      });
+      return;
+    }
+#endif
+    first();
+    second();
   }
 
 #ifdef DDM_HAVE_TBB
@@ -698,11 +727,22 @@ struct DeformableModel::Impl {
       for (size_t i = 0; i < mesh.num_vertices(); ++i) {
         verts[num_frame + i]->set_point(moved[num_frame + i]);
       }
-      omega.Build(tr, &counters);
-      MaybeFail(internal::StepStage::kAfterOmega);
+      // (5) The Delaunay triangulation of E_{n+1}, labelled by Ω_{n+1} at circumcentres. The
+      // two share nothing (Ω reads and marks the old cells; the new points go into `next`):
+      // with threads, Ω is indexed on one while the triangulation starts on the other, whose
+      // insertion tasks that thread then joins.
+      StepCounters omega_counters;
+      double omega_seconds = 0;
       const auto t4 = Clock::now();
-      // (5) The Delaunay triangulation of E_{n+1}, labelled by Ω_{n+1} at circumcentres.
-      Triangulate(sample, &next);
+      BesideEachOther(
+          [&] {
+            const auto a = Clock::now();
+            omega.Build(tr, &omega_counters);
+            omega_seconds = Seconds(a, Clock::now());
+          },
+          [&] { Triangulate(sample, &next); });
+      counters.inverted_cells += omega_counters.inverted_cells;
+      MaybeFail(internal::StepStage::kAfterOmega);
       MaybeFail(internal::StepStage::kAfterDelaunay);
       const auto t5 = Clock::now();
       LabelByMovedDomain(&next);
@@ -719,8 +759,8 @@ struct DeformableModel::Impl {
       Reindex(sample.attributes);  // Commits mesh, attributes and verts at its very end.
       next.clear();
       const auto t8 = Clock::now();
-      timings.omega = Seconds(t3, t4);
-      timings.delaunay = Seconds(t4, t5);
+      timings.omega = omega_seconds;
+      timings.delaunay = Seconds(t4, t5);  // With Ω beside it.
       timings.labelling = Seconds(t5, t6);
       timings.cleanup = Seconds(t6, t7);
       timings.interface = Seconds(t7, t8);

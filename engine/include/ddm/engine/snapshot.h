@@ -28,11 +28,13 @@ struct LabelStats {
 
 // Wall time of each step of the last iteration, seconds.
 struct StepTimings {
-  double velocity = 0;   // Velocity model.
-  double advect = 0;     // Moving the vertices, clamping to the domain.
-  double resample = 0;   // Merges and splits of interface edges.
-  double omega = 0;      // Orientation of the moved cells and the index of inverted ones.
-  double delaunay = 0;   // Delaunay triangulation of the new point set.
+  double velocity = 0;  // Velocity model.
+  double advect = 0;    // Moving the vertices, clamping to the domain.
+  double resample = 0;  // Merges and splits of interface edges.
+  double omega = 0;     // Orientation of the moved cells and the index of inverted ones.
+  // Delaunay triangulation of the new point set (with several threads `omega` runs beside it,
+  // on another: the two overlap).
+  double delaunay = 0;
   double labelling = 0;  // Circumcentre location in the moved cells.
   double cleanup = 0;    // Removal of useless vertices.
   double interface = 0;  // Extraction of the new interface mesh.
