@@ -913,29 +913,38 @@ volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) c
   out.frame = frame;
   out.voxels.assign(frame.num_voxels(), 0);
   const Delaunay& tr = impl_->tr;
+  // The labelled cells in chunks, on the model's threads: every voxel centre lies in exactly one
+  // cell (on a shared facet: the one the perturbation says), so the chunks write disjoint voxels.
+  std::vector<CellHandle> labelled;
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
-    const int32_t label = c->info().label;
-    if (label == 0) continue;
-    const Point* p[4];
-    std::array<std::array<double, 3>, 4> q;  // The cell in continuous index space.
-    for (int i = 0; i < 4; ++i) {
-      p[i] = &c->vertex(i)->point();
-      q[i] = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
-    }
-    internal::ForEachTetCandidate(q, frame.size, [&](int i, int j, int k) {
-      const volume::Point3 x = frame.IndexToPhysical(i, j, k);
-      const Point xp(x[0], x[1], x[2]);
-      for (int f = 0; f < 4; ++f) {
-        if (internal::OrientPerturbed(*p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
-                                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
-                                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)],
-                                      xp) <= 0) {
-          return;
-        }
-      }
-      out.voxels[frame.Offset(i, j, k)] = label;
-    });
+    if (c->info().label != 0) labelled.push_back(c);
   }
+  internal::ForEachChunk(
+      labelled.size(), impl_->options.threads, [&](int, size_t begin, size_t end) {
+        for (size_t n = begin; n < end; ++n) {
+          const CellHandle c = labelled[n];
+          const int32_t label = c->info().label;
+          const Point* p[4];
+          std::array<std::array<double, 3>, 4> q;  // The cell in continuous index space.
+          for (int i = 0; i < 4; ++i) {
+            p[i] = &c->vertex(i)->point();
+            q[i] = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
+          }
+          internal::ForEachTetCandidate(q, frame.size, [&](int i, int j, int k) {
+            const volume::Point3 x = frame.IndexToPhysical(i, j, k);
+            const Point xp(x[0], x[1], x[2]);
+            for (int f = 0; f < 4; ++f) {
+              if (internal::OrientPerturbed(
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)], xp) <= 0) {
+                return;
+              }
+            }
+            out.voxels[frame.Offset(i, j, k)] = label;
+          });
+        }
+      });
   return out;
 }
 

@@ -454,7 +454,14 @@ CaseResult CaseDdm(const Case& c) {
   }
   Set(r.stop, reason.ok() ? ddm::engine::StopReasonName(*reason) : "error");
   r.iterations = static_cast<int>((*seg)->model().iteration());
-  r.dice = Dice((*seg)->Labels(), c.ph.truth);
+  const auto t_labels = Clock::now();
+  const LabelImage labels = (*seg)->Labels();
+  if (absl::GetFlag(FLAGS_verbose)) {
+    std::fprintf(stderr, "ddm on %s: the label image (%d×%d×%d) in %.3f s\n", c.name.c_str(),
+                 labels.frame.size[0], labels.frame.size[1], labels.frame.size[2],
+                 std::chrono::duration<double>(Clock::now() - t_labels).count());
+  }
+  r.dice = Dice(labels, c.ph.truth);
   return r;
 }
 

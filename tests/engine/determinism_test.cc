@@ -1,4 +1,5 @@
 // The same input gives the same output, bit for bit, and label images initialise models.
+#include <algorithm>
 #include <cmath>
 
 #include "ddm/engine/deformable_model.h"
@@ -37,6 +38,32 @@ void ExpectSameVolumes(const Snapshot& a, const Snapshot& b) {
   ASSERT_EQ(a.labels.size(), b.labels.size());
   for (size_t l = 0; l < a.labels.size(); ++l) {
     EXPECT_EQ(a.labels[l].volume, b.labels[l].volume) << "label " << a.labels[l].label;
+  }
+}
+
+// The label image is rasterised by the model's threads, each over its own cells: the same
+// voxels with 1 and 2 threads, and the balls' volumes.
+TEST(DeterminismTest, RasterisedLabelsDoNotDependOnTheThreads) {
+  ModelOptions options;
+  options.domain = {{0, 0, 0}, {1, 1, 1}};
+  options.edge_length = 0.02;
+  auto model = DeformableModel::FromSpheres(
+      options, {{{0.3, 0.5, 0.5}, 0.15, 1}, {{0.7, 0.5, 0.5}, 0.15, 2}});
+  ASSERT_TRUE(model.ok());
+  volume::ImageFrame frame;  // Voxel centres on a lattice through the balls' centres.
+  frame.size = {100, 100, 100};
+  frame.spacing = {0.01, 0.01, 0.01};
+  frame.origin = {0.005, 0.005, 0.005};
+  (*model)->SetThreads(1);
+  const volume::LabelImage one = (*model)->Rasterize(frame);
+  (*model)->SetThreads(2);
+  const volume::LabelImage two = (*model)->Rasterize(frame);
+  ASSERT_EQ(one.voxels, two.voxels);
+  const double ball = 4.0 / 3.0 * M_PI * 0.15 * 0.15 * 0.15;
+  for (const int32_t label : {1, 2}) {
+    const double volume =
+        std::count(one.voxels.begin(), one.voxels.end(), label) * 1e-6;  // Voxels of 0.01³.
+    EXPECT_NEAR(volume, ball, 0.03 * ball) << "label " << label;
   }
 }
 

@@ -322,6 +322,22 @@ absl::Status WriteVolume(const std::string& path, const Volume& volume) {
 }
 
 absl::Status WriteLabelImage(const std::string& path, const LabelImage& labels) {
+  // In the smallest type that holds every label (uint8 for up to 255 labels, the usual case):
+  // a quarter of int32's bytes to compress and store, and what label files usually are.
+  int32_t lo = 0, hi = 0;
+  if (!labels.voxels.empty()) {
+    const auto [a, b] = std::minmax_element(labels.voxels.begin(), labels.voxels.end());
+    lo = *a;
+    hi = *b;
+  }
+  auto narrowed = [&](auto zero) {
+    Image<decltype(zero)> out;
+    out.frame = labels.frame;
+    out.voxels.assign(labels.voxels.begin(), labels.voxels.end());
+    return WriteAs(path, out);
+  };
+  if (lo >= 0 && hi <= 255) return narrowed(uint8_t{0});
+  if (lo >= 0 && hi <= 65535) return narrowed(uint16_t{0});
   return WriteAs(path, labels);
 }
 

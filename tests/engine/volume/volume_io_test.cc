@@ -2,6 +2,8 @@
 // keep voxels and the physical frame; bad files get errors naming the file and the reason.
 #include "ddm/volume/volume_io.h"
 
+#include "absl/strings/str_cat.h"
+
 #include <unistd.h>
 
 #include <itkGDCMImageIO.h>
@@ -101,6 +103,30 @@ TEST(VolumeIoTest, LabelImagesRoundTripThroughNifti) {
   absl::StatusOr<LabelImage> bad = ReadLabelImage(TempPath("float.nii"));
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(bad.status().message()), HasSubstr("float.nii"));
+}
+
+// Label images are stored in the smallest type that holds them (NIfTI datatype 2, 512, 8) and
+// read back unchanged.
+TEST(VolumeIoTest, LabelImagesTakeTheSmallestTypeThatHoldsThem) {
+  for (const auto& [top, datatype] :
+       std::vector<std::pair<int32_t, int16_t>>{{255, 2}, {300, 512}, {70000, 8}}) {
+    LabelImage labels;
+    labels.frame = Oblique().frame;
+    labels.voxels.resize(labels.frame.num_voxels());
+    for (size_t i = 0; i < labels.voxels.size(); ++i) {
+      labels.voxels[i] = static_cast<int32_t>(i % 3 == 0 ? top : i % 3);
+    }
+    const std::string path = TempPath(absl::StrCat("labels_", top, ".nii"));
+    ASSERT_TRUE(WriteLabelImage(path, labels).ok());
+    std::ifstream f(path, std::ios::binary);
+    f.seekg(70);  // nifti_1_header.datatype.
+    int16_t stored = 0;
+    f.read(reinterpret_cast<char*>(&stored), sizeof stored);
+    EXPECT_EQ(stored, datatype) << top;
+    absl::StatusOr<LabelImage> r = ReadLabelImage(path);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->voxels, labels.voxels) << top;
+  }
 }
 
 TEST(VolumeIoTest, AnyScalarPixelTypeBecomesFloat) {
