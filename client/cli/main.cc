@@ -111,6 +111,8 @@ ABSL_FLAG(std::vector<std::string>, sizing_region, {},
 ABSL_FLAG(int, window, 8, "Iterations per convergence window");
 ABSL_FLAG(int, check_every, 1,
           "Iterations between checks of the convergence window (over its last --window)");
+ABSL_FLAG(int, coarse_window, 12,
+          "Iterations per convergence window at coarse levels (0: --window)");
 ABSL_FLAG(double, displacement_tolerance, 2.5, "Convergence: displacement per window, steps");
 ABSL_FLAG(double, volume_tolerance, 0.002, "Convergence: relative volume change per window");
 ABSL_FLAG(double, outlier_fraction, 0.001,
@@ -338,6 +340,7 @@ absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
   ddm::v1::ConvergenceParameters* c = p.mutable_convergence();
   if (Given("window")) c->set_window(absl::GetFlag(FLAGS_window));
   if (Given("check_every")) c->set_check_every(absl::GetFlag(FLAGS_check_every));
+  if (Given("coarse_window")) c->set_coarse_window(absl::GetFlag(FLAGS_coarse_window));
   if (Given("displacement_tolerance")) {
     c->set_displacement_tolerance(absl::GetFlag(FLAGS_displacement_tolerance));
   }

@@ -18,6 +18,11 @@ namespace ddm::engine {
 namespace {
 
 // The convergence window compares volumes only.
+
+// The convergence window at a coarse level or at the final one, iterations.
+int WindowAt(const ConvergenceOptions& c, bool coarse) {
+  return coarse && c.coarse_window > 0 ? c.coarse_window : c.window;
+}
 constexpr SnapshotParts kVolumesOnly{/*mesh=*/false, /*topology=*/false};
 
 // Passes the image forces through and adds each vertex's velocity displacement to `moved`'s
@@ -169,6 +174,9 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (c.window < 1) return absl::InvalidArgumentError("convergence.window must be >= 1");
   if (c.check_every < 1) {
     return absl::InvalidArgumentError("convergence.check_every must be >= 1");
+  }
+  if (c.coarse_window < 0) {
+    return absl::InvalidArgumentError("convergence.coarse_window must be >= 0 (0: window)");
   }
   if (!std::isfinite(c.displacement_tolerance) || c.displacement_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.displacement_tolerance must be >= 0");
@@ -797,16 +805,18 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
       (state.in_window < 0 || state.in_window >= options.convergence.window)) {
     return absl::DataLossError("segmentation state: in_window out of range");
   }
-  // Segments of at most `window` iterations, covering less than window + check_every.
+  // Segments of at most a window's iterations, covering less than that window + check_every
+  // (the level's window: the coarse one below the last level).
+  const int window =
+      WindowAt(options.convergence, state.level + 1 < static_cast<int>(s->levels_.size()));
   int64_t covered = 0;
   for (const WindowSegment& w : state.window) {
-    if (w.iterations < 0 || w.iterations > options.convergence.window) {
+    if (w.iterations < 0 || w.iterations > window) {
       return absl::DataLossError("segmentation state: a window segment's iterations out of range");
     }
     covered += w.iterations;
   }
-  if (covered >= static_cast<int64_t>(options.convergence.window) +
-                     std::min(options.convergence.check_every, options.convergence.window)) {
+  if (covered >= static_cast<int64_t>(window) + std::min(options.convergence.check_every, window)) {
     return absl::DataLossError("segmentation state: the window covers too many iterations");
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,
@@ -921,7 +931,8 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) const {
   // vertices) may exceed the tolerance, none the hard limit: twice the tolerance, and less than
   // the `window` steps a front still moving travels in a window.
   const InterfaceMesh& mesh = model_->mesh();
-  const double hard = std::min(2 * displacement_tolerance, 0.75 * options_.convergence.window);
+  const double hard =
+      std::min(2 * displacement_tolerance, 0.75 * WindowAt(options_.convergence, coarse));
   const double allowed = options_.convergence.outlier_fraction * mesh.num_vertices();
   size_t over = 0;
   // A cursor per segment through its ids (ascending, as the mesh's).
@@ -989,13 +1000,14 @@ absl::StatusOr<StopReason> Segmentation::Step() {
       }
     }
   }
-  const int stride = std::min(c.check_every, c.window);
+  const int window = WindowAt(c, level_ + 1 < static_cast<int>(levels_.size()));
+  const int stride = std::min(c.check_every, window);
   if (!rolled_back && ++window_.back().iterations >= stride) {
     // A check over the last `window` iterations (and up to stride - 1 more).
     std::vector<LabelStats> now = model_->TakeSnapshot(kVolumesOnly).labels;
     int covered = 0;
     for (const Segment& w : window_) covered += w.iterations;
-    if (covered >= c.window && WindowConverged(now)) {
+    if (covered >= window && WindowConverged(now)) {
       window_.clear();
       window_.push_back({0, {}, std::move(now)});
       if (level_ + 1 < static_cast<int>(levels_.size())) {
@@ -1008,7 +1020,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
       }
     } else {
       // Keep what the next check needs: `window` iterations once `stride` more are done.
-      while (!window_.empty() && covered - window_.front().iterations >= c.window - stride) {
+      while (!window_.empty() && covered - window_.front().iterations >= window - stride) {
         covered -= window_.front().iterations;
         window_.pop_front();
       }

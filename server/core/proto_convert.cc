@@ -113,8 +113,12 @@ absl::Status ConvergenceFromProto(const ddm::v1::ConvergenceParameters& p,
   if (p.has_coarse_volume_tolerance()) c->coarse_volume_tolerance = p.coarse_volume_tolerance();
   if (p.has_outlier_fraction()) c->outlier_fraction = p.outlier_fraction();
   if (p.has_check_every()) c->check_every = p.check_every();
+  if (p.has_coarse_window()) c->coarse_window = p.coarse_window();
   if (c->window < 1) return InvalidArgumentError(f + "window must be >= 1");
   if (c->check_every < 1) return InvalidArgumentError(f + "check_every must be >= 1");
+  if (c->coarse_window < 0) {
+    return InvalidArgumentError(f + "coarse_window must be >= 0 (0: window)");
+  }
   if (!(c->outlier_fraction >= 0 && c->outlier_fraction < 1)) {
     return InvalidArgumentError(f + "outlier_fraction must be in [0, 1)");
   }

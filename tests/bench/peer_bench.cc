@@ -537,11 +537,37 @@ int RunCases() {
     Case c;
     c.name = std::string(name);
     int n = 0;
-    if (absl::ConsumePrefix(&name, "tori") && absl::SimpleAtoi(name, &n) && n >= 16) {
-      ddm::volume::PhantomOptions o;
+    // tori<N>[:ring=F][:tube=F][:inside=F][:outside=F][:noise=F][:seed=K]: a varied phantom.
+    std::vector<std::string> fields = absl::StrSplit(name, ':');
+    absl::string_view size = fields[0];
+    ddm::volume::PhantomOptions o;
+    o.noise_sigma = 15;
+    ddm::volume::ToriShape shape;
+    bool fields_ok = true;
+    for (size_t f = 1; f < fields.size(); ++f) {
+      const std::vector<std::string> kv = absl::StrSplit(fields[f], '=');
+      double v = 0;
+      if (kv.size() != 2 || !absl::SimpleAtod(kv[1], &v)) {
+        fields_ok = false;
+      } else if (kv[0] == "ring") {
+        shape.ring = v;
+      } else if (kv[0] == "tube") {
+        shape.tube = v;
+      } else if (kv[0] == "inside") {
+        shape.inside = v;
+      } else if (kv[0] == "outside") {
+        shape.outside = v;
+      } else if (kv[0] == "noise") {
+        o.noise_sigma = v;
+      } else if (kv[0] == "seed") {
+        o.seed = static_cast<uint64_t>(v);
+      } else {
+        fields_ok = false;
+      }
+    }
+    if (fields_ok && absl::ConsumePrefix(&size, "tori") && absl::SimpleAtoi(size, &n) && n >= 16) {
       o.frame.size = {n, n, n};
-      o.noise_sigma = 15;
-      c.ph = ddm::volume::LinkedToriPhantom(o);
+      c.ph = ddm::volume::LinkedToriPhantom(o, shape);
       c.seed = SphereFor(n);
     } else if (name == "head") {
       ddm::volume::HeadPhantom head = ddm::volume::MakeHeadPhantom({});

@@ -149,7 +149,7 @@ TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
   options.convergence.max_iterations = 200;
   auto seg = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 4, 1}}, options);
   ASSERT_TRUE(seg.ok()) << seg.status();
-  // Stop with a full window (8 iterations) behind, after a re-estimation of the models.
+  // Stop with a full window behind, after a re-estimation of the models.
   for (int i = 0; i < 13; ++i) ASSERT_TRUE((*seg)->Step().ok());
   const SegmentationState state = (*seg)->ExportState();
   int covered = 0;
@@ -159,10 +159,10 @@ TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
     EXPECT_TRUE(std::is_sorted(w.moved.begin(), w.moved.end(),
                                [](const auto& a, const auto& b) { return a.first < b.first; }));
   }
-  // Still at the coarse level (the window did not converge yet), it holds the last 7 iterations:
-  // the next check, after one more, looks at 8.
+  // Still at the coarse level (the window did not converge yet), it holds the last 11
+  // iterations: the next check, after one more, looks at the coarse window's 12.
   ASSERT_EQ((*seg)->level(), 0);
-  EXPECT_EQ(covered, options.convergence.window - 1);
+  EXPECT_EQ(covered, options.convergence.coarse_window - 1);
   auto copy = Segmentation::FromState(ph.image, options, state);
   ASSERT_TRUE(copy.ok()) << copy.status();
   auto a = (*seg)->Run();

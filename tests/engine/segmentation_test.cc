@@ -96,6 +96,37 @@ TEST(SegmentationTest, ASlidingWindowEndsNoLaterThanWindowsEndToEnd) {
   for (size_t i = 0; i < sliding.size(); ++i) EXPECT_EQ(sliding[i], end_to_end[i]) << i;
 }
 
+// A coarse level is checked over its own, longer window: it cannot end before that many
+// iterations. (Not monotonic in the window: a sum over a longer window may cancel what a
+// shorter one sees, and the hard limit grows with the window.)
+TEST(SegmentationTest, ACoarseLevelRunsItsOwnWindow) {
+  const volume::Phantom ph = volume::SpherePhantom(Grid(48));
+  auto first_level_ends = [&](int coarse_window) -> int64_t {
+    SegmentationOptions o;
+    o.coarse_levels = {5.0};
+    o.convergence.coarse_window = coarse_window;
+    auto seg = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 8, 1}}, o);
+    EXPECT_TRUE(seg.ok()) << seg.status();
+    if (!seg.ok()) return -1;
+    while ((*seg)->level() == 0 && (*seg)->stop_reason() == StopReason::kRunning) {
+      if (!(*seg)->Step().ok()) return -1;
+    }
+    return (*seg)->level() == 1 ? (*seg)->model().iteration() : -1;
+  };
+  const int64_t at8 = first_level_ends(8), at12 = first_level_ends(12), at20 = first_level_ends(20);
+  std::printf("the coarse level ends after %lld / %lld / %lld iterations (windows 8 / 12 / 20)\n",
+              static_cast<long long>(at8), static_cast<long long>(at12),
+              static_cast<long long>(at20));
+  EXPECT_GE(at8, 8);
+  EXPECT_GE(at12, 12);
+  EXPECT_GE(at20, 20);
+  SegmentationOptions bad;
+  bad.convergence.coarse_window = -1;
+  auto refused = Segmentation::FromSeeds(ph.image, {{{26, 22, 25}, 8, 1}}, bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("convergence.coarse_window"));
+}
+
 TEST(SegmentationTest, PhysicalFrameMatters) {
   // The same sphere in an anisotropic (1 × 1 × 2.5 mm) grid with an oblique direction matrix and
   // an origin far from 0: seeds in physical mm, meshes and label images in the volume's frame.

@@ -72,10 +72,10 @@ Phantom SpherePhantom(const PhantomOptions& o, double radius_fraction) {
   return Paint(o, 40, {{[c, r](const Point3& p) { return Ball(p, c, r); }, 1, 180}});
 }
 
-Phantom LinkedToriPhantom(const PhantomOptions& o) {
+Phantom LinkedToriPhantom(const PhantomOptions& o, const ToriShape& shape) {
   const Point3 c = Center(o.frame);
   const double side = Smallest(o.frame);
-  const double ring = 0.25 * side, tube = 0.06 * side;
+  const double ring = shape.ring * side, tube = shape.tube * side;
   const Point3 a = {c[0] - 0.5 * ring, c[1], c[2]}, b = {c[0] + 0.5 * ring, c[1], c[2]};
   // Torus A around the z axis through a; torus B around the y axis through b.
   auto torus_a = [a, ring, tube](const Point3& p) {
@@ -86,7 +86,8 @@ Phantom LinkedToriPhantom(const PhantomOptions& o) {
     const double q = std::hypot(p[0] - b[0], p[2] - b[2]) - ring;
     return std::hypot(q, p[1] - b[1]) - tube;
   };
-  return Paint(o, 40, {{torus_a, 1, 180}, {torus_b, 1, 180}});
+  const auto inside = static_cast<float>(shape.inside);
+  return Paint(o, static_cast<float>(shape.outside), {{torus_a, 1, inside}, {torus_b, 1, inside}});
 }
 
 Phantom MultiMaterialPhantom(const PhantomOptions& o) {

@@ -34,6 +34,12 @@ struct ConvergenceOptions {
   // (check_every = window, the rule before). Tori, default flags, checks every 8 / 2 / 1:
   // 128³ 88 / 74 / 71 iterations, 256³ 96 / 92 / 84, the same Dice.
   int check_every = 1;
+  // The window at the coarse levels, iterations (0: `window`). Longer: a front that stalls for
+  // a few iterations (a seed that barely touches a thin tube, tori 128³ with tube 0.05 of the
+  // side) must not end a coarse level, whose cheap large steps then give way to the final
+  // level's small ones (a window of 8 there: 218 iterations, 11 s; 12: 100, 2.9 s). The
+  // default tori and the head phantom take 5-8 more iterations than with 8.
+  int coarse_window = 12;
   // Converged when, over a window, no vertex's summed velocity displacement (resampling moves
   // and tangential sliding excluded; all of it on junction vertices) exceeds
   // displacement_tolerance·step·h (dimensionless, in steps; above 1, since a vertex that

@@ -25,10 +25,19 @@ struct PhantomOptions {
 // `radius_fraction` of the box's smallest side.
 Phantom SpherePhantom(const PhantomOptions& options, double radius_fraction = 0.3);
 
-// Two linked tori of label 1 (intensity 180, background 40): ring radius 0.25 and tube radius
-// 0.06 of the box's smallest side; one in the plane z = c, the other in the plane y = c, their
-// centres half a ring radius either side of the box centre along x.
-Phantom LinkedToriPhantom(const PhantomOptions& options);
+// The linked tori's shape and contrast: ring and tube radii as fractions of the box's smallest
+// side, intensities inside and outside.
+struct ToriShape {
+  double ring = 0.25;
+  double tube = 0.06;
+  double inside = 180;
+  double outside = 40;
+};
+
+// Two linked tori of label 1 (by default intensity 180, background 40, ring radius 0.25 and tube
+// radius 0.06 of the box's smallest side); one in the plane z = c, the other in the plane y = c,
+// their centres half a ring radius either side of the box centre along x.
+Phantom LinkedToriPhantom(const PhantomOptions& options, const ToriShape& shape = {});
 
 // Background 0 (intensity 20) and three materials: 1 (80) a ball; 2 (150) a ball nested in 1
 // whose cap pokes out of 1's boundary; 3 (220) a ball overlapping 1's boundary from outside.
