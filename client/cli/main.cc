@@ -807,7 +807,19 @@ int Segment() {
                             " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
   std::function<absl::StatusOr<volume::LabelImage>()> truth;
-  if (truth_read.valid()) truth = [&truth_read] { return truth_read.get(); };
+  if (truth_read.valid()) {
+    // Its grid checked again from the labels read (the header's was checked before the upload).
+    truth = [&truth_read, &header, &truth_path, &path]() -> absl::StatusOr<volume::LabelImage> {
+      absl::StatusOr<volume::LabelImage> t = truth_read.get();
+      if (!t.ok()) return t;
+      if (absl::Status st = t->frame.MatchesGrid(
+              *header, absl::StrCat("--truth ", truth_path, " is not on ", path, "'s grid"));
+          !st.ok()) {
+        return st;
+      }
+      return t;
+    };
+  }
   return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth);
 }
 

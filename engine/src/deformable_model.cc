@@ -275,9 +275,9 @@ struct DeformableModel::Impl {
 
   // Runs `first` and `second`, which share no data, and returns when both have: with TBB and
   // several threads `first` as a task beside `second` (an exception of either is rethrown once
-  // both are done), else one after the other.
+  // both are done; returns true), else one after the other (false).
   template <typename First, typename Second>
-  void BesideEachOther(First&& first, Second&& second) {
+  bool BesideEachOther(First&& first, Second&& second) {
 #ifdef DDM_HAVE_TBB
     if (options.threads > 1) {
       Arena().execute([&] {
@@ -294,11 +294,12 @@ struct DeformableModel::Impl {
         }
         group.wait();
       });
-      return;
+      return true;
     }
 #endif
     first();
     second();
+    return false;
   }
 
 #ifdef DDM_HAVE_TBB
@@ -734,7 +735,7 @@ struct DeformableModel::Impl {
       StepCounters omega_counters;
       double omega_seconds = 0;
       const auto t4 = Clock::now();
-      BesideEachOther(
+      const bool beside = BesideEachOther(
           [&] {
             const auto a = Clock::now();
             omega.Build(tr, &omega_counters);
@@ -760,7 +761,7 @@ struct DeformableModel::Impl {
       next.clear();
       const auto t8 = Clock::now();
       timings.omega = omega_seconds;
-      timings.delaunay = Seconds(t4, t5);  // With Ω beside it.
+      timings.delaunay = Seconds(t4, t5) - (beside ? 0.0 : omega_seconds);  // Ω beside it.
       timings.labelling = Seconds(t5, t6);
       timings.cleanup = Seconds(t6, t7);
       timings.interface = Seconds(t7, t8);

@@ -19,6 +19,9 @@ namespace {
 
 // The convergence window compares volumes only.
 
+// The longest convergence window (ConvergenceOptions::window, coarse_window), iterations.
+constexpr int kMaxWindow = 64;
+
 // The convergence window at a coarse level or at the final one, iterations.
 int WindowAt(const ConvergenceOptions& c, bool coarse) {
   return coarse && c.coarse_window > 0 ? c.coarse_window : c.window;
@@ -171,12 +174,17 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   }
   if (o.reestimate_every < 0) return absl::InvalidArgumentError("reestimate_every must be >= 0");
   const ConvergenceOptions& c = o.convergence;
-  if (c.window < 1) return absl::InvalidArgumentError("convergence.window must be >= 1");
+  // The window keeps one set of sums per iteration (20 bytes per vertex each): bounded.
+  if (c.window < 1 || c.window > kMaxWindow) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("convergence.window must be in [1, ", kMaxWindow, "]"));
+  }
   if (c.check_every < 1) {
     return absl::InvalidArgumentError("convergence.check_every must be >= 1");
   }
-  if (c.coarse_window < 0) {
-    return absl::InvalidArgumentError("convergence.coarse_window must be >= 0 (0: window)");
+  if (c.coarse_window < 0 || c.coarse_window > kMaxWindow) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("convergence.coarse_window must be in [0, ", kMaxWindow, "] (0: window)"));
   }
   if (!std::isfinite(c.displacement_tolerance) || c.displacement_tolerance < 0) {
     return absl::InvalidArgumentError("convergence.displacement_tolerance must be >= 0");
@@ -805,18 +813,25 @@ absl::StatusOr<std::unique_ptr<Segmentation>> Segmentation::FromState(
       (state.in_window < 0 || state.in_window >= options.convergence.window)) {
     return absl::DataLossError("segmentation state: in_window out of range");
   }
-  // Segments of at most a window's iterations, covering less than that window + check_every
-  // (the level's window: the coarse one below the last level).
+  // What Step() keeps: segments of at most a window's iterations (either window: an older
+  // checkpoint's one segment was laid out for the final one), and past the oldest less than the
+  // level's window (the coarse one below the last level).
   const int window =
       WindowAt(options.convergence, state.level + 1 < static_cast<int>(s->levels_.size()));
+  const int longest = std::max(options.convergence.window, WindowAt(options.convergence, true));
   int64_t covered = 0;
   for (const WindowSegment& w : state.window) {
-    if (w.iterations < 0 || w.iterations > window) {
+    if (w.iterations < 0 || w.iterations > longest) {
       return absl::DataLossError("segmentation state: a window segment's iterations out of range");
+    }
+    for (const auto& [id, d] : w.moved) {
+      if (!IsFinite(d)) {
+        return absl::DataLossError("segmentation state: a window segment's sum is not finite");
+      }
     }
     covered += w.iterations;
   }
-  if (covered >= static_cast<int64_t>(window) + std::min(options.convergence.check_every, window)) {
+  if (state.window.size() > 1 && covered - state.window.front().iterations >= window) {
     return absl::DataLossError("segmentation state: the window covers too many iterations");
   }
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<DeformableModel> model,

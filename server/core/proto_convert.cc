@@ -114,10 +114,10 @@ absl::Status ConvergenceFromProto(const ddm::v1::ConvergenceParameters& p,
   if (p.has_outlier_fraction()) c->outlier_fraction = p.outlier_fraction();
   if (p.has_check_every()) c->check_every = p.check_every();
   if (p.has_coarse_window()) c->coarse_window = p.coarse_window();
-  if (c->window < 1) return InvalidArgumentError(f + "window must be >= 1");
+  if (c->window < 1 || c->window > 64) return InvalidArgumentError(f + "window must be in [1, 64]");
   if (c->check_every < 1) return InvalidArgumentError(f + "check_every must be >= 1");
-  if (c->coarse_window < 0) {
-    return InvalidArgumentError(f + "coarse_window must be >= 0 (0: window)");
+  if (c->coarse_window < 0 || c->coarse_window > 64) {
+    return InvalidArgumentError(f + "coarse_window must be in [0, 64] (0: window)");
   }
   if (!(c->outlier_fraction >= 0 && c->outlier_fraction < 1)) {
     return InvalidArgumentError(f + "outlier_fraction must be in [0, 1)");
@@ -546,8 +546,11 @@ absl::StatusOr<engine::SegmentationState> SegmentationStateFromProto(
     w.iterations = pw.iterations();
     w.moved.reserve(pw.moved_ids_size());
     for (int i = 0; i < pw.moved_ids_size(); ++i) {
-      w.moved.push_back(
-          {pw.moved_ids(i), {pw.moved(3 * i), pw.moved(3 * i + 1), pw.moved(3 * i + 2)}});
+      const engine::Vec3 d = {pw.moved(3 * i), pw.moved(3 * i + 1), pw.moved(3 * i + 2)};
+      if (!std::isfinite(d.x) || !std::isfinite(d.y) || !std::isfinite(d.z)) {
+        return absl::DataLossError("checkpoint: a window segment's sum is not finite");
+      }
+      w.moved.push_back({pw.moved_ids(i), d});
     }
     for (const auto& l : pw.start()) w.start.push_back(LabelStatsFromProto(l));
   }

@@ -231,6 +231,36 @@ TEST(CheckpointTest, AStateWithTheOlderWindowResumes) {
   state.in_window = options.convergence.window;
   EXPECT_EQ(Segmentation::FromState(ph.image, options, state).status().code(),
             absl::StatusCode::kDataLoss);
+  // At the final level, an older window of 7 iterations resumed, then a few steps: the state it
+  // exports (its old segment still the oldest, past the window) resumes too.
+  SegmentationOptions one_level = options;
+  one_level.coarse_levels.clear();
+  one_level.automatic_levels = false;
+  one_level.grow_seeds = false;
+  auto single = Segmentation::FromSeeds(ph.image, {{{21, 18, 20}, 4, 1}}, one_level);
+  ASSERT_TRUE(single.ok()) << single.status();
+  for (int i = 0; i < 7; ++i) ASSERT_TRUE((*single)->Step().ok());
+  SegmentationState older = (*single)->ExportState();
+  std::map<uint64_t, Vec3> all;
+  for (const WindowSegment& w : older.window) {
+    for (const auto& [id, d] : w.moved) all[id] += d;
+  }
+  older.in_window = 7;
+  older.moved.assign(all.begin(), all.end());
+  older.window_start = older.window.front().start;
+  older.window.clear();
+  auto resumed = Segmentation::FromState(ph.image, one_level, older);
+  ASSERT_TRUE(resumed.ok()) << resumed.status();
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE((*resumed)->Step().ok());
+  const SegmentationState again = (*resumed)->ExportState();
+  ASSERT_GE(again.window.size(), 2u);
+  EXPECT_GT(again.window.front().iterations, 1);  // The older segment, still there.
+  EXPECT_TRUE(Segmentation::FromState(ph.image, one_level, again).ok());
+  // Non-finite sums are refused.
+  SegmentationState nan_sum = again;
+  nan_sum.window.back().moved.push_back({1u << 30, {std::nan(""), 0, 0}});
+  EXPECT_EQ(Segmentation::FromState(ph.image, one_level, nan_sum).status().code(),
+            absl::StatusCode::kDataLoss);
 }
 
 }  // namespace

@@ -708,6 +708,13 @@ std::vector<Case> ParamCases() {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   param("WindowZero", Code::INVALID_ARGUMENT, "parameters.convergence.window",
         [](auto* p) { p->mutable_convergence()->set_window(0); });
+  // The window keeps a set of sums per iteration: a huge one would fill the server's memory.
+  param("WindowHuge", Code::INVALID_ARGUMENT, "parameters.convergence.window",
+        [](auto* p) { p->mutable_convergence()->set_window(20000); });
+  param("CoarseWindowHuge", Code::INVALID_ARGUMENT, "parameters.convergence.coarse_window",
+        [](auto* p) { p->mutable_convergence()->set_coarse_window(1 << 30); });
+  param("CheckEveryZero", Code::INVALID_ARGUMENT, "parameters.convergence.check_every",
+        [](auto* p) { p->mutable_convergence()->set_check_every(0); });
   param("StepTooLarge", Code::INVALID_ARGUMENT, "parameters.step", [](auto* p) { p->set_step(3); });
   param("StepNaN", Code::INVALID_ARGUMENT, "parameters.step", [nan](auto* p) { p->set_step(nan); });
   param("StepNegative", Code::INVALID_ARGUMENT, "parameters.step",

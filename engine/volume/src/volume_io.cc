@@ -284,14 +284,29 @@ absl::StatusOr<ImageFrame> ReadImageFrame(const std::string& path) {
         path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
     io->SetFileName(path);
     io->ReadImageInformation();
+    // As ITK's ImageFileReader makes the image's frame: a file of more than 3 dimensions takes
+    // the default directions, and a negative spacing flips its axis.
     ImageFrame f;
-    for (int a = 0; a < 3; ++a) {
+    const unsigned dims = io->GetNumberOfDimensions();
+    for (unsigned a = 0; a < 3; ++a) {
+      if (a >= dims) {
+        f.size[a] = 1;
+        f.spacing[a] = 1;
+        f.origin[a] = 0;
+        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = r == static_cast<int>(a) ? 1 : 0;
+        continue;
+      }
       f.size[a] = static_cast<int>(io->GetDimensions(a));
       f.spacing[a] = io->GetSpacing(a);
       f.origin[a] = io->GetOrigin(a);
-      const std::vector<double> axis = io->GetDirection(a);  // Column a of the matrix.
-      for (int r = 0; r < 3; ++r)
-        f.direction[3 * r + a] = r < static_cast<int>(axis.size()) ? axis[r] : 0;
+      const std::vector<double> axis = dims > 3 ? io->GetDefaultDirection(a) : io->GetDirection(a);
+      for (unsigned r = 0; r < 3; ++r) {
+        f.direction[3 * r + a] = r < dims && r < axis.size() ? axis[r] : 0;
+      }
+      if (f.spacing[a] < 0) {
+        f.spacing[a] = -f.spacing[a];
+        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = -f.direction[3 * r + a];
+      }
     }
     return f;
   } catch (const itk::ExceptionObject& e) {

@@ -13,6 +13,7 @@
 #include <itkVectorImage.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -199,6 +200,55 @@ TEST(VolumeIoTest, DicomSeriesDirectory) {
   EXPECT_NEAR(r->frame.origin[0], -10.0, 1e-3);
   EXPECT_NEAR(r->frame.origin[2], 5.0, 1e-3);
   EXPECT_EQ(r->At(4, 3, 2), 100.0f * 2 + 3 * 6 + 4);
+}
+
+// A 4-D file with one volume along the 4th axis reads as 3-D (MetaImage, NIfTI; our NRRD check
+// refuses it): ITK's reader then takes default directions; the header's frame follows suit.
+TEST(VolumeIoTest, TheHeadersFrameOfA4DFileIsTheVolumes) {
+  using Image4 = itk::Image<float, 4>;
+  auto image = Image4::New();
+  Image4::RegionType region;
+  region.SetSize({5, 4, 3, 1});
+  image->SetRegions(region);
+  Image4::SpacingType spacing;
+  spacing[0] = 0.8;
+  spacing[1] = 1.1;
+  spacing[2] = 2.5;
+  spacing[3] = 1;
+  image->SetSpacing(spacing);
+  Image4::DirectionType d;
+  d.SetIdentity();
+  const double c = std::cos(0.4), s = std::sin(0.4);
+  d[0][0] = c;
+  d[0][2] = s;
+  d[2][0] = -s;
+  d[2][2] = c;
+  image->SetDirection(d);
+  image->Allocate();
+  image->FillBuffer(2.0f);
+  int read = 0;
+  for (const char* ext : {".nrrd", ".mha", ".nii"}) {
+    const std::string path = TempPath(std::string("four_d") + ext);
+    auto writer = itk::ImageFileWriter<Image4>::New();
+    writer->SetFileName(path);
+    writer->SetInput(image);
+    ASSERT_NO_THROW(writer->Update()) << ext;
+    absl::StatusOr<Volume> r = ReadVolume(path);
+    absl::StatusOr<ImageFrame> f = ReadImageFrame(path);
+    // Both refuse what they refuse (our NRRD check takes 3-D files only), or agree.
+    ASSERT_EQ(r.ok(), f.ok()) << ext << " " << r.status() << " " << f.status();
+    if (!r.ok()) {
+      EXPECT_EQ(r.status().code(), f.status().code()) << ext;
+      continue;
+    }
+    EXPECT_EQ(f->size, r->frame.size) << ext;
+    EXPECT_EQ(f->origin, r->frame.origin) << ext;
+    EXPECT_EQ(f->spacing, r->frame.spacing) << ext;
+    EXPECT_EQ(f->direction, r->frame.direction) << ext;
+    std::printf("%s: read as 3-D, direction[0] %.3f\n", ext, f->direction[0]);
+    ++read;
+  }
+  EXPECT_GE(read, 1);
 }
 
 TEST(VolumeIoTest, TheFrameAloneOfNothingOrADirectoryOrABadHeaderIsAnError) {
