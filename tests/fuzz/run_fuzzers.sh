@@ -26,8 +26,11 @@ run_one() {
     echo "run_fuzzers: ${bin} is missing (cmake --preset fuzz && cmake --build --preset fuzz)" >&2
     return 1
   fi
-  # Inputs up to 64 KiB (checkpoints are the largest seeds), 10 s per input, 2 GiB of memory.
-  if TMPDIR="${scratch}/tmp-${name}" "${bin}" -max_total_time="${seconds}" -max_len=65536 \
+  # Inputs up to 64 KiB (checkpoints are the largest seeds), 10 s per input, 2 GiB of memory;
+  # third-party leaks on error paths suppressed (lsan_suppressions.txt says which and why).
+  if TMPDIR="${scratch}/tmp-${name}" \
+      LSAN_OPTIONS="suppressions=${root}/tests/fuzz/lsan_suppressions.txt${LSAN_OPTIONS:+:${LSAN_OPTIONS}}" \
+      "${bin}" -max_total_time="${seconds}" -max_len=65536 \
       -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 \
       -artifact_prefix="${artifacts}/${name}-" \
       "${scratch}/${name}" "${root}/tests/fuzz/corpus/${name}" >"${log}" 2>&1; then
