@@ -188,8 +188,25 @@ TEST(CheckpointTest, RestoredSegmentationFinishesIdentically) {
             absl::StatusCode::kDataLoss);
 }
 
-// A checkpoint written before the window had segments (one window laid end to end: in_window,
-// moved, window_start) still resumes, and converges as the live run does.
+// `state` as a checkpoint from before the window had segments writes it: one window laid end to
+// end (in_window: the iterations covered, moved: their sums, window_start: the first volumes).
+// Returns the iterations covered.
+int ToOlderWindow(SegmentationState* state) {
+  int covered = 0;
+  std::map<uint64_t, Vec3> sums;
+  for (const WindowSegment& w : state->window) {
+    covered += w.iterations;
+    for (const auto& [id, d] : w.moved) sums[id] += d;
+  }
+  state->in_window = covered;
+  state->moved.assign(sums.begin(), sums.end());
+  state->window_start = state->window.front().start;
+  state->window.clear();
+  return covered;
+}
+
+// A checkpoint written before the window had segments still resumes, and converges as the
+// live run does.
 TEST(CheckpointTest, AStateWithTheOlderWindowResumes) {
   volume::PhantomOptions o;
   o.frame.size = {40, 40, 40};
@@ -202,18 +219,7 @@ TEST(CheckpointTest, AStateWithTheOlderWindowResumes) {
   ASSERT_TRUE(seg.ok()) << seg.status();
   for (int i = 0; i < 5; ++i) ASSERT_TRUE((*seg)->Step().ok());
   SegmentationState state = (*seg)->ExportState();
-  // The older form: the window's sums over the iterations so far, its volumes at their start.
-  int covered = 0;
-  std::map<uint64_t, Vec3> sums;
-  for (const WindowSegment& w : state.window) {
-    covered += w.iterations;
-    for (const auto& [id, d] : w.moved) sums[id] += d;
-  }
-  ASSERT_EQ(covered, 5);
-  state.in_window = covered;
-  state.moved.assign(sums.begin(), sums.end());
-  state.window_start = state.window.front().start;
-  state.window.clear();
+  ASSERT_EQ(ToOlderWindow(&state), 5);
   auto copy = Segmentation::FromState(ph.image, options, state);
   ASSERT_TRUE(copy.ok()) << copy.status();
   auto a = (*seg)->Run();
@@ -241,14 +247,7 @@ TEST(CheckpointTest, AStateWithTheOlderWindowResumes) {
   ASSERT_TRUE(single.ok()) << single.status();
   for (int i = 0; i < 7; ++i) ASSERT_TRUE((*single)->Step().ok());
   SegmentationState older = (*single)->ExportState();
-  std::map<uint64_t, Vec3> all;
-  for (const WindowSegment& w : older.window) {
-    for (const auto& [id, d] : w.moved) all[id] += d;
-  }
-  older.in_window = 7;
-  older.moved.assign(all.begin(), all.end());
-  older.window_start = older.window.front().start;
-  older.window.clear();
+  ASSERT_EQ(ToOlderWindow(&older), 7);
   auto resumed = Segmentation::FromState(ph.image, one_level, older);
   ASSERT_TRUE(resumed.ok()) << resumed.status();
   for (int i = 0; i < 3; ++i) ASSERT_TRUE((*resumed)->Step().ok());
