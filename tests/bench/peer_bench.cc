@@ -147,9 +147,21 @@ Result RunDdm(const Phantom& ph, int n, double target) {
     ++r.iterations;
     if (absl::GetFlag(FLAGS_verbose)) {
       const ddm::engine::Snapshot snap = (*seg)->model().TakeSnapshot();
-      std::fprintf(stderr, "ddm it %d level %d vertices %lld volume %.0f step %.3f s\n",
+      const ddm::engine::StepCounters& k = snap.counters;
+      std::fprintf(stderr,
+                   "ddm it %d level %d vertices %lld cells %lld volume %.0f step %.3f s "
+                   "(delaunay %.3f, labelling %.3f) inverted %lld ambiguous %lld walk/cell %.2f "
+                   "fallbacks %lld removed %lld splits %lld merges %lld\n",
                    r.iterations, (*seg)->level(), static_cast<long long>(snap.num_vertices),
-                   snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total);
+                   static_cast<long long>(snap.num_cells),
+                   snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total,
+                   snap.timings.delaunay, snap.timings.labelling,
+                   static_cast<long long>(k.inverted_cells),
+                   static_cast<long long>(k.ambiguous_queries),
+                   snap.num_cells > 0 ? static_cast<double>(k.walk_steps) / snap.num_cells : 0.0,
+                   static_cast<long long>(k.walk_fallbacks),
+                   static_cast<long long>(k.removed_vertices), static_cast<long long>(k.splits),
+                   static_cast<long long>(k.merges));
     }
     // Dice at every level: the coarse ones count too when they reach the target.
     if (r.seconds_to_dice < 0) {
