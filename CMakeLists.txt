@@ -43,6 +43,9 @@ find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
 # zlib: the upload checks inflate compressed payloads (bounded) before ITK reads them.
 find_package(ZLIB REQUIRED)
+# libdeflate: NIfTI voxels inflated in one pass, several times zlib's speed (Debian's libdeflate-dev).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 
 if(DDM_SANITIZER STREQUAL "tsan")
   # Makes Debian's (uninstrumented) absl::Mutex visible to ThreadSanitizer in every executable.

@@ -41,6 +41,8 @@ if [ "$build" -eq 1 ]; then
     libcgal-dev libgmp-dev libmpfr-dev libboost-dev libtbb-dev
     # Images: ITK (its link needs FFTW named explicitly).
     libinsighttoolkit5-dev libfftw3-dev
+    # NIfTI voxels inflated in one pass (engine/volume/src/nifti_voxels.cc).
+    libdeflate-dev pkg-config
     # Wire: gRPC and Protobuf.
     libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
     # Base library, tests and benchmarks (built with the rest).
@@ -67,7 +69,7 @@ if [ "$runtime" -eq 1 ]; then
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
     libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
-    libexpat1 libuuid1 zlib1g ca-certificates
+    libexpat1 libuuid1 zlib1g libdeflate0 ca-certificates
   )
 fi
 

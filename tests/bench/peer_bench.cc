@@ -60,6 +60,10 @@ ABSL_FLAG(double, ddm_coarse_step, 0.8, "ddm's step at the coarse levels (fracti
 ABSL_FLAG(bool, verbose, false, "print ddm's progress to stderr");
 ABSL_FLAG(int, ddm_check_every, 0,
           "--cases: iterations between ddm's convergence checks (0: the default)");
+ABSL_FLAG(int, ddm_window, 0, "--cases: ddm's final-level convergence window (0: the default)");
+ABSL_FLAG(double, ddm_tolerance, 0,
+          "--cases: ddm's final-level displacement tolerance, steps (0: the default)");
+ABSL_FLAG(double, ddm_step, 0, "--cases: ddm's final-level step, fraction of h (0: the default)");
 ABSL_FLAG(int, ddm_threads, 2, "threads of ddm's iterations (ITK's filters use every core)");
 ABSL_FLAG(double, itk_curvature, 0.2, "curvature scaling of ITK's level sets");
 ABSL_FLAG(double, itk_propagation, 1.0, "propagation scaling of ITK's level sets");
@@ -402,15 +406,27 @@ CaseResult RunToStop(typename Filter::Pointer filter, const Case& c, Clock::time
 
 CaseResult CaseDdm(const Case& c) {
   CaseResult r;
-  Set(r.flags, absl::GetFlag(FLAGS_ddm_check_every) > 0
-                   ? absl::StrCat("defaults, check_every ", absl::GetFlag(FLAGS_ddm_check_every))
-                   : "defaults");
+  std::string flags = "defaults";
   const auto t0 = Clock::now();
   ddm::engine::SegmentationOptions options;  // The defaults.
   options.convergence.max_iterations = absl::GetFlag(FLAGS_max_iterations);
+  if (absl::GetFlag(FLAGS_ddm_window) > 0) {
+    options.convergence.window = absl::GetFlag(FLAGS_ddm_window);
+    absl::StrAppend(&flags, ", window ", options.convergence.window);
+  }
+  if (absl::GetFlag(FLAGS_ddm_tolerance) > 0) {
+    options.convergence.displacement_tolerance = absl::GetFlag(FLAGS_ddm_tolerance);
+    absl::StrAppend(&flags, ", tolerance ", options.convergence.displacement_tolerance);
+  }
+  if (absl::GetFlag(FLAGS_ddm_step) > 0) {
+    options.step = absl::GetFlag(FLAGS_ddm_step);
+    absl::StrAppend(&flags, ", step ", options.step);
+  }
   if (absl::GetFlag(FLAGS_ddm_check_every) > 0) {
     options.convergence.check_every = absl::GetFlag(FLAGS_ddm_check_every);
+    absl::StrAppend(&flags, ", check_every ", options.convergence.check_every);
   }
+  Set(r.flags, flags);
   auto seg = ddm::engine::Segmentation::FromSeeds(
       c.ph.image, {{{c.seed.center[0], c.seed.center[1], c.seed.center[2]}, c.seed.radius, 1}},
       options);

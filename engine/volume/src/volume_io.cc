@@ -19,11 +19,13 @@
 #include <mutex>
 #include <optional>
 #include <system_error>
+#include <type_traits>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "ddm/volume/format_check.h"
+#include "nifti_voxels.h"
 
 namespace ddm::volume {
 namespace {}  // namespace
@@ -158,6 +160,46 @@ absl::Status CheckHeader(const std::string& path, const Given* given, bool data,
   return absl::OkStatus();
 }
 
+// The frame ITK's ImageFileReader gives the image of `path`, from its header (ITK's image
+// information): a file of more than 3 dimensions takes the default directions, and a negative
+// spacing flips its axis.
+absl::StatusOr<ImageFrame> FrameFromHeader(const std::string& path) {
+  try {
+    if (absl::Status s = Inspect(path); !s.ok()) return s;
+    itk::ImageIOBase::Pointer io = itk::ImageIOFactory::CreateImageIO(
+        path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
+    io->SetFileName(path);
+    io->ReadImageInformation();
+    ImageFrame f;
+    const unsigned dims = io->GetNumberOfDimensions();
+    for (unsigned a = 0; a < 3; ++a) {
+      if (a >= dims) {
+        f.size[a] = 1;
+        f.spacing[a] = 1;
+        f.origin[a] = 0;
+        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = r == static_cast<int>(a) ? 1 : 0;
+        continue;
+      }
+      f.size[a] = static_cast<int>(io->GetDimensions(a));
+      f.spacing[a] = io->GetSpacing(a);
+      f.origin[a] = io->GetOrigin(a);
+      const std::vector<double> axis = dims > 3 ? io->GetDefaultDirection(a) : io->GetDirection(a);
+      for (unsigned r = 0; r < 3; ++r) {
+        f.direction[3 * r + a] = r < dims && r < axis.size() ? axis[r] : 0;
+      }
+      if (f.spacing[a] < 0) {
+        f.spacing[a] = -f.spacing[a];
+        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = -f.direction[3 * r + a];
+      }
+    }
+    // Zeros as the reader's image has them (+0, where the header's matrix may give -0).
+    for (double& d : f.direction) d += 0.0;
+    return f;
+  } catch (const itk::ExceptionObject& e) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
+  }
+}
+
 // `check_data` false: a NIfTI file's voxel bytes are left to ITK (ReadVolumeUnchecked).
 template <typename T>
 absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nullptr,
@@ -195,6 +237,31 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
   // check wins over ITK's answer: it names what is wrong (truncated data, a NaN voxel).
   bool data_left = false;
   if (absl::Status s = CheckHeader(path, given, /*data=*/false, &data_left); !s.ok()) return s;
+  if constexpr (std::is_same_v<T, float>) {
+    if (data_left) {
+      // A single-file NIfTI: ITK reads its header (the frame), we its voxels (one inflate, by
+      // libdeflate, checked as they are converted). Anything else goes on to ITK.
+      // The voxels first: what is wrong with them is said better than ITK's header read of a
+      // corrupt stream would.
+      auto voxels = internal::ReadNiftiVoxels(path, check_data);
+      if (!voxels.ok()) {
+        return absl::Status(voxels.status().code(),
+                            absl::StrCat(path, ": ", voxels.status().message()));
+      }
+      if (voxels->has_value()) {
+        absl::StatusOr<ImageFrame> frame = FrameFromHeader(path);
+        if (!frame.ok()) return frame.status();
+        if ((*voxels)->size() != frame->num_voxels()) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              path, ": ", (*voxels)->size(), " voxels for a grid of ", frame->num_voxels()));
+        }
+        Image<T> out;
+        out.frame = *frame;
+        out.voxels = std::move(**voxels);
+        return out;
+      }
+    }
+  }
   std::future<absl::Status> data_check;
   if (data_left && check_data) {
     try {
@@ -278,40 +345,7 @@ absl::StatusOr<ImageFrame> ReadImageFrame(const std::string& path) {
   }
   // NIfTI: the header and extensions only. (NRRD and MetaImage: with their data, as always.)
   if (absl::Status s = CheckHeader(path, nullptr, /*data=*/false); !s.ok()) return s;
-  try {
-    if (absl::Status s = Inspect(path); !s.ok()) return s;
-    itk::ImageIOBase::Pointer io = itk::ImageIOFactory::CreateImageIO(
-        path.c_str(), itk::ImageIOFactory::IOFileModeEnum::ReadMode);
-    io->SetFileName(path);
-    io->ReadImageInformation();
-    // As ITK's ImageFileReader makes the image's frame: a file of more than 3 dimensions takes
-    // the default directions, and a negative spacing flips its axis.
-    ImageFrame f;
-    const unsigned dims = io->GetNumberOfDimensions();
-    for (unsigned a = 0; a < 3; ++a) {
-      if (a >= dims) {
-        f.size[a] = 1;
-        f.spacing[a] = 1;
-        f.origin[a] = 0;
-        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = r == static_cast<int>(a) ? 1 : 0;
-        continue;
-      }
-      f.size[a] = static_cast<int>(io->GetDimensions(a));
-      f.spacing[a] = io->GetSpacing(a);
-      f.origin[a] = io->GetOrigin(a);
-      const std::vector<double> axis = dims > 3 ? io->GetDefaultDirection(a) : io->GetDirection(a);
-      for (unsigned r = 0; r < 3; ++r) {
-        f.direction[3 * r + a] = r < dims && r < axis.size() ? axis[r] : 0;
-      }
-      if (f.spacing[a] < 0) {
-        f.spacing[a] = -f.spacing[a];
-        for (int r = 0; r < 3; ++r) f.direction[3 * r + a] = -f.direction[3 * r + a];
-      }
-    }
-    return f;
-  } catch (const itk::ExceptionObject& e) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
-  }
+  return FrameFromHeader(path);
 }
 
 absl::StatusOr<LabelImage> ReadLabelImage(const std::string& path) {

@@ -17,3 +17,9 @@ add_executable(filters_test filters_test.cc)
 target_include_directories(filters_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
 target_link_libraries(filters_test PRIVATE ddm::volume ${ITK_LIBRARIES} GTest::gtest_main)
 gtest_discover_tests(filters_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(nifti_voxels_test nifti_voxels_test.cc)
+target_include_directories(nifti_voxels_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
+target_link_libraries(nifti_voxels_test PRIVATE ddm::volume ${ITK_LIBRARIES} ZLIB::ZLIB GTest::gmock
+                                                GTest::gtest_main)
+gtest_discover_tests(nifti_voxels_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
