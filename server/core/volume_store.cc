@@ -10,7 +10,9 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <limits>
+#include <system_error>
 
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/status_macros.h"
@@ -292,12 +294,28 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
                                                    wire::ToHex(digest), ", the header says ",
                                                    wire::ToHex(header_.sha256())));
   }
-  if (::fsync(fd_) != 0) {
-    return absl::InternalError(absl::StrCat("fsync of the upload: ", std::strerror(errno)));
-  }
-  ::close(fd_);
+  // The payload reaches the disk while it is decoded: both before it is stored.
+  const int fd = fd_;
   fd_ = -1;
-  auto volume = store_->Store(owner_, header_, path_, bytes_, digest);
+  auto sync = [fd] {
+    const int error = ::fsync(fd) == 0 ? 0 : errno;
+    ::close(fd);
+    return error;
+  };
+  std::future<int> synced;
+  try {
+    synced = std::async(std::launch::async, sync);
+  } catch (const std::system_error&) {  // No thread to be had: first, as before.
+    std::promise<int> now;
+    now.set_value(sync());
+    synced = now.get_future();
+  }
+  auto durable = [&synced]() -> absl::Status {
+    const int error = synced.get();
+    if (error == 0) return absl::OkStatus();
+    return absl::InternalError(absl::StrCat("fsync of the upload: ", std::strerror(error)));
+  };
+  auto volume = store_->Store(owner_, header_, path_, bytes_, digest, durable);
   path_.clear();                   // Moved into the store, or removed by it.
   if (volume.ok()) reserved_ = 0;  // Now stored bytes.
   return volume;
@@ -427,7 +445,8 @@ void VolumeStore::Unreserve(const std::string& owner, int64_t bytes) {
 absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
                                                    const ddm::v1::UploadHeader& header,
                                                    const std::string& payload_path, uint64_t bytes,
-                                                   const std::string& sha256) {
+                                                   const std::string& sha256,
+                                                   const std::function<absl::Status()>& durable) {
   // Give the payload the extension its format uses, then decode it (validation).
   const std::string ext = PayloadExtension(header, payload_path);
   const std::string named = payload_path + ext;
@@ -480,6 +499,7 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   stored.set_payload_file("payload" + ext);
   // Move the (fsync'd) payload into a temp directory with its metadata, then rename the
   // directory into place.
+  if (absl::Status synced = durable(); !synced.ok()) return synced;
   const std::string tmp_dir = absl::StrCat(data_dir_, "/tmp/volume-", id);
   absl::Status s = MakeDirs(tmp_dir);
   if (s.ok()) s = AtomicRename(named, tmp_dir + "/" + stored.payload_file());

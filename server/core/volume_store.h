@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -106,10 +107,13 @@ class VolumeStore {
  private:
   friend class Upload;
   void Unreserve(const std::string& owner, int64_t bytes);
+  // Validates (decodes) the payload and moves it into the store; `durable` (the payload's fsync,
+  // running meanwhile) must succeed before it is.
   absl::StatusOr<ddm::v1::Volume> Store(const std::string& owner,
                                         const ddm::v1::UploadHeader& header,
                                         const std::string& payload_path, uint64_t bytes,
-                                        const std::string& sha256);
+                                        const std::string& sha256,
+                                        const std::function<absl::Status()>& durable);
   std::string VolumeDir(const std::string& id) const;
 
   const std::string data_dir_;
