@@ -1,4 +1,5 @@
-# Tests mirror the source tree: tests/engine for ddm::engine, tests/server for ddm::server;
+# Tests mirror the source tree: tests/engine for ddm::engine, tests/proto for the wire code shared
+# by the server and the client, tests/server for ddm::server;
 # tests/bench for benchmarks.
 include(GoogleTest)
 
@@ -16,6 +17,7 @@ if(NOT DDM_SANITIZER STREQUAL "tsan")
   add_subdirectory(engine)
   add_subdirectory(fuzz)
 endif()
+add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
 if(NOT DDM_SANITIZER)

@@ -17,6 +17,7 @@
 #include "absl/time/clock.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
+#include "ddm/wire/label_runs.h"
 #include "ddm/wire/sha256.h"
 #include "ddm/wire/status.h"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -291,6 +292,7 @@ absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
   Prepare(&ctx, true, RouteOf(session_id));
   ddm::v1::GetResultRequest req;
   req.set_session_id(session_id);
+  req.set_accept_runs(true);
   auto reader = stub_->GetResult(&ctx, req);
   Result r;
   ddm::v1::LabelImageHeader header;
@@ -314,10 +316,21 @@ absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT16 ? 2
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_INT32  ? 4
                                                                            : 0;
-  if (bytes == 0 || payload.size() != frame->num_voxels() * bytes) {
-    return absl::DataLossError("the result's label image has an unexpected pixel type or size");
-  }
+  if (bytes == 0)
+    return absl::DataLossError("the result's label image has an unexpected pixel type");
   r.labels.frame = *frame;
+  if (header.encoding() == ddm::v1::LABEL_ENCODING_RUNS) {
+    if (auto st = wire::DecodeLabelRuns(payload, static_cast<int>(bytes), frame->num_voxels(),
+                                        &r.labels.voxels);
+        !st.ok()) {
+      return absl::DataLossError(absl::StrCat("the result's label image: ", st.message()));
+    }
+    return r;
+  }
+  if (header.encoding() != ddm::v1::LABEL_ENCODING_RAW ||
+      payload.size() != frame->num_voxels() * bytes) {
+    return absl::DataLossError("the result's label image has an unexpected encoding or size");
+  }
   r.labels.voxels.resize(frame->num_voxels());
   for (size_t i = 0; i < r.labels.voxels.size(); ++i) {
     uint32_t v = 0;

@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "ddm/wire/grid.h"
+#include "ddm/wire/label_runs.h"
 #include "ddm/wire/sha256.h"
 #include "ddm/wire/status.h"
 #include "proto_convert.h"
@@ -304,12 +305,24 @@ class ResultStream final : public grpc::ServerWriteReactor<ddm::v1::ResultChunk>
       int32_t max_label = 0;
       for (const int32_t v : l.voxels) max_label = std::max(max_label, v);
       const size_t bytes = max_label < 256 ? 1 : max_label < 65536 ? 2 : 4;
-      std::string payload(l.voxels.size() * bytes, '\0');
-      for (size_t i = 0; i < l.voxels.size(); ++i) {
-        const uint32_t v = static_cast<uint32_t>(l.voxels[i]);
-        std::memcpy(&payload[i * bytes], &v, bytes);  // Little-endian: the low bytes.
+      // Runs when the client takes them and they are smaller (nearly always: a hundredth).
+      std::optional<std::string> runs;
+      if (request.accept_runs()) {
+        runs = wire::EncodeLabelRuns(l.voxels, static_cast<int>(bytes), l.voxels.size() * bytes);
+      }
+      std::string payload;
+      const bool as_runs = runs.has_value();
+      if (as_runs) {
+        payload = *std::move(runs);
+      } else {
+        payload.assign(l.voxels.size() * bytes, '\0');
+        for (size_t i = 0; i < l.voxels.size(); ++i) {
+          const uint32_t v = static_cast<uint32_t>(l.voxels[i]);
+          std::memcpy(&payload[i * bytes], &v, bytes);  // Little-endian: the low bytes.
+        }
       }
       ddm::v1::LabelImageHeader* h = chunks_.emplace_back().mutable_labels_header();
+      h->set_encoding(as_runs ? ddm::v1::LABEL_ENCODING_RUNS : ddm::v1::LABEL_ENCODING_RAW);
       *h->mutable_grid() = wire::GridFromFrame(l.frame);
       h->set_pixel_type(bytes == 1   ? ddm::v1::PIXEL_TYPE_UINT8
                         : bytes == 2 ? ddm::v1::PIXEL_TYPE_UINT16

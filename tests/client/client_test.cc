@@ -24,7 +24,9 @@ using ::testing::DoAll;
 using ::testing::Return;
 using ::testing::SetArgPointee;
 
-std::vector<ddm::v1::ResultChunk> LabelChunks(const std::string& payload, const std::string& sha) {
+std::vector<ddm::v1::ResultChunk> LabelChunks(
+    const std::string& payload, const std::string& sha,
+    ddm::v1::LabelEncoding encoding = ddm::v1::LABEL_ENCODING_RAW) {
   ddm::v1::ResultChunk header;
   auto* h = header.mutable_labels_header();
   for (int a = 0; a < 3; ++a) {
@@ -36,6 +38,7 @@ std::vector<ddm::v1::ResultChunk> LabelChunks(const std::string& payload, const 
   h->set_pixel_type(ddm::v1::PIXEL_TYPE_UINT8);
   h->set_total_bytes(payload.size());
   h->set_sha256(sha);
+  h->set_encoding(encoding);
   ddm::v1::ResultChunk data;
   data.set_labels_chunk(payload);
   return {header, data};
@@ -64,6 +67,28 @@ TEST(ClientTest, ResultLabelsAreCheckedAgainstTheirDigest) {
     ASSERT_TRUE(r.ok()) << r.status();
     EXPECT_EQ(r->labels.frame.size, (std::array<int, 3>{2, 2, 2}));
     EXPECT_EQ(r->labels.voxels, (std::vector<int32_t>{0, 1, 1, 0, 2, 0, 0, 1}));
+  }
+  // Run-length encoded (the client asks for runs): the same voxels; runs that do not add up
+  // to the grid are refused like a bad digest.
+  for (const auto& [runs, ok] :
+       {std::pair{std::string("\x01\0\0\0\0\x02\0\0\0\x01\x01\0\0\0\0\x01\0\0\0\x02"
+                              "\x02\0\0\0\0\x01\0\0\0\x01",
+                              30),
+                  true},
+        std::pair{std::string("\x09\0\0\0\0", 5), false}}) {
+    auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();
+    EXPECT_CALL(*stub, GetResultRaw(_, _))
+        .WillOnce(Return(Reader(
+            LabelChunks(runs, wire::Sha256::Of(runs), ddm::v1::LABEL_ENCODING_RUNS),
+            grpc::Status::OK)));
+    Client client(std::move(stub), nullptr, {});
+    auto r = client.GetResult("s");
+    if (ok) {
+      ASSERT_TRUE(r.ok()) << r.status();
+      EXPECT_EQ(r->labels.voxels, (std::vector<int32_t>{0, 1, 1, 0, 2, 0, 0, 1}));
+    } else {
+      EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss) << r.status();
+    }
   }
   {
     auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();

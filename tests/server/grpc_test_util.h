@@ -90,11 +90,13 @@ struct ResultParts {
   std::string labels;
 };
 inline ResultParts FetchResult(ddm::v1::SegmentationService::StubInterface& stub,
-                               const std::string& session_id, bool skip_mesh = false) {
+                               const std::string& session_id, bool skip_mesh = false,
+                               bool accept_runs = false) {
   grpc::ClientContext ctx;
   ddm::v1::GetResultRequest req;
   req.set_session_id(session_id);
   req.set_skip_mesh(skip_mesh);
+  req.set_accept_runs(accept_runs);
   auto reader = stub.GetResult(&ctx, req);
   ResultParts r;
   ddm::v1::ResultChunk chunk;

@@ -14,6 +14,7 @@
 #include "ddm/engine/metrics.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
+#include "ddm/wire/label_runs.h"
 #include "gmock/gmock.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpc_test_util.h"
@@ -799,6 +800,17 @@ TEST_F(ServiceTest, StreamIsIncreasingAndItsLastSnapshotIsTheResult) {
   auto dice = engine::DiceScores(image, ph.truth);
   ASSERT_TRUE(dice.ok() && dice->size() == 1);
   EXPECT_GT((*dice)[0].dice, 0.95);
+  EXPECT_EQ(header.encoding(), ddm::v1::LABEL_ENCODING_RAW);  // Runs only when asked for.
+  // A client that takes runs gets the same voxels in far fewer bytes, checked the same way.
+  const ResultParts runs = FetchResult(*stub_, id, /*skip_mesh=*/true, /*accept_runs=*/true);
+  ASSERT_TRUE(runs.status.ok());
+  EXPECT_EQ(runs.header.encoding(), ddm::v1::LABEL_ENCODING_RUNS);
+  EXPECT_EQ(runs.labels.size(), runs.header.total_bytes());
+  EXPECT_EQ(wire::Sha256::Of(runs.labels), runs.header.sha256());
+  EXPECT_LT(runs.labels.size() * 10, labels.size());
+  std::vector<int32_t> decoded;
+  ASSERT_TRUE(wire::DecodeLabelRuns(runs.labels, 1, frame->num_voxels(), &decoded).ok());
+  EXPECT_EQ(decoded, image.voxels);
   // Evolve on a finished session sends the final snapshot and ends.
   const StreamResult again = Evolve(id);
   ASSERT_TRUE(again.status.ok());

@@ -1,4 +1,4 @@
-// Mesh writers: VTK XML PolyData (ASCII), ParaView collections, binary STL and PLY, OBJ.
+// Mesh writers: VTK XML PolyData (binary), ParaView collections, binary STL and PLY, OBJ.
 #include "ddm/mesh_io/mesh_writers.h"
 
 #include <algorithm>
@@ -22,6 +22,33 @@ void Put(std::ofstream& out, T v) {
   out.write(b, sizeof(T));
 }
 
+// Standard base64 (RFC 4648, with padding).
+std::string Base64(const std::string& in) {
+  static constexpr char kAlphabet[] =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((in.size() + 2) / 3 * 4);
+  size_t i = 0;
+  for (; i + 3 <= in.size(); i += 3) {
+    const uint32_t v = static_cast<uint8_t>(in[i]) << 16 | static_cast<uint8_t>(in[i + 1]) << 8 |
+                       static_cast<uint8_t>(in[i + 2]);
+    out += kAlphabet[v >> 18];
+    out += kAlphabet[(v >> 12) & 63];
+    out += kAlphabet[(v >> 6) & 63];
+    out += kAlphabet[v & 63];
+  }
+  if (i < in.size()) {
+    const bool two = i + 1 < in.size();
+    const uint32_t v =
+        static_cast<uint8_t>(in[i]) << 16 | (two ? static_cast<uint8_t>(in[i + 1]) << 8 : 0);
+    out += kAlphabet[v >> 18];
+    out += kAlphabet[(v >> 12) & 63];
+    out += two ? kAlphabet[(v >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
 absl::Status Commit(std::ofstream& out, const std::string& tmp, const std::string& path) {
   out.close();
   if (!out) return absl::InternalError(absl::StrCat("cannot write ", tmp));
@@ -35,32 +62,61 @@ absl::Status Commit(std::ofstream& out, const std::string& tmp, const std::strin
 
 absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
   const std::string tmp = path + ".tmp";
-  std::ofstream out(tmp);
+  std::ofstream out(tmp, std::ios::binary);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
-  out.precision(9);
+  // VTK's inline binary arrays: base64 of a UInt64 byte count and the little-endian values, exact
+  // (ASCII text took 10 times the time and 3 times the bytes, and rounded the positions).
+  std::string bytes;
+  auto array = [&](const char* type, const char* name, int components, auto&& fill) {
+    bytes.assign(8, '\0');
+    fill(&bytes);
+    const uint64_t n = bytes.size() - 8;
+    std::memcpy(bytes.data(), &n, 8);
+    out << "<DataArray type=\"" << type << "\"";
+    if (name != nullptr) out << " Name=\"" << name << "\"";
+    if (components > 1) out << " NumberOfComponents=\"" << components << "\"";
+    out << " format=\"binary\">\n" << Base64(bytes) << "\n</DataArray>\n";
+  };
+  auto append = [](std::string* b, const void* p, size_t n) {
+    b->append(static_cast<const char*>(p), n);
+  };
   out << "<?xml version=\"1.0\"?>\n"
-      << "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n"
+      << "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
+         "header_type=\"UInt64\">\n"
       << "<PolyData>\n"
       << "<Piece NumberOfPoints=\"" << mesh.num_vertices() << "\" NumberOfPolys=\""
       << mesh.num_triangles() << "\">\n";
-  out << "<PointData Scalars=\"vertex_id\">\n"
-      << "<DataArray type=\"UInt64\" Name=\"vertex_id\" format=\"ascii\">\n";
-  for (const uint64_t id : mesh.ids) out << id << '\n';
-  out << "</DataArray>\n</PointData>\n";
-  out << "<CellData Scalars=\"back_label\">\n"
-      << "<DataArray type=\"Int32\" Name=\"front_label\" format=\"ascii\">\n";
-  for (const auto& l : mesh.triangle_labels) out << l[0] << '\n';
-  out << "</DataArray>\n<DataArray type=\"Int32\" Name=\"back_label\" format=\"ascii\">\n";
-  for (const auto& l : mesh.triangle_labels) out << l[1] << '\n';
-  out << "</DataArray>\n</CellData>\n";
-  out << "<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n";
-  for (const Vec3& p : mesh.positions) out << p.x << ' ' << p.y << ' ' << p.z << '\n';
-  out << "</DataArray>\n</Points>\n";
-  out << "<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n";
-  for (const auto& t : mesh.triangles) out << t[0] << ' ' << t[1] << ' ' << t[2] << '\n';
-  out << "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
-  for (size_t i = 1; i <= mesh.num_triangles(); ++i) out << 3 * i << '\n';
-  out << "</DataArray>\n</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
+  out << "<PointData Scalars=\"vertex_id\">\n";
+  array("UInt64", "vertex_id", 1, [&](std::string* b) {
+    for (const uint64_t id : mesh.ids) append(b, &id, 8);
+  });
+  out << "</PointData>\n<CellData Scalars=\"back_label\">\n";
+  for (int side = 0; side < 2; ++side) {
+    array("Int32", side == 0 ? "front_label" : "back_label", 1, [&](std::string* b) {
+      for (const auto& l : mesh.triangle_labels) append(b, &l[side], 4);
+    });
+  }
+  out << "</CellData>\n<Points>\n";
+  array("Float64", nullptr, 3, [&](std::string* b) {
+    for (const Vec3& p : mesh.positions) {
+      const double xyz[3] = {p.x, p.y, p.z};
+      append(b, xyz, sizeof(xyz));
+    }
+  });
+  out << "</Points>\n<Polys>\n";
+  array("Int64", "connectivity", 1, [&](std::string* b) {
+    for (const auto& t : mesh.triangles) {
+      const int64_t v[3] = {t[0], t[1], t[2]};
+      append(b, v, sizeof(v));
+    }
+  });
+  array("Int64", "offsets", 1, [&](std::string* b) {
+    for (int64_t i = 1; i <= static_cast<int64_t>(mesh.num_triangles()); ++i) {
+      const int64_t o = 3 * i;
+      append(b, &o, 8);
+    }
+  });
+  out << "</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
   return Commit(out, tmp, path);
 }
 

@@ -18,7 +18,7 @@ namespace ddm::mesh_io {
 using engine::InterfaceMesh;
 
 // Writes `mesh` to `path` as VTK XML PolyData: points (mm), triangles, the point array
-// "vertex_id" and the cell arrays "front_label" and "back_label".
+// "vertex_id" and the cell arrays "front_label" and "back_label", in binary (base64) arrays.
 absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh);
 
 // One entry of a ParaView collection: a dataset file (relative to the .pvd) at a time.
