@@ -4,6 +4,7 @@
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -149,24 +150,50 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
     if (!image.ok()) return image.status();
     return UploadVolume(*image, name, route);
   }
-  // Read in one piece into a string of the file's size (a stringstream copied it twice: 0.2 s
-  // for 59 MB).
+  // Streamed as it is read, hashed as it goes: the SHA-256 follows the payload (no pass over
+  // the file before the first byte is sent: 0.1 s for 59 MB).
   const auto size = std::filesystem::file_size(path, ec);
   std::ifstream in(path, std::ios::binary);
   if (!in || ec) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
-  std::string bytes(size, '\0');
-  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)) ||
-      in.gcount() != static_cast<std::streamsize>(size)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
-  }
   ddm::v1::UploadHeader h;
   h.set_format(format);
   h.set_name(name);
-  auto v = UploadBytes(std::move(h), bytes, route);
-  if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
+  h.set_total_bytes(size);
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true, route);
+  ddm::v1::Volume volume;
+  auto writer = stub_->UploadVolume(&ctx, &volume);
+  ddm::v1::UploadVolumeRequest req;
+  *req.mutable_header() = h;
+  bool ok = writer->Write(req);
+  wire::Sha256 hash;
+  std::string chunk;
+  uint64_t sent = 0;
+  while (ok && sent < size) {
+    chunk.resize(std::min<uint64_t>(kChunk, size - sent));
+    if (!in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()))) {
+      ctx.TryCancel();
+      (void)writer->Finish();
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
+    }
+    hash.Update(chunk);
+    req.set_chunk(chunk);
+    ok = writer->Write(req);
+    sent += chunk.size();
   }
-  return v;
+  if (ok) {
+    req.set_sha256(hash.Finish());
+    writer->Write(req);
+  }
+  writer->WritesDone();
+  if (auto s = wire::FromGrpcStatus(writer->Finish()); !s.ok()) {
+    if (s.code() == absl::StatusCode::kInvalidArgument) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
+    }
+    return s;
+  }
+  return volume;
 }
 
 absl::StatusOr<ddm::v1::Session> Client::CreateSession(

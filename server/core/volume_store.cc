@@ -264,6 +264,9 @@ absl::Status Upload::Append(absl::string_view chunk) {
     return absl::InvalidArgumentError(
         absl::StrCat("chunk: ", chunk.size(), " bytes exceed the 1 MiB chunk limit"));
   }
+  if (!trailer_.empty()) {
+    return absl::InvalidArgumentError("chunk: after the payload's sha256 (the last message)");
+  }
   if (bytes_ + chunk.size() > header_.total_bytes()) {
     return absl::InvalidArgumentError(absl::StrCat(
         "chunk: the payload exceeds header.total_bytes (", header_.total_bytes(), ")"));
@@ -282,17 +285,41 @@ absl::Status Upload::Append(absl::string_view chunk) {
   return absl::OkStatus();
 }
 
+absl::Status Upload::SetTrailer(absl::string_view sha256) {
+  if (!header_.sha256().empty()) {
+    return absl::InvalidArgumentError("sha256: the header gave the payload's SHA-256 already");
+  }
+  if (!trailer_.empty()) return absl::InvalidArgumentError("sha256: given twice");
+  if (sha256.size() != 32) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sha256 must be 32 bytes (got ", sha256.size(), ")"));
+  }
+  if (bytes_ != header_.total_bytes()) {
+    return absl::InvalidArgumentError(absl::StrCat("sha256: comes after the whole payload (",
+                                                   bytes_, " of ", header_.total_bytes(),
+                                                   " bytes received)"));
+  }
+  trailer_ = std::string(sha256);
+  return absl::OkStatus();
+}
+
 absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
   if (bytes_ != header_.total_bytes()) {
     return absl::InvalidArgumentError(absl::StrCat("header.total_bytes: received ", bytes_,
                                                    " bytes, the header announced ",
                                                    header_.total_bytes()));
   }
+  const bool in_header = !header_.sha256().empty();
+  if (!in_header && trailer_.empty()) {
+    return absl::InvalidArgumentError(
+        "sha256: neither the header nor a last message gave the payload's SHA-256");
+  }
   const std::string digest = hash_.Finish();
-  if (digest != header_.sha256()) {
-    return absl::InvalidArgumentError(absl::StrCat("header.sha256: the payload's SHA-256 is ",
-                                                   wire::ToHex(digest), ", the header says ",
-                                                   wire::ToHex(header_.sha256())));
+  if (digest != (in_header ? header_.sha256() : trailer_)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(in_header ? "header.sha256" : "sha256", ": the payload's SHA-256 is ",
+                     wire::ToHex(digest), ", the ", in_header ? "header" : "last message", " says ",
+                     wire::ToHex(in_header ? header_.sha256() : trailer_)));
   }
   // The payload reaches the disk while it is decoded: both before it is stored.
   const int fd = fd_;
@@ -366,9 +393,9 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
   if (header.total_bytes() == 0) {
     return absl::InvalidArgumentError("header.total_bytes must be > 0");
   }
-  if (header.sha256().size() != 32) {
+  if (!header.sha256().empty() && header.sha256().size() != 32) {
     return absl::InvalidArgumentError(
-        absl::StrCat("header.sha256 must be 32 bytes (got ", header.sha256().size(), ")"));
+        absl::StrCat("header.sha256 must be 32 bytes or empty (got ", header.sha256().size(), ")"));
   }
   if (HasControlCharacters(header.name())) {
     return absl::InvalidArgumentError("header.name: control characters are not allowed");

@@ -35,8 +35,12 @@ class Upload {
   ~Upload();
   Upload(const Upload&) = delete;
   Upload& operator=(const Upload&) = delete;
-  // Appends one chunk (at most 1 MiB). InvalidArgument (naming `chunk`) past total_bytes.
+  // Appends one chunk (at most 1 MiB). InvalidArgument (naming `chunk`) past total_bytes or
+  // after the trailer.
   absl::Status Append(absl::string_view chunk);
+  // The payload's SHA-256 sent after it (the header's was empty). InvalidArgument (naming
+  // `sha256`) when the header gave one, before the whole payload, twice, or not 32 bytes.
+  absl::Status SetTrailer(absl::string_view sha256);
   // Verifies size and digest, decodes, validates and stores the volume. Slow (decoding):
   // call it off the RPC reactor threads.
   absl::StatusOr<ddm::v1::Volume> Commit();
@@ -51,6 +55,7 @@ class Upload {
   std::string path_;  // The temp file.
   int fd_ = -1;
   uint64_t bytes_ = 0;
+  std::string trailer_;   // The SHA-256 given after the payload.
   int64_t reserved_ = 0;  // Storage reserved for it (released unless committed).
   wire::Sha256 hash_;
 };

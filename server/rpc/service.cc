@@ -78,10 +78,12 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
           status = up.status();
         }
       }
-    } else if (request_.part_case() != ddm::v1::UploadVolumeRequest::kChunk) {
-      status = absl::InvalidArgumentError("chunk: only the first message may be a header");
-    } else {
+    } else if (request_.part_case() == ddm::v1::UploadVolumeRequest::kChunk) {
       status = upload_->Append(request_.chunk());
+    } else if (request_.part_case() == ddm::v1::UploadVolumeRequest::kSha256) {
+      status = upload_->SetTrailer(request_.sha256());
+    } else {
+      status = absl::InvalidArgumentError("chunk: only the first message may be a header");
     }
     if (!status.ok()) return FinishOnce(status);
     StartRead(&request_);

@@ -369,6 +369,72 @@ TEST_F(ServiceTest, BadUploadsAreInvalidArgumentNamingTheField) {
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
 }
 
+// A client that hashes as it sends leaves the header's SHA-256 empty and sends it last; every
+// other place or form of it is INVALID_ARGUMENT naming `sha256`, and nothing stays on disk.
+TEST_F(ServiceTest, TheDigestMayFollowThePayload) {
+  StartServer();
+  const volume::Volume v = SpherePhantom(32).image;
+  const std::string payload = Int16Payload(v);
+  auto header = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+  const std::string digest = header.sha256();
+  header.clear_sha256();
+  // The messages after the header: "c:<from>:<to>" a chunk of the payload, "s:<digest>".
+  auto upload = [&](const ddm::v1::UploadHeader& h, const std::vector<std::string>& parts) {
+    grpc::ClientContext ctx;
+    UploadResult r;
+    auto writer = stub_->UploadVolume(&ctx, &r.volume);
+    ddm::v1::UploadVolumeRequest req;
+    *req.mutable_header() = h;
+    bool ok = writer->Write(req);
+    for (const std::string& p : parts) {
+      if (!ok) break;
+      if (p[0] == 'c') {
+        const size_t from = std::stoul(p.substr(2)), to = std::stoul(p.substr(p.find(':', 2) + 1));
+        req.set_chunk(payload.substr(from, to - from));
+      } else {
+        req.set_sha256(p.substr(2));
+      }
+      ok = writer->Write(req);
+    }
+    writer->WritesDone();
+    r.status = writer->Finish();
+    return r;
+  };
+  const std::string all = absl::StrCat("c:0:", payload.size());
+  const std::string half = absl::StrCat("c:0:", payload.size() / 2);
+  const std::string rest = absl::StrCat("c:", payload.size() / 2, ":", payload.size());
+  {
+    const UploadResult r = upload(header, {half, rest, "s:" + digest});
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    EXPECT_EQ(r.volume.sha256(), digest);
+    EXPECT_EQ(r.volume.uploaded_bytes(), payload.size());
+  }
+  auto with_sha = header;
+  with_sha.set_sha256(digest);
+  auto short_sha = header;
+  short_sha.set_sha256("12345");
+  const struct {
+    ddm::v1::UploadHeader h;
+    std::vector<std::string> parts;
+    const char* says;
+  } bad[] = {
+      {header, {all, "s:" + wire::Sha256::Of("other")}, "sha256: the payload's SHA-256 is"},
+      {header, {all}, "neither the header nor a last message"},
+      {header, {half, "s:" + digest, rest}, "sha256: comes after the whole payload"},
+      {header, {all, "s:" + digest, "c:0:1"}, "chunk: after the payload's sha256"},
+      {with_sha, {all, "s:" + digest}, "the header gave the payload's SHA-256 already"},
+      {header, {all, "s:" + digest, "s:" + digest}, "sha256: given twice"},
+      {header, {all, "s:" + digest.substr(1)}, "sha256 must be 32 bytes (got 31)"},
+      {short_sha, {all}, "header.sha256 must be 32 bytes or empty"},
+  };
+  for (const auto& b : bad) {
+    const UploadResult r = upload(b.h, b.parts);
+    EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << b.says;
+    EXPECT_THAT(r.status.error_message(), HasSubstr(b.says));
+  }
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
 // Files that name other files, NaN geometry, a zero dim, truncated or corrupt data: each is
 // INVALID_ARGUMENT naming the problem, nothing of the server's own files is read, the server
 // stays up, and nothing is left on disk.
