@@ -158,6 +158,9 @@ struct DeformableModel::Impl {
   internal::PointSample sample;
   internal::Resampler resampler;
   internal::MovedDomain omega;
+  // The frame's own triangulation, made at the first Triangulate(): each iteration's starts
+  // as a copy of it (a few thousand points not inserted again; 10-30 % of the points).
+  std::unique_ptr<Delaunay> frame_tr;
   std::vector<Point> insert_points;  // Triangulate()'s input, reused across iterations.
   std::vector<VertexInfo> insert_infos;
   std::vector<size_t> insert_order;
@@ -234,12 +237,21 @@ struct DeformableModel::Impl {
   // samples are sorted and inserted in parallel: the same triangulation. False when stopped
   // (`out` then holds part of the points).
   bool Triangulate(const internal::PointSample& s, Delaunay* out, const ShouldStop& stop = {}) {
+    if (!frame_tr) {
+      // The frame alone, once (sequentially: its result is unique whatever builds it).
+      auto t = std::make_unique<Delaunay>();
+      VertexHandle hint;
+      for (uint32_t c = 0; c < num_frame; ++c) {
+        hint = t->insert(frame[c], hint);
+        hint->info() = {c, c, c};
+      }
+      frame_tr = std::move(t);
+    }
+    // The sample's points go into a copy of it: the Delaunay triangulation of frame and sample
+    // (unique, symbolically perturbed), as if all were inserted together.
+    *out = *frame_tr;
     insert_points.clear();
     insert_infos.clear();
-    for (uint32_t c = 0; c < num_frame; ++c) {
-      insert_points.push_back(frame[c]);
-      insert_infos.push_back({c, c, c});
-    }
     for (size_t i = 0; i < s.positions.size(); ++i) {
       insert_points.push_back(ToPoint(s.positions[i]));
       insert_infos.push_back({s.ids[i], static_cast<uint32_t>(num_frame + i),
@@ -258,7 +270,7 @@ struct DeformableModel::Impl {
       const std::optional<bool> done = InsertInParallel(out, stop);
       if (done) return *done;
       // Coincident points: which of their ids survives is the sequential order's choice.
-      out->clear();
+      *out = *frame_tr;
     }
 #endif
     std::iota(insert_order.begin(), insert_order.end(), size_t{0});
