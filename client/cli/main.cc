@@ -553,7 +553,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
       " iterations; wrote ", oo.dir, "/{", absl::StrJoin(*files, ","), "}"));
   if (info.truth != nullptr) {
     std::string dice;
-    for (const auto& [l, d] : Dice(result->labels, *info.truth)) {
+    for (const auto& [l, d] : (*writer)->dice()) {
       absl::StrAppend(&dice, " label ", l, ": ", absl::StrFormat("%.4f", d));
     }
     progress.Say(absl::StrCat("ddm: Dice against ", absl::GetFlag(FLAGS_truth), ":", dice));

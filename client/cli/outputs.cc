@@ -96,15 +96,29 @@ engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& m) {
 
 std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
                                              const volume::LabelImage& b) {
-  std::map<int32_t, std::array<int64_t, 3>> counts;  // |A|, |B|, |A ∩ B|.
+  // |A|, |B|, |A ∩ B| per label: in an array for the usual small labels, a map beyond.
+  constexpr int32_t kDirect = 1 << 16;
+  std::vector<std::array<int64_t, 3>> direct;
+  std::map<int32_t, std::array<int64_t, 3>> other;
+  auto count = [&](int32_t l) -> std::array<int64_t, 3>& {
+    if (l < kDirect) {
+      if (static_cast<size_t>(l) >= direct.size()) direct.resize(l + 1, {0, 0, 0});
+      return direct[l];
+    }
+    return other[l];
+  };
   for (size_t i = 0; i < a.voxels.size() && i < b.voxels.size(); ++i) {
-    if (a.voxels[i] > 0) ++counts[a.voxels[i]][0];
-    if (b.voxels[i] > 0) ++counts[b.voxels[i]][1];
-    if (a.voxels[i] > 0 && a.voxels[i] == b.voxels[i]) ++counts[a.voxels[i]][2];
+    const int32_t x = a.voxels[i], y = b.voxels[i];
+    if (x > 0) ++count(x)[x == y ? 2 : 0];
+    if (y > 0) ++count(y)[1];
   }
   std::vector<std::pair<int32_t, double>> out;
-  for (const auto& [l, c] : counts)
-    out.push_back({l, 2.0 * c[2] / std::max<int64_t>(1, c[0] + c[1])});
+  auto add = [&](int32_t l, const std::array<int64_t, 3>& c) {
+    const int64_t a_count = c[0] + c[2];  // [0] counts A's voxels outside B's label.
+    if (a_count + c[1] > 0) out.push_back({l, 2.0 * c[2] / (a_count + c[1])});
+  };
+  for (size_t l = 1; l < direct.size(); ++l) add(static_cast<int32_t>(l), direct[l]);
+  for (const auto& [l, c] : other) add(l, c);
   return out;
 }
 
@@ -157,6 +171,11 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
                                                               const RunInfo& info) {
   std::vector<std::string> files;
   if (!series_.empty()) files.push_back("evolution.pvd");
+  // Dice against the truth, beside the writing (a pass over both label images).
+  std::future<std::vector<std::pair<int32_t, double>>> dice;
+  if (info.truth != nullptr && info.truth->frame.size == result.labels.frame.size) {
+    dice = std::async(std::launch::async, [&] { return Dice(result.labels, *info.truth); });
+  }
   // The meshes and the label image (its compression) are written on threads of their own while
   // this one writes the tables and the overlays; errors are reported in the files' order.
   std::vector<std::string> mesh_files;
@@ -194,6 +213,7 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   files.push_back("labels.nii.gz");
   if (!tables_and_overlays.ok()) return tables_and_overlays;
   files.insert(files.end(), overlay_files_.begin(), overlay_files_.end());
+  if (dice.valid()) dice_ = dice.get();
   return WriteSummary(result, info, std::move(files));
 }
 
@@ -274,7 +294,7 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::WriteSummary(
   if (info.truth != nullptr && info.truth->frame.size == result.labels.frame.size) {
     json += "  \"dice\": {";
     bool first = true;
-    for (const auto& [l, d] : Dice(result.labels, *info.truth)) {
+    for (const auto& [l, d] : dice_) {
       absl::StrAppendFormat(&json, "%s\"%d\": %.4f", first ? "" : ", ", l, d);
       first = false;
     }

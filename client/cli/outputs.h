@@ -59,6 +59,8 @@ class OutputWriter {
   absl::Status AddSnapshot(const ddm::v1::Snapshot& snapshot);
   // final.vtp (+ formats), labels.nii.gz and its label tables, overlays (when `input` is given:
   // the volume on the result's grid), summary.json. Returns the files written.
+  // The Dice of each label against RunInfo::truth (computed beside the writing), after Finish.
+  const std::vector<std::pair<int32_t, double>>& dice() const { return dice_; }
   absl::StatusOr<std::vector<std::string>> Finish(const Result& result, const volume::Volume* input,
                                                   const RunInfo& info);
 
@@ -73,7 +75,8 @@ class OutputWriter {
                                                         std::vector<std::string> files);
 
   OutputOptions options_;
-  std::vector<std::string> overlay_files_;  // WriteTablesAndOverlays()'s files, in order.
+  std::vector<std::string> overlay_files_;        // WriteTablesAndOverlays()'s files, in order.
+  std::vector<std::pair<int32_t, double>> dice_;  // Finish()'s, against the truth.
   std::vector<mesh_io::PvdEntry> series_;
 };
 

@@ -65,7 +65,7 @@ absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
   std::ofstream out(tmp, std::ios::binary);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
   // VTK's inline binary arrays: base64 of a UInt64 byte count and the little-endian values, exact
-  // (ASCII text took 10 times the time and 3 times the bytes, and rounded the positions).
+  // (ASCII text took 10 times the time for as many bytes, and rounded the positions).
   std::string bytes;
   auto array = [&](const char* type, const char* name, int components, auto&& fill) {
     bytes.assign(8, '\0');
@@ -97,23 +97,49 @@ absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
     });
   }
   out << "</CellData>\n<Points>\n";
-  array("Float64", nullptr, 3, [&](std::string* b) {
+  // Float32 when every coordinate is one (meshes from the wire are), else Float64: exact both
+  // ways. Int32 indices when they fit (always, short of 2^31 vertices).
+  const bool single = std::all_of(mesh.positions.begin(), mesh.positions.end(), [](const Vec3& p) {
+    return static_cast<double>(static_cast<float>(p.x)) == p.x &&
+           static_cast<double>(static_cast<float>(p.y)) == p.y &&
+           static_cast<double>(static_cast<float>(p.z)) == p.z;
+  });
+  array(single ? "Float32" : "Float64", nullptr, 3, [&](std::string* b) {
     for (const Vec3& p : mesh.positions) {
-      const double xyz[3] = {p.x, p.y, p.z};
-      append(b, xyz, sizeof(xyz));
+      if (single) {
+        const float xyz[3] = {static_cast<float>(p.x), static_cast<float>(p.y),
+                              static_cast<float>(p.z)};
+        append(b, xyz, sizeof(xyz));
+      } else {
+        const double xyz[3] = {p.x, p.y, p.z};
+        append(b, xyz, sizeof(xyz));
+      }
     }
   });
   out << "</Points>\n<Polys>\n";
-  array("Int64", "connectivity", 1, [&](std::string* b) {
+  const bool narrow =
+      3 * mesh.num_triangles() < (size_t{1} << 31) && mesh.num_vertices() < (size_t{1} << 31);
+  array(narrow ? "Int32" : "Int64", "connectivity", 1, [&](std::string* b) {
     for (const auto& t : mesh.triangles) {
-      const int64_t v[3] = {t[0], t[1], t[2]};
-      append(b, v, sizeof(v));
+      if (narrow) {
+        const int32_t v[3] = {static_cast<int32_t>(t[0]), static_cast<int32_t>(t[1]),
+                              static_cast<int32_t>(t[2])};
+        append(b, v, sizeof(v));
+      } else {
+        const int64_t v[3] = {t[0], t[1], t[2]};
+        append(b, v, sizeof(v));
+      }
     }
   });
-  array("Int64", "offsets", 1, [&](std::string* b) {
+  array(narrow ? "Int32" : "Int64", "offsets", 1, [&](std::string* b) {
     for (int64_t i = 1; i <= static_cast<int64_t>(mesh.num_triangles()); ++i) {
-      const int64_t o = 3 * i;
-      append(b, &o, 8);
+      if (narrow) {
+        const int32_t o = static_cast<int32_t>(3 * i);
+        append(b, &o, 4);
+      } else {
+        const int64_t o = 3 * i;
+        append(b, &o, 8);
+      }
     }
   });
   out << "</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
