@@ -6,8 +6,12 @@ add_library(ddm_decoded_volume decode/decode_upload.cc decode/decoded_volume.cc 
 target_include_directories(ddm_decoded_volume PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/decode)
 target_link_libraries(ddm_decoded_volume PUBLIC ddm::volume absl::status absl::statusor
                                                 absl::strings)
-add_executable(ddm-decode decode/main.cc)
-target_link_libraries(ddm-decode PRIVATE ddm_decoded_volume)
+# The decoder links the file IO without DICOM (uploads are single files): its start is shorter.
+add_executable(ddm-decode decode/main.cc decode/decode_upload.cc decode/decoded_volume.cc
+                          decode/sandbox.cc)
+target_include_directories(ddm-decode PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/decode)
+target_link_libraries(ddm-decode PRIVATE ddm_volume_files absl::status absl::statusor
+                                         absl::strings)
 target_compile_options(ddm-decode PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 add_library(ddm_server_core

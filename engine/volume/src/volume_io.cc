@@ -1,9 +1,11 @@
 // ITK-based image IO. ITK stays inside this file (and filters.cc).
 #include "ddm/volume/volume_io.h"
 
+#ifndef DDM_VOLUME_FILES_ONLY
 #include <itkGDCMImageIO.h>
 #include <itkGDCMImageIOFactory.h>
 #include <itkGDCMSeriesFileNames.h>
+#endif
 #include <itkImage.h>
 #include <itkImageFileReader.h>
 #include <itkImageFileWriter.h>
@@ -36,7 +38,9 @@ void RegisterItkImageIo() {
     itk::NiftiImageIOFactory::RegisterOneFactory();
     itk::NrrdImageIOFactory::RegisterOneFactory();
     itk::MetaImageIOFactory::RegisterOneFactory();
+#ifndef DDM_VOLUME_FILES_ONLY
     itk::GDCMImageIOFactory::RegisterOneFactory();
+#endif
   });
 }
 
@@ -211,6 +215,10 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
   }
   try {
     if (std::filesystem::is_directory(path, ec)) {
+#ifdef DDM_VOLUME_FILES_ONLY
+      return absl::UnimplementedError(
+          absl::StrCat(path, ": a directory (DICOM series are not read by this program)"));
+#else
       auto names = itk::GDCMSeriesFileNames::New();
       names->SetUseSeriesDetails(true);
       names->SetDirectory(path);
@@ -227,6 +235,7 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
       reader->SetFileNames(names->GetFileNames(series.front()));
       reader->Update();
       return FromItk<T>(reader->GetOutput());
+#endif
     }
   } catch (const itk::ExceptionObject& e) {
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", e.GetDescription()));
