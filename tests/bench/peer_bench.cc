@@ -30,8 +30,10 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <string>
 #include <type_traits>
+#include <unordered_map>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -152,20 +154,18 @@ Result RunDdm(const Phantom& ph, int n, double target) {
     if (absl::GetFlag(FLAGS_verbose)) {
       const ddm::engine::Snapshot snap = (*seg)->model().TakeSnapshot();
       const ddm::engine::StepCounters& k = snap.counters;
-      std::fprintf(stderr,
-                   "ddm it %d level %d vertices %lld cells %lld volume %.0f step %.3f s "
-                   "(delaunay %.3f, labelling %.3f) inverted %lld ambiguous %lld walk/cell %.2f "
-                   "fallbacks %lld removed %lld splits %lld merges %lld\n",
-                   r.iterations, (*seg)->level(), static_cast<long long>(snap.num_vertices),
-                   static_cast<long long>(snap.num_cells),
-                   snap.labels.empty() ? 0.0 : snap.labels[0].volume, snap.timings.total,
-                   snap.timings.delaunay, snap.timings.labelling,
-                   static_cast<long long>(k.inverted_cells),
-                   static_cast<long long>(k.ambiguous_queries),
-                   snap.num_cells > 0 ? static_cast<double>(k.walk_steps) / snap.num_cells : 0.0,
-                   static_cast<long long>(k.walk_fallbacks),
-                   static_cast<long long>(k.removed_vertices), static_cast<long long>(k.splits),
-                   static_cast<long long>(k.merges));
+      std::fprintf(
+          stderr,
+          "ddm it %d level %d vertices %lld cells %lld volume %.0f step %.3f s "
+          "(delaunay %.3f, labelling %.3f) inverted %lld ambiguous %lld walk/cell %.2f "
+          "fallbacks %lld removed %lld splits %lld merges %lld\n",
+          r.iterations, (*seg)->level(), static_cast<long long>(snap.num_vertices),
+          static_cast<long long>(snap.num_cells), snap.labels.empty() ? 0.0 : snap.labels[0].volume,
+          snap.timings.total, snap.timings.delaunay, snap.timings.labelling,
+          static_cast<long long>(k.inverted_cells), static_cast<long long>(k.ambiguous_queries),
+          snap.num_cells > 0 ? static_cast<double>(k.walk_steps) / snap.num_cells : 0.0,
+          static_cast<long long>(k.walk_fallbacks), static_cast<long long>(k.removed_vertices),
+          static_cast<long long>(k.splits), static_cast<long long>(k.merges));
     }
     // Dice at every level: the coarse ones count too when they reach the target.
     if (r.seconds_to_dice < 0) {
@@ -445,7 +445,43 @@ CaseResult CaseDdm(const Case& c) {
   };
   std::vector<Level> levels((*seg)->levels().size());
   double last_elapsed = 0;
+  // --verbose: how much of the interface an iteration changes (vertices that moved less than a
+  // tenth of the level's edge length, interface triangles kept by vertex ids).
+  std::unordered_map<uint64_t, ddm::engine::Vec3> last_positions;
+  std::set<std::array<uint64_t, 3>> last_triangles;
   auto reason = (*seg)->Run([&](const ddm::engine::Snapshot& s) {
+    if (absl::GetFlag(FLAGS_verbose)) {
+      const ddm::engine::InterfaceMesh& m = s.mesh;
+      const double h = (*seg)->level_edge_length();
+      size_t both = 0, still = 0, kept = 0;
+      double max_move = 0;
+      std::unordered_map<uint64_t, ddm::engine::Vec3> positions;
+      for (size_t i = 0; i < m.num_vertices(); ++i) {
+        positions[m.ids[i]] = m.positions[i];
+        auto it = last_positions.find(m.ids[i]);
+        if (it == last_positions.end()) continue;
+        ++both;
+        const ddm::engine::Vec3 d = m.positions[i] - it->second;
+        const double move = std::sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+        still += move < 0.1 * h;
+        max_move = std::max(max_move, move / h);
+      }
+      std::set<std::array<uint64_t, 3>> triangles;
+      for (const auto& t : m.triangles) {
+        std::array<uint64_t, 3> k = {m.ids[t[0]], m.ids[t[1]], m.ids[t[2]]};
+        std::sort(k.begin(), k.end());
+        kept += last_triangles.count(k);
+        triangles.insert(k);
+      }
+      std::fprintf(stderr,
+                   "churn it %lld level %d: %zu vertices, %.1f %% of those also before moved < "
+                   "h/10 (the most %.3f h), %.1f %% of %zu triangles kept\n",
+                   static_cast<long long>(s.iteration), (*seg)->level(), m.num_vertices(),
+                   both ? 100.0 * still / both : 0.0, max_move,
+                   m.num_triangles() ? 100.0 * kept / m.num_triangles() : 0.0, m.num_triangles());
+      last_positions = std::move(positions);
+      last_triangles = std::move(triangles);
+    }
     Level& l = levels[(*seg)->level()];
     ++l.iterations;
     l.step += (*seg)->elapsed_seconds() - last_elapsed;
