@@ -5,6 +5,7 @@
 #include <grpcpp/security/credentials.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -27,6 +28,8 @@ namespace ddm::client {
 namespace {
 
 constexpr size_t kChunk = size_t{1} << 20;
+// The largest result grid taken from a server, voxels (a server's own cap on volumes).
+constexpr double kMaxResultVoxels = 2147483648.0;
 
 // The upload format of a file name, or UNSPECIFIED when it must be decoded here.
 ddm::v1::VolumeFormat FormatOf(const std::string& path) {
@@ -188,6 +191,21 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
   }
   writer->WritesDone();
   if (auto s = wire::FromGrpcStatus(writer->Finish()); !s.ok()) {
+    if (s.code() == absl::StatusCode::kInvalidArgument &&
+        absl::StrContains(s.message(), "header.sha256 must be 32 bytes")) {
+      // A server from before the digest could follow the payload: hashed first, sent again.
+      in.clear();
+      in.seekg(0);
+      std::string bytes(size, '\0');
+      if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+      }
+      auto v = UploadBytes(std::move(h), bytes, route);
+      if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
+      }
+      return v;
+    }
     if (s.code() == absl::StatusCode::kInvalidArgument) {
       return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
     }
@@ -343,8 +361,14 @@ absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_UINT16 ? 2
                        : header.pixel_type() == ddm::v1::PIXEL_TYPE_INT32  ? 4
                                                                            : 0;
-  if (bytes == 0)
+  if (bytes == 0) {
     return absl::DataLossError("the result's label image has an unexpected pixel type");
+  }
+  // No grid larger than a server may make (2^31 voxels), whatever its runs claim.
+  const std::array<int, 3>& n = frame->size;
+  if (static_cast<double>(n[0]) * n[1] * n[2] > kMaxResultVoxels) {
+    return absl::DataLossError("the result's label image has a grid of more than 2^31 voxels");
+  }
   r.labels.frame = *frame;
   if (header.encoding() == ddm::v1::LABEL_ENCODING_RUNS) {
     if (auto st = wire::DecodeLabelRuns(payload, static_cast<int>(bytes), frame->num_voxels(),

@@ -6,6 +6,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/test/mock_stream.h>
 
+#include <cstdio>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -55,6 +56,51 @@ grpc::testing::MockClientReader<ddm::v1::ResultChunk>* Reader(
   return reader;
 }
 
+// A file is streamed with its digest last; a server from before that (it wants the digest in
+// the header) gets the upload again, hashed first.
+TEST(ClientTest, AnOlderServerGetsTheDigestInTheHeader) {
+  const std::string path = ::testing::TempDir() + "/ddm_client_test_upload.nii";
+  const std::string bytes(3 << 19, 'v');  // 1.5 MiB: two chunks.
+  {
+    FILE* f = std::fopen(path.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    ASSERT_EQ(std::fwrite(bytes.data(), 1, bytes.size(), f), bytes.size());
+    std::fclose(f);
+  }
+  std::vector<ddm::v1::UploadVolumeRequest> first, second;
+  auto writer = [](std::vector<ddm::v1::UploadVolumeRequest>* seen, grpc::Status status) {
+    auto* w = new grpc::testing::MockClientWriter<ddm::v1::UploadVolumeRequest>();
+    EXPECT_CALL(*w, Write(_, _))
+        .WillRepeatedly([seen](const ddm::v1::UploadVolumeRequest& r, grpc::WriteOptions) {
+          seen->push_back(r);
+          return true;
+        });
+    EXPECT_CALL(*w, WritesDone()).WillOnce(Return(true));
+    EXPECT_CALL(*w, Finish()).WillOnce(Return(status));
+    return w;
+  };
+  auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();
+  EXPECT_CALL(*stub, UploadVolumeRaw(_, _))
+      .WillOnce(Return(writer(&first, grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                                   "header.sha256 must be 32 bytes (got 0)"))))
+      .WillOnce(Return(writer(&second, grpc::Status::OK)));
+  Client client(std::move(stub), nullptr, {});
+  auto v = client.UploadFile(path);
+  ASSERT_TRUE(v.ok()) << v.status();
+  const std::string digest = wire::Sha256::Of(bytes);
+  // First: the header without a digest, two chunks, the digest last.
+  ASSERT_EQ(first.size(), 4u);
+  EXPECT_TRUE(first[0].header().sha256().empty());
+  EXPECT_EQ(first[0].header().total_bytes(), bytes.size());
+  EXPECT_EQ(first[1].chunk().size() + first[2].chunk().size(), bytes.size());
+  EXPECT_EQ(first[3].sha256(), digest);
+  // Again: the digest in the header, no trailer.
+  ASSERT_EQ(second.size(), 3u);
+  EXPECT_EQ(second[0].header().sha256(), digest);
+  EXPECT_EQ(second[2].part_case(), ddm::v1::UploadVolumeRequest::kChunk);
+  std::remove(path.c_str());
+}
+
 TEST(ClientTest, ResultLabelsAreCheckedAgainstTheirDigest) {
   const std::string payload = {0, 1, 1, 0, 2, 0, 0, 1};
   {
@@ -78,9 +124,9 @@ TEST(ClientTest, ResultLabelsAreCheckedAgainstTheirDigest) {
         std::pair{std::string("\x09\0\0\0\0", 5), false}}) {
     auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();
     EXPECT_CALL(*stub, GetResultRaw(_, _))
-        .WillOnce(Return(Reader(
-            LabelChunks(runs, wire::Sha256::Of(runs), ddm::v1::LABEL_ENCODING_RUNS),
-            grpc::Status::OK)));
+        .WillOnce(
+            Return(Reader(LabelChunks(runs, wire::Sha256::Of(runs), ddm::v1::LABEL_ENCODING_RUNS),
+                          grpc::Status::OK)));
     Client client(std::move(stub), nullptr, {});
     auto r = client.GetResult("s");
     if (ok) {
@@ -89,6 +135,20 @@ TEST(ClientTest, ResultLabelsAreCheckedAgainstTheirDigest) {
     } else {
       EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss) << r.status();
     }
+  }
+  {
+    // A grid past any server's (2^31 voxels) with a few bytes of runs: refused, nothing allocated.
+    auto chunks = LabelChunks(std::string("\xff\xff\xff\xff\x01", 5),
+                              wire::Sha256::Of(std::string("\xff\xff\xff\xff\x01", 5)),
+                              ddm::v1::LABEL_ENCODING_RUNS);
+    auto* grid = chunks[0].mutable_labels_header()->mutable_grid();
+    for (int a = 0; a < 3; ++a) grid->set_size(a, 1 << 14);
+    auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();
+    EXPECT_CALL(*stub, GetResultRaw(_, _)).WillOnce(Return(Reader(chunks, grpc::Status::OK)));
+    Client client(std::move(stub), nullptr, {});
+    auto r = client.GetResult("s");
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss);
+    EXPECT_THAT(std::string(r.status().message()), ::testing::HasSubstr("2^31 voxels"));
   }
   {
     auto stub = std::make_unique<ddm::v1::MockSegmentationServiceStub>();

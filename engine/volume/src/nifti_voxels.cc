@@ -118,6 +118,7 @@ std::optional<Header> ParseHeader(const char* h, size_t n) {
     const int64_t d = v2 ? Field<int64_t>(h, 16 + 8 * k, s) : Field<int16_t>(h, 40 + 2 * k, s);
     if (d < 1 || (k > 3 && d != 1) || d > (int64_t{1} << 21)) return std::nullopt;
     voxels *= static_cast<size_t>(d);
+    if (voxels > (size_t{1} << 40)) return std::nullopt;  // Far past any limit the check allows.
   }
   out.voxels = voxels;
   const double offset =

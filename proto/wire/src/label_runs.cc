@@ -45,22 +45,31 @@ absl::Status DecodeLabelRuns(absl::string_view runs, int label_bytes, size_t vox
     return absl::DataLossError(absl::StrCat(
         "label runs: ", runs.size(), " bytes are not a whole number of ", run_bytes, "-byte runs"));
   }
+  // The counts first: nothing is allocated for a grid the runs do not fill (a few bytes of runs
+  // must not make the reader allocate a huge grid).
+  uint64_t total = 0;
+  for (size_t r = 0; r < runs.size(); r += run_bytes) {
+    const uint32_t count = GetLe(runs.data() + r, 4);
+    if (count == 0) {
+      return absl::DataLossError(absl::StrCat("label runs: run ", r / run_bytes, " is empty"));
+    }
+    total += count;
+    if (total > voxels) {
+      return absl::DataLossError(
+          absl::StrCat("label runs: more than the grid's ", voxels, " voxels"));
+    }
+  }
+  if (total != voxels) {
+    return absl::DataLossError(
+        absl::StrCat("label runs: ", total, " voxels for a grid of ", voxels));
+  }
   out->resize(voxels);
   size_t at = 0;
   for (size_t r = 0; r < runs.size(); r += run_bytes) {
     const uint32_t count = GetLe(runs.data() + r, 4);
-    if (count == 0)
-      return absl::DataLossError(absl::StrCat("label runs: run ", r / run_bytes, " is empty"));
-    if (count > voxels - at) {
-      return absl::DataLossError(
-          absl::StrCat("label runs: more than the grid's ", voxels, " voxels"));
-    }
     const int32_t label = static_cast<int32_t>(GetLe(runs.data() + r + 4, label_bytes));
     std::fill(out->begin() + at, out->begin() + at + count, label);
     at += count;
-  }
-  if (at != voxels) {
-    return absl::DataLossError(absl::StrCat("label runs: ", at, " voxels for a grid of ", voxels));
   }
   return absl::OkStatus();
 }

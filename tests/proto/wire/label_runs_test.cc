@@ -75,5 +75,15 @@ TEST(LabelRunsTest, MalformedRunsAreDataLossNamingWhat) {
   }
 }
 
+TEST(LabelRunsTest, AFewBytesClaimingAHugeGridAllocateNothing) {
+  // One run of 2^32 - 1 voxels for a grid of 2^40: refused before the grid is allocated.
+  std::vector<int32_t> out;
+  const absl::Status s =
+      DecodeLabelRuns(std::string("\xff\xff\xff\xff\x01", 5), 1, size_t{1} << 40, &out);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("voxels for a grid of"));
+  EXPECT_TRUE(out.empty());
+}
+
 }  // namespace
 }  // namespace ddm::wire
