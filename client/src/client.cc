@@ -106,11 +106,9 @@ void Client::Prepare(grpc::ClientContext* context, bool unary, const std::string
   }
 }
 
-absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header,
-                                                    const std::string& payload,
-                                                    const std::string& route) {
-  header.set_total_bytes(payload.size());
-  header.set_sha256(wire::Sha256::Of(payload));
+absl::StatusOr<ddm::v1::Volume> Client::StreamUpload(
+    const ddm::v1::UploadHeader& header, const std::string& route,
+    const std::function<absl::StatusOr<bool>(std::string*)>& next) {
   grpc::ClientContext ctx;
   Prepare(&ctx, true, route);
   ddm::v1::Volume volume;
@@ -118,13 +116,42 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header
   ddm::v1::UploadVolumeRequest req;
   *req.mutable_header() = header;
   bool ok = writer->Write(req);
-  for (size_t at = 0; ok && at < payload.size(); at += kChunk) {
-    req.set_chunk(payload.substr(at, kChunk));
+  const bool trailer = header.sha256().empty();
+  wire::Sha256 hash;
+  std::string chunk;
+  while (ok) {
+    absl::StatusOr<bool> more = next(&chunk);
+    if (!more.ok()) {
+      ctx.TryCancel();
+      (void)writer->Finish();
+      return more.status();
+    }
+    if (!*more) break;
+    if (trailer) hash.Update(chunk);
+    req.set_chunk(chunk);
     ok = writer->Write(req);
+  }
+  if (ok && trailer) {
+    req.set_sha256(hash.Finish());
+    writer->Write(req);
   }
   writer->WritesDone();
   if (auto s = wire::FromGrpcStatus(writer->Finish()); !s.ok()) return s;
   return volume;
+}
+
+absl::StatusOr<ddm::v1::Volume> Client::UploadBytes(ddm::v1::UploadHeader header,
+                                                    const std::string& payload,
+                                                    const std::string& route) {
+  header.set_total_bytes(payload.size());
+  header.set_sha256(wire::Sha256::Of(payload));
+  size_t at = 0;
+  return StreamUpload(header, route, [&](std::string* chunk) -> absl::StatusOr<bool> {
+    if (at >= payload.size()) return false;
+    chunk->assign(payload, at, kChunk);
+    at += chunk->size();
+    return true;
+  });
 }
 
 absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image,
@@ -162,56 +189,38 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
   h.set_format(format);
   h.set_name(name);
   h.set_total_bytes(size);
-  grpc::ClientContext ctx;
-  Prepare(&ctx, true, route);
-  ddm::v1::Volume volume;
-  auto writer = stub_->UploadVolume(&ctx, &volume);
-  ddm::v1::UploadVolumeRequest req;
-  *req.mutable_header() = h;
-  bool ok = writer->Write(req);
-  wire::Sha256 hash;
-  std::string chunk;
-  uint64_t sent = 0;
-  while (ok && sent < size) {
-    chunk.resize(std::min<uint64_t>(kChunk, size - sent));
-    if (!in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()))) {
-      ctx.TryCancel();
-      (void)writer->Finish();
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
-    }
-    hash.Update(chunk);
-    req.set_chunk(chunk);
-    ok = writer->Write(req);
-    sent += chunk.size();
-  }
-  if (ok) {
-    req.set_sha256(hash.Finish());
-    writer->Write(req);
-  }
-  writer->WritesDone();
-  if (auto s = wire::FromGrpcStatus(writer->Finish()); !s.ok()) {
-    if (s.code() == absl::StatusCode::kInvalidArgument &&
-        absl::StrContains(s.message(), "header.sha256 must be 32 bytes")) {
-      // A server from before the digest could follow the payload: hashed first, sent again.
-      in.clear();
-      in.seekg(0);
-      std::string bytes(size, '\0');
-      if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
-      }
-      auto v = UploadBytes(std::move(h), bytes, route);
-      if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument) {
-        return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
-      }
+  // The server's complaints about the file name it.
+  auto named = [&path](absl::StatusOr<ddm::v1::Volume> v) -> absl::StatusOr<ddm::v1::Volume> {
+    if (v.ok() || v.status().code() != absl::StatusCode::kInvalidArgument ||
+        absl::StartsWith(v.status().message(), path)) {
       return v;
     }
-    if (s.code() == absl::StatusCode::kInvalidArgument) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": ", s.message()));
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
+  };
+  uint64_t sent = 0;
+  absl::StatusOr<ddm::v1::Volume> v =
+      StreamUpload(h, route, [&](std::string* chunk) -> absl::StatusOr<bool> {
+        if (sent >= size) return false;
+        chunk->resize(std::min<uint64_t>(kChunk, size - sent));
+        if (!in.read(chunk->data(), static_cast<std::streamsize>(chunk->size()))) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
+        }
+        sent += chunk->size();
+        return true;
+      });
+  if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument &&
+      absl::StrContains(v.status().message(), "header.sha256 must be 32 bytes")) {
+    // A server from before the digest could follow the payload: hashed first, sent again.
+    in.clear();
+    in.seekg(0);
+    std::string bytes(size, '\0');
+    if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
     }
-    return s;
+    return named(UploadBytes(std::move(h), bytes, route));
   }
-  return volume;
+  return named(std::move(v));
 }
 
 absl::StatusOr<ddm::v1::Session> Client::CreateSession(

@@ -20,6 +20,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/strings/string_view.h"
 #include "absl/strings/strip.h"
+#include "nifti_datatypes.h"
 
 namespace ddm::volume {
 namespace {
@@ -309,27 +310,6 @@ class Fields {
   bool swap_;
 };
 
-int NiftiBytesPerVoxel(int datatype) {
-  switch (datatype) {
-    case 2:    // uint8
-    case 256:  // int8
-      return 1;
-    case 4:    // int16
-    case 512:  // uint16
-      return 2;
-    case 8:    // int32
-    case 16:   // float32
-    case 768:  // uint32
-      return 4;
-    case 64:    // float64
-    case 1024:  // int64
-    case 1280:  // uint64
-      return 8;
-    default:
-      return 0;  // Binary, complex, RGB(A), float128: not a scalar ddm can segment.
-  }
-}
-
 absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
   constexpr FileFormat f = FileFormat::kNifti;
   const std::string head = file->Read(0, 2);
@@ -402,7 +382,7 @@ absl::StatusOr<FormatInfo> CheckNifti(File* file, const FormatLimits& limits) {
   }
   const int datatype = v2 ? h.Get<int16_t>(12) : h.Get<int16_t>(70);
   const int bitpix = v2 ? h.Get<int16_t>(14) : h.Get<int16_t>(72);
-  const int bpv = NiftiBytesPerVoxel(datatype);
+  const int bpv = internal::NiftiBytesPerVoxel(datatype);
   if (bpv == 0) {
     return Invalid(
         f, absl::StrCat("header: datatype ", datatype, " is not a scalar integer or real type"));

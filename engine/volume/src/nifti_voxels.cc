@@ -18,6 +18,7 @@
 #include <type_traits>
 
 #include "absl/strings/str_cat.h"
+#include "nifti_datatypes.h"
 
 namespace ddm::volume::internal {
 namespace {
@@ -72,27 +73,6 @@ T Field(const char* h, size_t at, bool swap) {
   return v;
 }
 
-int BytesPerVoxel(int datatype) {
-  switch (datatype) {
-    case 2:
-    case 256:
-      return 1;
-    case 4:
-    case 512:
-      return 2;
-    case 8:
-    case 16:
-    case 768:
-      return 4;
-    case 64:
-    case 1024:
-    case 1280:
-      return 8;
-    default:
-      return 0;
-  }
-}
-
 // nullopt: not a single-file NIfTI of a scalar type (ITK's reader decides).
 std::optional<Header> ParseHeader(const char* h, size_t n) {
   if (n < 348) return std::nullopt;
@@ -109,7 +89,7 @@ std::optional<Header> ParseHeader(const char* h, size_t n) {
   if (!single) return std::nullopt;
   const bool s = out.swap;
   out.datatype = v2 ? Field<int16_t>(h, 12, s) : Field<int16_t>(h, 70, s);
-  out.bytes_per_voxel = BytesPerVoxel(out.datatype);
+  out.bytes_per_voxel = NiftiBytesPerVoxel(out.datatype);
   if (out.bytes_per_voxel == 0) return std::nullopt;
   const int64_t ndim = v2 ? Field<int64_t>(h, 16, s) : Field<int16_t>(h, 40, s);
   if (ndim < 3 || ndim > 7) return std::nullopt;

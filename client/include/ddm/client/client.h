@@ -110,6 +110,11 @@ class Client {
   void Prepare(grpc::ClientContext* context, bool unary, const std::string& route = "") const;
   template <typename Reader>
   absl::Status Drain(grpc::ClientContext* context, Reader& reader, const SnapshotFn& fn);
+  // One UploadVolume stream: `header`, the chunks `next` fills in turn (false: none left; an
+  // error cancels the upload), then, when the header has no digest, the chunks' SHA-256.
+  absl::StatusOr<ddm::v1::Volume> StreamUpload(
+      const ddm::v1::UploadHeader& header, const std::string& route,
+      const std::function<absl::StatusOr<bool>(std::string*)>& next);
 
   std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub_;
   std::shared_ptr<grpc::Channel> channel_;
