@@ -297,12 +297,7 @@ class Fields {
   Fields(absl::string_view bytes, bool swap) : b_(bytes), swap_(swap) {}
   template <typename T>
   T Get(size_t at) const {
-    unsigned char raw[sizeof(T)];
-    std::memcpy(raw, b_.data() + at, sizeof(T));
-    if (swap_) std::reverse(raw, raw + sizeof(T));
-    T v;
-    std::memcpy(&v, raw, sizeof(T));
-    return v;
+    return internal::NiftiField<T>(b_.data(), at, swap_);
   }
 
  private:

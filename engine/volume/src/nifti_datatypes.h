@@ -1,9 +1,24 @@
-// NIfTI's scalar datatype codes and their sizes, shared by the header check (format_check.cc)
-// and the voxel reader (nifti_voxels.cc).
+// NIfTI's scalar datatype codes and their sizes, and a header field read in either byte order:
+// shared by the header check (format_check.cc) and the voxel reader (nifti_voxels.cc).
 #ifndef DDM_VOLUME_SRC_NIFTI_DATATYPES_H_
 #define DDM_VOLUME_SRC_NIFTI_DATATYPES_H_
 
+#include <algorithm>
+#include <cstddef>
+#include <cstring>
+
 namespace ddm::volume::internal {
+
+// The T at byte `at` of a header (the caller checked that it is there), byte-swapped if `swap`.
+template <typename T>
+T NiftiField(const char* header, size_t at, bool swap) {
+  unsigned char raw[sizeof(T)];
+  std::memcpy(raw, header + at, sizeof(T));
+  if (swap) std::reverse(raw, raw + sizeof(T));
+  T v;
+  std::memcpy(&v, raw, sizeof(T));
+  return v;
+}
 
 // Bytes per voxel of a scalar integer or real datatype; 0 for the others (binary, complex,
 // RGB(A), float128: not a scalar ddm can segment).

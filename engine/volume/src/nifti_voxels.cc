@@ -63,24 +63,14 @@ struct Header {
   double slope = 0, inter = 0;
 };
 
-template <typename T>
-T Field(const char* h, size_t at, bool swap) {
-  unsigned char raw[sizeof(T)];
-  std::memcpy(raw, h + at, sizeof(T));
-  if (swap) std::reverse(raw, raw + sizeof(T));
-  T v;
-  std::memcpy(&v, raw, sizeof(T));
-  return v;
-}
-
 // nullopt: not a single-file NIfTI of a scalar type (ITK's reader decides).
 std::optional<Header> ParseHeader(const char* h, size_t n) {
   if (n < 348) return std::nullopt;
   Header out;
-  int32_t sizeof_hdr = Field<int32_t>(h, 0, false);
+  int32_t sizeof_hdr = NiftiField<int32_t>(h, 0, false);
   if (sizeof_hdr != 348 && sizeof_hdr != 540) {
     out.swap = true;
-    sizeof_hdr = Field<int32_t>(h, 0, true);
+    sizeof_hdr = NiftiField<int32_t>(h, 0, true);
   }
   const bool v2 = sizeof_hdr == 540;
   if (sizeof_hdr != 348 && !(v2 && n >= 544)) return std::nullopt;
@@ -88,27 +78,28 @@ std::optional<Header> ParseHeader(const char* h, size_t n) {
       v2 ? std::memcmp(h + 4, "n+2\0\r\n\032\n", 8) == 0 : std::memcmp(h + 344, "n+1\0", 4) == 0;
   if (!single) return std::nullopt;
   const bool s = out.swap;
-  out.datatype = v2 ? Field<int16_t>(h, 12, s) : Field<int16_t>(h, 70, s);
+  out.datatype = v2 ? NiftiField<int16_t>(h, 12, s) : NiftiField<int16_t>(h, 70, s);
   out.bytes_per_voxel = NiftiBytesPerVoxel(out.datatype);
   if (out.bytes_per_voxel == 0) return std::nullopt;
-  const int64_t ndim = v2 ? Field<int64_t>(h, 16, s) : Field<int16_t>(h, 40, s);
+  const int64_t ndim = v2 ? NiftiField<int64_t>(h, 16, s) : NiftiField<int16_t>(h, 40, s);
   if (ndim < 3 || ndim > 7) return std::nullopt;
   size_t voxels = 1;
   for (int k = 1; k <= ndim; ++k) {
-    const int64_t d = v2 ? Field<int64_t>(h, 16 + 8 * k, s) : Field<int16_t>(h, 40 + 2 * k, s);
+    const int64_t d =
+        v2 ? NiftiField<int64_t>(h, 16 + 8 * k, s) : NiftiField<int16_t>(h, 40 + 2 * k, s);
     if (d < 1 || (k > 3 && d != 1) || d > (int64_t{1} << 21)) return std::nullopt;
     voxels *= static_cast<size_t>(d);
     if (voxels > (size_t{1} << 40)) return std::nullopt;  // Far past any limit the check allows.
   }
   out.voxels = voxels;
   const double offset =
-      v2 ? static_cast<double>(Field<int64_t>(h, 168, s)) : Field<float>(h, 108, s);
+      v2 ? static_cast<double>(NiftiField<int64_t>(h, 168, s)) : NiftiField<float>(h, 108, s);
   if (!(offset >= (v2 ? 544 : 352) && offset <= (64 << 20)) || offset != std::floor(offset)) {
     return std::nullopt;
   }
   out.vox_offset = static_cast<int64_t>(offset);
-  out.slope = v2 ? Field<double>(h, 176, s) : Field<float>(h, 112, s);
-  out.inter = v2 ? Field<double>(h, 184, s) : Field<float>(h, 116, s);
+  out.slope = v2 ? NiftiField<double>(h, 176, s) : NiftiField<float>(h, 112, s);
+  out.inter = v2 ? NiftiField<double>(h, 184, s) : NiftiField<float>(h, 116, s);
   if (!std::isfinite(out.slope) || !std::isfinite(out.inter)) return std::nullopt;
   return out;
 }
