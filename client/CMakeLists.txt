@@ -8,13 +8,15 @@ target_link_libraries(ddm_client PUBLIC ddm::proto ddm::wire ddm::volume gRPC::g
 target_compile_options(ddm_client PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # The `ddm` command-line client: its parts (seeds, outputs, progress) and the binary.
-add_library(ddm_cli cli/outputs.cc cli/progress.cc cli/seeds.cc)
+# (flags: the command line's registry, parser and help; seeds: seed and markups files.)
+add_library(ddm_cli cli/flags.cc cli/outputs.cc cli/progress.cc cli/seeds.cc)
 target_include_directories(ddm_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli)
-target_link_libraries(ddm_cli PUBLIC ddm::client ddm::mesh_io absl::str_format)
+target_link_libraries(ddm_cli PUBLIC ddm::client ddm::mesh_io absl::str_format absl::flags
+                                     absl::flags_reflection)
+target_compile_definitions(ddm_cli PRIVATE DDM_VERSION="${PROJECT_VERSION}")
 target_compile_options(ddm_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
 add_executable(ddm cli/main.cc)
-target_link_libraries(ddm PRIVATE ddm_cli absl::flags absl::flags_parse absl::flags_usage
-                                  absl::flags_reflection)
+target_link_libraries(ddm PRIVATE ddm_cli absl::flags)
 target_compile_options(ddm PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # Python stubs of the same protos, with the system protoc and /usr/bin/grpc_python_plugin

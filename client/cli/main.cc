@@ -7,6 +7,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdio>
@@ -21,9 +22,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
-#include "absl/flags/reflection.h"
-#include "absl/flags/usage.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -35,108 +34,172 @@
 #include "ddm/volume/overlay.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
+#include "flags.h"
 #include "outputs.h"
 #include "progress.h"
 #include "seeds.h"
 
+// The flags, by group (flags.h: the help lists them from here, and each command takes its
+// groups only). Units in every help text; defaults are the engine's.
 // Connection.
-ABSL_FLAG(std::string, server, "127.0.0.1:50051", "ddm-server address, host:port");
-ABSL_FLAG(bool, tls, false, "Use TLS (system root certificates unless --tls_ca)");
-ABSL_FLAG(std::string, tls_ca, "", "PEM root certificates to trust (implies --tls)");
-ABSL_FLAG(std::string, token, "", "Bearer token (or the DDM_TOKEN environment variable)");
-ABSL_FLAG(std::string, token_file, "", "File holding the bearer token");
-ABSL_FLAG(double, timeout, 120, "Deadline of each unary call and upload, s");
-ABSL_FLAG(std::string, replica, "",
-          "Behind a gateway: the replica that list commands ask (default: any)");
-// Input and output.
-ABSL_FLAG(std::string, seeds, "", "Seeds file: CSV (x,y,z,r,label per line) or JSON");
-ABSL_FLAG(std::string, seed_units, "mm", "Units of seed coordinates and radii: mm or voxel");
-ABSL_FLAG(std::string, init_labels, "", "Initial label image (any grid; integer labels >= 0)");
-ABSL_FLAG(std::string, examples, "",
-          "Examples: a label image (any grid) whose voxels train their label's intensity model "
-          "without painting it; 0 = background, negative = unknown (see --examples_labels)");
-ABSL_FLAG(std::string, examples_labels, "",
-          "Relabel --examples: FILEVALUE=LABEL,... (e.g. 1=1,2=0 for a scribble whose label 2 "
-          "marks background); values not listed are unknown");
-ABSL_FLAG(std::string, out, "", "Output directory");
-ABSL_FLAG(std::string, truth, "", "Ground-truth label image: report Dice per label");
-ABSL_FLAG(std::vector<std::string>, mesh_format, {}, "Extra final-mesh formats: stl,ply,obj");
-ABSL_FLAG(bool, quiet, false, "No progress output");
-ABSL_FLAG(bool, detach, false, "Ctrl-C leaves the session running (default: cancels it)");
-ABSL_FLAG(double, reconnect_seconds, 300,
-          "When the server goes away mid-run, keep re-attaching for this long, s (0: never)");
-ABSL_FLAG(double, wait_seconds, 30,
-          "At start, wait this long for a server that is not up yet (starting, restarting), s "
-          "(0: fail at once)");
-ABSL_FLAG(int64_t, from, 0, "watch: first iteration wanted");
-ABSL_FLAG(std::string, name, "", "Session name");
-// Snapshots.
-ABSL_FLAG(int, every, 1, "Stream every k-th iteration (the final one always)");
-ABSL_FLAG(bool, no_series, false, "Do not write the per-iteration mesh series");
-ABSL_FLAG(double, decimate, 0, "Decimate streamed meshes on a grid of this cell size, mm");
-// Evolution parameters (unset: the engine's defaults).
-ABSL_FLAG(double, edge_length, 0,
-          "Final target edge length, mm (0: 1.5 voxels, at most the smallest seed's radius)");
-ABSL_FLAG(std::vector<std::string>, coarse_levels, {},
-          "Coarse edge lengths run first, mm, coarsest first; none: one level (default: "
-          "chosen from the seeds' radii and the volume's extent)");
-ABSL_FLAG(bool, grow_seeds, true,
-          "Seeds too small for coarse levels: grow their regions on the voxels first; with "
-          "background seeds (label 0): all seeds compete on the voxels first (Slicer's Grow "
-          "from seeds)");
-ABSL_FLAG(double, step, 0.3, "Largest step per iteration, fraction of the edge length");
-ABSL_FLAG(double, coarse_step, 0.6, "Step at coarse levels (0: --step)");
-ABSL_FLAG(int, reestimate_every, 5, "Iterations between intensity-model re-estimations");
-ABSL_FLAG(double, region_weight, 1, "Weight of region competition");
-ABSL_FLAG(double, region_saturation, 0,
-          "Energy difference at which region speed saturates (0: 8 for gaussian models, 4.6 "
-          "for mixtures)");
-ABSL_FLAG(double, region_sigma, 1,
-          "Smoothing of the image read by the region term, mm (default: 1, at most a quarter "
-          "of the smallest seed radius)");
-ABSL_FLAG(double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
-ABSL_FLAG(double, edge_weight, 0, "Weight of geodesic-active-contour edge attraction");
-ABSL_FLAG(double, edge_sigma, 1, "Smoothing before the gradient, mm");
-ABSL_FLAG(double, edge_contrast, 0, "Edge-stopping contrast (0: 90th gradient percentile)");
-ABSL_FLAG(std::vector<std::string>, balloon, {}, "Balloon speeds, label:speed,...");
-ABSL_FLAG(std::vector<std::string>, intensity, {},
-          "Fixed intensity models, label:mean:sigma[:channel],... (channel: 0 the first --volume)");
-ABSL_FLAG(std::string, intensity_model, "",
-          "How re-estimated intensity models are fitted: auto (the default: gaussian for a "
-          "region of one tissue class, else mixture), mixture (the image's tissue classes, "
-          "reweighted per region), parzen (smoothed histograms) or gaussian");
-ABSL_FLAG(std::string, adaptive, "", "Curvature-adaptive sizing min_edge:max_edge[:accuracy], mm");
-ABSL_FLAG(std::vector<std::string>, sizing_region, {},
-          "Regions with their own edge length: box:x0:y0:z0:x1:y1:z1:h or half:nx:ny:nz:offset:h");
-ABSL_FLAG(int, window, 8, "Iterations per convergence window");
-ABSL_FLAG(int, check_every, 1,
-          "Iterations between checks of the convergence window (over its last --window)");
-ABSL_FLAG(int, coarse_window, 12,
-          "Iterations per convergence window at coarse levels (0: --window)");
-ABSL_FLAG(double, displacement_tolerance, 2.5, "Convergence: displacement per window, steps");
-ABSL_FLAG(double, volume_tolerance, 0.002, "Convergence: relative volume change per window");
-ABSL_FLAG(double, outlier_fraction, 0.001,
-          "Convergence: fraction of vertices allowed up to twice the displacement tolerance");
-ABSL_FLAG(double, coarse_displacement_tolerance, 4, "The same at coarse levels");
-ABSL_FLAG(double, coarse_volume_tolerance, 0.01, "The same at coarse levels");
-ABSL_FLAG(int, max_iterations, 1000, "Iteration cap");
-ABSL_FLAG(int64_t, max_vertices, 2000000, "Interface vertex cap");
-ABSL_FLAG(double, max_seconds, 3600, "Evolution wall-time cap, s");
+DDM_FLAG(kConnection, "HOST:PORT", std::string, server, "127.0.0.1:50051",
+         "ddm-server address");
+DDM_FLAG(kConnection, "", bool, tls, false, "Use TLS (the system's root certificates unless --tls_ca)");
+DDM_FLAG(kConnection, "FILE", std::string, tls_ca, "",
+         "PEM root certificates to trust (implies --tls)");
+DDM_FLAG(kConnection, "TOKEN", std::string, token, "",
+         "Bearer token (else the DDM_TOKEN environment variable)");
+DDM_FLAG(kConnection, "FILE", std::string, token_file, "", "File holding the bearer token");
+DDM_FLAG(kConnection, "S", double, timeout, 120, "Deadline of each unary call and upload, s");
+DDM_FLAG(kConnection, "NAME", std::string, replica, "",
+         "Behind a gateway: the replica that list commands ask (default: any)");
+DDM_FLAG(kConnection, "S", double, wait_seconds, 30,
+         "At start, wait this long for a server that is not up yet (starting, restarting), s "
+         "(0: fail at once)");
+// Input.
+ddm::client::RepeatedFlag g_volume_flag(
+    "volume", ddm::client::FlagGroup::kInput, "FILE",
+    "The image: .nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd or a DICOM directory. A second, third "
+    "and fourth --volume are further channels on the first one's grid (e.g. T1 and T2)");
+DDM_FLAG(kInput, "FILE", std::string, init_labels, "",
+         "Start from this label image instead of seed balls (any grid; integer labels >= 0)");
+DDM_FLAG(kInput, "FILE", std::string, examples, "",
+         "A label image (any grid) whose voxels train their label's intensity model without "
+         "painting it; 0 = background, negative = unknown (see --examples_labels)");
+DDM_FLAG(kInput, "V=L,...", std::string, examples_labels, "",
+         "Relabel --examples: FILEVALUE=LABEL,... (e.g. 1=1,2=0 for a scribble whose value 2 "
+         "marks background); values not listed are unknown");
+DDM_FLAG(kInput, "FILE", std::string, truth, "",
+         "Ground-truth label image on the volume's grid: report Dice per label (checked before "
+         "the upload)");
+// Seeds and labels.
+ddm::client::RepeatedFlag g_seed_flag(
+    "seed", ddm::client::FlagGroup::kSeeds, "x,y,z,r[,label]",
+    "A seed ball: centre and radius in --seed_space's coordinates, mm (voxels with "
+    "--seed_space voxel); label 1 when omitted, 0 marks background (it trains the background's "
+    "intensity model and competes)");
+DDM_FLAG(kSeeds, "FILE", std::string, seeds, "",
+         "Seeds file: CSV (x,y,z,r[,label] per line), JSON ([{\"center\": [x, y, z], "
+         "\"radius\": r, \"label\": l}, ...]) or 3D Slicer markups (.mrk.json: fiducials in their "
+         "own coordinate system; see --seed_radius, --seed_label)");
+DDM_FLAG(kSeeds, "lps|ras|voxel", std::string, seed_space, "lps",
+         "Coordinates of --seed and of CSV/JSON seeds: lps (patient x = right to left, y = "
+         "anterior to posterior, z = inferior to superior, mm: DICOM's, ITK's and ITK-SNAP's), "
+         "ras (x, y negated, mm: what 3D Slicer shows), or voxel (indices i,j,k of the first "
+         "--volume from 0, radius in voxels of its smallest spacing)");
+DDM_FLAG(kHidden, "mm|voxel", std::string, seed_units, "",
+         "Deprecated: --seed_units voxel is --seed_space voxel, mm is lps");
+DDM_FLAG(kSeeds, "MM", double, seed_radius, 5,
+         "Radius of the seeds of a markups file whose points give none, mm");
+DDM_FLAG(kSeeds, "LABEL", int, seed_label, -1,
+         "Label of a markups file's points whose names name no label (-1: such a point is an "
+         "error). A point named with an integer, a --label name or \"background\" takes that");
+ddm::client::RepeatedFlag g_label_flag(
+    "label", ddm::client::FlagGroup::kSeeds, "NAME:label[:#rrggbb]",
+    "Names a label (and its colour) in the outputs' colour tables and summary, and in markups "
+    "files' point names");
+// Output.
+DDM_FLAG(kOutput, "DIR", std::string, out, "",
+         "Output directory (phantom: the volume's file); checked to be writable before the upload");
+DDM_FLAG(kOutput, "LIST", std::vector<std::string>, mesh_format, {},
+         "Further formats of the final mesh: stl, ply, obj");
+DDM_FLAG(kOutput, "", bool, quiet, false, "No progress output");
+// Session and streaming.
+DDM_FLAG(kSession, "NAME", std::string, name, "", "Session name (default: the volume's file name)");
+DDM_FLAG(kSession, "", bool, detach, false,
+         "Ctrl-C leaves the session running on the server (else it cancels the session)");
+DDM_FLAG(kSession, "S", double, reconnect_seconds, 300,
+         "When the server goes away mid-run, keep re-attaching for this long, s (0: never)");
+DDM_FLAG(kWatch, "N", int64_t, from, 0, "The first iteration wanted (0: from the session's start)");
+DDM_FLAG(kSession, "K", int, every, 1, "Stream every k-th iteration (the final one always)");
+DDM_FLAG(kSession, "", bool, no_series, false,
+         "Do not stream meshes nor write the per-iteration series (statistics only)");
+DDM_FLAG(kSession, "MM", double, decimate, 0,
+         "Decimate streamed meshes on a grid of this cell size, mm (0: full meshes)");
+// Sizing.
+DDM_FLAG(kSizing, "MM", double, edge_length, 0,
+         "Final target edge length, mm (0: 1.5 voxels, at most the smallest seed's radius)");
+DDM_FLAG(kSizing, "MM,...", std::vector<std::string>, coarse_levels, {},
+         "Coarse edge lengths run first, mm, coarsest first; 'none': one level (default: chosen "
+         "from the seeds' radii and the volume's extent)");
+DDM_FLAG(kSizing, "", bool, grow_seeds, true,
+         "Seeds too small for coarse levels: grow their regions on the voxels first; with "
+         "background seeds (label 0): all seeds compete on the voxels first (Slicer's Grow "
+         "from seeds)");
+DDM_FLAG(kSizing, "MIN:MAX[:A]", std::string, adaptive, "",
+         "Curvature-adaptive sizing at the final level: edge lengths from MIN to MAX mm, A = "
+         "target edge length × curvature (default 0.5)");
+DDM_FLAG(kSizing, "SPEC,...", std::vector<std::string>, sizing_region, {},
+         "Regions with their own edge length, mm: box:x0:y0:z0:x1:y1:z1:h or "
+         "half:nx:ny:nz:offset:h (LPS mm)");
+// Steps and convergence.
+DDM_FLAG(kConvergence, "F", double, step, 0.3,
+         "Largest step per iteration, fraction of the edge length");
+DDM_FLAG(kConvergence, "F", double, coarse_step, 0.6, "Step at coarse levels (0: --step)");
+DDM_FLAG(kConvergence, "N", int, reestimate_every, 5,
+         "Iterations between re-estimations of the intensity models");
+DDM_FLAG(kConvergence, "N", int, window, 8, "Iterations per convergence window");
+DDM_FLAG(kConvergence, "N", int, check_every, 1,
+         "Iterations between checks of the convergence window (over its last --window)");
+DDM_FLAG(kConvergence, "N", int, coarse_window, 12,
+         "Iterations per convergence window at coarse levels (0: --window)");
+DDM_FLAG(kConvergence, "STEPS", double, displacement_tolerance, 2.5,
+         "Converged when no vertex moved more than this over a window, in steps");
+DDM_FLAG(kConvergence, "F", double, volume_tolerance, 0.002,
+         "... and no label's volume changed by more than this fraction over the window");
+DDM_FLAG(kConvergence, "F", double, outlier_fraction, 0.001,
+         "Fraction of vertices allowed up to twice the displacement tolerance");
+DDM_FLAG(kConvergence, "STEPS", double, coarse_displacement_tolerance, 4,
+         "--displacement_tolerance at coarse levels");
+DDM_FLAG(kConvergence, "F", double, coarse_volume_tolerance, 0.01,
+         "--volume_tolerance at coarse levels");
+DDM_FLAG(kConvergence, "N", int, max_iterations, 1000, "Iteration cap");
+DDM_FLAG(kConvergence, "N", int64_t, max_vertices, 2000000, "Interface vertex cap");
+DDM_FLAG(kConvergence, "S", double, max_seconds, 3600, "Evolution wall-time cap, s");
+// Forces and intensity models.
+DDM_FLAG(kForces, "W", double, region_weight, 1,
+         "Weight of region competition (intensity models)");
+DDM_FLAG(kForces, "E", double, region_saturation, 0,
+         "Energy difference at which region speed saturates (0: 8 for gaussian models, 4.6 "
+         "for mixtures)");
+DDM_FLAG(kForces, "MM", double, region_sigma, 1,
+         "Smoothing of the image read by the region term, mm (at most a quarter of the "
+         "smallest seed radius)");
+DDM_FLAG(kForces, "W", double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
+DDM_FLAG(kForces, "W", double, edge_weight, 0,
+         "Weight of geodesic-active-contour edge attraction");
+DDM_FLAG(kForces, "MM", double, edge_sigma, 1, "Smoothing before the gradient, mm");
+DDM_FLAG(kForces, "I", double, edge_contrast, 0,
+         "Edge-stopping contrast, intensity units (0: the 90th gradient percentile)");
+DDM_FLAG(kForces, "L:V,...", std::vector<std::string>, balloon, {},
+         "Balloon speeds, label:speed,... (speed in edge lengths per unit time)");
+DDM_FLAG(kForces, "L:M:S[:C],...", std::vector<std::string>, intensity, {},
+         "Fixed intensity models, label:mean:sigma[:channel],... in the image's intensity units "
+         "(channel: 0 the first --volume)");
+DDM_FLAG(kForces, "KIND", std::string, intensity_model, "",
+         "How re-estimated intensity models are fitted: auto (the default: gaussian for a "
+         "region of one tissue class, else mixture), mixture (the image's tissue classes, "
+         "reweighted per region), parzen (smoothed histograms) or gaussian");
 // Phantoms.
-ABSL_FLAG(int, size, 96, "phantom: voxels per side");
-ABSL_FLAG(double, noise, 15, "phantom: noise standard deviation");
-ABSL_FLAG(std::vector<std::string>, spacing, {}, "phantom: voxel spacing sx,sy,sz, mm");
-ABSL_FLAG(double, noise_percent, 3, "phantom head: Rician noise, % of white matter's signal");
-ABSL_FLAG(double, bias_percent, 20, "phantom head: intensity non-uniformity over the brain, %");
+DDM_FLAG(kPhantom, "N", int, size, 96, "Voxels per side (sphere, tori, multi)");
+DDM_FLAG(kPhantom, "I", double, noise, 15, "Noise standard deviation, intensity units");
+DDM_FLAG(kPhantom, "SX,SY,SZ", std::vector<std::string>, spacing, {}, "Voxel spacing, mm");
+DDM_FLAG(kPhantom, "P", double, noise_percent, 3,
+         "head: Rician noise, % of white matter's signal");
+DDM_FLAG(kPhantom, "P", double, bias_percent, 20,
+         "head: intensity non-uniformity over the brain, %");
 
 namespace ddm::client {
 namespace {
 
 constexpr int kUsage = 2;
 
-// Repeatable --seed, --label and --volume (the input: .nii/.nii.gz/.nrrd/.mha/.mhd/.nhdr or a
-// DICOM dir; a second, third and fourth are further channels on the first's grid).
-std::vector<std::string> g_seed_texts, g_label_texts, g_volume_texts;
+// The repeatable --seed, --label and --volume.
+const std::vector<std::string>& g_seed_texts = g_seed_flag.values();
+const std::vector<std::string>& g_label_texts = g_label_flag.values();
+const std::vector<std::string>& g_volume_texts = g_volume_flag.values();
+// The parsed command line (the flags it set).
+CommandLine g_command_line;
 // Channels a session reads at most (the server refuses more: CreateSessionRequest's
 // channel_volume_ids).
 constexpr int kMaxChannels = 4;
@@ -148,16 +211,17 @@ int Fail(const absl::Status& s) {
   return 1;
 }
 
+int Usage(const std::string& what);
+
 int Usage(const std::string& what) {
-  std::fprintf(stderr, "ddm: %s (see ddm --help)\n", what.c_str());
+  const std::string& c = g_command_line.command;
+  std::fprintf(stderr, "ddm: %s (see ddm %s%s--help)\n", what.c_str(), c.c_str(),
+               c.empty() ? "" : " ");
   return kUsage;
 }
 
-// Whether a parameter flag differs from its default (the defaults are the engine's).
-bool Given(const char* flag) {
-  const absl::CommandLineFlag* f = absl::FindCommandLineFlag(flag);
-  return f != nullptr && f->CurrentValue() != f->DefaultValue();
-}
+// Whether a flag was given on the command line (unset parameters: the server's defaults).
+bool Given(const char* flag) { return g_command_line.given.contains(flag); }
 
 // Names the server for connection failures.
 absl::Status Explain(const absl::Status& s) {
@@ -376,6 +440,17 @@ absl::StatusOr<std::vector<LabelInfo>> LabelsFromFlags() {
   return out;
 }
 
+// --out and its formats, names and colours (labels that do not parse: none; they are
+// reported first).
+OutputOptions OutputOptionsFromFlags() {
+  OutputOptions oo;
+  oo.dir = absl::GetFlag(FLAGS_out);
+  oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
+  if (auto labels = LabelsFromFlags(); labels.ok()) oo.labels = *labels;
+  oo.series = !absl::GetFlag(FLAGS_no_series);
+  return oo;
+}
+
 // Ctrl-C and SIGTERM. Blocked in every thread from the start of main (gRPC's threads included)
 // and taken by one thread: before a session streams they end the process (exit 130); while it
 // streams the session is cancelled (or, with --detach, left running) and the stream ends; a
@@ -456,10 +531,21 @@ void PhaseEnds(const char* name) { g_phases.emplace_back(name, std::chrono::stea
 // truth that cannot be read leaves the outputs written without Dice, and the command fails.
 // `started`: when the command started (summary.json's wall time runs from it to the summary's
 // writing).
+// `checks` (segment): called with the progress display at each snapshot until it returns true
+// (the checks of the voxels and of --truth, once they are read). `seeded`: the labels >= 1 that seeds
+// asked for; one missing from the result fails the command (its outputs written).
+struct FollowChecks {
+  // True when done; an error stops the stream, deletes the session and fails the command.
+  std::function<absl::StatusOr<bool>(Progress&)> early;
+  std::function<void()> discard;  // After such an error: removes the session's uploads.
+  std::vector<int32_t> seeded;
+};
+
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
            const std::string& volume_path, const std::function<const volume::Volume*()>& input,
            std::chrono::steady_clock::time_point started,
-           const std::function<absl::StatusOr<volume::LabelImage>()>& truth = {}) {
+           const std::function<absl::StatusOr<volume::LabelImage>()>& truth = {},
+           FollowChecks checks = {}) {
   auto labels = LabelsFromFlags();
   if (!labels.ok()) return Fail(labels.status());
   OutputOptions oo;
@@ -473,12 +559,21 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0);
   Interrupts& interrupts = Interrupts::Get();
   interrupts.Follow(&client, session_id, detach);
-  absl::Status write_error;
+  absl::Status write_error, abort;
   ddm::v1::Snapshot last;
   bool first_snapshot = true;
   auto on_snapshot = [&](const ddm::v1::Snapshot& s) {
     if (first_snapshot && start) PhaseEnds("first_snapshot");
     first_snapshot = false;
+    if (checks.early && abort.ok()) {
+      absl::StatusOr<bool> done = checks.early(progress);
+      if (!done.ok()) {
+        abort = done.status();
+        client.StopStream();
+      } else if (*done) {
+        checks.early = nullptr;
+      }
+    }
     progress.Update(s);
     if (write_error.ok()) write_error = (*writer)->AddSnapshot(s);
     last = s;
@@ -514,6 +609,12 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   });
   interrupts.Unfollow();
   progress.Done();
+  if (!abort.ok()) {
+    client.CancelSession(session_id).IgnoreError();
+    client.DeleteSession(session_id).IgnoreError();
+    if (checks.discard) checks.discard();
+    return Fail(abort);
+  }
   if (!write_error.ok()) return Fail(write_error);
   if (interrupts.interrupted() && detach) {
     std::fprintf(stderr,
@@ -570,7 +671,17 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     return Fail(absl::InternalError(absl::StrCat(
         "session ", session_id, " failed on the server (ddm sessions show ", session_id, ")")));
   }
-  return interrupts.interrupted() ? 130 : 0;
+  if (interrupts.interrupted()) return 130;
+  for (const int32_t l : checks.seeded) {
+    const auto it = std::find_if(s.labels().begin(), s.labels().end(),
+                                 [l](const ddm::v1::LabelStats& x) { return x.label() == l; });
+    if (it == s.labels().end() || !(it->volume() > 0)) {
+      return Fail(absl::FailedPreconditionError(absl::StrCat(
+          "label ", l, " is empty in the result: its seeds grew nothing (in air? see "
+          "--seed_space); the outputs are written")));
+    }
+  }
+  return 0;
 }
 
 int Segment() {
@@ -585,14 +696,25 @@ int Segment() {
                               g_volume_texts.size(), ")"));
   }
   if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
+  if (auto st = CheckOutputs(OutputOptionsFromFlags()); !st.ok()) return Fail(st);
   std::vector<SeedSpec> seeds;
   for (const std::string& t : g_seed_texts) {
     auto s = ParseSeed(t);
     if (!s.ok()) return Fail(s.status());
     seeds.push_back(*s);
   }
+  auto label_infos = LabelsFromFlags();
+  if (!label_infos.ok()) return Fail(label_infos.status());
   if (const std::string f = absl::GetFlag(FLAGS_seeds); !f.empty()) {
-    auto s = ReadSeedsFile(f);
+    MarkupsOptions mo;
+    mo.labels = *label_infos;
+    mo.default_radius = absl::GetFlag(FLAGS_seed_radius);
+    mo.default_label = absl::GetFlag(FLAGS_seed_label);
+    if (!(mo.default_radius > 0) || !std::isfinite(mo.default_radius)) {
+      return Usage("--seed_radius must be > 0");
+    }
+    if (mo.default_label < -1) return Usage("--seed_label must be a label >= 0, or -1");
+    auto s = ReadSeedsFile(f, mo);
     if (!s.ok()) return Fail(s.status());
     seeds.insert(seeds.end(), s->begin(), s->end());
   }
@@ -600,9 +722,18 @@ int Segment() {
   if (seeds.empty() && init.empty()) {
     return Usage("segment needs --seed x,y,z,r,label, --seeds FILE or --init_labels FILE");
   }
-  const std::string units = absl::GetFlag(FLAGS_seed_units);
-  if (units != "mm" && units != "voxel") return Usage("--seed_units must be mm or voxel");
-  if (auto l = LabelsFromFlags(); !l.ok()) return Fail(l.status());
+  std::string space = absl::GetFlag(FLAGS_seed_space);
+  if (Given("seed_units")) {  // The deprecated spelling.
+    const std::string units = absl::GetFlag(FLAGS_seed_units);
+    if (units != "mm" && units != "voxel") return Usage("--seed_units must be mm or voxel");
+    if (Given("seed_space") && space != (units == "mm" ? "lps" : "voxel")) {
+      return Usage("--seed_units and --seed_space disagree (use --seed_space)");
+    }
+    space = units == "mm" ? "lps" : "voxel";
+  }
+  if (space != "lps" && space != "ras" && space != "voxel") {
+    return Usage(absl::StrCat("--seed_space must be lps, ras or voxel (got \"", space, "\")"));
+  }
   auto params = ParametersFromFlags();
   if (!params.ok()) return Fail(params.status());
   if (!init.empty() && !std::filesystem::exists(init)) {
@@ -691,23 +822,33 @@ int Segment() {
   ddm::v1::CreateSessionRequest req;
   req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
                                                  : absl::GetFlag(FLAGS_name));
+  FollowChecks checks;
   const volume::ImageFrame& f = *header;
   const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
   for (const SeedSpec& s : seeds) {
     auto* x = req.add_seeds();
     volume::Point3 c = {s.center[0], s.center[1], s.center[2]};
     double r = s.radius;
-    if (units == "voxel") {
+    const std::string seed_space = s.lps ? "lps" : space;
+    if (seed_space == "voxel") {
       c = f.IndexToPhysical(c[0], c[1], c[2]);
       r *= min_spacing;
+    } else if (seed_space == "ras") {
+      c[0] = -c[0];
+      c[1] = -c[1];
     }
-    const auto box = f.PhysicalBounds();
+    // Inside the volume: its voxel index within the grid (half a voxel beyond the outer
+    // centres), whatever the direction matrix.
+    const volume::Point3 index = f.PhysicalToIndex(c);
     for (int a = 0; a < 3; ++a) {
-      if (!(c[a] >= box[0][a] && c[a] <= box[1][a])) {
+      if (!(index[a] >= -0.5 && index[a] <= f.size[a] - 0.5)) {
+        const auto box = f.PhysicalBounds();
         return Fail(absl::InvalidArgumentError(absl::StrCat(
-            "seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ", units,
-            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1], ", ",
-            box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2], ") mm)")));
+            "seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ",
+            seed_space == "voxel" ? "voxel" : absl::AsciiStrToUpper(seed_space) + " mm",
+            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1],
+            ", ", box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2],
+            ") LPS mm; see --seed_space)")));
       }
     }
     x->mutable_center()->set_x(c[0]);
@@ -715,6 +856,10 @@ int Segment() {
     x->mutable_center()->set_z(c[2]);
     x->set_radius(r);
     x->set_label(s.label);
+    if (s.label >= 1 &&
+        std::find(checks.seeded.begin(), checks.seeded.end(), s.label) == checks.seeded.end()) {
+      checks.seeded.push_back(s.label);
+    }
   }
   *req.mutable_parameters() = *params;
   // --truth: its grid checked now (from its header; nothing is uploaded for a wrong one), its
@@ -806,10 +951,15 @@ int Segment() {
                             absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
                             " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
+  // --truth's labels, once read: a file whose header was good but whose voxels are not stops the
+  // run at once (not after the evolution).
+  std::optional<absl::StatusOr<volume::LabelImage>> truth_labels;
   std::function<absl::StatusOr<volume::LabelImage>()> truth;
   if (truth_read.valid()) {
     // Its grid checked again from the labels read (the header's was checked before the upload).
-    truth = [&truth_read, &header, &truth_path, &path]() -> absl::StatusOr<volume::LabelImage> {
+    truth = [&truth_read, &truth_labels, &header, &truth_path,
+             &path]() -> absl::StatusOr<volume::LabelImage> {
+      if (truth_labels) return *std::move(truth_labels);
       absl::StatusOr<volume::LabelImage> t = truth_read.get();
       if (!t.ok()) return t;
       if (absl::Status st = t->frame.MatchesGrid(
@@ -820,12 +970,60 @@ int Segment() {
       return t;
     };
   }
-  return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth);
+  // Once the voxels are read: a warning for each seed of a label >= 1 in an empty region (a
+  // label-0 seed in air is a background example, as meant).
+  bool seeds_checked = false;
+  checks.early = [&](Progress& say) -> absl::StatusOr<bool> {
+    const auto ready = [](auto& future) {
+      return future.valid() &&
+             future.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
+    };
+    if (!truth_labels && ready(truth_read)) {
+      truth_labels = truth_read.get();
+      if (truth_labels->ok()) {
+        if (absl::Status st = (*truth_labels)->frame.MatchesGrid(
+                *header, absl::StrCat("--truth ", truth_path, " is not on ", path, "'s grid"));
+            !st.ok()) {
+          *truth_labels = st;
+        }
+      }
+      if (!truth_labels->ok()) {
+        return absl::Status(truth_labels->status().code(),
+                            absl::StrCat(truth_labels->status().message(),
+                                         " (the session is deleted)"));
+      }
+    }
+    const bool truth_done = truth_path.empty() || truth_labels.has_value() || !truth_read.valid();
+    if (seeds_checked) return truth_done;
+    if (!input && input_read.valid() && !ready(input_read)) return false;
+    seeds_checked = true;
+    if (!input && !input_read.valid()) return truth_done;  // Read at the end only.
+    const volume::Volume* v = join_input();
+    if (v == nullptr) return truth_done;
+    for (const auto& seed : req.seeds()) {
+      if (seed.label() < 1) continue;
+      const double share =
+          EmptyShare(*v, {seed.center().x(), seed.center().y(), seed.center().z()}, seed.radius());
+      if (share >= 0.9) {
+        say.Say(absl::StrFormat(
+            "ddm: warning: the seed of label %d at (%.1f, %.1f, %.1f) LPS mm is in an empty "
+            "region (%.0f %% of its voxels at the volume's lowest intensities: air?); its "
+            "coordinates were read as --seed_space %s",
+            seed.label(), seed.center().x(), seed.center().y(), seed.center().z(), 100 * share,
+            space));
+      }
+    }
+    return truth_done;
+  };
+  checks.discard = discard;
+  return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth,
+                std::move(checks));
 }
 
 int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (args.size() < 3) return Usage(absl::StrCat(args[1], " needs a SESSION id"));
   if (absl::GetFlag(FLAGS_out).empty()) return Usage(absl::StrCat(args[1], " needs --out DIR"));
+  if (auto st = CheckOutputs(OutputOptionsFromFlags()); !st.ok()) return Fail(st);
   const std::string id = args[2];
   auto client = ConnectFromFlags();
   if (!client.ok()) return Fail(client.status());
@@ -1050,42 +1248,24 @@ int Phantom(const std::vector<char*>& args) {
 
 int main(int argc, char** argv) {
   ddm::client::Interrupts::Get().Install();
-  absl::SetProgramUsageMessage(
-      "the ddm client.\n"
-      "  ddm segment --server HOST:PORT --volume FILE --seed x,y,z,r,label [...] --out DIR\n"
-      "  ddm watch SESSION --out DIR [--from N]     ddm result SESSION --out DIR\n"
-      "  ddm sessions list|show|cancel|delete [SESSION]   ddm volumes list|delete [VOLUME]\n"
-      "  ddm health                                  ddm phantom sphere|tori|multi|head --size N "
-      "--out FILE.nii.gz\n"
-      "Repeatable: --seed x,y,z,r[,label]   --label NAME:label[:#rrggbb]");
-  // --seed and --label repeat (their values hold commas): take them out before absl parses.
-  std::vector<char*> rest = {argv[0]};
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    for (const auto& [flag, list] :
-         {std::pair{std::string("--seed"), &ddm::client::g_seed_texts},
-          std::pair{std::string("--label"), &ddm::client::g_label_texts},
-          std::pair{std::string("--volume"), &ddm::client::g_volume_texts}}) {
-      if (a == flag && i + 1 >= argc) {
-        return ddm::client::Usage(absl::StrCat(flag, " needs a value"));
-      }
-      if (a == flag) {
-        list->push_back(argv[++i]);
-        a.clear();
-        break;
-      }
-      if (a.rfind(flag + "=", 0) == 0) {
-        list->push_back(a.substr(flag.size() + 1));
-        a.clear();
-        break;
-      }
-    }
-    if (!a.empty()) rest.push_back(argv[i]);
+  auto parsed = ddm::client::ParseCommandLine(argc, argv);
+  if (!parsed.ok()) return ddm::client::Usage(std::string(parsed.status().message()));
+  ddm::client::g_command_line = *std::move(parsed);
+  const ddm::client::CommandLine& cl = ddm::client::g_command_line;
+  if (cl.version) {
+    std::fputs(ddm::client::VersionText().c_str(), stdout);
+    return 0;
   }
-  int rest_argc = static_cast<int>(rest.size());
-  std::vector<char*> args = absl::ParseCommandLine(rest_argc, rest.data());
-  if (args.size() < 2) return ddm::client::Usage("expected a command");
-  const std::string command = args[1];
+  if (cl.help) {
+    auto help = ddm::client::HelpText(cl.command);
+    if (!help.ok()) return ddm::client::Usage(std::string(help.status().message()));
+    std::fputs(help->c_str(), stdout);
+    return 0;
+  }
+  // The commands' own words after the command (ParseCommandLine took the flags out).
+  std::vector<char*> args = {argv[0], const_cast<char*>(cl.command.c_str())};
+  for (const std::string& a : cl.args) args.push_back(const_cast<char*>(a.c_str()));
+  const std::string& command = cl.command;
   if (command == "segment") return ddm::client::Segment();
   if (command == "watch") return ddm::client::WatchOrResult(args, true);
   if (command == "result") return ddm::client::WatchOrResult(args, false);

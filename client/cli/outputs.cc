@@ -1,7 +1,11 @@
 // OutputWriter: meshes, label image, label tables, overlays and the run summary.
 #include "outputs.h"
 
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -122,13 +126,36 @@ std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
   return out;
 }
 
-absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions options) {
+absl::Status CheckOutputs(const OutputOptions& options) {
   for (const std::string& f : options.mesh_formats) {
     if (f != "stl" && f != "ply" && f != "obj") {
       return absl::InvalidArgumentError(
           absl::StrCat("--mesh_format ", f, ": expected stl, ply or obj"));
     }
   }
+  namespace fs = std::filesystem;
+  const std::string& dir = options.dir;
+  std::error_code ec;
+  fs::path p = fs::absolute(dir, ec);
+  if (ec) return absl::InvalidArgumentError(absl::StrCat("--out ", dir, ": ", ec.message()));
+  while (!fs::exists(p, ec)) {
+    if (!p.has_parent_path() || p.parent_path() == p) break;
+    p = p.parent_path();
+  }
+  if (!fs::is_directory(p, ec)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--out ", dir, ": ", p.string(), " is not a directory"));
+  }
+  if (access(p.c_str(), W_OK | X_OK) != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("--out ", dir, ": ", p.string(),
+                                                   " is not writable (", std::strerror(errno),
+                                                   ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions options) {
+  if (auto st = CheckOutputs(options); !st.ok()) return st;
   std::error_code ec;
   std::filesystem::create_directories(std::filesystem::path(options.dir) / "mesh", ec);
   if (ec) {

@@ -51,6 +51,11 @@ std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
 
 engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& mesh);
 
+// Whether the outputs can be written, without creating anything: known mesh formats, and a
+// directory that is one we may write in or whose nearest existing ancestor is. InvalidArgument
+// naming the flag otherwise.
+absl::Status CheckOutputs(const OutputOptions& options);
+
 class OutputWriter {
  public:
   // InvalidArgument when a mesh format is unknown or the directory cannot be made.

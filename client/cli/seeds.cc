@@ -1,10 +1,15 @@
-// Seed and label parsing, with a small JSON reader for seeds files.
+// Seed and label parsing: command-line texts, CSV, JSON and 3D Slicer markups files.
 #include "seeds.h"
 
+#include <google/protobuf/struct.pb.h>
+#include <google/protobuf/util/json_util.h>
+
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "absl/strings/ascii.h"
@@ -39,145 +44,184 @@ absl::Status Check(const SeedSpec& s, const std::string& where) {
   return absl::OkStatus();
 }
 
-// A minimal JSON reader: numbers, arrays, objects (strings only as keys).
-class Json {
- public:
-  struct Value {
-    enum Kind { kNumber, kArray, kObject } kind = kNumber;
-    double number = 0;
-    std::vector<Value> items;                            // kArray
-    std::vector<std::pair<std::string, Value>> members;  // kObject
-  };
-  explicit Json(std::string text) : text_(std::move(text)) {}
-  absl::StatusOr<Value> Parse() {
-    Value v;
-    if (!ParseValue(&v)) return absl::InvalidArgumentError(error_);
-    Skip();
-    if (at_ != text_.size()) return absl::InvalidArgumentError(Where("trailing characters"));
-    return v;
-  }
+using JsonValue = google::protobuf::Value;
 
- private:
-  std::string Where(const std::string& what) {
-    return absl::StrCat(what, " at character ", at_ + 1);
+// A JSON text as a generic value (protobuf's JSON parser: strings, escapes and all).
+absl::StatusOr<JsonValue> ParseJson(const std::string& text, const std::string& where) {
+  JsonValue v;
+  const auto st = google::protobuf::util::JsonStringToMessage(text, &v);
+  if (!st.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": not valid JSON (", std::string(st.message()), ")"));
   }
-  void Skip() {
-    while (at_ < text_.size() && std::isspace(static_cast<unsigned char>(text_[at_]))) ++at_;
-  }
-  bool Fail(const std::string& what) {
-    if (error_.empty()) error_ = Where(what);
+  return v;
+}
+
+const JsonValue* Member(const JsonValue& v, const char* key) {
+  if (v.kind_case() != JsonValue::kStructValue) return nullptr;
+  const auto& fields = v.struct_value().fields();
+  const auto it = fields.find(key);
+  return it == fields.end() ? nullptr : &it->second;
+}
+
+std::string StringMember(const JsonValue& v, const char* key) {
+  const JsonValue* m = Member(v, key);
+  return m != nullptr && m->kind_case() == JsonValue::kStringValue ? m->string_value() : "";
+}
+
+// Three numbers of a JSON array, or false.
+bool Triple(const JsonValue* v, std::array<double, 3>* out) {
+  if (v == nullptr || v->kind_case() != JsonValue::kListValue || v->list_value().values_size() != 3)
     return false;
+  for (int a = 0; a < 3; ++a) {
+    const JsonValue& x = v->list_value().values(a);
+    if (x.kind_case() != JsonValue::kNumberValue) return false;
+    (*out)[a] = x.number_value();
   }
-  bool ParseString(std::string* out) {
-    if (text_[at_] != '"') return Fail("expected a string");
-    const size_t end = text_.find('"', at_ + 1);
-    if (end == std::string::npos) return Fail("unterminated string");
-    *out = text_.substr(at_ + 1, end - at_ - 1);
-    at_ = end + 1;
-    return true;
-  }
-  bool ParseValue(Value* v) {
-    Skip();
-    if (at_ >= text_.size()) return Fail("unexpected end");
-    const char c = text_[at_];
-    if (c == '[') {
-      v->kind = Value::kArray;
-      ++at_;
-      Skip();
-      if (at_ < text_.size() && text_[at_] == ']') return ++at_, true;
-      while (true) {
-        v->items.emplace_back();
-        if (!ParseValue(&v->items.back())) return false;
-        Skip();
-        if (at_ < text_.size() && text_[at_] == ',') {
-          ++at_;
-          continue;
-        }
-        if (at_ < text_.size() && text_[at_] == ']') return ++at_, true;
-        return Fail("expected ',' or ']'");
-      }
-    }
-    if (c == '{') {
-      v->kind = Value::kObject;
-      ++at_;
-      Skip();
-      if (at_ < text_.size() && text_[at_] == '}') return ++at_, true;
-      while (true) {
-        Skip();
-        std::string key;
-        if (at_ >= text_.size() || !ParseString(&key)) return Fail("expected a key");
-        Skip();
-        if (at_ >= text_.size() || text_[at_] != ':') return Fail("expected ':'");
-        ++at_;
-        v->members.emplace_back(key, Value());
-        if (!ParseValue(&v->members.back().second)) return false;
-        Skip();
-        if (at_ < text_.size() && text_[at_] == ',') {
-          ++at_;
-          continue;
-        }
-        if (at_ < text_.size() && text_[at_] == '}') return ++at_, true;
-        return Fail("expected ',' or '}'");
-      }
-    }
-    size_t end = at_;
-    while (end < text_.size() && (std::isdigit(static_cast<unsigned char>(text_[end])) ||
-                                  std::strchr("+-.eE", text_[end]) != nullptr)) {
-      ++end;
-    }
-    if (end == at_ || !absl::SimpleAtod(text_.substr(at_, end - at_), &v->number)) {
-      return Fail("expected a number, array or object");
-    }
-    v->kind = Value::kNumber;
-    at_ = end;
-    return true;
-  }
-  std::string text_;
-  size_t at_ = 0;
-  std::string error_;
-};
+  return true;
+}
 
-absl::StatusOr<SeedSpec> SeedFromJson(const Json::Value& v, const std::string& where) {
+absl::StatusOr<SeedSpec> SeedFromJson(const JsonValue& v, const std::string& where) {
   SeedSpec s;
-  if (v.kind == Json::Value::kArray) {
-    if (v.items.size() != 4 && v.items.size() != 5) {
+  if (v.kind_case() == JsonValue::kListValue) {
+    const auto& items = v.list_value().values();
+    if (items.size() != 4 && items.size() != 5) {
       return absl::InvalidArgumentError(where + ": expected [x, y, z, r] or [x, y, z, r, label]");
     }
-    for (const auto& item : v.items) {
-      if (item.kind != Json::Value::kNumber) {
+    for (const auto& item : items) {
+      if (item.kind_case() != JsonValue::kNumberValue) {
         return absl::InvalidArgumentError(where + ": expected numbers");
       }
     }
-    s.center = {v.items[0].number, v.items[1].number, v.items[2].number};
-    s.radius = v.items[3].number;
-    if (v.items.size() == 5) {
-      auto label = LabelOf(v.items[4].number, where);
+    s.center = {items[0].number_value(), items[1].number_value(), items[2].number_value()};
+    s.radius = items[3].number_value();
+    if (items.size() == 5) {
+      auto label = LabelOf(items[4].number_value(), where);
       if (!label.ok()) return label.status();
       s.label = *label;
     }
-  } else if (v.kind == Json::Value::kObject) {
-    bool center = false, radius = false;
-    for (const auto& [key, m] : v.members) {
-      if (key == "center" && m.kind == Json::Value::kArray && m.items.size() == 3) {
-        for (int a = 0; a < 3; ++a) s.center[a] = m.items[a].number;
-        center = true;
-      } else if (key == "radius" && m.kind == Json::Value::kNumber) {
-        s.radius = m.number;
-        radius = true;
-      } else if (key == "label" && m.kind == Json::Value::kNumber) {
-        auto label = LabelOf(m.number, where);
-        if (!label.ok()) return label.status();
-        s.label = *label;
-      }
-    }
-    if (!center || !radius) {
+  } else if (v.kind_case() == JsonValue::kStructValue) {
+    const JsonValue* radius = Member(v, "radius");
+    if (!Triple(Member(v, "center"), &s.center) || radius == nullptr ||
+        radius->kind_case() != JsonValue::kNumberValue) {
       return absl::InvalidArgumentError(where + ": needs \"center\": [x, y, z] and \"radius\"");
+    }
+    s.radius = radius->number_value();
+    if (const JsonValue* label = Member(v, "label"); label != nullptr) {
+      if (label->kind_case() != JsonValue::kNumberValue) {
+        return absl::InvalidArgumentError(where + ": \"label\" must be a number");
+      }
+      auto l = LabelOf(label->number_value(), where);
+      if (!l.ok()) return l.status();
+      s.label = *l;
     }
   } else {
     return absl::InvalidArgumentError(where + ": expected an object or an array");
   }
   if (auto st = Check(s, where); !st.ok()) return st;
   return s;
+}
+
+// The label a markups point's name gives: an integer, "background" (or "bg"), or a --label
+// name; Slicer's automatic "-N" suffix (its names are "LIST-1", "LIST-2", ...) is ignored.
+std::optional<int32_t> LabelFromName(std::string name, const MarkupsOptions& o) {
+  name = std::string(absl::StripAsciiWhitespace(name));
+  const size_t dash = name.rfind('-');
+  if (dash != std::string::npos && dash + 1 < name.size() && dash > 0 &&
+      std::all_of(name.begin() + dash + 1, name.end(),
+                  [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
+    name = name.substr(0, dash);
+  }
+  int32_t n = 0;
+  if (absl::SimpleAtoi(name, &n) && n >= 0) return n;
+  const std::string lower = absl::AsciiStrToLower(name);
+  if (lower == "background" || lower == "bg") return 0;
+  for (const LabelInfo& l : o.labels) {
+    if (absl::AsciiStrToLower(l.name) == lower) return l.label;
+  }
+  return std::nullopt;
+}
+
+// 3D Slicer's markups JSON (markups-schema-v1.0.x): every defined control point of its
+// fiducial lists, in LPS mm.
+absl::StatusOr<std::vector<SeedSpec>> SeedsFromMarkups(const JsonValue& root,
+                                                       const std::string& where,
+                                                       const MarkupsOptions& o) {
+  const JsonValue* markups = Member(root, "markups");
+  if (markups == nullptr || markups->kind_case() != JsonValue::kListValue) {
+    return absl::InvalidArgumentError(where + ": a markups file needs a \"markups\" array");
+  }
+  std::vector<SeedSpec> out;
+  for (int m = 0; m < markups->list_value().values_size(); ++m) {
+    const JsonValue& node = markups->list_value().values(m);
+    const std::string at = absl::StrCat(where, ": markups[", m, "]");
+    const std::string type = StringMember(node, "type");
+    if (type != "Fiducial" && type != "PointList") {
+      return absl::InvalidArgumentError(absl::StrCat(
+          at, ": a markup of type \"", type, "\" is no seed list (use a point list: Fiducial)"));
+    }
+    std::string system = StringMember(node, "coordinateSystem");
+    if (system.empty()) system = "LPS";  // The schema's default.
+    if (system != "LPS" && system != "RAS") {
+      return absl::InvalidArgumentError(
+          absl::StrCat(at, ": coordinateSystem \"", system, "\" is neither LPS nor RAS"));
+    }
+    const std::string units = StringMember(node, "coordinateUnits");
+    double scale = 1;
+    if (units == "um") {
+      scale = 1e-3;
+    } else if (!units.empty() && units != "mm") {
+      return absl::InvalidArgumentError(
+          absl::StrCat(at, ": coordinateUnits \"", units, "\" is neither mm nor um"));
+    }
+    const JsonValue* points = Member(node, "controlPoints");
+    if (points == nullptr) continue;
+    if (points->kind_case() != JsonValue::kListValue) {
+      return absl::InvalidArgumentError(at + ": \"controlPoints\" must be an array");
+    }
+    for (int k = 0; k < points->list_value().values_size(); ++k) {
+      const JsonValue& p = points->list_value().values(k);
+      const std::string name = StringMember(p, "label");
+      const std::string pat =
+          absl::StrCat(at, ".controlPoints[", k, "]", name.empty() ? "" : " (\"" + name + "\")");
+      const std::string status = StringMember(p, "positionStatus");
+      if (!status.empty() && status != "defined") continue;  // Not placed yet.
+      SeedSpec s;
+      s.lps = true;
+      if (!Triple(Member(p, "position"), &s.center)) {
+        return absl::InvalidArgumentError(pat + ": needs \"position\": [x, y, z]");
+      }
+      for (double& c : s.center) c *= scale;
+      if (system == "RAS") {
+        s.center[0] = -s.center[0];
+        s.center[1] = -s.center[1];
+      }
+      std::optional<int32_t> label = LabelFromName(name, o);
+      if (!label && o.default_label >= 0) label = o.default_label;
+      if (!label) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            pat,
+            ": its name names no label (name the point or its list with an integer, "
+            "\"background\" or a --label NAME, or give --seed_label)"));
+      }
+      s.label = *label;
+      s.radius = o.default_radius;
+      // "r=R" (mm) in the point's description sets its own radius.
+      const std::string d = StringMember(p, "description");
+      if (const size_t at_r = d.find("r="); at_r != std::string::npos) {
+        double r = 0;
+        const std::string rest = d.substr(at_r + 2);
+        const size_t len = rest.find_first_not_of("0123456789.eE+-");
+        if (!absl::SimpleAtod(rest.substr(0, len), &r)) {
+          return absl::InvalidArgumentError(pat + ": its description's r= is not a number");
+        }
+        s.radius = r * scale;
+      }
+      if (auto st = Check(s, pat); !st.ok()) return st;
+      out.push_back(s);
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -204,24 +248,29 @@ absl::StatusOr<SeedSpec> ParseSeed(const std::string& text) {
   return s;
 }
 
-absl::StatusOr<std::vector<SeedSpec>> ReadSeedsFile(const std::string& path) {
+absl::StatusOr<std::vector<SeedSpec>> ReadSeedsFile(const std::string& path,
+                                                    const MarkupsOptions& markups) {
   std::ifstream in(path);
   if (!in) return absl::NotFoundError(absl::StrCat("--seeds ", path, ": cannot open it"));
   std::stringstream text;
   text << in.rdbuf();
   std::vector<SeedSpec> out;
   if (absl::EndsWith(path, ".json")) {
-    auto v = Json(text.str()).Parse();
-    if (!v.ok())
-      return absl::InvalidArgumentError(absl::StrCat("--seeds ", path, ": ", v.status().message()));
-    if (v->kind != Json::Value::kArray) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("--seeds ", path, ": expected an array of seeds"));
-    }
-    for (size_t i = 0; i < v->items.size(); ++i) {
-      auto s = SeedFromJson(v->items[i], absl::StrCat("--seeds ", path, ": seed ", i));
-      if (!s.ok()) return s.status();
-      out.push_back(*s);
+    const std::string where = absl::StrCat("--seeds ", path);
+    auto v = ParseJson(text.str(), where);
+    if (!v.ok()) return v.status();
+    if (Member(*v, "markups") != nullptr || absl::EndsWith(path, ".mrk.json")) {
+      auto seeds = SeedsFromMarkups(*v, where, markups);
+      if (!seeds.ok()) return seeds.status();
+      out = *std::move(seeds);
+    } else if (v->kind_case() != JsonValue::kListValue) {
+      return absl::InvalidArgumentError(where + ": expected an array of seeds");
+    } else {
+      for (int i = 0; i < v->list_value().values_size(); ++i) {
+        auto s = SeedFromJson(v->list_value().values(i), absl::StrCat(where, ": seed ", i));
+        if (!s.ok()) return s.status();
+        out.push_back(*s);
+      }
     }
   } else {
     std::string line;
@@ -240,6 +289,45 @@ absl::StatusOr<std::vector<SeedSpec>> ReadSeedsFile(const std::string& path) {
   }
   if (out.empty()) return absl::InvalidArgumentError(absl::StrCat("--seeds ", path, ": no seeds"));
   return out;
+}
+
+double EmptyShare(const volume::Volume& v, const std::array<double, 3>& center, double radius) {
+  const size_t n = v.voxels.size();
+  if (n == 0) return 0;
+  // Percentiles of about a million voxels, evenly strided.
+  const size_t stride = std::max<size_t>(1, n / (1 << 20));
+  std::vector<float> sample;
+  sample.reserve(n / stride + 1);
+  for (size_t i = 0; i < n; i += stride) sample.push_back(v.voxels[i]);
+  auto at = [&](double q) {
+    const size_t k = std::min(sample.size() - 1, static_cast<size_t>(q * (sample.size() - 1)));
+    std::nth_element(sample.begin(), sample.begin() + k, sample.end());
+    return sample[k];
+  };
+  const float lo = at(0.005), hi = at(0.995);
+  const float threshold = lo + 0.05f * (hi - lo);
+  const volume::ImageFrame& f = v.frame;
+  const volume::Point3 c = f.PhysicalToIndex({center[0], center[1], center[2]});
+  // The ball's reach in index space along any axis, whatever the direction matrix.
+  const double reach = radius / std::min({f.spacing[0], f.spacing[1], f.spacing[2]}) + 1;
+  int lo_index[3], hi_index[3];
+  for (int a = 0; a < 3; ++a) {
+    lo_index[a] = std::max(0, static_cast<int>(std::floor(c[a] - reach)));
+    hi_index[a] = std::min(f.size[a] - 1, static_cast<int>(std::ceil(c[a] + reach)));
+  }
+  size_t inside = 0, empty = 0;
+  for (int k = lo_index[2]; k <= hi_index[2]; ++k) {
+    for (int j = lo_index[1]; j <= hi_index[1]; ++j) {
+      for (int i = lo_index[0]; i <= hi_index[0]; ++i) {
+        const volume::Point3 p = f.IndexToPhysical(i, j, k);
+        const double dx = p[0] - center[0], dy = p[1] - center[1], dz = p[2] - center[2];
+        if (dx * dx + dy * dy + dz * dz > radius * radius) continue;
+        ++inside;
+        empty += v.At(i, j, k) <= threshold;
+      }
+    }
+  }
+  return inside == 0 ? 0.0 : static_cast<double>(empty) / inside;
 }
 
 absl::StatusOr<LabelInfo> ParseLabel(const std::string& text) {
