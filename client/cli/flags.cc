@@ -52,7 +52,8 @@ struct Command {
 const std::vector<Command>& Commands() {
   using G = FlagGroup;
   static const auto* c = new std::vector<Command>{
-      {"segment", "ddm segment --volume FILE --seed x,y,z,r[,label] [--seed ...] --out DIR",
+      {"segment",
+       "ddm segment --volume FILE --seed x,y,z,r[,label] [--seed ...] --out DIR",
        "Uploads a volume to ddm-server, evolves a Delaunay deformable model from the seeds, shows "
        "each iteration as it streams and writes the results to --out: the meshes (final.vtp, the "
        "series evolution.pvd), the label image (labels.nii.gz with its colour tables), overlays "
@@ -60,30 +61,36 @@ const std::vector<Command>& Commands() {
        {G::kInput, G::kSeeds, G::kForces, G::kSizing, G::kConvergence, G::kOutput, G::kSession,
         G::kConnection},
        {}},
-      {"watch", "ddm watch SESSION --out DIR [--from N]",
+      {"watch",
+       "ddm watch SESSION --out DIR [--from N]",
        "Attaches to a session (one started with --detach, or by another client), streams its "
        "iterations and writes its results to --out as segment does.",
        {G::kWatch, G::kOutput, G::kSession, G::kConnection},
        {"volume", "truth", "label"}},
-      {"result", "ddm result SESSION --out DIR",
+      {"result",
+       "ddm result SESSION --out DIR",
        "Writes a session's latest result to --out (give --volume for the overlays, --truth for "
        "Dice).",
        {G::kOutput, G::kConnection},
        {"volume", "truth", "label"}},
-      {"sessions", "ddm sessions list|show|cancel|delete [SESSION]",
+      {"sessions",
+       "ddm sessions list|show|cancel|delete [SESSION]",
        "Lists the sessions of your token, shows one, cancels one (it keeps its last result) or "
        "deletes one.",
        {G::kConnection},
        {}},
-      {"volumes", "ddm volumes list|delete [VOLUME]",
+      {"volumes",
+       "ddm volumes list|delete [VOLUME]",
        "Lists the volumes your token uploaded, or deletes one.",
        {G::kConnection},
        {}},
-      {"health", "ddm health",
+      {"health",
+       "ddm health",
        "Asks the server whether it serves: prints SERVING (exit 0) or NOT_SERVING (exit 1).",
        {G::kConnection},
        {}},
-      {"phantom", "ddm phantom sphere|tori|multi|head --out FILE.nii.gz",
+      {"phantom",
+       "ddm phantom sphere|tori|multi|head --out FILE.nii.gz",
        "Writes a synthetic volume to try ddm on, with its ground truth beside it (FILE_truth): a "
        "sphere, two linked tori, three materials, or a T1/T2 head with its tissues, brain mask, "
        "slices and the seed points to click.",
@@ -102,8 +109,8 @@ const Command* FindCommand(const std::string& name) {
 
 bool Takes(const Command& c, const FlagEntry& e) {
   return std::find(c.groups.begin(), c.groups.end(), e.group) != c.groups.end() ||
-         std::find_if(c.extra.begin(), c.extra.end(),
-                      [&](const char* x) { return e.name == x; }) != c.extra.end();
+         std::find_if(c.extra.begin(), c.extra.end(), [&](const char* x) { return e.name == x; }) !=
+             c.extra.end();
 }
 
 const char* GroupTitle(FlagGroup g) {
@@ -141,8 +148,8 @@ size_t Distance(const std::string& a, const std::string& b) {
   for (size_t j = 0; j <= b.size(); ++j) d[0][j] = j;
   for (size_t i = 1; i <= a.size(); ++i) {
     for (size_t j = 1; j <= b.size(); ++j) {
-      d[i][j] = std::min({d[i - 1][j] + 1, d[i][j - 1] + 1,
-                          d[i - 1][j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      d[i][j] = std::min(
+          {d[i - 1][j] + 1, d[i][j - 1] + 1, d[i - 1][j - 1] + (a[i - 1] == b[j - 1] ? 0 : 1)});
       if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1]) {
         d[i][j] = std::min(d[i][j], d[i - 2][j - 2] + 1);
       }
@@ -158,7 +165,8 @@ std::vector<std::string> Nearest(const std::string& name, const std::vector<std:
   for (const std::string& k : known) {
     size_t d = Distance(name, k);
     const bool close = d <= std::max<size_t>(1, std::min(name.size(), k.size()) / 3);
-    const bool part = name.size() >= 3 && (absl::StrContains(k, name) || absl::StrContains(name, k));
+    const bool part =
+        name.size() >= 3 && (absl::StrContains(k, name) || absl::StrContains(name, k));
     if (close || part) scored.emplace_back(close ? d : 100 + d, k);
   }
   std::sort(scored.begin(), scored.end());
@@ -273,7 +281,8 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
       continue;
     }
     absl::CommandLineFlag* f = absl::FindCommandLineFlag(e->name);
-    if (f == nullptr) return absl::InternalError(absl::StrCat(shown, " is registered but not defined"));
+    if (f == nullptr)
+      return absl::InternalError(absl::StrCat(shown, " is registered but not defined"));
     if (f->IsOfType<bool>()) {
       if (negated) {
         value = "false";
@@ -299,7 +308,8 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
   std::vector<std::string> command_names;
   for (const Command& c : Commands()) command_names.push_back(c.name);
   if (!cl.command.empty() && command == nullptr) {
-    return Usage(absl::StrCat("unknown command ", cl.command, DidYouMean(Nearest(cl.command, command_names), ""),
+    return Usage(absl::StrCat("unknown command ", cl.command,
+                              DidYouMean(Nearest(cl.command, command_names), ""),
                               " (commands: ", absl::StrJoin(command_names, ", "), ")"));
   }
   if (!unknown.empty()) {
@@ -331,8 +341,7 @@ absl::StatusOr<std::string> HelpText(const std::string& name) {
     std::string out =
         "ddm: the command-line client of ddm-server (Delaunay deformable models).\n\nCommands:\n";
     for (const Command& c : Commands()) {
-      absl::StrAppend(&out, "  ", c.synopsis, "\n      ",
-                      Wrap(c.summary, 6, 6, kWidth), "\n");
+      absl::StrAppend(&out, "  ", c.synopsis, "\n      ", Wrap(c.summary, 6, 6, kWidth), "\n");
     }
     absl::StrAppend(&out, "\n",
                     Wrap("`ddm COMMAND --help` lists a command's flags, with their units and "
@@ -344,8 +353,8 @@ absl::StatusOr<std::string> HelpText(const std::string& name) {
   }
   const Command* c = FindCommand(name);
   if (c == nullptr) return absl::NotFoundError(absl::StrCat("unknown command ", name));
-  std::string out = absl::StrCat("Usage: ", c->synopsis, " [flags]\n\n",
-                                 Wrap(c->summary, 0, 0, kWidth), "\n");
+  std::string out =
+      absl::StrCat("Usage: ", c->synopsis, " [flags]\n\n", Wrap(c->summary, 0, 0, kWidth), "\n");
   std::map<FlagGroup, std::vector<const FlagEntry*>> groups;
   for (const FlagEntry& e : Registry()) {
     if (e.group != FlagGroup::kHidden && Takes(*c, e)) groups[e.group].push_back(&e);

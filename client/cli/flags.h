@@ -47,9 +47,9 @@ class RepeatedFlag {
 
 // ABSL_FLAG(type, name, default_value, help) in `group` (a FlagGroup enumerator's name, e.g.
 // kInput), its value called `metavar` in the help.
-#define DDM_FLAG(group, metavar, type, name, default_value, help) \
-  ABSL_FLAG(type, name, default_value, help);                     \
-  static const ::ddm::client::FlagRegistration ddm_flag_registration_##name(        \
+#define DDM_FLAG(group, metavar, type, name, default_value, help)            \
+  ABSL_FLAG(type, name, default_value, help);                                \
+  static const ::ddm::client::FlagRegistration ddm_flag_registration_##name( \
       #name, ::ddm::client::FlagGroup::group, metavar)
 
 // A parsed command line.

@@ -42,9 +42,9 @@
 // The flags, by group (flags.h: the help lists them from here, and each command takes its
 // groups only). Units in every help text; defaults are the engine's.
 // Connection.
-DDM_FLAG(kConnection, "HOST:PORT", std::string, server, "127.0.0.1:50051",
-         "ddm-server address");
-DDM_FLAG(kConnection, "", bool, tls, false, "Use TLS (the system's root certificates unless --tls_ca)");
+DDM_FLAG(kConnection, "HOST:PORT", std::string, server, "127.0.0.1:50051", "ddm-server address");
+DDM_FLAG(kConnection, "", bool, tls, false,
+         "Use TLS (the system's root certificates unless --tls_ca)");
 DDM_FLAG(kConnection, "FILE", std::string, tls_ca, "",
          "PEM root certificates to trust (implies --tls)");
 DDM_FLAG(kConnection, "TOKEN", std::string, token, "",
@@ -157,8 +157,7 @@ DDM_FLAG(kConvergence, "N", int, max_iterations, 1000, "Iteration cap");
 DDM_FLAG(kConvergence, "N", int64_t, max_vertices, 2000000, "Interface vertex cap");
 DDM_FLAG(kConvergence, "S", double, max_seconds, 3600, "Evolution wall-time cap, s");
 // Forces and intensity models.
-DDM_FLAG(kForces, "W", double, region_weight, 1,
-         "Weight of region competition (intensity models)");
+DDM_FLAG(kForces, "W", double, region_weight, 1, "Weight of region competition (intensity models)");
 DDM_FLAG(kForces, "E", double, region_saturation, 0,
          "Energy difference at which region speed saturates (0: 8 for gaussian models, 4.6 "
          "for mixtures)");
@@ -166,8 +165,7 @@ DDM_FLAG(kForces, "MM", double, region_sigma, 1,
          "Smoothing of the image read by the region term, mm (at most a quarter of the "
          "smallest seed radius)");
 DDM_FLAG(kForces, "W", double, curvature_weight, 0.2, "Weight of mean-curvature smoothing");
-DDM_FLAG(kForces, "W", double, edge_weight, 0,
-         "Weight of geodesic-active-contour edge attraction");
+DDM_FLAG(kForces, "W", double, edge_weight, 0, "Weight of geodesic-active-contour edge attraction");
 DDM_FLAG(kForces, "MM", double, edge_sigma, 1, "Smoothing before the gradient, mm");
 DDM_FLAG(kForces, "I", double, edge_contrast, 0,
          "Edge-stopping contrast, intensity units (0: the 90th gradient percentile)");
@@ -184,8 +182,7 @@ DDM_FLAG(kForces, "KIND", std::string, intensity_model, "",
 DDM_FLAG(kPhantom, "N", int, size, 96, "Voxels per side (sphere, tori, multi)");
 DDM_FLAG(kPhantom, "I", double, noise, 15, "Noise standard deviation, intensity units");
 DDM_FLAG(kPhantom, "SX,SY,SZ", std::vector<std::string>, spacing, {}, "Voxel spacing, mm");
-DDM_FLAG(kPhantom, "P", double, noise_percent, 3,
-         "head: Rician noise, % of white matter's signal");
+DDM_FLAG(kPhantom, "P", double, noise_percent, 3, "head: Rician noise, % of white matter's signal");
 DDM_FLAG(kPhantom, "P", double, bias_percent, 20,
          "head: intensity non-uniformity over the brain, %");
 
@@ -532,11 +529,12 @@ void PhaseEnds(const char* name) { g_phases.emplace_back(name, std::chrono::stea
 // `started`: when the command started (summary.json's wall time runs from it to the summary's
 // writing).
 // `checks` (segment): called with the progress display at each snapshot until it returns true
-// (the checks of the voxels and of --truth, once they are read). `seeded`: the labels >= 1 that seeds
-// asked for; one missing from the result fails the command (its outputs written).
+// (the checks of the voxels and of --truth, once they are read). `seeded`: the labels >= 1 that
+// seeds asked for; one missing from the result fails the command (its outputs written).
 struct FollowChecks {
-  // True when done; an error stops the stream, deletes the session and fails the command.
-  std::function<absl::StatusOr<bool>(Progress&)> early;
+  // True when done (`wait`: waits for what it checks to be read); an error stops the stream,
+  // deletes the session and fails the command.
+  std::function<absl::StatusOr<bool>(Progress&, bool wait)> early;
   std::function<void()> discard;  // After such an error: removes the session's uploads.
   std::vector<int32_t> seeded;
 };
@@ -566,7 +564,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     if (first_snapshot && start) PhaseEnds("first_snapshot");
     first_snapshot = false;
     if (checks.early && abort.ok()) {
-      absl::StatusOr<bool> done = checks.early(progress);
+      absl::StatusOr<bool> done = checks.early(progress, /*wait=*/false);
       if (!done.ok()) {
         abort = done.status();
         client.StopStream();
@@ -608,11 +606,18 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
                         on_snapshot);
   });
   interrupts.Unfollow();
+  if (checks.early && abort.ok() && st.ok() && !interrupts.interrupted()) {
+    // A session faster than the reads: the checks before the results.
+    if (absl::StatusOr<bool> done = checks.early(progress, /*wait=*/true); !done.ok()) {
+      abort = done.status();
+    }
+  }
   progress.Done();
   if (!abort.ok()) {
     client.CancelSession(session_id).IgnoreError();
     client.DeleteSession(session_id).IgnoreError();
     if (checks.discard) checks.discard();
+    (*writer)->Discard();
     return Fail(abort);
   }
   if (!write_error.ok()) return Fail(write_error);
@@ -676,9 +681,10 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     const auto it = std::find_if(s.labels().begin(), s.labels().end(),
                                  [l](const ddm::v1::LabelStats& x) { return x.label() == l; });
     if (it == s.labels().end() || !(it->volume() > 0)) {
-      return Fail(absl::FailedPreconditionError(absl::StrCat(
-          "label ", l, " is empty in the result: its seeds grew nothing (in air? see "
-          "--seed_space); the outputs are written")));
+      return Fail(absl::FailedPreconditionError(
+          absl::StrCat("label ", l,
+                       " is empty in the result: its seeds grew nothing (in air? see "
+                       "--seed_space); the outputs are written")));
     }
   }
   return 0;
@@ -846,8 +852,8 @@ int Segment() {
         return Fail(absl::InvalidArgumentError(absl::StrCat(
             "seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ",
             seed_space == "voxel" ? "voxel" : absl::AsciiStrToUpper(seed_space) + " mm",
-            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1],
-            ", ", box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2],
+            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1], ", ",
+            box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2],
             ") LPS mm; see --seed_space)")));
       }
     }
@@ -898,18 +904,20 @@ int Segment() {
     }
   } catch (const std::system_error&) {  // No thread: each is read when it is needed.
   }
-  // Uploads that no session uses are removed again when creation fails.
+  // Uploads that no session uses are removed again when creation fails (or the run stops
+  // before its results: a deleted session's worker may hold its volumes for the rest of its
+  // iteration, so a refusal for that is retried for a few seconds).
   auto discard = [&] {
-    (*client)->DeleteVolume(req.volume_id()).IgnoreError();
-    if (!req.initial_labels_volume_id().empty()) {
-      (*client)->DeleteVolume(req.initial_labels_volume_id()).IgnoreError();
-    }
-    if (!req.examples_volume_id().empty()) {
-      (*client)->DeleteVolume(req.examples_volume_id()).IgnoreError();
-    }
-    for (const std::string& c : req.channel_volume_ids()) {
-      (*client)->DeleteVolume(c).IgnoreError();
-    }
+    auto remove = [&](const std::string& id) {
+      for (int attempt = 0; attempt < 50; ++attempt) {
+        if (!absl::IsFailedPrecondition((*client)->DeleteVolume(id))) return;
+        absl::SleepFor(absl::Milliseconds(100));
+      }
+    };
+    remove(req.volume_id());
+    if (!req.initial_labels_volume_id().empty()) remove(req.initial_labels_volume_id());
+    if (!req.examples_volume_id().empty()) remove(req.examples_volume_id());
+    for (const std::string& c : req.channel_volume_ids()) remove(c);
   };
   for (const std::string& c : channel_paths) {
     auto uploaded = (*client)->UploadFile(c, RouteOf(volume->volume_id()));
@@ -973,24 +981,26 @@ int Segment() {
   // Once the voxels are read: a warning for each seed of a label >= 1 in an empty region (a
   // label-0 seed in air is a background example, as meant).
   bool seeds_checked = false;
-  checks.early = [&](Progress& say) -> absl::StatusOr<bool> {
-    const auto ready = [](auto& future) {
+  checks.early = [&](Progress& say, bool wait) -> absl::StatusOr<bool> {
+    const auto ready = [wait](auto& future) {
       return future.valid() &&
-             future.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
+             (wait || future.wait_for(std::chrono::seconds(0)) == std::future_status::ready);
     };
     if (!truth_labels && ready(truth_read)) {
       truth_labels = truth_read.get();
       if (truth_labels->ok()) {
-        if (absl::Status st = (*truth_labels)->frame.MatchesGrid(
-                *header, absl::StrCat("--truth ", truth_path, " is not on ", path, "'s grid"));
+        if (absl::Status st =
+                (*truth_labels)
+                    ->frame.MatchesGrid(*header, absl::StrCat("--truth ", truth_path, " is not on ",
+                                                              path, "'s grid"));
             !st.ok()) {
           *truth_labels = st;
         }
       }
       if (!truth_labels->ok()) {
-        return absl::Status(truth_labels->status().code(),
-                            absl::StrCat(truth_labels->status().message(),
-                                         " (the session is deleted)"));
+        return absl::Status(
+            truth_labels->status().code(),
+            absl::StrCat(truth_labels->status().message(), " (the session is deleted)"));
       }
     }
     const bool truth_done = truth_path.empty() || truth_labels.has_value() || !truth_read.valid();
@@ -1200,6 +1210,7 @@ int HeadPhantom(const std::string& out) {
       "--volume), its tissues %s (BrainWeb labels: 1 CSF, 2 grey, 3 white, 4 fat,\n"
       "5 muscle, 6 skin, 7 skull), its brain mask %s, and slices %s_*.png\n",
       out.c_str(), s[0], s[1], s[2], t2.c_str(), tissues.c_str(), brain.c_str(), prefix.c_str());
+  std::printf("Seed points (LPS mm, the default --seed_space):\n");
   const auto seed = [](const char* what, const volume::Point3& c) {
     std::printf("  %-14s --seed %.1f,%.1f,%.1f,R,LABEL\n", what, c[0], c[1], c[2]);
   };

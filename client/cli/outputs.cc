@@ -5,8 +5,8 @@
 
 #include <cerrno>
 #include <chrono>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -143,13 +143,12 @@ absl::Status CheckOutputs(const OutputOptions& options) {
     p = p.parent_path();
   }
   if (!fs::is_directory(p, ec)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--out ", dir, ": ", p.string(), " is not a directory"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--out ", dir, ": ", p.string(), " is not a directory"));
   }
   if (access(p.c_str(), W_OK | X_OK) != 0) {
-    return absl::InvalidArgumentError(absl::StrCat("--out ", dir, ": ", p.string(),
-                                                   " is not writable (", std::strerror(errno),
-                                                   ")"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--out ", dir, ": ", p.string(), " is not writable (", std::strerror(errno), ")"));
   }
   return absl::OkStatus();
 }
@@ -157,12 +156,27 @@ absl::Status CheckOutputs(const OutputOptions& options) {
 absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions options) {
   if (auto st = CheckOutputs(options); !st.ok()) return st;
   std::error_code ec;
+  std::vector<std::string> created;
+  for (std::filesystem::path p = std::filesystem::path(options.dir) / "mesh";
+       !p.empty() && !std::filesystem::exists(p, ec); p = p.parent_path()) {
+    created.push_back(p.string());
+  }
   std::filesystem::create_directories(std::filesystem::path(options.dir) / "mesh", ec);
   if (ec) {
     return absl::InvalidArgumentError(
         absl::StrCat("--out ", options.dir, ": cannot create it (", ec.message(), ")"));
   }
-  return std::unique_ptr<OutputWriter>(new OutputWriter(std::move(options)));
+  auto writer = std::unique_ptr<OutputWriter>(new OutputWriter(std::move(options)));
+  writer->created_dirs_ = std::move(created);
+  return writer;
+}
+
+void OutputWriter::Discard() {
+  std::error_code ec;
+  for (const mesh_io::PvdEntry& e : series_) std::filesystem::remove(Path(e.file), ec);
+  series_.clear();
+  std::filesystem::remove(Path("evolution.pvd"), ec);
+  for (const std::string& d : created_dirs_) std::filesystem::remove(d, ec);  // If empty.
 }
 
 std::string OutputWriter::Path(const std::string& name) const {

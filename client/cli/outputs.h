@@ -68,6 +68,10 @@ class OutputWriter {
   const std::vector<std::pair<int32_t, double>>& dice() const { return dice_; }
   absl::StatusOr<std::vector<std::string>> Finish(const Result& result, const volume::Volume* input,
                                                   const RunInfo& info);
+  // Removes what AddSnapshot() wrote (the series and evolution.pvd), and the directories
+  // Create() made if nothing else is in them: a run that stops before its results leaves
+  // nothing behind.
+  void Discard();
 
  private:
   explicit OutputWriter(OutputOptions options) : options_(std::move(options)) {}
@@ -83,6 +87,7 @@ class OutputWriter {
   std::vector<std::string> overlay_files_;        // WriteTablesAndOverlays()'s files, in order.
   std::vector<std::pair<int32_t, double>> dice_;  // Finish()'s, against the truth.
   std::vector<mesh_io::PvdEntry> series_;
+  std::vector<std::string> created_dirs_;  // Create()'s, innermost first.
 };
 
 }  // namespace ddm::client

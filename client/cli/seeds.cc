@@ -130,7 +130,7 @@ std::optional<int32_t> LabelFromName(std::string name, const MarkupsOptions& o) 
   if (dash != std::string::npos && dash + 1 < name.size() && dash > 0 &&
       std::all_of(name.begin() + dash + 1, name.end(),
                   [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
-    name = name.substr(0, dash);
+    name = std::string(absl::StripAsciiWhitespace(name.substr(0, dash)));
   }
   int32_t n = 0;
   if (absl::SimpleAtoi(name, &n) && n >= 0) return n;
@@ -199,10 +199,10 @@ absl::StatusOr<std::vector<SeedSpec>> SeedsFromMarkups(const JsonValue& root,
       std::optional<int32_t> label = LabelFromName(name, o);
       if (!label && o.default_label >= 0) label = o.default_label;
       if (!label) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            pat,
-            ": its name names no label (name the point or its list with an integer, "
-            "\"background\" or a --label NAME, or give --seed_label)"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(pat,
+                         ": its name names no label (name the point or its list with an integer, "
+                         "\"background\" or a --label NAME, or give --seed_label)"));
       }
       s.label = *label;
       s.radius = o.default_radius;

@@ -35,7 +35,7 @@ struct LabelInfo {
 struct MarkupsOptions {
   // Names a point (or its list: Slicer names points "LIST-1", "LIST-2"...) may give as its label.
   std::vector<LabelInfo> labels;
-  double default_radius = 5;  // mm, for points without "r=R" (mm) in their description.
+  double default_radius = 5;   // mm, for points without "r=R" (mm) in their description.
   int32_t default_label = -1;  // For points whose names name no label; -1: an error.
 };
 

@@ -194,7 +194,7 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   const Outcome seg =
       Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
                              " --seeds ", (dir_ / "seeds.json").string(),
-                             " --seed_units voxel --label ball:1:#00ff00 "
+                             " --seed_space voxel --label ball:1:#00ff00 "
                              "--mesh_format stl,ply,obj --out ",
                              out.string())),
             dir_);
@@ -264,7 +264,7 @@ TEST_F(CliTest, BackgroundSeedsAndExamplesTrainWithoutPainting) {
   const fs::path out = dir_ / "run";
   const Outcome seg =
       Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
-                             " --seed_units voxel --seed 25,21,24,4,1 --seed 3,3,3,2,0 --examples ",
+                             " --seed_space voxel --seed 25,21,24,4,1 --seed 3,3,3,2,0 --examples ",
                              (dir_ / "sphere_truth.nii.gz").string(),
                              " --examples_labels 0=0 --out ", out.string())),
             dir_);
@@ -285,7 +285,7 @@ TEST_F(CliTest, SecondVolumeIsASecondChannel) {
   const fs::path a = dir_ / "a.nii.gz", b = dir_ / "b.nii.gz";
   ASSERT_TRUE(volume::WriteVolume(a.string(), p.a).ok());
   ASSERT_TRUE(volume::WriteVolume(b.string(), p.b).ok());
-  const std::string seed = " --seed_units voxel --seed 19.5,19.5,19.5,4,1";
+  const std::string seed = " --seed_space voxel --seed 19.5,19.5,19.5,4,1";
   const Outcome both =
       Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", a.string(),
                              " --volume ", b.string(), seed, " --out ", (dir_ / "both").string())),
@@ -327,9 +327,10 @@ TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   ExpectOutputs(out, ph, 0.97);
 }
 
-// --truth on the right grid but not a label image (read once the volume has uploaded): the run
-// finishes, its outputs are written without Dice, and the command fails naming the file.
-TEST_F(CliTest, ATruthThatIsNoLabelImageLeavesTheOutputsWithoutDice) {
+// --truth on the right grid but not a label image (its header is checked before the upload,
+// its voxels read beside the evolution): the run stops as soon as they are, the session and the
+// upload are deleted, nothing is left in --out, and the command fails naming the file.
+TEST_F(CliTest, ATruthThatIsNoLabelImageStopsTheRunAndLeavesNothing) {
   Server server(dir_);
   const fs::path input = dir_ / "sphere.nii.gz";
   ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 32 --out ", input.string())), dir_).code,
@@ -337,17 +338,18 @@ TEST_F(CliTest, ATruthThatIsNoLabelImageLeavesTheOutputsWithoutDice) {
   const fs::path out = dir_ / "run";
   const Outcome seg =
       Shell(Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ",
-                             input.string(), " --seed_units voxel --seed 16,16,16,4,1 --truth ",
+                             input.string(), " --seed_space voxel --seed 16,16,16,4,1 --truth ",
                              input.string(), " --out ", out.string())),
             dir_);
   EXPECT_EQ(seg.code, 1);
   EXPECT_THAT(seg.err, HasSubstr(input.string()));
   EXPECT_THAT(seg.err, HasSubstr("labels are integers >= 0"));
-  EXPECT_THAT(seg.err, HasSubstr("the outputs are written"));
-  const std::string summary = Slurp(out / "summary.json");
-  EXPECT_THAT(summary, HasSubstr("\"state\": \"finished\""));
-  EXPECT_THAT(summary, ::testing::Not(HasSubstr("\"dice\"")));
-  EXPECT_TRUE(fs::exists(out / "labels.nii.gz"));
+  EXPECT_THAT(seg.err, HasSubstr("the session is deleted"));
+  EXPECT_EQ(std::count(seg.err.begin(), seg.err.end(), '\n'), 1) << seg.err;
+  EXPECT_FALSE(fs::exists(out));
+  const std::string srv = " --server " + server.address();
+  EXPECT_EQ(Shell(Ddm("sessions list" + srv), dir_).out, "no sessions\n");
+  EXPECT_EQ(Shell(Ddm("volumes list" + srv), dir_).out, "");
 }
 
 TEST_F(CliTest, WatchAfterAKilledClientContinues) {
@@ -605,6 +607,195 @@ TEST_F(CliTest, CtrlCWithDetachLeavesTheSessionRunning) {
       Shell(Ddm(absl::StrCat("sessions cancel ", id, " --server ", server.address())), dir_);
   EXPECT_EQ(cancel.code, 0) << cancel.err;
   EXPECT_THAT(cancel.out, HasSubstr("CANCELLED"));
+}
+
+}  // namespace
+}  // namespace ddm::client
+
+namespace ddm::client {
+namespace {
+
+// The help comes from the flags' definitions: every group of segment's flags, units and
+// defaults, nothing of Abseil's own, within 100 columns; usage errors exit 2 with a suggestion.
+TEST_F(CliTest, HelpListsEachCommandsFlagsAndUsageErrorsExit2) {
+  const Outcome help = Shell(Ddm("segment --help"), dir_);
+  EXPECT_EQ(help.code, 0) << help.err;
+  for (const char* want :
+       {"Usage: ddm segment", "Input:", "Seeds and labels:", "Forces and intensity models:",
+        "Sizing and coarse-to-fine levels:", "Steps, convergence and caps:", "Output:",
+        "Session and streaming:", "Connection:", "--volume FILE", "--seed x,y,z,r[,label]",
+        "--label NAME:label[:#rrggbb]", "--seed_space lps|ras|voxel", "(default: lps)",
+        "--edge_length MM", "--max_seconds S", "(default: 127.0.0.1:50051)", "(repeatable)"}) {
+    EXPECT_THAT(help.out, HasSubstr(want));
+  }
+  for (const char* unwanted : {"flagfile", "absl", ".cc", "--from", "--size", "seed_units"}) {
+    EXPECT_THAT(help.out, ::testing::Not(HasSubstr(unwanted)));
+  }
+  for (const absl::string_view line : absl::StrSplit(help.out, '\n')) {
+    EXPECT_LE(line.size(), 100u) << line;
+  }
+  const Outcome overview = Shell(Ddm("--help"), dir_);
+  EXPECT_EQ(overview.code, 0);
+  for (const char* c : {"segment", "watch", "result", "sessions", "volumes", "health", "phantom"}) {
+    EXPECT_THAT(overview.out, HasSubstr(absl::StrCat("ddm ", c)));
+  }
+  const Outcome phantom = Shell(Ddm("help phantom"), dir_);
+  EXPECT_EQ(phantom.code, 0);
+  EXPECT_THAT(phantom.out, HasSubstr("--size N"));
+  EXPECT_THAT(phantom.out, ::testing::Not(HasSubstr("--server")));
+  const Outcome version = Shell(Ddm("--version"), dir_);
+  EXPECT_EQ(version.code, 0);
+  EXPECT_THAT(version.out, ::testing::StartsWith("ddm "));
+
+  auto usage = [&](const std::string& args, const std::string& says) {
+    const Outcome r = Shell(Ddm(args), dir_);
+    EXPECT_EQ(r.code, 2) << args;
+    EXPECT_THAT(r.err, HasSubstr(says)) << args;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  };
+  usage("segment --edge_lenght 2", "unknown flag --edge_lenght; did you mean --edge_length");
+  usage("segment --seedspace ras", "did you mean --seed_space");
+  usage("health --edge_length 2", "--edge_length does not apply to ddm health");
+  usage("segmnt --volume x", "unknown command segmnt; did you mean segment?");
+  usage("segment --step abc", "--step: 'abc' is not a number");
+  usage("segment --max_iterations 1.5", "--max_iterations: '1.5' is not a whole number");
+  usage("segment --seed_space mni --volume x --seed 1,2,3,4 --out o",
+        "--seed_space must be lps, ras or voxel");
+  usage("segment --server", "--server needs a value");
+  usage("", "expected a command");
+}
+
+// One seed in the four ways a user can give it — LPS mm, RAS mm (what Slicer shows), voxel
+// indices, and a Slicer markups file in RAS — on a volume whose direction matrix is oblique in
+// all three axes: the same session, so the same label image voxel for voxel (and the right one).
+// An LPS point read as RAS is outside this volume and refused before anything is uploaded.
+TEST_F(CliTest, SeedSpacesAndSlicerMarkupsGiveTheSameSegmentation) {
+  Server server(dir_);
+  volume::PhantomOptions o;
+  o.frame.size = {44, 40, 22};
+  o.frame.spacing = {0.9, 1.0, 1.6};
+  o.frame.origin = {-30, 10, 5};
+  const double a = 0.35, b = 0.2;  // About z, then about x.
+  const double ca = std::cos(a), sa = std::sin(a), cb = std::cos(b), sb = std::sin(b);
+  // R = Rx(b) · Rz(a), row-major.
+  o.frame.direction = {ca, -sa, 0, cb * sa, cb * ca, -sb, sb * sa, sb * ca, cb};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  const fs::path input = dir_ / "oblique.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(input.string(), ph.image).ok());
+  // The NIfTI header rounds the frame to float: the client computes from the file's.
+  const volume::ImageFrame f = *volume::ReadImageFrame(input.string());
+  const double i = 21, j = 19, k = 10.5, r_voxels = 5.4;
+  const volume::Point3 c = f.IndexToPhysical(i, j, k);
+  const double r_mm = r_voxels * std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
+  const std::string common = absl::StrCat("segment --quiet --max_iterations 60 --server ",
+                                          server.address(), " --volume ", input.string(), " ");
+  const std::string lps = absl::StrFormat("%.17g,%.17g,%.17g,%.17g,1", c[0], c[1], c[2], r_mm);
+  const std::string ras = absl::StrFormat("%.17g,%.17g,%.17g,%.17g,1", -c[0], -c[1], c[2], r_mm);
+  const std::string voxel = absl::StrFormat("%.17g,%.17g,%.17g,%.17g,1", i, j, k, r_voxels);
+  const fs::path markups = dir_ / "seeds.mrk.json";
+  std::ofstream(markups) << absl::StrFormat(
+      R"({"@schema": "https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadable/Markups/Resources/Schema/markups-schema-v1.0.3.json#",
+  "markups": [{"type": "Fiducial", "coordinateSystem": "RAS", "coordinateUnits": "mm",
+    "locked": false, "labelFormat": "%%N-%%d",
+    "controlPoints": [
+      {"id": "1", "label": "ball-1", "description": "r=%.17g", "associatedNodeID": "",
+       "position": [%.17g, %.17g, %.17g], "orientation": [-1.0, -0.0, -0.0, -0.0, -1.0, -0.0, 0.0, 0.0, 1.0],
+       "selected": true, "locked": false, "visibility": true, "positionStatus": "defined"},
+      {"id": "2", "label": "ball-2", "description": "", "associatedNodeID": "",
+       "position": [0.0, 0.0, 0.0], "selected": true, "locked": false, "visibility": true,
+       "positionStatus": "undefined"}],
+    "measurements": [], "display": {"visibility": true, "color": [0.4, 1.0, 1.0]}}]})",
+      r_mm, -c[0], -c[1], c[2]);
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"lps", "--seed " + lps},
+      {"ras", "--seed_space ras --seed " + ras},
+      {"voxel", "--seed_space voxel --seed " + voxel},
+      {"markups", "--label ball:1 --seeds " + markups.string()},
+  };
+  std::optional<volume::LabelImage> first;
+  for (const auto& [name, flags] : runs) {
+    const fs::path out = dir_ / name;
+    const Outcome seg = Shell(Ddm(common + flags + " --no_series --out " + out.string()), dir_);
+    ASSERT_EQ(seg.code, 0) << name << ": " << seg.err;
+    auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
+    ASSERT_TRUE(labels.ok()) << name << ": " << labels.status();
+    if (!first) {
+      first = *labels;
+      volume::LabelImage aligned = *labels;
+      aligned.frame = ph.truth.frame;
+      auto dice = engine::DiceScores(aligned, ph.truth);
+      ASSERT_TRUE(dice.ok() && dice->size() == 1);
+      EXPECT_GE((*dice)[0].dice, 0.9) << "the seed is not where it was meant to be";
+      continue;
+    }
+    EXPECT_EQ(labels->voxels, first->voxels) << name << " differs from lps";
+  }
+  // The LPS point read as RAS: outside, refused before the upload.
+  const Outcome wrong = Shell(
+      Ddm(common + "--seed_space ras --seed " + lps + " --out " + (dir_ / "w").string()), dir_);
+  EXPECT_EQ(wrong.code, 1);
+  EXPECT_THAT(wrong.err, HasSubstr("RAS mm is outside the volume"));
+  EXPECT_THAT(wrong.err, HasSubstr("see --seed_space"));
+  EXPECT_EQ(Shell(Ddm("volumes list --server " + server.address()), dir_).out.find("wrong"),
+            std::string::npos);
+  // A markups point that names no label, without --seed_label: refused, naming the point.
+  std::ofstream(dir_ / "f.mrk.json") << absl::StrFormat(
+      R"({"markups": [{"type": "Fiducial", "coordinateSystem": "LPS", "controlPoints": [
+      {"label": "F-1", "position": [%.17g, %.17g, %.17g]}]}]})",
+      c[0], c[1], c[2]);
+  const Outcome unnamed = Shell(
+      Ddm(common + "--seeds " + (dir_ / "f.mrk.json").string() + " --out " + (dir_ / "u").string()),
+      dir_);
+  EXPECT_EQ(unnamed.code, 1);
+  EXPECT_THAT(unnamed.err,
+              HasSubstr("markups[0].controlPoints[0] (\"F-1\"): its name names no label"));
+}
+
+// --out is checked before anything is uploaded; a seed of a label >= 1 in air is warned of
+// (a label-0 seed there is not: background examples are meant to be there).
+TEST_F(CliTest, OutputAndSeedsAreCheckedBeforeTheyCostAnything) {
+  Server server(dir_);
+  const std::string srv = " --server " + server.address();
+  volume::PhantomOptions o;
+  o.frame.size = {32, 32, 32};
+  volume::Phantom ph = volume::SpherePhantom(o);
+  for (int k = 0; k < 8; ++k) {  // An air slab at the bottom: exact zeros.
+    for (int j = 0; j < 32; ++j) {
+      for (int i = 0; i < 32; ++i) ph.image.At(i, j, k) = 0;
+    }
+  }
+  const fs::path input = dir_ / "air.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(input.string(), ph.image).ok());
+  const fs::path file = dir_ / "a_file";
+  std::ofstream(file) << "x";
+  const Outcome bad_out = Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                                    " --seed 16,16,16,4 --out " + (file / "sub").string()),
+                                dir_);
+  EXPECT_EQ(bad_out.code, 1);
+  EXPECT_THAT(bad_out.err, HasSubstr("--out " + (file / "sub").string()));
+  EXPECT_THAT(bad_out.err, HasSubstr("is not a directory"));
+  EXPECT_EQ(Shell(Ddm("volumes list" + srv), dir_).out, "");  // Nothing uploaded.
+  const Outcome bad_format =
+      Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                " --seed 16,16,16,4 --mesh_format vrml --out " + (dir_ / "o").string()),
+            dir_);
+  EXPECT_EQ(bad_format.code, 1);
+  EXPECT_THAT(bad_format.err, HasSubstr("--mesh_format vrml"));
+  EXPECT_EQ(Shell(Ddm("volumes list" + srv), dir_).out, "");
+  const Outcome air = Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                                " --seed_space voxel --seed 16,16,3,2,1 --seed 3,3,3,2,0 "
+                                "--max_iterations 3 --no_series --out " +
+                                (dir_ / "air").string()),
+                            dir_);
+  EXPECT_THAT(air.err, HasSubstr("warning: the seed of label 1"));
+  EXPECT_THAT(air.err, HasSubstr("is in an empty region"));
+  EXPECT_EQ(air.err.find("seed of label 0"), std::string::npos);
+  const Outcome fine = Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                                 " --seed_space voxel --seed 16,16,16,4,1 --max_iterations 3 "
+                                 "--no_series --out " +
+                                 (dir_ / "fine").string()),
+                             dir_);
+  EXPECT_EQ(fine.err.find("warning"), std::string::npos) << fine.err;
 }
 
 }  // namespace

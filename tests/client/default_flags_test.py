@@ -159,7 +159,7 @@ def main():
             port = f.read().strip()
         out = os.path.join(work, "out")
         seed_flags = [flag for seed in seeds for flag in ("--seed", seed)]
-        units = ["--seed_units", "voxel"] if case == "ch2_bg" else []
+        units = ["--seed_space", "voxel"] if case == "ch2_bg" else []
         run = subprocess.run([cli, "segment", "--server", "127.0.0.1:" + port, "--volume", volume]
                              + units + seed_flags + ["--truth", truth, "--out", out, "--quiet"],
                              capture_output=True, text=True, timeout=900, check=False)
