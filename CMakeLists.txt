@@ -46,6 +46,8 @@ find_package(ZLIB REQUIRED)
 # libdeflate: NIfTI voxels inflated in one pass, several times zlib's speed (Debian's libdeflate-dev).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
+# liblzma: VTK files' arrays compressed as VTK's vtkLZMADataCompressor reads them (liblzma-dev).
+pkg_check_modules(LIBLZMA REQUIRED IMPORTED_TARGET liblzma)
 
 if(DDM_SANITIZER STREQUAL "tsan")
   # Makes Debian's (uninstrumented) absl::Mutex visible to ThreadSanitizer in every executable.

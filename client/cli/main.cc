@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <functional>
 #include <future>
+#include <limits>
 #include <optional>
 #include <string>
 #include <thread>
@@ -103,6 +104,16 @@ DDM_FLAG(kOutput, "DIR", std::string, out, "",
          "Output directory (phantom: the volume's file); checked to be writable before the upload");
 DDM_FLAG(kOutput, "LIST", std::vector<std::string>, mesh_format, {},
          "Further formats of the final mesh: stl, ply, obj");
+DDM_FLAG(kOutput, "K", int, series_every, 10,
+         "Keep the mesh of every k-th iteration in the series (mesh/, evolution.pvd), and the "
+         "last one always (1: every streamed snapshot)");
+DDM_FLAG(kOutput, "lps|ras", std::string, mesh_space, "lps",
+         "Coordinates of the written meshes: lps (the images' physical space, which ParaView, "
+         "ITK-SNAP and 3D Slicer's model reader assume) or ras; each file says which");
+DDM_FLAG(kOutput, "", bool, paraview_volume, true,
+         "Write the input volume as volume.vti (exact; ParaView reads no NIfTI) and the labels "
+         "as labels.vti, for scene.pvsm to show them with the meshes: by default for volumes of "
+         "up to 2^24 voxels (256³), beyond that when given");
 DDM_FLAG(kOutput, "", bool, quiet, false, "No progress output");
 // Session and streaming.
 DDM_FLAG(kSession, "NAME", std::string, name, "", "Session name (default: the volume's file name)");
@@ -437,15 +448,35 @@ absl::StatusOr<std::vector<LabelInfo>> LabelsFromFlags() {
   return out;
 }
 
-// --out and its formats, names and colours (labels that do not parse: none; they are
-// reported first).
-OutputOptions OutputOptionsFromFlags() {
+// --out, its formats, the series, the meshes' space and the labels' names and colours.
+absl::StatusOr<OutputOptions> OutputOptionsFromFlags() {
   OutputOptions oo;
   oo.dir = absl::GetFlag(FLAGS_out);
   oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
-  if (auto labels = LabelsFromFlags(); labels.ok()) oo.labels = *labels;
+  auto labels = LabelsFromFlags();
+  if (!labels.ok()) return labels.status();
+  oo.labels = *labels;
   oo.series = !absl::GetFlag(FLAGS_no_series);
+  oo.series_every = absl::GetFlag(FLAGS_series_every);
+  if (oo.series_every < 1) return absl::InvalidArgumentError("--series_every must be >= 1");
+  const std::string space = absl::GetFlag(FLAGS_mesh_space);
+  if (space != "lps" && space != "ras") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--mesh_space must be lps or ras (got \"", space, "\")"));
+  }
+  oo.space = space == "ras" ? mesh_io::MeshSpace::kRas : mesh_io::MeshSpace::kLps;
+  if (Given("paraview_volume")) {
+    oo.volume_copy_max_voxels =
+        absl::GetFlag(FLAGS_paraview_volume) ? std::numeric_limits<int64_t>::max() : 0;
+  }
   return oo;
+}
+
+// OutputOptionsFromFlags(), checked as CheckOutputs() does (nothing is created).
+absl::Status CheckOutputFlags() {
+  auto oo = OutputOptionsFromFlags();
+  if (!oo.ok()) return oo.status();
+  return CheckOutputs(*oo);
 }
 
 // Ctrl-C and SIGTERM. Blocked in every thread from the start of main (gRPC's threads included)
@@ -534,7 +565,7 @@ void PhaseEnds(const char* name) { g_phases.emplace_back(name, std::chrono::stea
 struct FollowChecks {
   // True when done (`wait`: waits for what it checks to be read); an error stops the stream,
   // deletes the session and fails the command.
-  std::function<absl::StatusOr<bool>(Progress&, bool wait)> early;
+  std::function<absl::StatusOr<bool>(Progress&, OutputWriter&, bool wait)> early;
   std::function<void()> discard;  // After such an error: removes the session's uploads.
   std::vector<int32_t> seeded;
 };
@@ -544,13 +575,9 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
            std::chrono::steady_clock::time_point started,
            const std::function<absl::StatusOr<volume::LabelImage>()>& truth = {},
            FollowChecks checks = {}) {
-  auto labels = LabelsFromFlags();
-  if (!labels.ok()) return Fail(labels.status());
-  OutputOptions oo;
-  oo.dir = absl::GetFlag(FLAGS_out);
-  oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
-  oo.labels = *labels;
-  oo.series = !absl::GetFlag(FLAGS_no_series);
+  auto output_options = OutputOptionsFromFlags();
+  if (!output_options.ok()) return Fail(output_options.status());
+  const OutputOptions& oo = *output_options;
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
   const bool detach = absl::GetFlag(FLAGS_detach);
@@ -564,7 +591,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     if (first_snapshot && start) PhaseEnds("first_snapshot");
     first_snapshot = false;
     if (checks.early && abort.ok()) {
-      absl::StatusOr<bool> done = checks.early(progress, /*wait=*/false);
+      absl::StatusOr<bool> done = checks.early(progress, **writer, /*wait=*/false);
       if (!done.ok()) {
         abort = done.status();
         client.StopStream();
@@ -608,7 +635,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   interrupts.Unfollow();
   if (checks.early && abort.ok() && st.ok() && !interrupts.interrupted()) {
     // A session faster than the reads: the checks before the results.
-    if (absl::StatusOr<bool> done = checks.early(progress, /*wait=*/true); !done.ok()) {
+    if (absl::StatusOr<bool> done = checks.early(progress, **writer, /*wait=*/true); !done.ok()) {
       abort = done.status();
     }
   }
@@ -702,7 +729,7 @@ int Segment() {
                               g_volume_texts.size(), ")"));
   }
   if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
-  if (auto st = CheckOutputs(OutputOptionsFromFlags()); !st.ok()) return Fail(st);
+  if (auto st = CheckOutputFlags(); !st.ok()) return Fail(st);
   std::vector<SeedSpec> seeds;
   for (const std::string& t : g_seed_texts) {
     auto s = ParseSeed(t);
@@ -981,7 +1008,7 @@ int Segment() {
   // Once the voxels are read: a warning for each seed of a label >= 1 in an empty region (a
   // label-0 seed in air is a background example, as meant).
   bool seeds_checked = false;
-  checks.early = [&](Progress& say, bool wait) -> absl::StatusOr<bool> {
+  checks.early = [&](Progress& say, OutputWriter& writer, bool wait) -> absl::StatusOr<bool> {
     const auto ready = [wait](auto& future) {
       return future.valid() &&
              (wait || future.wait_for(std::chrono::seconds(0)) == std::future_status::ready);
@@ -1010,6 +1037,7 @@ int Segment() {
     if (!input && !input_read.valid()) return truth_done;  // Read at the end only.
     const volume::Volume* v = join_input();
     if (v == nullptr) return truth_done;
+    writer.StartVolumeCopy(v);  // volume.vti while the model evolves.
     for (const auto& seed : req.seeds()) {
       if (seed.label() < 1) continue;
       const double share =
@@ -1033,7 +1061,7 @@ int Segment() {
 int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (args.size() < 3) return Usage(absl::StrCat(args[1], " needs a SESSION id"));
   if (absl::GetFlag(FLAGS_out).empty()) return Usage(absl::StrCat(args[1], " needs --out DIR"));
-  if (auto st = CheckOutputs(OutputOptionsFromFlags()); !st.ok()) return Fail(st);
+  if (auto st = CheckOutputFlags(); !st.ok()) return Fail(st);
   const std::string id = args[2];
   auto client = ConnectFromFlags();
   if (!client.ok()) return Fail(client.status());
@@ -1056,12 +1084,10 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   }
   auto result = (*client)->GetResult(id);
   if (!result.ok()) return Fail(Explain(result.status()));
-  auto labels = LabelsFromFlags();
-  if (!labels.ok()) return Fail(labels.status());
-  OutputOptions oo;
-  oo.dir = absl::GetFlag(FLAGS_out);
-  oo.mesh_formats = absl::GetFlag(FLAGS_mesh_format);
-  oo.labels = *labels;
+  auto output_options = OutputOptionsFromFlags();
+  if (!output_options.ok()) return Fail(output_options.status());
+  OutputOptions oo = *output_options;
+  oo.series = false;  // A result has no series.
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
   RunInfo info;

@@ -14,6 +14,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "ddm/mesh_io/paraview_files.h"
 #include "ddm/volume/overlay.h"
 #include "ddm/volume/volume_io.h"
 
@@ -157,11 +158,13 @@ absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions
   if (auto st = CheckOutputs(options); !st.ok()) return st;
   std::error_code ec;
   std::vector<std::string> created;
-  for (std::filesystem::path p = std::filesystem::path(options.dir) / "mesh";
-       !p.empty() && !std::filesystem::exists(p, ec); p = p.parent_path()) {
+  const std::filesystem::path inner = options.series ? std::filesystem::path(options.dir) / "mesh"
+                                                     : std::filesystem::path(options.dir);
+  for (std::filesystem::path p = inner; !p.empty() && !std::filesystem::exists(p, ec);
+       p = p.parent_path()) {
     created.push_back(p.string());
   }
-  std::filesystem::create_directories(std::filesystem::path(options.dir) / "mesh", ec);
+  std::filesystem::create_directories(inner, ec);
   if (ec) {
     return absl::InvalidArgumentError(
         absl::StrCat("--out ", options.dir, ": cannot create it (", ec.message(), ")"));
@@ -173,6 +176,8 @@ absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions
 
 void OutputWriter::Discard() {
   std::error_code ec;
+  if (volume_copy_.valid()) volume_copy_.wait();
+  std::filesystem::remove(Path("volume.vti"), ec);
   for (const mesh_io::PvdEntry& e : series_) std::filesystem::remove(Path(e.file), ec);
   series_.clear();
   std::filesystem::remove(Path("evolution.pvd"), ec);
@@ -199,10 +204,15 @@ std::array<uint8_t, 3> OutputWriter::ColourOf(int32_t label) const {
 
 absl::Status OutputWriter::AddSnapshot(const ddm::v1::Snapshot& s) {
   if (!options_.series || s.mesh().ids_size() == 0) return absl::OkStatus();
-  const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", s.iteration());
-  if (auto st = mesh_io::WriteVtp(Path(name), MeshFromProto(s.mesh())); !st.ok()) return st;
+  if (s.iteration() % std::max(1, options_.series_every) != 0) return absl::OkStatus();
+  return AddToSeries(s.iteration(), MeshFromProto(s.mesh()));
+}
+
+absl::Status OutputWriter::AddToSeries(int64_t iteration, const engine::InterfaceMesh& mesh) {
+  const std::string name = absl::StrFormat("mesh/iter_%05d.vtp", iteration);
+  if (auto st = mesh_io::WriteVtp(Path(name), mesh, {options_.space}); !st.ok()) return st;
   if (series_.empty() || series_.back().file != name) {
-    series_.push_back({static_cast<double>(s.iteration()), name});
+    series_.push_back({static_cast<double>(iteration), name});
   }
   return mesh_io::WritePvd(Path("evolution.pvd"), series_);
 }
@@ -211,6 +221,13 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
                                                               const volume::Volume* input,
                                                               const RunInfo& info) {
   std::vector<std::string> files;
+  const engine::InterfaceMesh mesh = MeshFromProto(result.snapshot.mesh());
+  // The series ends with the result, whatever k.
+  if (options_.series && mesh.num_vertices() > 0 &&
+      (series_.empty() ||
+       series_.back().time != static_cast<double>(result.snapshot.iteration()))) {
+    if (auto st = AddToSeries(result.snapshot.iteration(), mesh); !st.ok()) return st;
+  }
   if (!series_.empty()) files.push_back("evolution.pvd");
   // Dice against the truth, beside the writing (a pass over both label images).
   std::future<std::vector<std::pair<int32_t, double>>> dice;
@@ -221,20 +238,20 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   // this one writes the tables and the overlays; errors are reported in the files' order.
   std::vector<std::string> mesh_files;
   auto meshes = std::async(std::launch::async, [&]() -> absl::Status {
-    const engine::InterfaceMesh mesh = MeshFromProto(result.snapshot.mesh());
-    if (auto st = mesh_io::WriteVtp(Path("final.vtp"), mesh); !st.ok()) return st;
+    const mesh_io::MeshWriteOptions mo{options_.space};
+    if (auto st = mesh_io::WriteVtp(Path("final.vtp"), mesh, mo); !st.ok()) return st;
     mesh_files.push_back("final.vtp");
     for (const std::string& f : options_.mesh_formats) {
       if (f == "ply") {
-        if (auto st = mesh_io::WritePly(Path("final.ply"), mesh); !st.ok()) return st;
+        if (auto st = mesh_io::WritePly(Path("final.ply"), mesh, mo); !st.ok()) return st;
         mesh_files.push_back("final.ply");
       } else if (f == "obj") {
-        if (auto st = mesh_io::WriteObj(Path("final.obj"), mesh); !st.ok()) return st;
+        if (auto st = mesh_io::WriteObj(Path("final.obj"), mesh, mo); !st.ok()) return st;
         mesh_files.push_back("final.obj");
       } else {
         for (const int32_t l : mesh_io::MeshLabels(mesh)) {
           const std::string name = absl::StrCat("final_label_", l, ".stl");
-          if (auto st = mesh_io::WriteStl(Path(name), mesh, l); !st.ok()) return st;
+          if (auto st = mesh_io::WriteStl(Path(name), mesh, l, mo); !st.ok()) return st;
           mesh_files.push_back(name);
         }
       }
@@ -244,18 +261,116 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   auto label_image = std::async(std::launch::async, [&] {
     return volume::WriteLabelImage(Path("labels.nii.gz"), result.labels);
   });
+  std::vector<std::string> paraview_files;
+  auto paraview = std::async(std::launch::async, [&]() -> absl::Status {
+    if (!options_.paraview) return absl::OkStatus();
+    const bool copy = input != nullptr && input->frame.SameGrid(result.labels.frame) &&
+                      static_cast<int64_t>(input->voxels.size()) <= options_.volume_copy_max_voxels;
+    if (!copy && volume_copy_.valid()) {  // Started, but not the result's grid after all.
+      volume_copy_.wait();
+      std::error_code ec;
+      std::filesystem::remove(Path("volume.vti"), ec);
+    }
+    return WriteParaView(result, copy ? input : nullptr, &paraview_files);
+  });
   absl::Status tables_and_overlays = WriteTablesAndOverlays(result, input);
-  if (auto st = meshes.get(); !st.ok()) {
+  absl::Status meshes_status = meshes.get();
+  absl::Status paraview_status = paraview.get();
+  if (!meshes_status.ok()) {
     label_image.wait();
-    return st;
+    return meshes_status;
   }
   files.insert(files.end(), mesh_files.begin(), mesh_files.end());
   if (auto st = label_image.get(); !st.ok()) return st;
   files.push_back("labels.nii.gz");
+  if (!paraview_status.ok()) return paraview_status;
+  files.insert(files.end(), paraview_files.begin(), paraview_files.end());
   if (!tables_and_overlays.ok()) return tables_and_overlays;
   files.insert(files.end(), overlay_files_.begin(), overlay_files_.end());
   if (dice.valid()) dice_ = dice.get();
   return WriteSummary(result, info, std::move(files));
+}
+
+void OutputWriter::StartVolumeCopy(const volume::Volume* input) {
+  if (volume_copy_.valid() || input == nullptr || !options_.paraview ||
+      static_cast<int64_t>(input->voxels.size()) > options_.volume_copy_max_voxels) {
+    return;
+  }
+  auto write = [this, input] {
+    return mesh_io::WriteVti(Path("volume.vti"), *input, "intensity", options_.space);
+  };
+  try {
+    volume_copy_ = std::async(std::launch::async, write);
+  } catch (const std::system_error&) {  // No thread: now.
+    std::promise<absl::Status> done;
+    done.set_value(write());
+    volume_copy_ = done.get_future();
+  }
+}
+
+absl::Status OutputWriter::WriteParaView(const Result& result, const volume::Volume* input,
+                                         std::vector<std::string>* files) {
+  const mesh_io::MeshSpace space = options_.space;
+  mesh_io::ParaViewScene scene;
+  scene.series = options_.series && !series_.empty() ? "evolution.pvd" : "";
+  scene.final_mesh = "final.vtp";
+  if (input != nullptr) {
+    StartVolumeCopy(input);  // Usually long done: started when the voxels were read.
+    if (auto st = volume_copy_.get(); !st.ok()) return st;
+    files->push_back("volume.vti");
+    if (auto st = mesh_io::WriteVti(Path("labels.vti"), result.labels, "label", space); !st.ok()) {
+      return st;
+    }
+    files->push_back("labels.vti");
+    scene.volume = "volume.vti";
+    scene.labels = "labels.vti";
+  }
+  // The grey window: the 0.5th to 99.5th percentile of about a million voxels.
+  std::vector<float> sample;
+  const size_t n = input != nullptr ? input->voxels.size() : 0;
+  const size_t stride = std::max<size_t>(1, n / (1 << 20));
+  for (size_t i = 0; i < n; i += stride) sample.push_back(input->voxels[i]);
+  if (!sample.empty()) {
+    auto at = [&](double q) {
+      const size_t k = static_cast<size_t>(q * (sample.size() - 1));
+      std::nth_element(sample.begin(), sample.begin() + k, sample.end());
+      return sample[k];
+    };
+    scene.intensity_lo = at(0.005);
+    scene.intensity_hi = std::max(at(0.995), static_cast<float>(scene.intensity_lo + 1e-6));
+  }
+  // The slices through the labels' centroid (the volume's centre without labels).
+  const volume::ImageFrame& f = result.labels.frame;
+  double sum[3] = {0, 0, 0};
+  size_t count = 0;
+  int32_t max_label = 0;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const int32_t l = result.labels.At(i, j, k);
+        if (l <= 0) continue;
+        max_label = std::max(max_label, l);
+        sum[0] += i;
+        sum[1] += j;
+        sum[2] += k;
+        ++count;
+      }
+    }
+  }
+  const volume::Point3 c =
+      count > 0
+          ? f.IndexToPhysical(sum[0] / count, sum[1] / count, sum[2] / count)
+          : f.IndexToPhysical(0.5 * (f.size[0] - 1), 0.5 * (f.size[1] - 1), 0.5 * (f.size[2] - 1));
+  const double sign = space == mesh_io::MeshSpace::kRas ? -1 : 1;
+  scene.centre = {sign * c[0], sign * c[1], c[2]};
+  scene.space = space;
+  scene.extent =
+      std::hypot(f.size[0] * f.spacing[0], f.size[1] * f.spacing[1], f.size[2] * f.spacing[2]);
+  for (const auto& l : result.snapshot.labels()) max_label = std::max(max_label, l.label());
+  scene.num_labels = std::max(1, max_label);
+  if (auto st = mesh_io::WriteParaViewState(Path("scene.pvsm"), scene); !st.ok()) return st;
+  files->push_back("scene.pvsm");
+  return absl::OkStatus();
 }
 
 absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,

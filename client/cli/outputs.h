@@ -1,11 +1,13 @@
 // The files `ddm segment`, `ddm watch` and `ddm result` leave in --out: the mesh series
-// (mesh/iter_NNNNN.vtp + evolution.pvd for ParaView), final.vtp (+ STL/PLY/OBJ on request),
+// (mesh/iter_NNNNN.vtp every k-th iteration and the last, + evolution.pvd for ParaView),
+// final.vtp (+ STL/PLY/OBJ on request; meshes in LPS or RAS, saying which),
 // labels.nii.gz on the input's grid with ITK-SNAP and 3D Slicer label tables beside it, slice
 // overlays (PNG) and summary.json. Every file is written under a temp name and renamed.
 #ifndef DDM_CLIENT_CLI_OUTPUTS_H_
 #define DDM_CLIENT_CLI_OUTPUTS_H_
 
 #include <chrono>
+#include <future>
 #include <memory>
 #include <optional>
 #include <string>
@@ -26,7 +28,15 @@ struct OutputOptions {
   std::string dir;                        // Created if missing.
   std::vector<std::string> mesh_formats;  // Extra formats of the final mesh: stl, ply, obj.
   std::vector<LabelInfo> labels;          // Names and colours (labels without one get defaults).
-  bool series = true;                     // Write every received snapshot's mesh.
+  bool series = true;                     // Write the received snapshots' meshes (a series).
+  // The series keeps the snapshots of every k-th iteration, and the last one (>= 1).
+  int series_every = 10;
+  mesh_io::MeshSpace space = mesh_io::MeshSpace::kLps;  // Of every mesh written.
+  // scene.pvsm (ParaView opens the meshes, with the volume's slices when it is written).
+  bool paraview = true;
+  // With the input volume and paraview: volume.vti and labels.vti (ParaView reads no NIfTI)
+  // when the volume has at most this many voxels (0: never).
+  int64_t volume_copy_max_voxels = int64_t{1} << 24;
 };
 
 // What summary.json records beyond the final snapshot.
@@ -60,7 +70,8 @@ class OutputWriter {
  public:
   // InvalidArgument when a mesh format is unknown or the directory cannot be made.
   static absl::StatusOr<std::unique_ptr<OutputWriter>> Create(OutputOptions options);
-  // Writes the snapshot's mesh into the series (if it has one) and rewrites evolution.pvd.
+  // Writes the snapshot's mesh into the series (if it has one and its iteration is one of every
+  // series_every-th) and rewrites evolution.pvd.
   absl::Status AddSnapshot(const ddm::v1::Snapshot& snapshot);
   // final.vtp (+ formats), labels.nii.gz and its label tables, overlays (when `input` is given:
   // the volume on the result's grid), summary.json. Returns the files written.
@@ -68,7 +79,12 @@ class OutputWriter {
   const std::vector<std::pair<int32_t, double>>& dice() const { return dice_; }
   absl::StatusOr<std::vector<std::string>> Finish(const Result& result, const volume::Volume* input,
                                                   const RunInfo& info);
-  // Removes what AddSnapshot() wrote (the series and evolution.pvd), and the directories
+  // Starts writing volume.vti (options' paraview and volume_copy_max_voxels permitting) on a
+  // thread of its own, from `input` (the volume on the result's grid, alive until Finish());
+  // Finish() does it otherwise.
+  void StartVolumeCopy(const volume::Volume* input);
+  // Removes what AddSnapshot() and StartVolumeCopy() wrote (the series, evolution.pvd,
+  // volume.vti), and the directories
   // Create() made if nothing else is in them: a run that stops before its results leaves
   // nothing behind.
   void Discard();
@@ -76,8 +92,14 @@ class OutputWriter {
  private:
   explicit OutputWriter(OutputOptions options) : options_(std::move(options)) {}
   std::string Path(const std::string& name) const;
+  // Writes mesh/iter_NNNNN.vtp and rewrites evolution.pvd.
+  absl::Status AddToSeries(int64_t iteration, const engine::InterfaceMesh& mesh);
   std::string NameOf(int32_t label) const;
   std::array<uint8_t, 3> ColourOf(int32_t label) const;
+  // Finish()'s volume.vti, labels.vti and scene.pvsm (their names into `files`).
+  // `input` may be null (no volume copy).
+  absl::Status WriteParaView(const Result& result, const volume::Volume* input,
+                             std::vector<std::string>* files);
   // Finish()'s label tables and overlays (their names into overlay_files_), then its summary.
   absl::Status WriteTablesAndOverlays(const Result& result, const volume::Volume* input);
   absl::StatusOr<std::vector<std::string>> WriteSummary(const Result& result, const RunInfo& info,
@@ -88,6 +110,7 @@ class OutputWriter {
   std::vector<std::pair<int32_t, double>> dice_;  // Finish()'s, against the truth.
   std::vector<mesh_io::PvdEntry> series_;
   std::vector<std::string> created_dirs_;  // Create()'s, innermost first.
+  std::future<absl::Status> volume_copy_;  // StartVolumeCopy()'s.
 };
 
 }  // namespace ddm::client

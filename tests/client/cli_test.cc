@@ -122,7 +122,7 @@ class CliTest : public ::testing::Test {
                           const fs::path& out, const std::string& flags = "") {
     return Ddm(absl::StrCat("segment ", flags, " --server ", server, " --volume ", input.string(),
                             " --seed 21,18,20,4,1 --displacement_tolerance 0 "
-                            "--volume_tolerance 0 --max_iterations ",
+                            "--volume_tolerance 0 --series_every 1 --max_iterations ",
                             iterations, " --out ", out.string()));
   }
 
@@ -194,7 +194,7 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   const Outcome seg =
       Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
                              " --seeds ", (dir_ / "seeds.json").string(),
-                             " --seed_space voxel --label ball:1:#00ff00 "
+                             " --seed_space voxel --label ball:1:#00ff00 --series_every 4 "
                              "--mesh_format stl,ply,obj --out ",
                              out.string())),
             dir_);
@@ -242,8 +242,44 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
        at = pvd.find("<DataSet", at + 1)) {
     ++listed;
   }
-  EXPECT_GT(files, 3);
+  // Every 4th iteration's and the last one's.
+  std::smatch m;
+  const std::string summary = Slurp(out / "summary.json");
+  ASSERT_TRUE(std::regex_search(summary, m, std::regex("\"iterations\": (\\d+)")));
+  const int iterations = std::stoi(m[1]);
+  EXPECT_EQ(files, iterations / 4 + 1 + (iterations % 4 != 0)) << iterations;
+  EXPECT_TRUE(fs::exists(out / "mesh" / absl::StrFormat("iter_%05d.vtp", iterations)));
   EXPECT_EQ(listed, files);
+  // ParaView's files through VTK's readers: the volume and the labels on the input's frame,
+  // their voxels exactly, in LPS; the state names the series, the volume and the labels, which
+  // exist.
+  const Outcome pv =
+      Shell(absl::StrCat("/usr/bin/python3 ", DDM_PARAVIEW_FILES, " ", out.string()), dir_);
+  ASSERT_EQ(pv.code, 0) << pv.err;
+  auto labels_read = volume::ReadLabelImage((out / "labels.nii.gz").string());
+  ASSERT_TRUE(labels_read.ok());
+  auto expect_image = [&](const std::string& name, const volume::ImageFrame& f, double sum) {
+    std::string want = absl::StrCat(name, " dims ", f.size[0], " ", f.size[1], " ", f.size[2]);
+    EXPECT_THAT(pv.out, HasSubstr(want + "\n"));
+    std::smatch g;
+    ASSERT_TRUE(std::regex_search(pv.out, g, std::regex(name + " origin (\\S+) (\\S+) (\\S+)")));
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(std::stod(g[a + 1]), f.origin[a], 1e-9) << name;
+    ASSERT_TRUE(std::regex_search(pv.out, g, std::regex(name + " spacing (\\S+) (\\S+) (\\S+)")));
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(std::stod(g[a + 1]), f.spacing[a], 1e-9) << name;
+    ASSERT_TRUE(std::regex_search(pv.out, g, std::regex(name + " sum (\\S+)")));
+    EXPECT_NEAR(std::stod(g[1]), sum, 1e-6 * std::max(1.0, std::fabs(sum))) << name;
+    EXPECT_THAT(pv.out, HasSubstr(name + " space LPS\n"));
+  };
+  double volume_sum = 0, labels_sum = 0;
+  for (const float v : image->voxels) volume_sum += v;
+  for (const int32_t v : labels_read->voxels) labels_sum += v;
+  expect_image("volume", image->frame, volume_sum);
+  expect_image("labels", labels_read->frame, labels_sum);
+  EXPECT_THAT(pv.out, HasSubstr("final space LPS\n"));
+  for (const char* f : {"evolution.pvd", "volume.vti", "labels.vti"}) {
+    EXPECT_THAT(pv.out, HasSubstr(absl::StrCat("state ", f, " exists\n")));
+  }
+  EXPECT_THAT(pv.out, ::testing::Not(HasSubstr("missing")));
   // sessions list / show know it.
   const Outcome list = Shell(Ddm(absl::StrCat("sessions list --server ", server.address())), dir_);
   EXPECT_EQ(list.code, 0);
@@ -320,11 +356,30 @@ TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   const Outcome seg =
       Shell(Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ",
                              input.string(), " --seed ", centre[0] + 1, ",", centre[1] - 1, ",",
-                             centre[2], ",5,1 --out ", out.string())),
+                             centre[2], ",5,1 --mesh_space ras --out ", out.string())),
             dir_);
   ASSERT_EQ(seg.code, 0) << seg.err;
   EXPECT_EQ(seg.err, "");  // --quiet.
   ExpectOutputs(out, ph, 0.97);
+  // In RAS: the meshes and the ParaView copies say so; the volume's origin and the direction's
+  // first two rows are negated (the file's frame: NIfTI rounds it to float).
+  const volume::ImageFrame f = *volume::ReadImageFrame(input.string());
+  const Outcome pv =
+      Shell(absl::StrCat("/usr/bin/python3 ", DDM_PARAVIEW_FILES, " ", out.string()), dir_);
+  ASSERT_EQ(pv.code, 0) << pv.err;
+  EXPECT_THAT(pv.out, HasSubstr("final space RAS\n"));
+  EXPECT_THAT(pv.out, HasSubstr("volume space RAS\n"));
+  std::smatch g;
+  ASSERT_TRUE(std::regex_search(pv.out, g, std::regex("volume origin (\\S+) (\\S+) (\\S+)")));
+  EXPECT_NEAR(std::stod(g[1]), -f.origin[0], 1e-9);
+  EXPECT_NEAR(std::stod(g[2]), -f.origin[1], 1e-9);
+  EXPECT_NEAR(std::stod(g[3]), f.origin[2], 1e-9);
+  ASSERT_TRUE(std::regex_search(pv.out, g, std::regex("volume direction((?: \\S+){9})")));
+  const std::vector<std::string> d = absl::StrSplit(std::string(g[1]).substr(1), ' ');
+  ASSERT_EQ(d.size(), 9u);
+  for (int i = 0; i < 9; ++i) {
+    EXPECT_NEAR(std::stod(d[i]), (i < 6 ? -1 : 1) * f.direction[i], 1e-9) << i;
+  }
 }
 
 // --truth on the right grid but not a label image (its header is checked before the upload,

@@ -30,6 +30,7 @@ add_test(NAME engine_demo_vtp_readback
                  $<TARGET_FILE:ddm_engine_demo> ${CMAKE_CURRENT_BINARY_DIR}/demo_readback_out)
 set_tests_properties(engine_demo_vtp_readback PROPERTIES TIMEOUT 300)
 ddm_engine_test(enright_test)
+add_subdirectory(mesh_io)
 add_subdirectory(volume)
 ddm_engine_test(segmentation_test)
 target_link_libraries(segmentation_test PRIVATE GTest::gmock)

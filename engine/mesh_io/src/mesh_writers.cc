@@ -1,4 +1,5 @@
-// Mesh writers: VTK XML PolyData (binary), ParaView collections, binary STL and PLY, OBJ.
+// Mesh writers: VTK XML PolyData (compressed binary), ParaView collections, binary STL and PLY,
+// OBJ; positions in LPS or RAS, the files saying which.
 #include "ddm/mesh_io/mesh_writers.h"
 
 #include <algorithm>
@@ -9,6 +10,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "vtk_xml_arrays.h"
 
 namespace ddm::mesh_io {
 namespace {
@@ -22,81 +24,40 @@ void Put(std::ofstream& out, T v) {
   out.write(b, sizeof(T));
 }
 
-// Standard base64 (RFC 4648, with padding).
-std::string Base64(const std::string& in) {
-  static constexpr char kAlphabet[] =
-      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((in.size() + 2) / 3 * 4);
-  size_t i = 0;
-  for (; i + 3 <= in.size(); i += 3) {
-    const uint32_t v = static_cast<uint8_t>(in[i]) << 16 | static_cast<uint8_t>(in[i + 1]) << 8 |
-                       static_cast<uint8_t>(in[i + 2]);
-    out += kAlphabet[v >> 18];
-    out += kAlphabet[(v >> 12) & 63];
-    out += kAlphabet[(v >> 6) & 63];
-    out += kAlphabet[v & 63];
-  }
-  if (i < in.size()) {
-    const bool two = i + 1 < in.size();
-    const uint32_t v =
-        static_cast<uint8_t>(in[i]) << 16 | (two ? static_cast<uint8_t>(in[i + 1]) << 8 : 0);
-    out += kAlphabet[v >> 18];
-    out += kAlphabet[(v >> 12) & 63];
-    out += two ? kAlphabet[(v >> 6) & 63] : '=';
-    out += '=';
-  }
-  return out;
-}
-
-absl::Status Commit(std::ofstream& out, const std::string& tmp, const std::string& path) {
-  out.close();
-  if (!out) return absl::InternalError(absl::StrCat("cannot write ", tmp));
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    return absl::InternalError(absl::StrCat("cannot rename ", tmp, " to ", path));
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace
 
-absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
+const char* MeshSpaceName(MeshSpace space) { return space == MeshSpace::kRas ? "RAS" : "LPS"; }
+
+absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh,
+                      const MeshWriteOptions& options) {
   const std::string tmp = path + ".tmp";
   std::ofstream out(tmp, std::ios::binary);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
-  // VTK's inline binary arrays: base64 of a UInt64 byte count and the little-endian values, exact
-  // (ASCII text took 10 times the time for as many bytes, and rounded the positions).
-  std::string bytes;
+  // Exact binary arrays (ASCII text took 10 times the time for as many bytes, and rounded the
+  // positions), compressed and appended or inline base64.
+  internal::VtkXmlArrays arrays(options.compression);
+  std::string xml, bytes;
   auto array = [&](const char* type, const char* name, int components, auto&& fill) {
-    bytes.assign(8, '\0');
+    bytes.clear();
     fill(&bytes);
-    const uint64_t n = bytes.size() - 8;
-    std::memcpy(bytes.data(), &n, 8);
-    out << "<DataArray type=\"" << type << "\"";
-    if (name != nullptr) out << " Name=\"" << name << "\"";
-    if (components > 1) out << " NumberOfComponents=\"" << components << "\"";
-    out << " format=\"binary\">\n" << Base64(bytes) << "\n</DataArray>\n";
+    xml += arrays.Array(type, name, components, bytes);
   };
   auto append = [](std::string* b, const void* p, size_t n) {
     b->append(static_cast<const char*>(p), n);
   };
-  out << "<?xml version=\"1.0\"?>\n"
-      << "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
-         "header_type=\"UInt64\">\n"
-      << "<PolyData>\n"
-      << "<Piece NumberOfPoints=\"" << mesh.num_vertices() << "\" NumberOfPolys=\""
-      << mesh.num_triangles() << "\">\n";
-  out << "<PointData Scalars=\"vertex_id\">\n";
+  const double sign = options.space == MeshSpace::kRas ? -1.0 : 1.0;  // x and y.
   array("UInt64", "vertex_id", 1, [&](std::string* b) {
     for (const uint64_t id : mesh.ids) append(b, &id, 8);
   });
-  out << "</PointData>\n<CellData Scalars=\"back_label\">\n";
+  const std::string point_data = std::move(xml);
+  xml.clear();
   for (int side = 0; side < 2; ++side) {
     array("Int32", side == 0 ? "front_label" : "back_label", 1, [&](std::string* b) {
       for (const auto& l : mesh.triangle_labels) append(b, &l[side], 4);
     });
   }
-  out << "</CellData>\n<Points>\n";
+  const std::string cell_data = std::move(xml);
+  xml.clear();
   // Float32 when every coordinate is one (meshes from the wire are), else Float64: exact both
   // ways. Int32 indices when they fit (always, short of 2^31 vertices).
   const bool single = std::all_of(mesh.positions.begin(), mesh.positions.end(), [](const Vec3& p) {
@@ -107,16 +68,17 @@ absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
   array(single ? "Float32" : "Float64", nullptr, 3, [&](std::string* b) {
     for (const Vec3& p : mesh.positions) {
       if (single) {
-        const float xyz[3] = {static_cast<float>(p.x), static_cast<float>(p.y),
+        const float xyz[3] = {static_cast<float>(sign * p.x), static_cast<float>(sign * p.y),
                               static_cast<float>(p.z)};
         append(b, xyz, sizeof(xyz));
       } else {
-        const double xyz[3] = {p.x, p.y, p.z};
+        const double xyz[3] = {sign * p.x, sign * p.y, p.z};
         append(b, xyz, sizeof(xyz));
       }
     }
   });
-  out << "</Points>\n<Polys>\n";
+  const std::string points = std::move(xml);
+  xml.clear();
   const bool narrow =
       3 * mesh.num_triangles() < (size_t{1} << 31) && mesh.num_vertices() < (size_t{1} << 31);
   array(narrow ? "Int32" : "Int64", "connectivity", 1, [&](std::string* b) {
@@ -142,8 +104,24 @@ absl::Status WriteVtp(const std::string& path, const InterfaceMesh& mesh) {
       }
     }
   });
-  out << "</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n";
-  return Commit(out, tmp, path);
+  const std::string polys = std::move(xml);
+  // The coordinate system as 3D Slicer reads it: a "SPACE" string in the field data.
+  out << "<?xml version=\"1.0\"?>\n"
+      << "<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" "
+         "header_type=\"UInt64\""
+      << arrays.CompressorAttribute() << ">\n"
+      << "<PolyData>\n<FieldData>\n"
+      << internal::StringArray("SPACE", MeshSpaceName(options.space)) << "</FieldData>\n"
+      << "<Piece NumberOfPoints=\"" << mesh.num_vertices() << "\" NumberOfPolys=\""
+      << mesh.num_triangles() << "\">\n"
+      << "<PointData Scalars=\"vertex_id\">\n"
+      << point_data << "</PointData>\n<CellData Scalars=\"back_label\">\n"
+      << cell_data << "</CellData>\n<Points>\n"
+      << points << "</Points>\n<Polys>\n"
+      << polys << "</Polys>\n</Piece>\n</PolyData>\n";
+  arrays.WriteAppended(out);
+  out << "</VTKFile>\n";
+  return internal::Commit(out, tmp, path);
 }
 
 absl::Status WritePvd(const std::string& path, const std::vector<PvdEntry>& entries) {
@@ -159,7 +137,7 @@ absl::Status WritePvd(const std::string& path, const std::vector<PvdEntry>& entr
         << "\"/>\n";
   }
   out << "</Collection>\n</VTKFile>\n";
-  return Commit(out, tmp, path);
+  return internal::Commit(out, tmp, path);
 }
 
 std::vector<int32_t> MeshLabels(const InterfaceMesh& mesh) {
@@ -172,12 +150,15 @@ std::vector<int32_t> MeshLabels(const InterfaceMesh& mesh) {
   return {labels.begin(), labels.end()};
 }
 
-absl::Status WriteStl(const std::string& path, const InterfaceMesh& mesh, int32_t label) {
+absl::Status WriteStl(const std::string& path, const InterfaceMesh& mesh, int32_t label,
+                      const MeshWriteOptions& options) {
   const std::string tmp = path + ".tmp";
   std::ofstream out(tmp, std::ios::binary);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
   char header[80] = {};
-  std::snprintf(header, sizeof(header), "ddm: boundary of label %d, mm", label);
+  std::snprintf(header, sizeof(header), "ddm: boundary of label %d, mm SPACE=%s", label,
+                MeshSpaceName(options.space));
+  const double sign = options.space == MeshSpace::kRas ? -1.0 : 1.0;
   out.write(header, 80);
   uint32_t count = 0;
   for (const auto& l : mesh.triangle_labels) count += (l[0] == label) != (l[1] == label);
@@ -192,20 +173,23 @@ absl::Status WriteStl(const std::string& path, const InterfaceMesh& mesh, int32_
     Vec3 n = engine::Cross(b - a, c - a);
     const double len = engine::Norm(n);
     if (len > 0) n = n * (1 / len);
-    for (const double x : {n.x, n.y, n.z}) Put(out, static_cast<float>(x));
+    for (const double x : {sign * n.x, sign * n.y, n.z}) Put(out, static_cast<float>(x));
     for (const Vec3& p : {a, b, c}) {
-      for (const double x : {p.x, p.y, p.z}) Put(out, static_cast<float>(x));
+      for (const double x : {sign * p.x, sign * p.y, p.z}) Put(out, static_cast<float>(x));
     }
     Put(out, uint16_t{0});
   }
-  return Commit(out, tmp, path);
+  return internal::Commit(out, tmp, path);
 }
 
-absl::Status WritePly(const std::string& path, const InterfaceMesh& mesh) {
+absl::Status WritePly(const std::string& path, const InterfaceMesh& mesh,
+                      const MeshWriteOptions& options) {
   const std::string tmp = path + ".tmp";
   std::ofstream out(tmp, std::ios::binary);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
-  out << "ply\nformat binary_little_endian 1.0\ncomment ddm interface mesh, mm\n"
+  const double sign = options.space == MeshSpace::kRas ? -1.0 : 1.0;
+  out << "ply\nformat binary_little_endian 1.0\ncomment ddm interface mesh, mm\ncomment SPACE="
+      << MeshSpaceName(options.space) << "\n"
       << "element vertex " << mesh.num_vertices() << "\n"
       << "property float x\nproperty float y\nproperty float z\n"
       << "property uint vertex_id\nproperty uint vertex_id_high\n"
@@ -214,7 +198,7 @@ absl::Status WritePly(const std::string& path, const InterfaceMesh& mesh) {
       << "property int front_label\nproperty int back_label\nend_header\n";
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
     const Vec3& p = mesh.positions[i];
-    for (const double x : {p.x, p.y, p.z}) Put(out, static_cast<float>(x));
+    for (const double x : {sign * p.x, sign * p.y, p.z}) Put(out, static_cast<float>(x));
     Put(out, static_cast<uint32_t>(mesh.ids[i] & 0xffffffffu));
     Put(out, static_cast<uint32_t>(mesh.ids[i] >> 32));
   }
@@ -224,16 +208,21 @@ absl::Status WritePly(const std::string& path, const InterfaceMesh& mesh) {
     Put(out, mesh.triangle_labels[t][0]);
     Put(out, mesh.triangle_labels[t][1]);
   }
-  return Commit(out, tmp, path);
+  return internal::Commit(out, tmp, path);
 }
 
-absl::Status WriteObj(const std::string& path, const InterfaceMesh& mesh) {
+absl::Status WriteObj(const std::string& path, const InterfaceMesh& mesh,
+                      const MeshWriteOptions& options) {
   const std::string tmp = path + ".tmp";
   std::ofstream out(tmp);
   if (!out) return absl::InvalidArgumentError(absl::StrCat("cannot open ", tmp, " for writing"));
   out.precision(9);
-  out << "# ddm interface mesh, mm; one group per (front, back) label pair\n";
-  for (const Vec3& p : mesh.positions) out << "v " << p.x << ' ' << p.y << ' ' << p.z << '\n';
+  const double sign = options.space == MeshSpace::kRas ? -1.0 : 1.0;
+  out << "# ddm interface mesh, mm; one group per (front, back) label pair\n# SPACE="
+      << MeshSpaceName(options.space) << "\n";
+  for (const Vec3& p : mesh.positions) {
+    out << "v " << sign * p.x << ' ' << sign * p.y << ' ' << p.z << '\n';
+  }
   std::vector<size_t> order(mesh.num_triangles());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
@@ -248,7 +237,7 @@ absl::Status WriteObj(const std::string& path, const InterfaceMesh& mesh) {
     const auto& v = mesh.triangles[t];
     out << "f " << v[0] + 1 << ' ' << v[1] + 1 << ' ' << v[2] + 1 << '\n';
   }
-  return Commit(out, tmp, path);
+  return internal::Commit(out, tmp, path);
 }
 
 }  // namespace ddm::mesh_io
