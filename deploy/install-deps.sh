@@ -41,8 +41,9 @@ if [ "$build" -eq 1 ]; then
     libcgal-dev libgmp-dev libmpfr-dev libboost-dev libtbb-dev
     # Images: ITK (its link needs FFTW named explicitly).
     libinsighttoolkit5-dev libfftw3-dev
-    # NIfTI voxels inflated in one pass (engine/volume/src/nifti_voxels.cc).
-    libdeflate-dev pkg-config
+    # NIfTI voxels inflated in one pass (engine/volume/src/nifti_voxels.cc); VTK files'
+    # arrays compressed as VTK reads them (engine/mesh_io: zlib by libdeflate, LZMA by liblzma).
+    libdeflate-dev liblzma-dev pkg-config
     # Wire: gRPC and Protobuf.
     libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
     # Base library, tests and benchmarks (built with the rest).
@@ -54,7 +55,7 @@ if [ "$test" -eq 1 ]; then
     # The service tests make a TLS certificate with the openssl command.
     openssl
     # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
-    python3 python3-vtk9 python3-grpcio python3-protobuf
+    python3 python3-vtk9 python3-grpcio python3-protobuf python3-numpy
     # Deployment tests: the gateway (nginx), script and manifest checks.
     nginx shellcheck python3-yaml
     # A real T1 head scan and its BET brain for the real-scan test (Colin27, mricron-data).
@@ -69,7 +70,7 @@ if [ "$runtime" -eq 1 ]; then
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
     libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
-    libexpat1 libuuid1 zlib1g libdeflate0 ca-certificates
+    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 ca-certificates
   )
 fi
 

@@ -696,9 +696,11 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
                                                                       " (no Dice; the outputs "
                                                                       "are written)")));
   }
-  progress.Say(absl::StrCat("ddm: open ", oo.dir,
-                            "/evolution.pvd or final.vtp in ParaView; labels.nii.gz (with "
-                            "labels.ctbl) in 3D Slicer or ITK-SNAP (labels_itksnap.txt)"));
+  progress.Say(absl::StrCat(
+      "ddm: in ParaView: File > Load State ", oo.dir,
+      "/scene.pvsm (or open evolution.pvd, final.vtp); in 3D Slicer or ITK-SNAP: labels.nii.gz "
+      "on the input (names and colours in labels.ctbl, labels_itksnap.txt); meshes in ",
+      oo.space == mesh_io::MeshSpace::kRas ? "RAS" : "LPS", " mm"));
   if (s.state() == ddm::v1::SESSION_STATE_FAILED) {
     return Fail(absl::InternalError(absl::StrCat(
         "session ", session_id, " failed on the server (ddm sessions show ", session_id, ")")));
