@@ -30,6 +30,8 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "ddm/client/client.h"
 #include "ddm/volume/head_phantom.h"
 #include "ddm/volume/overlay.h"
@@ -479,6 +481,25 @@ absl::Status CheckOutputFlags() {
   return CheckOutputs(*oo);
 }
 
+// The names and colours stored with a session (none when it cannot be read: the defaults).
+std::vector<LabelInfo> LabelsOfSession(Client& client, const std::string& session_id) {
+  std::vector<LabelInfo> out;
+  auto s = client.GetSession(session_id);
+  if (!s.ok()) return out;
+  for (const ddm::v1::LabelDescription& d : s->request().label_descriptions()) {
+    LabelInfo l;
+    l.label = d.label();
+    l.name = d.name();
+    if (d.has_rgb()) {
+      l.rgb = {static_cast<uint8_t>(d.rgb() >> 16), static_cast<uint8_t>(d.rgb() >> 8),
+               static_cast<uint8_t>(d.rgb())};
+      l.has_colour = true;
+    }
+    out.push_back(l);
+  }
+  return out;
+}
+
 // Ctrl-C and SIGTERM. Blocked in every thread from the start of main (gRPC's threads included)
 // and taken by one thread: before a session streams they end the process (exit 130); while it
 // streams the session is cancelled (or, with --detach, left running) and the stream ends; a
@@ -577,6 +598,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
            FollowChecks checks = {}) {
   auto output_options = OutputOptionsFromFlags();
   if (!output_options.ok()) return Fail(output_options.status());
+  if (output_options->labels.empty()) output_options->labels = LabelsOfSession(client, session_id);
   const OutputOptions& oo = *output_options;
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
@@ -842,6 +864,15 @@ int Segment() {
   PhaseEnds("read");
   // Further channels: read once here for a clear error (which file, what differs) before
   // anything is uploaded.
+  for (size_t i = 0; i < g_volume_texts.size(); ++i) {
+    for (size_t j = 0; j < i; ++j) {
+      std::error_code ec;
+      if (g_volume_texts[i] == g_volume_texts[j] ||
+          std::filesystem::equivalent(g_volume_texts[i], g_volume_texts[j], ec)) {
+        return Usage(absl::StrCat("--volume ", g_volume_texts[i], " is given twice"));
+      }
+    }
+  }
   for (const std::string& c : channel_paths) {
     auto channel = volume::ReadVolume(c);
     if (!channel.ok()) return Fail(channel.status());
@@ -897,6 +928,14 @@ int Segment() {
     }
   }
   *req.mutable_parameters() = *params;
+  // The labels' names and colours go with the session: `ddm result` and `ddm watch` (and any
+  // client) find them there.
+  for (const LabelInfo& l : *label_infos) {
+    ddm::v1::LabelDescription* d = req.add_label_descriptions();
+    d->set_label(l.label);
+    d->set_name(l.name);
+    if (l.has_colour) d->set_rgb(uint32_t{l.rgb[0]} << 16 | uint32_t{l.rgb[1]} << 8 | l.rgb[2]);
+  }
   // --truth: its grid checked now (from its header; nothing is uploaded for a wrong one), its
   // labels read once the volume has uploaded, beside the session's building, and needed at the
   // end only.
@@ -933,20 +972,23 @@ int Segment() {
     }
   } catch (const std::system_error&) {  // No thread: each is read when it is needed.
   }
-  // Uploads that no session uses are removed again when creation fails (or the run stops
-  // before its results: a deleted session's worker may hold its volumes for the rest of its
-  // iteration, so a refusal for that is retried for a few seconds).
+  // What this run stored (not the volumes the server already had: content addressing may hand
+  // back an earlier upload, which is not this run's to delete).
+  std::vector<std::string> stored_here;
+  if (!volume->already_stored()) stored_here.push_back(volume->volume_id());
+  auto note = [&stored_here](const ddm::v1::Volume& v) {
+    if (!v.already_stored()) stored_here.push_back(v.volume_id());
+  };
+  // This run's uploads are removed again when creation fails (or the run stops before its
+  // results: a deleted session's worker may hold its volumes for the rest of its iteration, so
+  // a refusal for that is retried for a few seconds).
   auto discard = [&] {
-    auto remove = [&](const std::string& id) {
+    for (const std::string& id : stored_here) {
       for (int attempt = 0; attempt < 50; ++attempt) {
-        if (!absl::IsFailedPrecondition((*client)->DeleteVolume(id))) return;
+        if (!absl::IsFailedPrecondition((*client)->DeleteVolume(id))) break;
         absl::SleepFor(absl::Milliseconds(100));
       }
-    };
-    remove(req.volume_id());
-    if (!req.initial_labels_volume_id().empty()) remove(req.initial_labels_volume_id());
-    if (!req.examples_volume_id().empty()) remove(req.examples_volume_id());
-    for (const std::string& c : req.channel_volume_ids()) remove(c);
+    }
   };
   for (const std::string& c : channel_paths) {
     auto uploaded = (*client)->UploadFile(c, RouteOf(volume->volume_id()));
@@ -954,6 +996,7 @@ int Segment() {
       discard();
       return Fail(Explain(uploaded.status()));
     }
+    note(*uploaded);
     req.add_channel_volume_ids(uploaded->volume_id());
   }
   if (!init.empty()) {
@@ -962,6 +1005,7 @@ int Segment() {
       discard();
       return Fail(Explain(labels.status()));
     }
+    note(*labels);
     req.set_initial_labels_volume_id(labels->volume_id());
   }
   if (!examples_path.empty()) {
@@ -974,6 +1018,7 @@ int Segment() {
       discard();
       return Fail(Explain(uploaded.status()));
     }
+    note(*uploaded);
     req.set_examples_volume_id(uploaded->volume_id());
   }
   PhaseEnds("upload");  // With the channels, labels and examples.
@@ -983,10 +1028,12 @@ int Segment() {
     return Fail(Explain(session.status()));
   }
   PhaseEnds("create");
-  progress.Say(absl::StrCat("ddm: uploaded ", path, " (", volume->grid().size(0), "×",
-                            volume->grid().size(1), "×", volume->grid().size(2), " voxels) to ",
-                            absl::GetFlag(FLAGS_server), "; session ", session->session_id(),
-                            " created with ", seeds.size(), " seeds; ",
+  const bool had_it = volume->already_stored();  // Content addressing: nothing was stored.
+  progress.Say(absl::StrCat("ddm: ", had_it ? "the server already had " : "uploaded ", path, " (",
+                            volume->grid().size(0), "×", volume->grid().size(1), "×",
+                            volume->grid().size(2), " voxels", had_it ? ", not sent again" : "",
+                            ") ", had_it ? "on " : "to ", absl::GetFlag(FLAGS_server), "; session ",
+                            session->session_id(), " created with ", seeds.size(), " seeds; ",
                             absl::GetFlag(FLAGS_detach) ? "Ctrl-C detaches" : "Ctrl-C cancels"));
   // --truth's labels, once read: a file whose header was good but whose voxels are not stops the
   // run at once (not after the evolution).
@@ -1090,6 +1137,7 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (!output_options.ok()) return Fail(output_options.status());
   OutputOptions oo = *output_options;
   oo.series = false;  // A result has no series.
+  if (oo.labels.empty()) oo.labels = LabelsOfSession(**client, id);
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
   RunInfo info;

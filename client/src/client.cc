@@ -1,6 +1,8 @@
 // Client: channel setup, uploads, unary calls, snapshot streams, results, health.
 #include "ddm/client/client.h"
 
+#include "digest_cache.h"
+
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
@@ -108,7 +110,7 @@ void Client::Prepare(grpc::ClientContext* context, bool unary, const std::string
 
 absl::StatusOr<ddm::v1::Volume> Client::StreamUpload(
     const ddm::v1::UploadHeader& header, const std::string& route,
-    const std::function<absl::StatusOr<bool>(std::string*)>& next) {
+    const std::function<absl::StatusOr<bool>(std::string*)>& next, std::string* digest) {
   grpc::ClientContext ctx;
   Prepare(&ctx, true, route);
   ddm::v1::Volume volume;
@@ -133,6 +135,7 @@ absl::StatusOr<ddm::v1::Volume> Client::StreamUpload(
   }
   if (ok && trailer) {
     req.set_sha256(hash.Finish());
+    if (digest != nullptr) *digest = req.sha256();
     writer->Write(req);
   }
   writer->WritesDone();
@@ -198,17 +201,37 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
   };
   uint64_t sent = 0;
-  absl::StatusOr<ddm::v1::Volume> v =
-      StreamUpload(h, route, [&](std::string* chunk) -> absl::StatusOr<bool> {
-        if (sent >= size) return false;
-        chunk->resize(std::min<uint64_t>(kChunk, size - sent));
-        if (!in.read(chunk->data(), static_cast<std::streamsize>(chunk->size()))) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
-        }
-        sent += chunk->size();
-        return true;
-      });
+  auto read_chunk = [&](std::string* chunk) -> absl::StatusOr<bool> {
+    if (sent >= size) return false;
+    chunk->resize(std::min<uint64_t>(kChunk, size - sent));
+    if (!in.read(chunk->data(), static_cast<std::streamsize>(chunk->size()))) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
+    }
+    sent += chunk->size();
+    return true;
+  };
+  // An unchanged file uploaded before: its digest first (the server may answer at once).
+  const internal::DigestCache cache = internal::DigestCache::Default();
+  const std::optional<internal::FileKey> key = internal::KeyOf(path);
+  std::optional<std::string> known = key ? cache.Find(*key) : std::nullopt;
+  if (known && key->size == size) {
+    ddm::v1::UploadHeader with = h;
+    with.set_sha256(*known);
+    absl::StatusOr<ddm::v1::Volume> v = StreamUpload(with, route, read_chunk);
+    if (v.ok() || !absl::StrContains(v.status().message(), "header.sha256")) {
+      return named(std::move(v));
+    }
+    // The cache was wrong (or the server predates digests in the header): forget it, and send
+    // the file again with its digest after it.
+    cache.Erase(*key);
+    in.clear();
+    in.seekg(0);
+    sent = 0;
+  }
+  std::string digest;
+  absl::StatusOr<ddm::v1::Volume> v = StreamUpload(h, route, read_chunk, &digest);
+  if (v.ok() && key) cache.Put(*key, digest);
   if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument &&
       absl::StrContains(v.status().message(), "header.sha256 must be 32 bytes")) {
     // A server from before the digest could follow the payload: hashed first, sent again.

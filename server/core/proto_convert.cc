@@ -184,6 +184,34 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
     return InvalidArgumentError(
         StrCat("seeds: ", request.seeds_size(), " seeds, at most ", kMaxSeeds));
   }
+  if (request.label_descriptions_size() > kMaxLabelDescriptions) {
+    return InvalidArgumentError(StrCat("label_descriptions: ", request.label_descriptions_size(),
+                                       " entries, at most ", kMaxLabelDescriptions));
+  }
+  for (int i = 0; i < request.label_descriptions_size(); ++i) {
+    const ddm::v1::LabelDescription& d = request.label_descriptions(i);
+    const std::string at = StrCat("label_descriptions[", i, "]");
+    if (d.label() < 0 || d.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(
+          StrCat(at, ".label must be in 0..", engine::kMaxLabel, " (got ", d.label(), ")"));
+    }
+    for (int j = 0; j < i; ++j) {
+      if (request.label_descriptions(j).label() == d.label()) {
+        return InvalidArgumentError(
+            StrCat(at, ".label ", d.label(), " repeats label_descriptions[", j, "]"));
+      }
+    }
+    if (d.name().empty() || d.name().size() > kMaxNameBytes) {
+      return InvalidArgumentError(
+          StrCat(at, ".name must be 1 to ", kMaxNameBytes, " bytes (got ", d.name().size(), ")"));
+    }
+    if (HasControlCharacters(d.name()) || !IsUtf8(d.name())) {
+      return InvalidArgumentError(StrCat(at, ".name must be UTF-8 without control characters"));
+    }
+    if (d.has_rgb() && d.rgb() > 0xFFFFFFu) {
+      return InvalidArgumentError(StrCat(at, ".rgb must be at most 0xFFFFFF (got ", d.rgb(), ")"));
+    }
+  }
   const auto& params = request.parameters();
   struct Listed {
     const char* field;

@@ -9,10 +9,11 @@
 namespace ddm::server {
 
 // Sizes of one request's parts (not flags: no honest request comes near them).
-inline constexpr size_t kMaxNameBytes = 256;      // Session and volume names.
-inline constexpr int kMaxSeeds = 4096;            // Seeds of one session.
-inline constexpr int kMaxListedParameters = 256;  // Sizing regions, intensity models, balloons.
-inline constexpr int kMaxCoarseLevels = 16;       // Coarse-to-fine levels before the final one.
+inline constexpr size_t kMaxNameBytes = 256;       // Session and volume names.
+inline constexpr int kMaxSeeds = 4096;             // Seeds of one session.
+inline constexpr int kMaxListedParameters = 256;   // Sizing regions, intensity models, balloons.
+inline constexpr int kMaxCoarseLevels = 16;        // Coarse-to-fine levels before the final one.
+inline constexpr int kMaxLabelDescriptions = 256;  // Named labels of one session.
 
 struct ServerLimits {
   // Largest upload payload, bytes.

@@ -321,6 +321,9 @@ absl::StatusOr<ddm::v1::Volume> Upload::Commit() {
                      wire::ToHex(digest), ", the ", in_header ? "header" : "last message", " says ",
                      wire::ToHex(in_header ? header_.sha256() : trailer_)));
   }
+  // The same bytes stored before: that volume (this upload's temp file and reservation go with
+  // it, as for any upload that is not committed).
+  if (auto same = store_->FindSame(owner_, header_, digest)) return *same;
   // The payload reaches the disk while it is decoded: both before it is stored.
   const int fd = fd_;
   fd_ = -1;
@@ -548,6 +551,29 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
     if (recent_.size() > 2) recent_.pop_front();
   }
   return stored.volume();
+}
+
+std::optional<ddm::v1::Volume> VolumeStore::FindSame(const std::string& owner,
+                                                     const ddm::v1::UploadHeader& header,
+                                                     absl::string_view sha256) const {
+  if (sha256.size() != 32) return std::nullopt;
+  absl::MutexLock lock(&mu_);
+  for (const auto& [id, v] : volumes_) {
+    const ddm::v1::UploadHeader& h = v.header();
+    if (v.owner() != owner || v.volume().sha256() != sha256 ||
+        v.volume().uploaded_bytes() != header.total_bytes() || h.format() != header.format()) {
+      continue;
+    }
+    if (header.format() == ddm::v1::VOLUME_FORMAT_RAW &&
+        (h.pixel_type() != header.pixel_type() ||
+         h.grid().SerializeAsString() != header.grid().SerializeAsString())) {
+      continue;
+    }
+    ddm::v1::Volume found = v.volume();
+    found.set_already_stored(true);
+    return found;
+  }
+  return std::nullopt;
 }
 
 std::vector<ddm::v1::Volume> VolumeStore::List(const std::string& owner) const {

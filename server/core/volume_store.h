@@ -10,6 +10,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -95,6 +96,12 @@ class VolumeStore {
   // a limit) and opens the upload.
   absl::StatusOr<std::unique_ptr<Upload>> BeginUpload(const std::string& owner,
                                                       const ddm::v1::UploadHeader& header);
+  // The owner's stored volume of the same bytes (`sha256`, 32 bytes, and the header's size and
+  // format; for RAW the same grid and pixel type), whatever its name: uploads are content-
+  // addressed, a second upload of the same file keeps the first one's id and one copy.
+  std::optional<ddm::v1::Volume> FindSame(const std::string& owner,
+                                          const ddm::v1::UploadHeader& header,
+                                          absl::string_view sha256) const;
   // The owner's volumes, oldest first.
   std::vector<ddm::v1::Volume> List(const std::string& owner) const;
   // NOT_FOUND when the id is unknown or belongs to another owner.

@@ -71,6 +71,13 @@ class UploadReactor final : public grpc::ServerReadReactor<ddm::v1::UploadVolume
       if (request_.part_case() != ddm::v1::UploadVolumeRequest::kHeader) {
         status = absl::InvalidArgumentError("header: the first message must be the header");
       } else {
+        // Bytes the owner stored before (the header's digest): answered now, the rest of the
+        // stream unread, no storage reserved (an owner at the cap may upload them again).
+        if (auto same = manager_->volumes().FindSame(owner_, request_.header(),
+                                                     request_.header().sha256())) {
+          *response_ = *same;
+          return FinishOnce(absl::OkStatus());
+        }
         auto up = manager_->volumes().BeginUpload(owner_, request_.header());
         if (up.ok()) {
           upload_ = *std::move(up);

@@ -102,6 +102,8 @@ class CliTest : public ::testing::Test {
          "_" + std::to_string(getpid()));  // Runs of two builds at once must not collide.
     fs::remove_all(dir_);
     fs::create_directories(dir_);
+    // The client's upload digests: the test's own, not the user's cache.
+    setenv("DDM_CACHE_DIR", (dir_ / "cache").c_str(), 1);
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Ddm(const std::string& args) { return absl::StrCat(DDM_CLI_BINARY, " ", args); }
@@ -284,6 +286,25 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   const Outcome list = Shell(Ddm(absl::StrCat("sessions list --server ", server.address())), dir_);
   EXPECT_EQ(list.code, 0);
   EXPECT_THAT(list.out, HasSubstr("FINISHED"));
+  // `ddm result` without --label: the names and colours the session was created with.
+  const std::string session = list.out.substr(0, list.out.find(' '));
+  const fs::path again = dir_ / "again";
+  const Outcome result = Shell(Ddm(absl::StrCat("result ", session, " --server ", server.address(),
+                                                " --out ", again.string())),
+                               dir_);
+  ASSERT_EQ(result.code, 0) << result.err;
+  EXPECT_THAT(Slurp(again / "labels.ctbl"), HasSubstr("1 ball 0 255 0 255"));
+  EXPECT_THAT(Slurp(again / "labels_itksnap.txt"), HasSubstr("\"ball\""));
+  // The same file again: the server has its bytes (the digest goes first and is answered at
+  // once), the same volume id, one copy.
+  const Outcome second = Shell(
+      Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
+                       " --seed 1,2,3,4 --seed_space voxel --max_iterations 2 --no_series --out ",
+                       (dir_ / "second").string())),
+      dir_);
+  EXPECT_THAT(second.err, HasSubstr("the server already had " + input.string()));
+  const Outcome volumes = Shell(Ddm("volumes list --server " + server.address()), dir_);
+  EXPECT_EQ(std::count(volumes.out.begin(), volumes.out.end(), '\n'), 1) << volumes.out;
 }
 
 TEST_F(CliTest, BackgroundSeedsAndExamplesTrainWithoutPainting) {
@@ -573,9 +594,16 @@ TEST_F(CliTest, BadInputFailsWithOneClearLineAndNoOutput) {
                  "/nonexistent_t2.nii.gz");
   expect_failure("segment" + srv + in + in + in + in + in + " --seed 12,12,12,3",
                  "at most 4 --volume channels");
-  expect_failure("segment" + srv + in + in + " --seed 12,12,12,3 --intensity 1:180:15:2",
+  expect_failure("segment" + srv + in + in + " --seed 12,12,12,3",
+                 "--volume " + input.string() + " is given twice");
+  volume::Volume second = *volume::ReadVolume(input.string());
+  second.voxels[0] += 1;  // Other bytes on the same grid: a real second channel.
+  const fs::path second_path = dir_ / "second.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(second_path.string(), second).ok());
+  const std::string in2 = " --volume " + second_path.string();
+  expect_failure("segment" + srv + in + in2 + " --seed 12,12,12,3 --intensity 1:180:15:2",
                  "intensity_models[0].channel");
-  expect_failure("segment" + srv + in + in + " --seed 12,12,12,3 --intensity 1:180:15:1.5",
+  expect_failure("segment" + srv + in + in2 + " --seed 12,12,12,3 --intensity 1:180:15:1.5",
                  "--intensity: the channel must be a whole number");
   expect_failure("segment" + srv + in + " --seed 12,12,12,3 --intensity 1e12:180:15",
                  "--intensity: the label must be a whole number");

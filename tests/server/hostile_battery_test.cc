@@ -34,6 +34,13 @@
 namespace ddm::server {
 namespace {
 
+// `v` with one voxel changed: bytes the store has not seen (uploads are content-addressed, and
+// the same bytes again would be answered from the store, without a reservation or a slot).
+volume::Volume OtherBytes(volume::Volume v) {
+  v.voxels[0] += 7;
+  return v;
+}
+
 using ::testing::HasSubstr;
 using namespace ::ddm::server::testing;  // NOLINT
 
@@ -984,7 +991,7 @@ std::vector<Case> TenantCases() {
   c.push_back({"Tenants", "StorageQuotaPerOwner", Code::RESOURCE_EXHAUSTED,
                "max_storage_bytes_per_owner",
                [](Env& e) {
-                 const volume::Volume v = SpherePhantom(16).image;
+                 const volume::Volume v = OtherBytes(SpherePhantom(16).image);
                  const std::string p = Int16Payload(v);
                  return e.Upload(RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, p), p, 1);
                },
@@ -1056,7 +1063,7 @@ std::vector<Case> LimitCases() {
        [](ServerOptions& o) { o.manager.limits.max_volume_voxels = 4000; }});
   c.push_back({"Limits", "MaxStorageBytes", Code::RESOURCE_EXHAUSTED, "max_storage_bytes",
                [](Env& e) {
-                 const volume::Volume v = SpherePhantom(16).image;
+                 const volume::Volume v = OtherBytes(SpherePhantom(16).image);
                  const std::string p = Int16Payload(v);
                  return e.Upload(RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, p), p);
                },
@@ -1087,7 +1094,7 @@ std::vector<Case> LimitCases() {
   c.push_back({"Limits", "ConcurrentUploadsPerOwner", Code::RESOURCE_EXHAUSTED,
                "max_uploads_per_owner",
                [](Env& e) {
-                 const volume::Volume v = SpherePhantom(16).image;
+                 const volume::Volume v = OtherBytes(SpherePhantom(16).image);
                  const std::string p = Int16Payload(v);
                  ddm::v1::UploadVolumeRequest h;
                  *h.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, p);

@@ -128,7 +128,11 @@ class ServiceTest : public ::testing::Test {
       *u->header.mutable_header() = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
       EXPECT_TRUE(u->writer->Write(u->header));
       for (int i = 0; i < 50 && absl::Now() < end; ++i) {
-        u->refused = UploadRaw(stub, v).status;
+        // Other bytes each time: the same ones would be answered from the store (uploads are
+        // content-addressed), without a place.
+        volume::Volume probe = v;
+        probe.voxels[0] = static_cast<float>(1000 + extra + i);
+        u->refused = UploadRaw(stub, probe).status;
         if (!u->refused.ok()) break;
         ++extra;
         absl::SleepFor(absl::Milliseconds(20));
@@ -403,12 +407,6 @@ TEST_F(ServiceTest, TheDigestMayFollowThePayload) {
   const std::string all = absl::StrCat("c:0:", payload.size());
   const std::string half = absl::StrCat("c:0:", payload.size() / 2);
   const std::string rest = absl::StrCat("c:", payload.size() / 2, ":", payload.size());
-  {
-    const UploadResult r = upload(header, {half, rest, "s:" + digest});
-    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
-    EXPECT_EQ(r.volume.sha256(), digest);
-    EXPECT_EQ(r.volume.uploaded_bytes(), payload.size());
-  }
   auto with_sha = header;
   with_sha.set_sha256(digest);
   auto short_sha = header;
@@ -432,7 +430,178 @@ TEST_F(ServiceTest, TheDigestMayFollowThePayload) {
     EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << b.says;
     EXPECT_THAT(r.status.error_message(), HasSubstr(b.says));
   }
+  // (After the bad ones: once the bytes are stored, a header with their digest is answered
+  // from the store.)
+  {
+    const UploadResult r = upload(header, {half, rest, "s:" + digest});
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    EXPECT_EQ(r.volume.sha256(), digest);
+    EXPECT_EQ(r.volume.uploaded_bytes(), payload.size());
+  }
   EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
+// Uploads are content-addressed per token: the same bytes again keep the first upload's id and
+// one copy on disk, whether the digest comes after the payload (checked, then dropped) or in
+// the header (answered at once: half the payload is enough), and even for an owner at its
+// storage cap; another token's same bytes are its own volume; another grid for the same RAW
+// bytes is another volume; after a delete the bytes are a new volume.
+TEST_F(ServiceTest, UploadsAreContentAddressedPerToken) {
+  StartWithTlsAndTokens("alice-token-0123456789 alice\nbob-token-0123456789ab bob\n");
+  auto alice = TlsStub("alice-token-0123456789"), bob = TlsStub("bob-token-0123456789ab");
+  const volume::Volume v = SpherePhantom(24).image;
+  const std::string payload = Int16Payload(v);
+  const ddm::v1::UploadHeader header = RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload);
+  auto upload = [&](ddm::v1::SegmentationService::Stub& stub, const ddm::v1::UploadHeader& h,
+                    bool trailer, size_t bytes) {
+    grpc::ClientContext ctx;
+    UploadResult r;
+    auto writer = stub.UploadVolume(&ctx, &r.volume);
+    ddm::v1::UploadVolumeRequest req;
+    *req.mutable_header() = h;
+    if (trailer) req.mutable_header()->clear_sha256();
+    bool ok = writer->Write(req);
+    for (size_t at = 0; ok && at < bytes; at += 4096) {
+      req.set_chunk(payload.substr(at, std::min<size_t>(4096, bytes - at)));
+      ok = writer->Write(req);
+    }
+    if (ok && trailer) {
+      req.set_sha256(h.sha256());
+      writer->Write(req);
+    }
+    writer->WritesDone();
+    r.status = writer->Finish();
+    return r;
+  };
+  auto count_dirs = [&] {
+    int n = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir_ / "data" / "volumes")) {
+      n += e.is_directory();
+    }
+    return n;
+  };
+  const UploadResult first = upload(*alice, header, /*trailer=*/true, payload.size());
+  ASSERT_TRUE(first.status.ok()) << first.status.error_message();
+  const UploadResult again = upload(*alice, header, /*trailer=*/true, payload.size());
+  ASSERT_TRUE(again.status.ok()) << again.status.error_message();
+  EXPECT_EQ(again.volume.volume_id(), first.volume.volume_id());
+  EXPECT_FALSE(first.volume.already_stored());
+  EXPECT_TRUE(again.volume.already_stored());
+  const UploadResult early = upload(*alice, header, /*trailer=*/false, payload.size() / 2);
+  ASSERT_TRUE(early.status.ok()) << early.status.error_message();
+  EXPECT_EQ(early.volume.volume_id(), first.volume.volume_id());
+  EXPECT_EQ(count_dirs(), 1);
+  // Bob's same bytes: his own volume; half of them with the header's digest are not enough.
+  const UploadResult bobs_half = upload(*bob, header, /*trailer=*/false, payload.size() / 2);
+  EXPECT_EQ(bobs_half.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  const UploadResult bobs = upload(*bob, header, /*trailer=*/false, payload.size());
+  ASSERT_TRUE(bobs.status.ok()) << bobs.status.error_message();
+  EXPECT_NE(bobs.volume.volume_id(), first.volume.volume_id());
+  EXPECT_EQ(count_dirs(), 2);
+  // The same RAW bytes on another grid: another volume.
+  ddm::v1::UploadHeader moved = header;
+  moved.mutable_grid()->set_origin(0, moved.grid().origin(0) + 1);
+  const UploadResult other = upload(*alice, moved, /*trailer=*/false, payload.size());
+  ASSERT_TRUE(other.status.ok()) << other.status.error_message();
+  EXPECT_NE(other.volume.volume_id(), first.volume.volume_id());
+  // Deleted, then uploaded again: a new id.
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::DeleteVolumeRequest req;
+    req.set_volume_id(first.volume.volume_id());
+    ddm::v1::DeleteVolumeResponse resp;
+    ASSERT_TRUE(alice->DeleteVolume(&ctx, req, &resp).ok());
+  }
+  const UploadResult fresh = upload(*alice, header, /*trailer=*/false, payload.size());
+  ASSERT_TRUE(fresh.status.ok()) << fresh.status.error_message();
+  EXPECT_NE(fresh.volume.volume_id(), first.volume.volume_id());
+  EXPECT_EQ(count_dirs(), 3);
+  EXPECT_TRUE(std::filesystem::is_empty(dir_ / "data" / "tmp"));
+}
+
+// Label names and colours travel with the session (Session.request) for every client; bad ones
+// are INVALID_ARGUMENT naming label_descriptions[i].<field>, and no session is made.
+TEST_F(ServiceTest, LabelDescriptionsAreStoredWithTheSession) {
+  StartServer();
+  ddm::v1::CreateSessionRequest req;
+  const std::string ok_id = NewSession(20, &req, [](ddm::v1::CreateSessionRequest* r) {
+    auto* d = r->add_label_descriptions();
+    d->set_label(1);
+    d->set_name("liver (Leber) \u00e9");
+    d->set_rgb(0xff8000);
+    d = r->add_label_descriptions();
+    d->set_label(0);
+    d->set_name("background");
+  });
+  ASSERT_FALSE(ok_id.empty());
+  const ddm::v1::Session s = Get(ok_id);
+  ASSERT_EQ(s.request().label_descriptions_size(), 2);
+  EXPECT_EQ(s.request().label_descriptions(0).name(), "liver (Leber) \u00e9");
+  EXPECT_EQ(s.request().label_descriptions(0).rgb(), 0xff8000u);
+  EXPECT_FALSE(s.request().label_descriptions(1).has_rgb());
+  const struct {
+    std::function<void(ddm::v1::CreateSessionRequest*)> edit;
+    const char* says;
+  } bad[] = {
+      {[](auto* r) { r->add_label_descriptions()->set_label(1); },
+       "label_descriptions[0].name must be 1 to 256 bytes"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
+         d->set_label(1);
+         d->set_name("liver\tleft");
+       },
+       "label_descriptions[0].name must be UTF-8 without control characters"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
+         d->set_label(70000);
+         d->set_name("x");
+       },
+       "label_descriptions[0].label must be in 0..65535"},
+      {[](auto* r) {
+         for (int i = 0; i < 2; ++i) {
+           auto* d = r->add_label_descriptions();
+           d->set_label(3);
+           d->set_name("x");
+         }
+       },
+       "label_descriptions[1].label 3 repeats label_descriptions[0]"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
+         d->set_label(2);
+         d->set_name("x");
+         d->set_rgb(0x1000000);
+       },
+       "label_descriptions[0].rgb must be at most 0xFFFFFF"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
+         d->set_label(2);
+         d->set_name(std::string(300, 'x'));
+       },
+       "label_descriptions[0].name must be 1 to 256 bytes (got 300)"},
+      {[](auto* r) {
+         for (int i = 0; i < 257; ++i) {
+           auto* d = r->add_label_descriptions();
+           d->set_label(i);
+           d->set_name("x");
+         }
+       },
+       "label_descriptions: 257 entries, at most 256"},
+  };
+  auto up = UploadRaw(*stub_, SpherePhantom(20).image);
+  ASSERT_TRUE(up.status.ok());
+  for (const auto& b : bad) {
+    auto r = SeedRequest(up.volume.volume_id(), 11, 8, 10, 2.0);
+    b.edit(&r);
+    grpc::ClientContext ctx;
+    ddm::v1::Session out;
+    const grpc::Status st = stub_->CreateSession(&ctx, r, &out);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << b.says;
+    EXPECT_THAT(st.error_message(), HasSubstr(b.says));
+  }
+  grpc::ClientContext ctx;
+  ddm::v1::ListSessionsResponse list;
+  ASSERT_TRUE(stub_->ListSessions(&ctx, {}, &list).ok());
+  EXPECT_EQ(list.sessions_size(), 1);
 }
 
 // Files that name other files, NaN geometry, a zero dim, truncated or corrupt data: each is
@@ -570,11 +739,18 @@ TEST_F(ServiceTest, ConcurrentUploadsStreamsAndIdleUploadsAreCapped) {
     absl::SleepFor(absl::Milliseconds(50));
   }
   EXPECT_TRUE(again.ok()) << again.error_message();
-  {  // Trickling empty or 1-byte chunks is not activity (it held a slot for ever).
+  {  // Trickling empty or 1-byte chunks is not activity (it held a slot for ever). (Bytes not
+     // stored yet: stored ones would be answered at once.)
     grpc::ClientContext ctx;
     ddm::v1::Volume unused;
     auto trickle = stub_->UploadVolume(&ctx, &unused);
-    ASSERT_TRUE(trickle->Write(header));
+    volume::Volume unseen = v;
+    unseen.voxels[0] = -12345;
+    const std::string unseen_payload = Int16Payload(unseen);
+    ddm::v1::UploadVolumeRequest unseen_header;
+    *unseen_header.mutable_header() =
+        RawHeader(unseen.frame, ddm::v1::PIXEL_TYPE_INT16, unseen_payload);
+    ASSERT_TRUE(trickle->Write(unseen_header));
     ddm::v1::UploadVolumeRequest tiny;
     int writes = 0;
     for (; writes < 40; ++writes) {  // 40 × 0.25 s: five times the idle limit.

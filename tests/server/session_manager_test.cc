@@ -342,7 +342,9 @@ TEST_F(SessionManagerTest, PerOwnerQuotasLeaveRoomForOthers) {
   auto m = OpenManager();
   const volume::Volume v = SpherePhantom(24).image;
   const std::string a1 = Upload(*m, v, "alice");
-  ASSERT_FALSE(Upload(*m, v, "alice").empty());
+  volume::Volume other = v;  // Other bytes (the same ones would be the same volume).
+  other.voxels[0] += 7;
+  ASSERT_FALSE(Upload(*m, other, "alice").empty());
   const std::string payload = Int16Payload(v);
   auto third =
       m->volumes().BeginUpload("alice", RawHeader(v.frame, ddm::v1::PIXEL_TYPE_INT16, payload));

@@ -60,7 +60,9 @@ class Client {
 
   // Uploads a volume file: .nii, .nii.gz, .nrrd and .mha travel as file bytes (decoded on the
   // server); anything else ITK reads (DICOM series directories, .mhd, .nhdr) is decoded here
-  // and sent as RAW float32. NotFound / InvalidArgument name the file.
+  // and sent as RAW float32. NotFound / InvalidArgument name the file. Uploads are
+  // content-addressed: a file uploaded before, unchanged (DigestCache), goes with its digest
+  // first, and a server that still holds it answers with its volume without the bytes.
   // `route`: the replica to upload to behind a gateway ("" = any; a second volume for the same
   // session must go to the first one's replica).
   absl::StatusOr<ddm::v1::Volume> UploadFile(const std::string& path,
@@ -111,10 +113,13 @@ class Client {
   template <typename Reader>
   absl::Status Drain(grpc::ClientContext* context, Reader& reader, const SnapshotFn& fn);
   // One UploadVolume stream: `header`, the chunks `next` fills in turn (false: none left; an
-  // error cancels the upload), then, when the header has no digest, the chunks' SHA-256.
+  // error cancels the upload), then, when the header has no digest, the chunks' SHA-256 (also
+  // into `*digest` when given). A server that holds the header's digest answers at once: the
+  // rest is not sent.
   absl::StatusOr<ddm::v1::Volume> StreamUpload(
       const ddm::v1::UploadHeader& header, const std::string& route,
-      const std::function<absl::StatusOr<bool>(std::string*)>& next);
+      const std::function<absl::StatusOr<bool>(std::string*)>& next,
+      std::string* digest = nullptr);
 
   std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub_;
   std::shared_ptr<grpc::Channel> channel_;
