@@ -589,6 +589,7 @@ struct FollowChecks {
   std::function<absl::StatusOr<bool>(Progress&, OutputWriter&, bool wait)> early;
   std::function<void()> discard;  // After such an error: removes the session's uploads.
   std::vector<int32_t> seeded;
+  std::vector<volume::SeedMark> seeds;  // Drawn on the overlays.
 };
 
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
@@ -599,6 +600,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   auto output_options = OutputOptionsFromFlags();
   if (!output_options.ok()) return Fail(output_options.status());
   if (output_options->labels.empty()) output_options->labels = LabelsOfSession(client, session_id);
+  output_options->seeds = checks.seeds;
   const OutputOptions& oo = *output_options;
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
@@ -889,6 +891,7 @@ int Segment() {
   req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
                                                  : absl::GetFlag(FLAGS_name));
   FollowChecks checks;
+  std::vector<volume::SeedMark> seed_marks;  // The overlays draw them.
   const volume::ImageFrame& f = *header;
   const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
   for (const SeedSpec& s : seeds) {
@@ -922,6 +925,7 @@ int Segment() {
     x->mutable_center()->set_z(c[2]);
     x->set_radius(r);
     x->set_label(s.label);
+    seed_marks.push_back({c, r, s.label});
     if (s.label >= 1 &&
         std::find(checks.seeded.begin(), checks.seeded.end(), s.label) == checks.seeded.end()) {
       checks.seeded.push_back(s.label);
@@ -1103,6 +1107,7 @@ int Segment() {
     return truth_done;
   };
   checks.discard = discard;
+  checks.seeds = seed_marks;
   return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth,
                 std::move(checks));
 }
@@ -1273,10 +1278,14 @@ int HeadPhantom(const std::string& out) {
   // A quick look: the tissues' boundaries on the three middle slices.
   const std::string stem = Sibling(out, "@");
   const std::string prefix = stem.substr(0, stem.rfind('@'));
-  const char* views[3] = {"_sagittal.png", "_coronal.png", "_axial.png"};
-  for (int axis = 0; axis < 3; ++axis) {
-    if (auto st = volume::WriteOverlayPng(prefix + views[axis], p.image, p.tissues, axis);
-        !st.ok()) {
+  const volume::ImageFrame& hf = p.image.frame;
+  const volume::Point3 centre =
+      hf.IndexToPhysical(0.5 * (hf.size[0] - 1), 0.5 * (hf.size[1] - 1), 0.5 * (hf.size[2] - 1));
+  for (const volume::PatientView view :
+       {volume::PatientView::kSagittal, volume::PatientView::kCoronal,
+        volume::PatientView::kAxial}) {
+    const std::string name = absl::StrCat(prefix, "_", volume::PatientViewName(view), ".png");
+    if (auto st = volume::WriteOverlayPng(name, p.image, p.tissues, view, centre); !st.ok()) {
       return Fail(st);
     }
   }

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <limits>
 #include <map>
 
 #include "absl/strings/str_cat.h"
@@ -81,6 +82,53 @@ const char* StopName(ddm::v1::StopReason r) {
 }
 
 }  // namespace
+
+LabelExtent ExtentOf(const volume::LabelImage& labels) {
+  const volume::ImageFrame& f = labels.frame;
+  double sum[3] = {0, 0, 0};
+  size_t count = 0;
+  int lo[3] = {f.size[0], f.size[1], f.size[2]}, hi[3] = {-1, -1, -1};
+  LabelExtent e;
+  for (int k = 0; k < f.size[2]; ++k) {
+    for (int j = 0; j < f.size[1]; ++j) {
+      for (int i = 0; i < f.size[0]; ++i) {
+        const int32_t l = labels.At(i, j, k);
+        if (l <= 0) continue;
+        e.max_label = std::max(e.max_label, l);
+        const int idx[3] = {i, j, k};
+        for (int a = 0; a < 3; ++a) {
+          sum[a] += idx[a];
+          lo[a] = std::min(lo[a], idx[a]);
+          hi[a] = std::max(hi[a], idx[a]);
+        }
+        ++count;
+      }
+    }
+  }
+  if (count == 0) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = 0;
+      hi[a] = f.size[a] - 1;
+      sum[a] = 0.5 * (f.size[a] - 1);
+    }
+    count = 1;
+  }
+  e.centroid = f.IndexToPhysical(sum[0] / count, sum[1] / count, sum[2] / count);
+  // The box of the index box's corners in physical space.
+  for (int a = 0; a < 3; ++a) {
+    e.lo[a] = std::numeric_limits<double>::max();
+    e.hi[a] = std::numeric_limits<double>::lowest();
+  }
+  for (int corner = 0; corner < 8; ++corner) {
+    const volume::Point3 p = f.IndexToPhysical(
+        (corner & 1) ? hi[0] : lo[0], (corner & 2) ? hi[1] : lo[1], (corner & 4) ? hi[2] : lo[2]);
+    for (int a = 0; a < 3; ++a) {
+      e.lo[a] = std::min(e.lo[a], p[a]);
+      e.hi[a] = std::max(e.hi[a], p[a]);
+    }
+  }
+  return e;
+}
 
 engine::InterfaceMesh MeshFromProto(const ddm::v1::Mesh& m) {
   engine::InterfaceMesh out;
@@ -234,6 +282,7 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   if (info.truth != nullptr && info.truth->frame.size == result.labels.frame.size) {
     dice = std::async(std::launch::async, [&] { return Dice(result.labels, *info.truth); });
   }
+  extent_ = ExtentOf(result.labels);
   // The meshes and the label image (its compression) are written on threads of their own while
   // this one writes the tables and the overlays; errors are reported in the files' order.
   std::vector<std::string> mesh_files;
@@ -341,26 +390,8 @@ absl::Status OutputWriter::WriteParaView(const Result& result, const volume::Vol
   }
   // The slices through the labels' centroid (the volume's centre without labels).
   const volume::ImageFrame& f = result.labels.frame;
-  double sum[3] = {0, 0, 0};
-  size_t count = 0;
-  int32_t max_label = 0;
-  for (int k = 0; k < f.size[2]; ++k) {
-    for (int j = 0; j < f.size[1]; ++j) {
-      for (int i = 0; i < f.size[0]; ++i) {
-        const int32_t l = result.labels.At(i, j, k);
-        if (l <= 0) continue;
-        max_label = std::max(max_label, l);
-        sum[0] += i;
-        sum[1] += j;
-        sum[2] += k;
-        ++count;
-      }
-    }
-  }
-  const volume::Point3 c =
-      count > 0
-          ? f.IndexToPhysical(sum[0] / count, sum[1] / count, sum[2] / count)
-          : f.IndexToPhysical(0.5 * (f.size[0] - 1), 0.5 * (f.size[1] - 1), 0.5 * (f.size[2] - 1));
+  const volume::Point3 c = extent_.centroid;
+  int32_t max_label = extent_.max_label;
   const double sign = space == mesh_io::MeshSpace::kRas ? -1 : 1;
   scene.centre = {sign * c[0], sign * c[1], c[2]};
   scene.space = space;
@@ -405,17 +436,28 @@ absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,
   files.push_back("labels_itksnap.txt");
   files.push_back("labels.ctbl");
   if (input != nullptr && input->frame.SameGrid(result.labels.frame)) {
-    std::vector<volume::LabelColour> colours;
-    for (const int32_t l : labels) colours.push_back({l, ColourOf(l)});
-    const char* names[3] = {"overlay_sagittal.png", "overlay_coronal.png", "overlay_axial.png"};
-    for (int axis = 0; axis < 3; ++axis) {
+    volume::OverlayOptions o;
+    for (const int32_t l : labels) o.colours.push_back({l, ColourOf(l)});
+    o.seeds = options_.seeds;
+    // Patient planes through the labels' centroid (radiological convention), then a montage
+    // of five slices per plane across the labels' box.
+    for (const volume::PatientView view :
+         {volume::PatientView::kSagittal, volume::PatientView::kCoronal,
+          volume::PatientView::kAxial}) {
+      const std::string name = absl::StrCat("overlay_", volume::PatientViewName(view), ".png");
       if (auto st =
-              volume::WriteOverlayPng(Path(names[axis]), *input, result.labels, axis, colours);
+              volume::WriteOverlayPng(Path(name), *input, result.labels, view, extent_.centroid, o);
           !st.ok()) {
         return st;
       }
-      files.push_back(names[axis]);
+      files.push_back(name);
     }
+    if (auto st = volume::WriteMontagePng(Path("montage.png"), *input, result.labels,
+                                          extent_.centroid, extent_.lo, extent_.hi, 5, 200, o);
+        !st.ok()) {
+      return st;
+    }
+    files.push_back("montage.png");
   }
   return absl::OkStatus();
 }

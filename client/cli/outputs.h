@@ -20,6 +20,7 @@
 #include "ddm/mesh_io/mesh_writers.h"
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/image.h"
+#include "ddm/volume/overlay.h"
 #include "seeds.h"
 
 namespace ddm::client {
@@ -32,6 +33,8 @@ struct OutputOptions {
   // The series keeps the snapshots of every k-th iteration, and the last one (>= 1).
   int series_every = 10;
   mesh_io::MeshSpace space = mesh_io::MeshSpace::kLps;  // Of every mesh written.
+  // Seed balls to draw on the overlays (LPS mm).
+  std::vector<volume::SeedMark> seeds;
   // scene.pvsm (ParaView opens the meshes, with the volume's slices when it is written).
   bool paraview = true;
   // With the input volume and paraview: volume.vti and labels.vti (ParaView reads no NIfTI)
@@ -54,6 +57,14 @@ struct RunInfo {
   // the last to the summary.
   std::vector<std::pair<std::string, std::chrono::steady_clock::time_point>> phases;
 };
+
+// Where a label image's labels (> 0) are: their centroid and the box of their voxels, LPS mm
+// (the volume's centre and box without labels), and the largest label.
+struct LabelExtent {
+  volume::Point3 centroid = {0, 0, 0}, lo = {0, 0, 0}, hi = {0, 0, 0};
+  int32_t max_label = 0;
+};
+LabelExtent ExtentOf(const volume::LabelImage& labels);
 
 // Dice coefficient of each label > 0 present in `a` or `b` (same grid), ascending by label.
 std::vector<std::pair<int32_t, double>> Dice(const volume::LabelImage& a,
@@ -111,6 +122,7 @@ class OutputWriter {
   std::vector<mesh_io::PvdEntry> series_;
   std::vector<std::string> created_dirs_;  // Create()'s, innermost first.
   std::future<absl::Status> volume_copy_;  // StartVolumeCopy()'s.
+  LabelExtent extent_;  // Finish()'s (the overlays' and the state's slices go through it).
 };
 
 }  // namespace ddm::client

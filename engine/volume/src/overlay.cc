@@ -1,4 +1,5 @@
-// Slice overlays rendered in memory and written with ITK's PNG writer.
+// Slice overlays: reslices in patient orientation rendered in memory, written with ITK's PNG
+// writer.
 #include "ddm/volume/overlay.h"
 
 #include <itkImage.h>
@@ -9,10 +10,34 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 
 namespace ddm::volume {
+namespace {
+
+// A view's column and row directions (LPS unit axes with their signs).
+void Axes(PatientView view, Point3* col, Point3* row) {
+  switch (view) {
+    case PatientView::kAxial:  // Patient's right on the left (+x: left), anterior up (+y: P).
+      *col = {1, 0, 0};
+      *row = {0, 1, 0};
+      return;
+    case PatientView::kCoronal:  // Right on the left, superior up (+z: S).
+      *col = {1, 0, 0};
+      *row = {0, 0, -1};
+      return;
+    case PatientView::kSagittal:  // Anterior on the left (+y: P), superior up.
+      *col = {0, 1, 0};
+      *row = {0, 0, -1};
+      return;
+  }
+}
+
+double Dot(const Point3& a, const Point3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+}  // namespace
 
 std::array<uint8_t, 3> DefaultColour(int32_t label) {
   static const std::array<uint8_t, 3> kPalette[] = {
@@ -21,77 +46,188 @@ std::array<uint8_t, 3> DefaultColour(int32_t label) {
   return kPalette[static_cast<uint32_t>(label - 1) % 10];
 }
 
-absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const LabelImage& labels,
-                             int axis, const std::vector<LabelColour>& colours) {
-  if (axis < 0 || axis > 2) return absl::InvalidArgumentError("overlay axis must be 0, 1 or 2");
+const char* PatientViewName(PatientView view) {
+  switch (view) {
+    case PatientView::kAxial:
+      return "axial";
+    case PatientView::kCoronal:
+      return "coronal";
+    case PatientView::kSagittal:
+      return "sagittal";
+  }
+  return "";
+}
+
+int NormalAxis(PatientView view) {
+  return view == PatientView::kAxial ? 2 : view == PatientView::kCoronal ? 1 : 0;
+}
+
+Point3 SliceGrid::Sample(double c, double r) const {
+  Point3 p;
+  for (int a = 0; a < 3; ++a) {
+    p[a] = origin[a] + (c + 0.5) * spacing * col[a] + (r + 0.5) * spacing * row[a];
+  }
+  return p;
+}
+
+SliceGrid SliceGridOf(const ImageFrame& f, PatientView view, const Point3& through) {
+  SliceGrid g;
+  Axes(view, &g.col, &g.row);
+  g.spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
+  // The box's corners (outer faces of the voxels) along the plane's two directions.
+  double lo[2] = {std::numeric_limits<double>::max(), std::numeric_limits<double>::max()};
+  double hi[2] = {std::numeric_limits<double>::lowest(), std::numeric_limits<double>::lowest()};
+  for (int corner = 0; corner < 8; ++corner) {
+    const Point3 p = f.IndexToPhysical((corner & 1) ? f.size[0] - 0.5 : -0.5,
+                                       (corner & 2) ? f.size[1] - 0.5 : -0.5,
+                                       (corner & 4) ? f.size[2] - 0.5 : -0.5);
+    const double u = Dot(p, g.col), v = Dot(p, g.row);
+    lo[0] = std::min(lo[0], u);
+    hi[0] = std::max(hi[0], u);
+    lo[1] = std::min(lo[1], v);
+    hi[1] = std::max(hi[1], v);
+  }
+  g.width = std::max(1, static_cast<int>(std::ceil((hi[0] - lo[0]) / g.spacing - 1e-9)));
+  g.height = std::max(1, static_cast<int>(std::ceil((hi[1] - lo[1]) / g.spacing - 1e-9)));
+  // origin: u = lo[0], v = lo[1], and the normal coordinate of `through`.
+  const int n = NormalAxis(view);
+  for (int a = 0; a < 3; ++a) g.origin[a] = lo[0] * g.col[a] + lo[1] * g.row[a];
+  g.origin[n] = through[n];
+  return g;
+}
+
+absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& labels,
+                                       PatientView view, const Point3& through,
+                                       const OverlayOptions& options) {
   if (!image.frame.SameGrid(labels.frame)) {
     return absl::InvalidArgumentError("overlay: the label image is not on the volume's grid");
   }
   const ImageFrame& f = image.frame;
-  // In-plane axes: u horizontal, v vertical.
-  const int u = axis == 0 ? 1 : 0, v = axis == 2 ? 1 : 2;
-  const int w = f.size[axis] / 2;
-  auto offset = [&](int a, int b) {
-    int idx[3];
-    idx[axis] = w;
-    idx[u] = a;
-    idx[v] = b;
-    return f.Offset(idx[0], idx[1], idx[2]);
-  };
-  std::vector<float> values;
-  values.reserve(static_cast<size_t>(f.size[u]) * f.size[v]);
-  for (int b = 0; b < f.size[v]; ++b) {
-    for (int a = 0; a < f.size[u]; ++a) values.push_back(image.voxels[offset(a, b)]);
-  }
-  std::vector<float> sorted = values;
-  auto quantile = [&](double q) {
-    auto it = sorted.begin() + static_cast<ptrdiff_t>(q * (sorted.size() - 1));
-    std::nth_element(sorted.begin(), it, sorted.end());
-    return *it;
-  };
-  const float lo = quantile(0.01), hi = std::max(quantile(0.99), lo + 1e-6f);
-  auto colour_of = [&](int32_t label) {
-    for (const LabelColour& c : colours) {
-      if (c.label == label) return c.rgb;
+  const SliceGrid g = SliceGridOf(f, view, through);
+  const size_t n = static_cast<size_t>(g.width) * g.height;
+  std::vector<float> values(n, 0.0f);
+  std::vector<int32_t> label(n, -1);  // -1: outside the volume.
+  std::vector<float> inside;
+  inside.reserve(n);
+  for (int r = 0; r < g.height; ++r) {
+    for (int c = 0; c < g.width; ++c) {
+      const Point3 p = g.Sample(c, r);
+      const Point3 idx = f.PhysicalToIndex(p);
+      bool in = true;
+      for (int a = 0; a < 3; ++a) in &= idx[a] >= -0.5 && idx[a] < f.size[a] - 0.5;
+      if (!in) continue;
+      const size_t i = static_cast<size_t>(r) * g.width + c;
+      values[i] = SampleTrilinear(image, p, 0.0f);
+      // Trilinear is defined between voxel centres; the half voxel beyond takes the nearest.
+      int k[3];
+      for (int a = 0; a < 3; ++a) {
+        k[a] = std::clamp(static_cast<int>(std::lround(idx[a])), 0, f.size[a] - 1);
+      }
+      bool centre_box = true;
+      for (int a = 0; a < 3; ++a) centre_box &= idx[a] >= 0 && idx[a] <= f.size[a] - 1;
+      if (!centre_box) values[i] = image.At(k[0], k[1], k[2]);
+      label[i] = labels.At(k[0], k[1], k[2]);
+      inside.push_back(values[i]);
     }
-    return DefaultColour(label);
+  }
+  float lo = 0, hi = 1;
+  if (!inside.empty()) {
+    auto quantile = [&](double q) {
+      auto it = inside.begin() + static_cast<ptrdiff_t>(q * (inside.size() - 1));
+      std::nth_element(inside.begin(), it, inside.end());
+      return *it;
+    };
+    lo = quantile(0.01);
+    hi = std::max(quantile(0.99), lo + 1e-6f);
+  }
+  auto colour_of = [&](int32_t l) {
+    for (const LabelColour& c : options.colours) {
+      if (c.label == l) return c.rgb;
+    }
+    return DefaultColour(l);
   };
-  // Square pixels at the smaller in-plane spacing, magnified to about 512 pixels across.
-  const double extent = std::max(f.size[u] * f.spacing[u], f.size[v] * f.spacing[v]);
-  const double px = std::min(std::min(f.spacing[u], f.spacing[v]), extent / 512);
-  const int width = std::max(1, static_cast<int>(std::lround(f.size[u] * f.spacing[u] / px)));
-  const int height = std::max(1, static_cast<int>(std::lround(f.size[v] * f.spacing[v] / px)));
+  const int longest = std::max(g.width, g.height);
+  const int m = options.target_pixels > 0 ? std::max(1, options.target_pixels / longest) : 1;
+  RgbImage out;
+  out.width = g.width * m;
+  out.height = g.height * m;
+  out.rgb.assign(static_cast<size_t>(out.width) * out.height * 3, 0);
+  for (int r = 0; r < g.height; ++r) {
+    for (int c = 0; c < g.width; ++c) {
+      const size_t i = static_cast<size_t>(r) * g.width + c;
+      if (label[i] < 0) continue;  // Outside: black.
+      const float gv = (values[i] - lo) / (hi - lo);
+      const auto grey = static_cast<uint8_t>(std::clamp(gv, 0.0f, 1.0f) * 255);
+      std::array<uint8_t, 3> px = {grey, grey, grey};
+      const int32_t l = label[i];
+      int32_t other = l;
+      bool edge = false;
+      const int nc[4] = {c - 1, c + 1, c, c}, nr[4] = {r, r, r - 1, r + 1};
+      for (int k = 0; k < 4; ++k) {
+        if (nc[k] < 0 || nr[k] < 0 || nc[k] >= g.width || nr[k] >= g.height) continue;
+        const int32_t o = label[static_cast<size_t>(nr[k]) * g.width + nc[k]];
+        if (o >= 0 && o != l) {
+          edge = true;
+          other = o;
+        }
+      }
+      if (edge) px = colour_of(l > 0 ? l : other);
+      for (int y = r * m; y < (r + 1) * m; ++y) {
+        for (int x = c * m; x < (c + 1) * m; ++x) {
+          const size_t o = 3 * (static_cast<size_t>(y) * out.width + x);
+          out.rgb[o] = px[0];
+          out.rgb[o + 1] = px[1];
+          out.rgb[o + 2] = px[2];
+        }
+      }
+    }
+  }
+  // Seeds: a yellow ring (about one output pixel wide) where the plane cuts each ball.
+  const int axis = NormalAxis(view);
+  const double px_mm = g.spacing / m;
+  for (const SeedMark& s : options.seeds) {
+    const double d = s.center[axis] - through[axis];
+    if (!(std::fabs(d) < s.radius)) continue;
+    const double rho = std::sqrt(s.radius * s.radius - d * d);
+    // The centre in output pixels (continuous).
+    const double cu = (Dot(s.center, g.col) - Dot(g.origin, g.col)) / px_mm;
+    const double cv = (Dot(s.center, g.row) - Dot(g.origin, g.row)) / px_mm;
+    const double rp = rho / px_mm;
+    const int x0 = std::max(0, static_cast<int>(std::floor(cu - rp - 2)));
+    const int x1 = std::min(out.width - 1, static_cast<int>(std::ceil(cu + rp + 2)));
+    const int y0 = std::max(0, static_cast<int>(std::floor(cv - rp - 2)));
+    const int y1 = std::min(out.height - 1, static_cast<int>(std::ceil(cv + rp + 2)));
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        const double dist = std::hypot(x + 0.5 - cu, y + 0.5 - cv);
+        if (std::fabs(dist - rp) > 0.75) continue;
+        const size_t o = 3 * (static_cast<size_t>(y) * out.width + x);
+        out.rgb[o] = 255;
+        out.rgb[o + 1] = 255;
+        out.rgb[o + 2] = 0;
+      }
+    }
+  }
+  return out;
+}
+
+absl::Status WritePng(const std::string& path, const RgbImage& picture) {
   using Pixel = itk::RGBPixel<unsigned char>;
   using Image2 = itk::Image<Pixel, 2>;
   auto out = Image2::New();
   Image2::RegionType region;
-  region.SetSize({static_cast<itk::SizeValueType>(width), static_cast<itk::SizeValueType>(height)});
+  region.SetSize({static_cast<itk::SizeValueType>(std::max(1, picture.width)),
+                  static_cast<itk::SizeValueType>(std::max(1, picture.height))});
   out->SetRegions(region);
   out->Allocate();
-  for (int y = 0; y < height; ++y) {
-    const int b = std::min(f.size[v] - 1, static_cast<int>((height - 1 - y) * px / f.spacing[v]));
-    for (int x = 0; x < width; ++x) {
-      const int a = std::min(f.size[u] - 1, static_cast<int>(x * px / f.spacing[u]));
-      const float g = (values[static_cast<size_t>(b) * f.size[u] + a] - lo) / (hi - lo);
-      const auto grey = static_cast<unsigned char>(std::clamp(g, 0.0f, 1.0f) * 255);
+  Pixel black;
+  black.Fill(0);
+  out->FillBuffer(black);
+  for (int y = 0; y < picture.height; ++y) {
+    for (int x = 0; x < picture.width; ++x) {
+      const auto c = picture.At(x, y);
       Pixel p;
-      p.Set(grey, grey, grey);
-      const int32_t l = labels.voxels[offset(a, b)];
-      bool edge = false;
-      int32_t other = l;
-      const int na[4] = {a - 1, a + 1, a, a}, nb[4] = {b, b, b - 1, b + 1};
-      for (int n = 0; n < 4; ++n) {
-        if (na[n] < 0 || nb[n] < 0 || na[n] >= f.size[u] || nb[n] >= f.size[v]) continue;
-        const int32_t m = labels.voxels[offset(na[n], nb[n])];
-        if (m != l) {
-          edge = true;
-          other = m;
-        }
-      }
-      if (edge) {
-        const auto c = colour_of(l > 0 ? l : other);
-        p.Set(c[0], c[1], c[2]);
-      }
+      p.Set(c[0], c[1], c[2]);
       out->SetPixel({x, y}, p);
     }
   }
@@ -111,6 +247,59 @@ absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const
     return absl::InternalError(absl::StrCat("cannot rename ", tmp, " to ", path));
   }
   return absl::OkStatus();
+}
+
+absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const LabelImage& labels,
+                             PatientView view, const Point3& through,
+                             const OverlayOptions& options) {
+  auto picture = RenderOverlay(image, labels, view, through, options);
+  if (!picture.ok()) return picture.status();
+  return WritePng(path, *picture);
+}
+
+absl::Status WriteMontagePng(const std::string& path, const Volume& image, const LabelImage& labels,
+                             const Point3& through, const Point3& lo, const Point3& hi,
+                             int per_view, int tile_pixels, const OverlayOptions& options) {
+  per_view = std::max(1, per_view);
+  constexpr int kGap = 4;
+  OverlayOptions o = options;
+  o.target_pixels = tile_pixels;
+  std::vector<std::vector<RgbImage>> tiles(3);
+  int width = 0, height = 0;
+  const PatientView views[3] = {PatientView::kAxial, PatientView::kCoronal, PatientView::kSagittal};
+  for (int v = 0; v < 3; ++v) {
+    const int axis = NormalAxis(views[v]);
+    int row_width = 0, row_height = 0;
+    for (int k = 0; k < per_view; ++k) {
+      Point3 p = through;
+      p[axis] = lo[axis] + (hi[axis] - lo[axis]) * (k + 1.0) / (per_view + 1.0);
+      auto tile = RenderOverlay(image, labels, views[v], p, o);
+      if (!tile.ok()) return tile.status();
+      row_width += tile->width + (k > 0 ? kGap : 0);
+      row_height = std::max(row_height, tile->height);
+      tiles[v].push_back(*std::move(tile));
+    }
+    width = std::max(width, row_width);
+    height += row_height + (v > 0 ? kGap : 0);
+  }
+  RgbImage montage;
+  montage.width = width;
+  montage.height = height;
+  montage.rgb.assign(static_cast<size_t>(width) * height * 3, 0);
+  int y0 = 0;
+  for (int v = 0; v < 3; ++v) {
+    int x0 = 0, row_height = 0;
+    for (const RgbImage& t : tiles[v]) {
+      for (int y = 0; y < t.height; ++y) {
+        std::copy_n(&t.rgb[3 * static_cast<size_t>(y) * t.width], 3 * t.width,
+                    &montage.rgb[3 * (static_cast<size_t>(y0 + y) * width + x0)]);
+      }
+      x0 += t.width + kGap;
+      row_height = std::max(row_height, t.height);
+    }
+    y0 += row_height + kGap;
+  }
+  return WritePng(path, montage);
 }
 
 }  // namespace ddm::volume

@@ -23,3 +23,8 @@ target_include_directories(nifti_voxels_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
 target_link_libraries(nifti_voxels_test PRIVATE ddm::volume ${ITK_LIBRARIES} ZLIB::ZLIB GTest::gmock
                                                 GTest::gtest_main)
 gtest_discover_tests(nifti_voxels_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(overlay_test overlay_test.cc)
+target_include_directories(overlay_test SYSTEM PRIVATE ${ITK_INCLUDE_DIRS})
+target_link_libraries(overlay_test PRIVATE ddm::volume ${ITK_LIBRARIES} GTest::gtest_main)
+gtest_discover_tests(overlay_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
