@@ -48,7 +48,8 @@ echo "demo: ddm-server is serving on ${server}"
   --seed 47.5,47.5,47.5,14,1 --label tori:1:#ff8c00 --truth "${out}/phantom_truth.nii.gz" \
   --out "${out}"
 
-echo "demo: outputs in ${out}/ — ParaView: open evolution.pvd (the evolution) or final.vtp;"
-echo "demo: 3D Slicer: load phantom.nii.gz and labels.nii.gz (as a segmentation, colours in"
-echo "demo: labels.ctbl); ITK-SNAP: phantom.nii.gz with labels.nii.gz and labels_itksnap.txt;"
-echo "demo: overlay_axial.png, overlay_coronal.png, overlay_sagittal.png; summary.json."
+echo "demo: outputs in ${out}/ — ParaView: File > Load State scene.pvsm (the evolution on the"
+echo "demo: volume's slices; or open evolution.pvd, final.vtp); 3D Slicer: load phantom.nii.gz and"
+echo "demo: labels.nii.gz (as a segmentation, colours in labels.ctbl); ITK-SNAP: phantom.nii.gz"
+echo "demo: with labels.nii.gz and labels_itksnap.txt; overlay_{axial,coronal,sagittal}.png and"
+echo "demo: montage.png (patient planes, radiological convention); summary.json."

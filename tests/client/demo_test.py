@@ -34,7 +34,8 @@ def main():
         problems.append("topology: %d components, chi %d" % (label["components"],
                                                              label["euler_characteristic"]))
     for name in ["evolution.pvd", "labels.nii.gz", "overlay_axial.png", "phantom.nii.gz",
-                 "phantom_truth.nii.gz", "labels.ctbl", "labels_itksnap.txt"]:
+                 "phantom_truth.nii.gz", "labels.ctbl", "labels_itksnap.txt", "scene.pvsm",
+                 "volume.vti", "montage.png"]:
         if not os.path.exists(os.path.join(work, name)):
             problems.append("missing " + name)
     reader = vtk.vtkXMLPolyDataReader()
