@@ -217,6 +217,8 @@ constexpr int kMaxChannels = 4;
 std::string FirstVolume() { return g_volume_texts.empty() ? "" : g_volume_texts[0]; }
 
 int Fail(const absl::Status& s) {
+  // On a terminal a status line may be open (Progress::Status): the error replaces it.
+  if (isatty(STDERR_FILENO)) std::fputs("\r\033[K", stderr);
   std::fprintf(stderr, "ddm: %s\n", std::string(s.message()).c_str());
   return 1;
 }
@@ -605,7 +607,8 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
   const bool detach = absl::GetFlag(FLAGS_detach);
-  Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0);
+  Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0,
+                    absl::GetFlag(FLAGS_every));
   Interrupts& interrupts = Interrupts::Get();
   interrupts.Follow(&client, session_id, detach);
   absl::Status write_error, abort;
@@ -708,6 +711,14 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
       "ddm: session ", session_id, " ", ddm::v1::SessionState_Name(s.state()).substr(14), " (",
       ddm::v1::StopReason_Name(s.stop_reason()).substr(12), ") after ", s.iteration(),
       " iterations; wrote ", oo.dir, "/{", absl::StrJoin(*files, ","), "}"));
+  {
+    // The stop in words, against the parameters the session ran with.
+    auto session = client.GetSession(session_id);
+    const std::string why =
+        ExplainStop(s, session.ok() ? session->request().parameters().convergence()
+                                    : ddm::v1::ConvergenceParameters());
+    if (!why.empty()) progress.Say(absl::StrCat("ddm: ", why));
+  }
   if (info.truth != nullptr) {
     std::string dice;
     for (const auto& [l, d] : (*writer)->dice()) {
@@ -886,7 +897,7 @@ int Segment() {
   }
   auto client = ConnectFromFlags();
   if (!client.ok()) return Fail(client.status());
-  Progress progress(absl::GetFlag(FLAGS_quiet), false);
+  Progress progress(absl::GetFlag(FLAGS_quiet), isatty(STDERR_FILENO) != 0);
   ddm::v1::CreateSessionRequest req;
   req.set_name(absl::GetFlag(FLAGS_name).empty() ? std::filesystem::path(path).filename().string()
                                                  : absl::GetFlag(FLAGS_name));
@@ -959,7 +970,19 @@ int Segment() {
     }
     if (!st.ok()) return Fail(st);
   }
-  auto volume = (*client)->UploadFile(path);
+  std::error_code size_error;
+  const uint64_t file_bytes = std::filesystem::is_regular_file(path, size_error)
+                                  ? std::filesystem::file_size(path, size_error)
+                                  : 0;
+  progress.Status(
+      absl::StrCat("ddm: uploading ", path,
+                   file_bytes > 0 ? absl::StrFormat(" (%.1f MB)", file_bytes / 1e6) : "", " to ",
+                   absl::GetFlag(FLAGS_server)));
+  auto volume = (*client)->UploadFile(path, "", [&](uint64_t sent, uint64_t total) {
+    progress.Transfer(
+        absl::StrCat("ddm: uploading ", std::filesystem::path(path).filename().string()), sent,
+        total);
+  });
   if (!volume.ok()) {
     if (absl::Status local = volume::ReadVolume(path).status(); !local.ok()) return Fail(local);
     return Fail(Explain(volume.status()));
@@ -1026,6 +1049,7 @@ int Segment() {
     req.set_examples_volume_id(uploaded->volume_id());
   }
   PhaseEnds("upload");  // With the channels, labels and examples.
+  progress.Status("ddm: creating the session (smoothing, intensity models, the model)");
   auto session = (*client)->CreateSession(req);
   if (!session.ok()) {
     discard();

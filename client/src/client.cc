@@ -170,8 +170,9 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadVolume(const volume::Volume& image
   return UploadBytes(std::move(h), payload, route);
 }
 
-absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
-                                                   const std::string& route) {
+absl::StatusOr<ddm::v1::Volume> Client::UploadFile(
+    const std::string& path, const std::string& route,
+    const std::function<void(uint64_t sent, uint64_t total)>& progress) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
     return absl::NotFoundError(absl::StrCat(path, ": no such file or directory"));
@@ -209,6 +210,7 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(const std::string& path,
           absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
     }
     sent += chunk->size();
+    if (progress) progress(sent, size);
     return true;
   };
   // An unchanged file uploaded before: its digest first (the server may answer at once).

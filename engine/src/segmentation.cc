@@ -5,6 +5,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <set>
@@ -745,6 +746,7 @@ absl::Status Segmentation::RollBackLevel() {
   ++level_;
   ApplyLevel();
   RestartWindow();
+  convergence_ = {};  // A new level: nothing measured yet.
   if (level_ + 1 < static_cast<int>(levels_.size())) {
     level_start_->model = std::move(s);  // The next level starts there too.
   } else {
@@ -936,7 +938,7 @@ void Segmentation::RestartWindow() {
   window_.push_back({0, {}, model_->TakeSnapshot(kVolumesOnly).labels});
 }
 
-bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) const {
+bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
   const bool coarse = level_ + 1 < static_cast<int>(levels_.size());
   const double volume_tolerance =
       coarse ? options_.convergence.coarse_volume_tolerance : options_.convergence.volume_tolerance;
@@ -949,7 +951,8 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) const {
   const double hard =
       std::min(2 * displacement_tolerance, 0.75 * WindowAt(options_.convergence, coarse));
   const double allowed = options_.convergence.outlier_fraction * mesh.num_vertices();
-  size_t over = 0;
+  moved_scratch_.clear();
+  double largest = 0;
   // A cursor per segment through its ids (ascending, as the mesh's).
   std::vector<size_t> at(window_.size(), 0);
   for (size_t i = 0; i < mesh.num_vertices(); ++i) {
@@ -967,19 +970,39 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) const {
     if (!seen) continue;
     const double h = sizing_->EdgeLength(mesh.positions[i]);
     const double moved = Norm(sum) / (CurrentStep() * h);  // Steps.
-    if (moved > hard) return false;
-    if (moved > displacement_tolerance && ++over > allowed) return false;
+    largest = std::max(largest, moved);
+    moved_scratch_.push_back(moved);
   }
+  // Converged: none over the hard limit and at most `allowed` over the tolerance, i.e. the
+  // (floor(allowed) + 1)-th largest displacement within it.
+  double kept = 0;
+  const size_t skip = static_cast<size_t>(std::floor(allowed));
+  if (moved_scratch_.size() > skip) {
+    auto kth = moved_scratch_.begin() + skip;
+    std::nth_element(moved_scratch_.begin(), kth, moved_scratch_.end(), std::greater<double>());
+    kept = *kth;
+  }
+  const bool moved_ok = largest <= hard && kept <= displacement_tolerance;
+  convergence_.displacement_ratio = std::max(
+      displacement_tolerance > 0 ? kept / displacement_tolerance : (kept > 0 ? HUGE_VAL : 0.0),
+      hard > 0 ? largest / hard : (largest > 0 ? HUGE_VAL : 0.0));
   const std::vector<LabelStats>& start = window_.front().start;
-  if (now.size() != start.size()) return false;
-  for (size_t i = 0; i < now.size(); ++i) {
-    if (now[i].label != start[i].label) return false;
-    const double change = std::fabs(now[i].volume - start[i].volume);
-    if (change > volume_tolerance * std::max(now[i].volume, 1e-300)) {
-      return false;
+  bool volumes_ok = now.size() == start.size();
+  double volume_ratio = volumes_ok ? 0 : HUGE_VAL;
+  for (size_t i = 0; volumes_ok && i < now.size(); ++i) {
+    if (now[i].label != start[i].label) {
+      volumes_ok = false;
+      volume_ratio = HUGE_VAL;
+      break;
     }
+    const double change = std::fabs(now[i].volume - start[i].volume);
+    const double limit = volume_tolerance * std::max(now[i].volume, 1e-300);
+    if (change > limit) volumes_ok = false;
+    volume_ratio = std::max(volume_ratio, limit > 0 ? change / limit : HUGE_VAL);
   }
-  return true;
+  convergence_.volume_ratio = volume_ratio;
+  convergence_.measured = true;
+  return moved_ok && volumes_ok;
 }
 
 absl::StatusOr<StopReason> Segmentation::Step() {
@@ -1022,6 +1045,8 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     std::vector<LabelStats> now = model_->TakeSnapshot(kVolumesOnly).labels;
     int covered = 0;
     for (const Segment& w : window_) covered += w.iterations;
+    convergence_.window = window;
+    convergence_.window_iterations = std::min(covered, window);
     if (covered >= window && WindowConverged(now)) {
       window_.clear();
       window_.push_back({0, {}, std::move(now)});
@@ -1029,6 +1054,8 @@ absl::StatusOr<StopReason> Segmentation::Step() {
         ++level_;
         ApplyLevel();
         SaveLevelStart();
+        convergence_ = {};  // A new level: nothing measured yet.
+        convergence_.window = WindowAt(c, level_ + 1 < static_cast<int>(levels_.size()));
       } else {
         stop_ = StopReason::kConverged;
         return stop_;

@@ -475,6 +475,14 @@ void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
   out->set_level_edge_length(e.level_edge_length);
   out->set_elapsed_seconds(e.elapsed_seconds);
   out->set_skipped(skipped);
+  ddm::v1::ConvergenceProgress* c = out->mutable_convergence();
+  c->set_levels(e.levels);
+  c->set_window_iterations(e.convergence.window_iterations);
+  c->set_window(e.convergence.window);
+  c->set_measured(e.convergence.measured);
+  // Infinite ratios (a label appeared or vanished in the window) travel as a large number.
+  c->set_displacement_ratio(std::min(e.convergence.displacement_ratio, 1e9));
+  c->set_volume_ratio(std::min(e.convergence.volume_ratio, 1e9));
 }
 
 void SegmentationStateToProto(const engine::SegmentationState& s,

@@ -101,6 +101,8 @@ std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndSta
   e->level = segmentation_->level();
   e->level_edge_length = segmentation_->level_edge_length();
   e->elapsed_seconds = segmentation_->elapsed_seconds();
+  e->levels = static_cast<int>(segmentation_->levels().size());
+  e->convergence = segmentation_->convergence();
   return e;
 }
 

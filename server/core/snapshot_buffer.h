@@ -14,6 +14,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "ddm/engine/segmentation.h"
 #include "ddm/engine/snapshot.h"
 #include "ddm/v1/segmentation.pb.h"
 
@@ -24,11 +25,13 @@ struct SnapshotEntry {
   std::shared_ptr<const engine::Snapshot> snapshot;
   ddm::v1::SessionState state = ddm::v1::SESSION_STATE_CREATED;
   ddm::v1::StopReason stop_reason = ddm::v1::STOP_REASON_RUNNING;
-  std::string error;               // When FAILED.
-  bool final = false;              // The session has ended; nothing follows.
-  int level = 0;                   // Coarse-to-fine level...
-  double level_edge_length = 0.0;  // ... and its edge length, mm.
-  double elapsed_seconds = 0.0;    // Evolution wall time so far, s.
+  std::string error;                                      // When FAILED.
+  bool final = false;                                     // The session has ended; nothing follows.
+  int level = 0;                                          // Coarse-to-fine level...
+  double level_edge_length = 0.0;                         // ... and its edge length, mm.
+  double elapsed_seconds = 0.0;                           // Evolution wall time so far, s.
+  int levels = 1;                                         // Coarse-to-fine levels in all.
+  engine::Segmentation::ConvergenceProgress convergence;  // Of the current level.
   int64_t iteration() const { return snapshot ? snapshot->iteration : 0; }
 };
 

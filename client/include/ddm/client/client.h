@@ -65,8 +65,10 @@ class Client {
   // first, and a server that still holds it answers with its volume without the bytes.
   // `route`: the replica to upload to behind a gateway ("" = any; a second volume for the same
   // session must go to the first one's replica).
-  absl::StatusOr<ddm::v1::Volume> UploadFile(const std::string& path,
-                                             const std::string& route = "");
+  // `progress` (optional) sees the bytes sent so far and the file's size after every chunk.
+  absl::StatusOr<ddm::v1::Volume> UploadFile(
+      const std::string& path, const std::string& route = "",
+      const std::function<void(uint64_t sent, uint64_t total)>& progress = {});
   // Uploads decoded voxels as RAW float32 on their grid.
   absl::StatusOr<ddm::v1::Volume> UploadVolume(const volume::Volume& image, const std::string& name,
                                                const std::string& route = "");

@@ -189,6 +189,19 @@ class Segmentation {
   double level_edge_length() const;
   // Wall time spent in Step() so far, s.
   double elapsed_seconds() const { return seconds_; }
+  // How far the current level is from converging, as of its last check.
+  struct ConvergenceProgress {
+    int window_iterations = 0;  // Iterations the window covers now (of `window`).
+    int window = 0;             // The level's window, iterations.
+    bool measured = false;      // A full window was checked at this level (the ratios hold).
+    // The window's vertex displacement against its tolerance (over the vertices, leaving out
+    // the outlier_fraction allowed; or the largest one against the hard limit of twice the
+    // tolerance, whichever is worse), and the largest relative volume change of a label
+    // against its tolerance: the level converges when both are at most 1.
+    double displacement_ratio = 0;
+    double volume_ratio = 0;
+  };
+  const ConvergenceProgress& convergence() const { return convergence_; }
   // The current regions rasterised on the input image's grid.
   volume::LabelImage Labels() const { return model_->Rasterize(image_.frame); }
 
@@ -211,8 +224,9 @@ class Segmentation {
   // A material present at the level's start has vanished: back to that start, at the next level.
   absl::Status RollBackLevel();
   double CurrentStep() const;
-  // Whether the window that ends with per-label measurements `now` converged.
-  bool WindowConverged(const std::vector<LabelStats>& now) const;
+  // Whether the window that ends with per-label measurements `now` converged; measures it into
+  // convergence_ (the same decision as an early-out test would make).
+  bool WindowConverged(const std::vector<LabelStats>& now);
   // A new window from here, whose first segment starts with the current volumes.
   void RestartWindow();
 
@@ -237,6 +251,8 @@ class Segmentation {
     std::vector<LabelStats> start;  // Per-label volumes at its start.
   };
   std::deque<Segment> window_;
+  ConvergenceProgress convergence_;
+  std::vector<double> moved_scratch_;  // WindowConverged's per-vertex displacements.
   StopReason stop_ = StopReason::kRunning;
   double seconds_ = 0;
   std::optional<LevelStart> level_start_;  // At a coarse level: where it began.
