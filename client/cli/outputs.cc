@@ -13,6 +13,9 @@
 #include <limits>
 #include <map>
 
+#include <google/protobuf/struct.pb.h>
+#include <google/protobuf/util/json_util.h>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "ddm/mesh_io/paraview_files.h"
@@ -36,11 +39,25 @@ absl::Status WriteText(const std::string& path, const std::string& text) {
   return absl::OkStatus();
 }
 
+// `s` as a JSON string literal, by protobuf's JSON printer (every escape JSON needs: quotes,
+// backslashes, control characters such as a tab in a label name); bytes that are not UTF-8
+// (which it refuses) are escaped as code points U+0080..U+00FF.
 std::string JsonString(const std::string& s) {
-  std::string out = "\"";
+  google::protobuf::Value v;
+  v.set_string_value(s);
+  std::string out;
+  if (google::protobuf::util::MessageToJsonString(v, &out).ok()) return out;
+  out = "\"";
   for (const char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    if (static_cast<unsigned char>(c) >= 0x20) out += c;
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (u < 0x20 || u >= 0x80) {
+      out += absl::StrFormat("\\u%04x", u);
+    } else {
+      out += c;
+    }
   }
   return out + "\"";
 }
@@ -425,10 +442,19 @@ absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,
       "# 3D Slicer color table (written by ddm): label name R G B A\n0 background 0 0 0 0\n";
   for (const int32_t l : labels) {
     const auto c = ColourOf(l);
+    // ITK-SNAP's names are quoted (a quote in one becomes an apostrophe, control characters
+    // spaces); Slicer's are one word (whitespace becomes '_').
+    std::string quoted = NameOf(l);
+    for (char& ch : quoted) {
+      if (ch == '"') ch = '\'';
+      if (static_cast<unsigned char>(ch) < 0x20) ch = ' ';
+    }
     absl::StrAppendFormat(&snap, "%5d %5d %4d %4d        1  1  1    \"%s\"\n", l, c[0], c[1], c[2],
-                          NameOf(l));
+                          quoted);
     std::string name = NameOf(l);
-    std::replace(name.begin(), name.end(), ' ', '_');
+    for (char& ch : name) {
+      if (static_cast<unsigned char>(ch) <= 0x20) ch = '_';
+    }
     absl::StrAppendFormat(&slicer, "%d %s %d %d %d 255\n", l, name, c[0], c[1], c[2]);
   }
   if (auto st = WriteText(Path("labels_itksnap.txt"), snap); !st.ok()) return st;

@@ -338,6 +338,11 @@ absl::StatusOr<LabelInfo> ParseLabel(const std::string& text) {
   }
   LabelInfo info;
   info.name = parts[0];
+  for (const char c : info.name) {
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      return absl::InvalidArgumentError(where + ": the name must not hold control characters");
+    }
+  }
   if (!absl::SimpleAtoi(parts[1], &info.label) || info.label < 1) {
     return absl::InvalidArgumentError(where + ": the label must be an integer >= 1");
   }

@@ -873,12 +873,29 @@ TEST_F(CliTest, OutputAndSeedsAreCheckedBeforeTheyCostAnything) {
   EXPECT_THAT(air.err, HasSubstr("warning: the seed of label 1"));
   EXPECT_THAT(air.err, HasSubstr("is in an empty region"));
   EXPECT_EQ(air.err.find("seed of label 0"), std::string::npos);
+  // A label name with quotes, a backslash and non-ASCII letters: summary.json is JSON that
+  // gives it back (read by Python's json), the tables keep it readable.
   const Outcome fine = Shell(Ddm("segment" + srv + " --volume " + input.string() +
                                  " --seed_space voxel --seed 16,16,16,4,1 --max_iterations 3 "
-                                 "--no_series --out " +
+                                 "--label 'Leber \"links\" \\ é:1' --no_series --out " +
                                  (dir_ / "fine").string()),
                              dir_);
+  ASSERT_EQ(fine.code, 0) << fine.err;
   EXPECT_EQ(fine.err.find("warning"), std::string::npos) << fine.err;
+  std::ofstream(dir_ / "name.py") << "import json, sys\n"
+                                     "print(json.load(open(sys.argv[1]))['labels'][0]['name'])\n";
+  const Outcome name = Shell(absl::StrCat("/usr/bin/python3 ", (dir_ / "name.py").string(), " ",
+                                          (dir_ / "fine" / "summary.json").string()),
+                             dir_);
+  EXPECT_EQ(name.out, "Leber \"links\" \\ é\n") << name.err;
+  EXPECT_THAT(Slurp(dir_ / "fine" / "labels.ctbl"), HasSubstr("1 Leber_\"links\"_\\_é "));
+  // A control character in a name is refused before anything is uploaded.
+  const Outcome tab = Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                                " --seed 16,16,16,4 --label 'a\tb:1' --out " +
+                                (dir_ / "tab").string()),
+                            dir_);
+  EXPECT_EQ(tab.code, 1);
+  EXPECT_THAT(tab.err, HasSubstr("--label a\tb:1: the name must not hold control characters"));
 }
 
 }  // namespace
