@@ -858,6 +858,14 @@ int Segment() {
     header = input->ok() ? absl::StatusOr<volume::ImageFrame>((*input)->frame) : input->status();
   }
   if (!header.ok()) return Fail(header.status());
+  for (int a = 0; a < 3; ++a) {
+    if (header->size[a] < 2) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          path, ": ", header->size[0], "×", header->size[1], "×", header->size[2],
+          " voxels, one slice along axis ", std::string(1, "ijk"[a]),
+          ": ddm segments 3D volumes (at least 2 voxels along every axis)")));
+    }
+  }
   // The voxels, once read (nullptr: they could not be; the error is said then).
   auto join_input = [&]() -> const volume::Volume* {
     if (!input) input = input_read.valid() ? input_read.get() : volume::ReadVolumeUnchecked(path);

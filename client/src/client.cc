@@ -15,10 +15,12 @@
 #include <fstream>
 #include <sstream>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "ddm/volume/format_check.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
 #include "ddm/wire/label_runs.h"
@@ -33,13 +35,32 @@ constexpr size_t kChunk = size_t{1} << 20;
 // The largest result grid taken from a server, voxels (a server's own cap on volumes).
 constexpr double kMaxResultVoxels = 2147483648.0;
 
-// The upload format of a file name, or UNSPECIFIED when it must be decoded here.
+// Whether a single-file header names a separate data file (a .mha whose ElementDataFile is not
+// LOCAL, a .nrrd with a "data file" field, as the upload check reads them): its bytes alone are
+// not the volume, so it is decoded here (with the file it names) and sent as RAW.
+bool NamesADataFile(const std::string& path, volume::FileFormat format) {
+  volume::FormatLimits limits;
+  limits.allow_external_data = true;
+  limits.check_data = false;
+  limits.max_dim = int64_t{1} << 30;
+  limits.max_voxels = int64_t{1} << 62;
+  auto info = volume::CheckImageFile(path, format, limits);
+  return info.ok() && info->external_data;
+}
+
+// The upload format of a file, or UNSPECIFIED when it must be decoded here.
 ddm::v1::VolumeFormat FormatOf(const std::string& path) {
   if (absl::EndsWith(path, ".nii") || absl::EndsWith(path, ".nii.gz")) {
     return ddm::v1::VOLUME_FORMAT_NIFTI;
   }
-  if (absl::EndsWith(path, ".nrrd")) return ddm::v1::VOLUME_FORMAT_NRRD;
-  if (absl::EndsWith(path, ".mha")) return ddm::v1::VOLUME_FORMAT_METAIMAGE;
+  if (absl::EndsWith(path, ".nrrd")) {
+    return NamesADataFile(path, volume::FileFormat::kNrrd) ? ddm::v1::VOLUME_FORMAT_UNSPECIFIED
+                                                           : ddm::v1::VOLUME_FORMAT_NRRD;
+  }
+  if (absl::EndsWith(path, ".mha")) {
+    return NamesADataFile(path, volume::FileFormat::kMetaImage) ? ddm::v1::VOLUME_FORMAT_UNSPECIFIED
+                                                                : ddm::v1::VOLUME_FORMAT_METAIMAGE;
+  }
   return ddm::v1::VOLUME_FORMAT_UNSPECIFIED;
 }
 

@@ -114,6 +114,14 @@ absl::Status ValidateOptions(const SegmentationOptions& o, const volume::Volume&
   if (image.voxels.size() != image.frame.num_voxels()) {
     return absl::InvalidArgumentError("volume: voxel count does not match its size");
   }
+  for (int a = 0; a < 3; ++a) {
+    if (image.frame.size[a] < 2) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "volume: ", image.frame.size[0], "×", image.frame.size[1], "×", image.frame.size[2],
+          " voxels, one slice along axis ", std::string(1, "ijk"[a]),
+          ": a 3D segmentation needs at least 2 voxels along every axis"));
+    }
+  }
   if (!std::isfinite(o.edge_length) || o.edge_length < 0) {
     return absl::InvalidArgumentError("edge_length must be finite and >= 0");
   }

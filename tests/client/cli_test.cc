@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -890,12 +891,68 @@ TEST_F(CliTest, OutputAndSeedsAreCheckedBeforeTheyCostAnything) {
   EXPECT_EQ(name.out, "Leber \"links\" \\ é\n") << name.err;
   EXPECT_THAT(Slurp(dir_ / "fine" / "labels.ctbl"), HasSubstr("1 Leber_\"links\"_\\_é "));
   // A control character in a name is refused before anything is uploaded.
-  const Outcome tab = Shell(Ddm("segment" + srv + " --volume " + input.string() +
-                                " --seed 16,16,16,4 --label 'a\tb:1' --out " +
-                                (dir_ / "tab").string()),
-                            dir_);
+  const Outcome tab =
+      Shell(Ddm("segment" + srv + " --volume " + input.string() +
+                " --seed 16,16,16,4 --label 'a\tb:1' --out " + (dir_ / "tab").string()),
+            dir_);
   EXPECT_EQ(tab.code, 1);
   EXPECT_THAT(tab.err, HasSubstr("--label a\tb:1: the name must not hold control characters"));
+}
+
+// Headers that name their data file (.mha and .nrrd with a separate .raw, .mhd, .nhdr) are
+// decoded here and sent as voxels: they segment like the single file; a volume of one slice is
+// refused before anything is uploaded, naming the file.
+TEST_F(CliTest, HeadersNamingTheirDataAreDecodedHereAndOneSliceIsRefused) {
+  Server server(dir_);
+  const std::string srv = " --server " + server.address();
+  volume::PhantomOptions o;
+  o.frame.size = {32, 32, 32};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  std::string raw(ph.image.voxels.size() * 4, '\0');
+  std::memcpy(raw.data(), ph.image.voxels.data(), raw.size());
+  std::ofstream(dir_ / "sphere.raw", std::ios::binary) << raw;
+  const std::string mha_header =
+      "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
+      "DimSize = 32 32 32\nElementSpacing = 1 1 1\nElementType = MET_FLOAT\n"
+      "ElementDataFile = sphere.raw\n";
+  std::ofstream(dir_ / "sphere.mha") << mha_header;
+  std::ofstream(dir_ / "sphere.mhd") << mha_header;
+  const std::string nrrd_header =
+      "NRRD0004\ntype: float\ndimension: 3\nsizes: 32 32 32\nspace: left-posterior-superior\n"
+      "space directions: (1,0,0) (0,1,0) (0,0,1)\nspace origin: (0,0,0)\nendian: little\n"
+      "encoding: raw\ndata file: sphere.raw\n\n";
+  std::ofstream(dir_ / "sphere.nrrd") << nrrd_header;
+  std::ofstream(dir_ / "sphere.nhdr") << nrrd_header;
+  for (const char* name : {"sphere.mha", "sphere.mhd", "sphere.nrrd", "sphere.nhdr"}) {
+    const fs::path out = dir_ / (std::string("out_") + name);
+    const Outcome seg =
+        Shell(Ddm(absl::StrCat("segment --quiet", srv, " --volume ", (dir_ / name).string(),
+                               " --seed_space voxel --seed 16,16,16,4,1 --no_series --out ",
+                               out.string())),
+              dir_);
+    ASSERT_EQ(seg.code, 0) << name << ": " << seg.err;
+    auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
+    ASSERT_TRUE(labels.ok()) << name;
+    volume::LabelImage aligned = *labels;
+    aligned.frame = ph.truth.frame;
+    auto dice = engine::DiceScores(aligned, ph.truth);
+    ASSERT_TRUE(dice.ok() && dice->size() == 1) << name;
+    EXPECT_GE((*dice)[0].dice, 0.95) << name;
+  }
+  // One slice: refused here, naming the file; nothing uploaded.
+  volume::Volume flat;
+  flat.frame.size = {32, 32, 1};
+  flat.voxels.assign(32 * 32, 100.0f);
+  const fs::path flat_path = dir_ / "flat.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(flat_path.string(), flat).ok());
+  const Outcome refused =
+      Shell(Ddm("segment" + srv + " --volume " + flat_path.string() +
+                " --seed_space voxel --seed 16,16,0,4 --out " + (dir_ / "flat").string()),
+            dir_);
+  EXPECT_EQ(refused.code, 1);
+  EXPECT_THAT(refused.err, HasSubstr(flat_path.string() + ": 32×32×1 voxels, one slice along "
+                                                          "axis k: ddm segments 3D volumes"));
+  EXPECT_EQ(Shell(Ddm("volumes list" + srv), dir_).out.find("flat"), std::string::npos);
 }
 
 }  // namespace

@@ -140,9 +140,9 @@ absl::Status CheckHeader(const std::string& path, const Given* given, bool data,
     limits = given->limits;
   } else {
     const std::string name = absl::AsciiStrToLower(std::filesystem::path(path).filename().string());
-    // Only the two-file spellings may name a data file; a .nrrd or .mha that does is refused.
-    limits.allow_external_data = absl::EndsWith(name, ".hdr") || absl::EndsWith(name, ".nhdr") ||
-                                 absl::EndsWith(name, ".mhd");
+    // A local file may name a data file (its owner's own files; a client decodes such a header
+    // with its data and sends the voxels); everything else about it is checked.
+    limits.allow_external_data = true;
     if (absl::EndsWith(name, ".nii") || absl::EndsWith(name, ".nii.gz") ||
         absl::EndsWith(name, ".hdr")) {
       format = FileFormat::kNifti;

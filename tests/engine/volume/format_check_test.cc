@@ -108,13 +108,20 @@ std::string NrrdHeader(const std::string& extra, const std::string& encoding = "
                       "\n", extra, "\n");
 }
 
-TEST(FormatCheckTest, NrrdNamingAnotherFileIsRefusedInEverySpelling) {
+TEST(FormatCheckTest, NrrdNamingAnotherFileIsRefusedInUploadsInEverySpelling) {
   for (const char* field : {"data file: /etc/passwd", "datafile: /etc/passwd",
                             "Data File: /dev/zero", "data  file: LIST", "DATAFILE: x.raw"}) {
     const std::string path = Write("ext.nrrd", NrrdHeader(std::string(field) + "\nbyte skip: 3"));
     ExpectInvalid(Check(path, FileFormat::kNrrd), "'data file' names another file");
-    // ReadVolume (the client) accepts a detached header only as .nhdr, the user's own file.
-    ExpectInvalid(ReadVolume(path).status(), "'data file' names another file");
+  }
+  // ReadVolume (the client) reads a header naming its data file, whatever its extension: the
+  // user's own files (the client decodes them and uploads the voxels).
+  {
+    Write("local.raw", std::string(64, '\x07'));
+    const std::string path = Write("local.nrrd", NrrdHeader("data file: local.raw"));
+    auto v = ReadVolume(path);
+    ASSERT_TRUE(v.ok()) << v.status();
+    EXPECT_EQ(v->voxels[63], 7.0f);
   }
   // A detached header is allowed where the caller says so (the client, its user's files).
   FormatLimits client;
@@ -125,7 +132,7 @@ TEST(FormatCheckTest, NrrdNamingAnotherFileIsRefusedInEverySpelling) {
   EXPECT_TRUE(info->external_data);
 }
 
-TEST(FormatCheckTest, MetaImageNamingAnotherFileIsRefused) {
+TEST(FormatCheckTest, MetaImageNamingAnotherFileIsRefusedInUploads) {
   const std::string base =
       "ObjectType = Image\nNDims = 3\nBinaryData = True\nDimSize = 4 4 4\n"
       "ElementType = MET_UCHAR\n";
@@ -134,7 +141,13 @@ TEST(FormatCheckTest, MetaImageNamingAnotherFileIsRefused) {
         "elementdatafile = /dev/zero\n", "ElementDataFile = img%03d.raw 1 4 1\n"}) {
     const std::string path = Write("ext.mha", base + line + std::string(64, '\0'));
     ExpectInvalid(Check(path, FileFormat::kMetaImage), "names another file");
-    ExpectInvalid(ReadVolume(path).status(), "names another file");
+  }
+  {  // The client reads a .mha naming its data file (its user's own files).
+    Write("local_mha.raw", std::string(64, '\x05'));
+    const std::string path = Write("local.mha", base + "ElementDataFile = local_mha.raw\n");
+    auto v = ReadVolume(path);
+    ASSERT_TRUE(v.ok()) << v.status();
+    EXPECT_EQ(v->voxels[0], 5.0f);
   }
   const std::string skip = Write(
       "skip.mha", "HeaderSize = 10\n" + base + "ElementDataFile = LOCAL\n" + std::string(64, '\0'));
