@@ -19,19 +19,4 @@ add_executable(ddm cli/main.cc)
 target_link_libraries(ddm PRIVATE ddm_cli absl::flags)
 target_compile_options(ddm PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
-# Python stubs of the same protos, with the system protoc and /usr/bin/grpc_python_plugin
-# (Debian's python3-grpc-tools bundles a protoc too old for proto3 `optional`).
-set(DDM_PY_OUT ${CMAKE_CURRENT_BINARY_DIR}/python)
-# (The health protocol is left out: a generated `grpc` package would shadow grpcio's.)
-set(DDM_PY_PROTOS ddm/v1/segmentation.proto)
-set(DDM_PY_FILES ${DDM_PY_OUT}/ddm/v1/segmentation_pb2.py ${DDM_PY_OUT}/ddm/v1/segmentation_pb2_grpc.py)
-add_custom_command(
-  OUTPUT ${DDM_PY_FILES}
-  COMMAND ${CMAKE_COMMAND} -E make_directory ${DDM_PY_OUT}
-  COMMAND protobuf::protoc --proto_path=${PROJECT_SOURCE_DIR}/proto --python_out=${DDM_PY_OUT}
-          --grpc_python_out=${DDM_PY_OUT}
-          --plugin=protoc-gen-grpc_python=$<TARGET_FILE:gRPC::grpc_python_plugin>
-          ${DDM_PY_PROTOS}
-  DEPENDS ${PROJECT_SOURCE_DIR}/proto/ddm/v1/segmentation.proto
-  COMMENT "Python stubs")
-add_custom_target(ddm_python_stubs ALL DEPENDS ${DDM_PY_FILES})
+# The Python package (client/python) generates its own stubs as pip builds it.

@@ -55,7 +55,8 @@ if [ "$test" -eq 1 ]; then
     # The service tests make a TLS certificate with the openssl command.
     openssl
     # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
-    python3 python3-vtk9 python3-grpcio python3-protobuf python3-numpy
+    # The Python package is pip-installed into a venv over Debian's grpcio, protobuf and numpy.
+    python3 python3-vtk9 python3-grpcio python3-protobuf python3-numpy python3-venv
     # Deployment tests: the gateway (nginx), script and manifest checks.
     nginx shellcheck python3-yaml
     # A real T1 head scan and its BET brain for the real-scan test (Colin27, mricron-data).

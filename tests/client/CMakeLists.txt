@@ -12,11 +12,12 @@ target_compile_definitions(cli_test PRIVATE
 add_dependencies(cli_test ddm-server ddm)
 gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
 
-# The Python example against a real server (Debian's python3-grpcio at /usr/bin/python3).
+# The Python package (pip-installed into a venv over Debian's grpcio, protobuf and numpy), its
+# example and its API against a real server.
 add_test(NAME python_example_segments_a_phantom
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_example_test.py
-                 $<TARGET_FILE:ddm-server> ${PROJECT_SOURCE_DIR}/client/python/segment_phantom.py
-                 ${PROJECT_BINARY_DIR}/client/python ${CMAKE_CURRENT_BINARY_DIR}/python_example)
+                 $<TARGET_FILE:ddm-server> ${PROJECT_SOURCE_DIR}/client/python
+                 ${PROJECT_SOURCE_DIR}/proto ${CMAKE_CURRENT_BINARY_DIR}/python_example)
 set_tests_properties(python_example_segments_a_phantom PROPERTIES TIMEOUT 300)
 
 # The README's main job, deploy/demo.sh, end to end (it runs build/release's binaries, so not in

@@ -1,0 +1,1 @@
+"""Generated Protobuf and gRPC modules of ddm's wire protocol (ddm.v1), built by setup.py."""
