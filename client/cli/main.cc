@@ -38,6 +38,7 @@
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
 #include "flags.h"
+#include "label_files.h"
 #include "outputs.h"
 #include "progress.h"
 #include "seeds.h"
@@ -65,7 +66,9 @@ ddm::client::RepeatedFlag g_volume_flag(
     "The image: .nii, .nii.gz, .nrrd, .nhdr, .mha, .mhd or a DICOM directory. A second, third "
     "and fourth --volume are further channels on the first one's grid (e.g. T1 and T2)");
 DDM_FLAG(kInput, "FILE", std::string, init_labels, "",
-         "Start from this label image instead of seed balls (any grid; integer labels >= 0)");
+         "Start from this label image instead of seed balls (any grid; integer labels >= 0; a 3D "
+         "Slicer .seg.nrrd gives its segments' names, and --label NAME:N renumbers the segment "
+         "named NAME)");
 DDM_FLAG(kInput, "FILE", std::string, examples, "",
          "A label image (any grid) whose voxels train their label's intensity model without "
          "painting it; 0 = background, negative = unknown (see --examples_labels)");
@@ -97,6 +100,9 @@ DDM_FLAG(kSeeds, "MM", double, seed_radius, 5,
 DDM_FLAG(kSeeds, "LABEL", int, seed_label, -1,
          "Label of a markups file's points whose names name no label (-1: such a point is an "
          "error). A point named with an integer, a --label name or \"background\" takes that");
+DDM_FLAG(kSeeds, "FILE", std::string, label_descriptions, "",
+         "Label names and colours from an ITK-SNAP label description file or a 3D Slicer colour "
+         "table (.ctbl); --label wins where both name a label");
 ddm::client::RepeatedFlag g_label_flag(
     "label", ddm::client::FlagGroup::kSeeds, "NAME:label[:#rrggbb]",
     "Names a label (and its colour) in the outputs' colour tables and summary, and in markups "
@@ -601,7 +607,14 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
            FollowChecks checks = {}) {
   auto output_options = OutputOptionsFromFlags();
   if (!output_options.ok()) return Fail(output_options.status());
-  if (output_options->labels.empty()) output_options->labels = LabelsOfSession(client, session_id);
+  // Names the flags do not give come from the session (a description file, a segmentation's
+  // segments, or another client's --label).
+  for (const LabelInfo& l : LabelsOfSession(client, session_id)) {
+    if (std::none_of(output_options->labels.begin(), output_options->labels.end(),
+                     [&](const LabelInfo& x) { return x.label == l.label; })) {
+      output_options->labels.push_back(l);
+    }
+  }
   output_options->seeds = checks.seeds;
   const OutputOptions& oo = *output_options;
   auto writer = OutputWriter::Create(oo);
@@ -792,6 +805,56 @@ int Segment() {
   if (seeds.empty() && init.empty()) {
     return Usage("segment needs --seed x,y,z,r,label, --seeds FILE or --init_labels FILE");
   }
+  // Names from files: a description file, and the segments of Slicer segmentations given as
+  // --init_labels or --examples (a --label of the same name renumbers the segment).
+  std::vector<LabelInfo> all_labels = *label_infos;
+  auto add_names = [&all_labels](const LabelInfo& l) {
+    for (const LabelInfo& x : all_labels) {
+      if (x.label == l.label) return;
+    }
+    all_labels.push_back(l);
+  };
+  if (const std::string d = absl::GetFlag(FLAGS_label_descriptions); !d.empty()) {
+    auto described = ReadLabelDescriptions(d);
+    if (!described.ok()) return Fail(described.status());
+    for (const LabelInfo& l : *described) add_names(l);
+  }
+  // A Slicer segmentation's voxels renumbered as --label says (file value → label).
+  auto slicer_relabel = [&](const std::string& path, const char* flag,
+                            absl::flat_hash_map<int64_t, int32_t>* map) -> absl::Status {
+    auto segments = ReadSlicerSegments(path);
+    if (!segments.ok()) {
+      return absl::Status(segments.status().code(),
+                          absl::StrCat(flag, " ", segments.status().message()));
+    }
+    for (const SlicerSegment& seg : *segments) {
+      LabelInfo target = seg.info;
+      for (const LabelInfo& l : *label_infos) {
+        if (absl::AsciiStrToLower(l.name) == absl::AsciiStrToLower(seg.info.name)) {
+          target.label = l.label;
+        }
+      }
+      (*map)[seg.info.label] = target.label;
+      add_names(target);
+    }
+    return absl::OkStatus();
+  };
+  std::optional<volume::Volume> init_volume;  // A renumbered --init_labels, sent as voxels.
+  if (!init.empty() && IsSlicerSegmentation(init) && std::filesystem::exists(init)) {
+    absl::flat_hash_map<int64_t, int32_t> map;
+    if (auto st = slicer_relabel(init, "--init_labels", &map); !st.ok()) return Fail(st);
+    if (std::any_of(map.begin(), map.end(), [](const auto& m) { return m.first != m.second; })) {
+      auto read = volume::ReadVolume(init);
+      if (!read.ok()) return Fail(read.status());
+      for (float& v : read->voxels) {
+        const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
+                            ? map.find(static_cast<int64_t>(v))
+                            : map.end();
+        if (it != map.end()) v = static_cast<float>(it->second);
+      }
+      init_volume = *std::move(read);
+    }
+  }
   std::string space = absl::GetFlag(FLAGS_seed_space);
   if (Given("seed_units")) {  // The deprecated spelling.
     const std::string units = absl::GetFlag(FLAGS_seed_units);
@@ -816,6 +879,21 @@ int Segment() {
     if (!std::filesystem::exists(examples_path)) {
       return Fail(
           absl::NotFoundError(absl::StrCat("--examples ", examples_path, ": no such file")));
+    }
+    if (absl::GetFlag(FLAGS_examples_labels).empty() && IsSlicerSegmentation(examples_path)) {
+      absl::flat_hash_map<int64_t, int32_t> map;
+      if (auto st = slicer_relabel(examples_path, "--examples", &map); !st.ok()) return Fail(st);
+      if (std::any_of(map.begin(), map.end(), [](const auto& m) { return m.first != m.second; })) {
+        auto read = volume::ReadVolume(examples_path);
+        if (!read.ok()) return Fail(read.status());
+        for (float& v : read->voxels) {
+          const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
+                              ? map.find(static_cast<int64_t>(v))
+                              : map.end();
+          if (it != map.end()) v = static_cast<float>(it->second);
+        }
+        examples = *std::move(read);
+      }
     }
     if (const std::string map = absl::GetFlag(FLAGS_examples_labels); !map.empty()) {
       absl::flat_hash_map<int64_t, int32_t> relabel;
@@ -860,10 +938,10 @@ int Segment() {
   if (!header.ok()) return Fail(header.status());
   for (int a = 0; a < 3; ++a) {
     if (header->size[a] < 2) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(
-          path, ": ", header->size[0], "×", header->size[1], "×", header->size[2],
-          " voxels, one slice along axis ", std::string(1, "ijk"[a]),
-          ": ddm segments 3D volumes (at least 2 voxels along every axis)")));
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat(path, ": ", header->size[0], "×", header->size[1], "×", header->size[2],
+                       " voxels, one slice along axis ", std::string(1, "ijk"[a]),
+                       ": ddm segments 3D volumes (at least 2 voxels along every axis)")));
     }
   }
   // The voxels, once read (nullptr: they could not be; the error is said then).
@@ -953,7 +1031,7 @@ int Segment() {
   *req.mutable_parameters() = *params;
   // The labels' names and colours go with the session: `ddm result` and `ddm watch` (and any
   // client) find them there.
-  for (const LabelInfo& l : *label_infos) {
+  for (const LabelInfo& l : all_labels) {
     ddm::v1::LabelDescription* d = req.add_label_descriptions();
     d->set_label(l.label);
     d->set_name(l.name);
@@ -1035,7 +1113,10 @@ int Segment() {
     req.add_channel_volume_ids(uploaded->volume_id());
   }
   if (!init.empty()) {
-    auto labels = (*client)->UploadFile(init, RouteOf(volume->volume_id()));
+    auto labels = init_volume ? (*client)->UploadVolume(
+                                    *init_volume, std::filesystem::path(init).filename().string(),
+                                    RouteOf(volume->volume_id()))
+                              : (*client)->UploadFile(init, RouteOf(volume->volume_id()));
     if (!labels.ok()) {
       discard();
       return Fail(Explain(labels.status()));

@@ -45,3 +45,7 @@ endif()
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE ddm::client GTest::gmock GTest::gtest_main)
 gtest_discover_tests(client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+add_executable(label_files_test label_files_test.cc)
+target_link_libraries(label_files_test PRIVATE ddm_cli GTest::gmock GTest::gtest_main)
+gtest_discover_tests(label_files_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})

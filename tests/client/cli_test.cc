@@ -955,5 +955,72 @@ TEST_F(CliTest, HeadersNamingTheirDataAreDecodedHereAndOneSliceIsRefused) {
   EXPECT_EQ(Shell(Ddm("volumes list" + srv), dir_).out.find("flat"), std::string::npos);
 }
 
+// A 3D Slicer segmentation as --init_labels: its segment's name comes with it, and --label
+// NAME:N renumbers the segment of that name; an ITK-SNAP label description file names labels.
+TEST_F(CliTest, SlicerSegmentationsAndItkSnapDescriptionsNameTheLabels) {
+  Server server(dir_);
+  const std::string srv = " --server " + server.address();
+  volume::PhantomOptions o;
+  o.frame.size = {32, 32, 32};
+  const volume::Phantom ph = volume::SpherePhantom(o);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_TRUE(volume::WriteVolume(input.string(), ph.image).ok());
+  // The truth eroded to a smaller ball, as Slicer writes a one-segment labelmap.
+  std::string voxels(ph.truth.voxels.size(), '\0');
+  for (int k = 0; k < 32; ++k) {
+    for (int j = 0; j < 32; ++j) {
+      for (int i = 0; i < 32; ++i) {
+        const double d = std::hypot(i - 15.5, j - 15.5, k - 15.5);
+        voxels[(k * 32 + j) * 32 + i] = d < 5 ? 1 : 0;
+      }
+    }
+  }
+  const fs::path seg = dir_ / "start.seg.nrrd";
+  std::ofstream(seg, std::ios::binary)
+      << "NRRD0004\ntype: unsigned char\ndimension: 3\nspace: left-posterior-superior\n"
+         "sizes: 32 32 32\nspace directions: (1,0,0) (0,1,0) (0,0,1)\n"
+         "kinds: domain domain domain\nencoding: raw\nspace origin: (0,0,0)\n"
+         "Segment0_Color:=0 1 0\nSegment0_ID:=Segment_1\nSegment0_LabelValue:=1\n"
+         "Segment0_Layer:=0\nSegment0_Name:=ball\n\n"
+      << voxels;
+  const fs::path out = dir_ / "slicer";
+  const Outcome run = Shell(
+      Ddm(absl::StrCat("segment --quiet", srv, " --volume ", input.string(), " --init_labels ",
+                       seg.string(), " --label ball:2 --max_iterations 40 --no_series --out ",
+                       out.string())),
+      dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
+  ASSERT_TRUE(labels.ok());
+  int twos = 0, ones = 0;
+  for (const int32_t v : labels->voxels) twos += v == 2, ones += v == 1;
+  EXPECT_GT(twos, 1000);  // It grew from the segment, as label 2.
+  EXPECT_EQ(ones, 0);
+  EXPECT_THAT(Slurp(out / "labels.ctbl"), HasSubstr("2 ball "));
+  // Without --label: the segment keeps its value and its name and colour.
+  const fs::path kept = dir_ / "kept";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("segment --quiet", srv, " --volume ", input.string(),
+                                   " --init_labels ", seg.string(),
+                                   " --max_iterations 5 --no_series --out ", kept.string())),
+                  dir_)
+                .code,
+            0);
+  EXPECT_THAT(Slurp(kept / "labels.ctbl"), HasSubstr("1 ball 0 255 0 255"));
+  // An ITK-SNAP description file names label 1.
+  std::ofstream(dir_ / "names.txt") << "# ITK-SnAP Label Description File\n"
+                                       "    0     0    0    0        0  0  0    \"Clear Label\"\n"
+                                       "    1   200   10   10        1  1  1    \"sphere\"\n";
+  const fs::path named = dir_ / "named";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("segment --quiet", srv, " --volume ", input.string(),
+                                   " --seed_space voxel --seed 16,16,16,4,1 --label_descriptions ",
+                                   (dir_ / "names.txt").string(),
+                                   " --max_iterations 5 --no_series --out ", named.string())),
+                  dir_)
+                .code,
+            0);
+  EXPECT_THAT(Slurp(named / "summary.json"), HasSubstr("\"name\": \"sphere\""));
+  EXPECT_THAT(Slurp(named / "labels.ctbl"), HasSubstr("1 sphere 200 10 10 255"));
+}
+
 }  // namespace
 }  // namespace ddm::client
