@@ -466,7 +466,7 @@ absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,
     for (const int32_t l : labels) o.colours.push_back({l, ColourOf(l)});
     o.seeds = options_.seeds;
     // Patient planes through the labels' centroid (radiological convention), then a montage
-    // of five slices per plane across the labels' box.
+    // of three slices per plane across the labels' box.
     for (const volume::PatientView view :
          {volume::PatientView::kSagittal, volume::PatientView::kCoronal,
           volume::PatientView::kAxial}) {
@@ -479,7 +479,7 @@ absl::Status OutputWriter::WriteTablesAndOverlays(const Result& result,
       files.push_back(name);
     }
     if (auto st = volume::WriteMontagePng(Path("montage.png"), *input, result.labels,
-                                          extent_.centroid, extent_.lo, extent_.hi, 5, 200, o);
+                                          extent_.centroid, extent_.lo, extent_.hi, 3, 200, o);
         !st.ok()) {
       return st;
     }

@@ -234,7 +234,12 @@ absl::Status WritePng(const std::string& path, const RgbImage& picture) {
   const std::string tmp = path + ".tmp.png";
   try {
     auto writer = itk::ImageFileWriter<Image2>::New();
-    writer->SetImageIO(itk::PNGImageIO::New());
+    auto io = itk::PNGImageIO::New();
+    // zlib's fastest level: a noisy slice compresses little better at the default, for 4× the
+    // time.
+    io->SetCompressionLevel(1);
+    writer->SetImageIO(io);
+    writer->SetUseCompression(true);
     writer->SetFileName(tmp);
     writer->SetInput(out);
     writer->Update();
