@@ -8,6 +8,7 @@
 
 #include "absl/flags/commandlineflag.h"
 #include "absl/flags/reflection.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -47,6 +48,7 @@ struct Command {
   const char* summary;
   std::vector<FlagGroup> groups;
   std::vector<const char*> extra;  // Flags of other groups that it takes too.
+  size_t max_args = 0;             // Words after the command (SESSION, list|show ID, ...).
 };
 
 const std::vector<Command>& Commands() {
@@ -60,42 +62,49 @@ const std::vector<Command>& Commands() {
        "and summary.json.",
        {G::kInput, G::kSeeds, G::kForces, G::kSizing, G::kConvergence, G::kOutput, G::kSession,
         G::kConnection},
-       {}},
+       {},
+       0},
       {"watch",
        "ddm watch SESSION --out DIR [--from N]",
        "Attaches to a session (one started with --detach, or by another client), streams its "
        "iterations and writes its results to --out as segment does.",
        {G::kWatch, G::kOutput, G::kSession, G::kConnection},
-       {"volume", "truth", "label"}},
+       {"volume", "truth", "label"},
+       1},
       {"result",
        "ddm result SESSION --out DIR",
        "Writes a session's latest result to --out (give --volume for the overlays, --truth for "
        "Dice).",
        {G::kOutput, G::kConnection},
-       {"volume", "truth", "label"}},
+       {"volume", "truth", "label"},
+       1},
       {"sessions",
        "ddm sessions list|show|cancel|delete [SESSION]",
        "Lists the sessions of your token, shows one, cancels one (it keeps its last result) or "
        "deletes one.",
        {G::kConnection},
-       {}},
+       {},
+       2},
       {"volumes",
        "ddm volumes list|delete [VOLUME]",
        "Lists the volumes your token uploaded, or deletes one.",
        {G::kConnection},
-       {}},
+       {},
+       2},
       {"health",
        "ddm health",
        "Asks the server whether it serves: prints SERVING (exit 0) or NOT_SERVING (exit 1).",
        {G::kConnection},
-       {}},
+       {},
+       0},
       {"phantom",
        "ddm phantom sphere|tori|multi|head --out FILE.nii.gz",
        "Writes a synthetic volume to try ddm on, with its ground truth beside it (FILE_truth): a "
        "sphere, two linked tori, three materials, or a T1/T2 head with its tissues, brain mask, "
        "slices and the seed points to click.",
        {G::kPhantom},
-       {"out"}},
+       {"out"},
+       1},
   };
   return *c;
 }
@@ -227,9 +236,20 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
   CommandLine cl;
   std::vector<std::string> unknown;
   bool flags_end = false;
+  // A boolean flag given without '=' and a "true"/"false" word after it: the word is not its
+  // value (`--grow_seeds false` sets it); said if the word is left over.
+  std::string bool_before, hint;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (flags_end || arg.size() < 2 || arg[0] != '-') {
+      const std::string lower = absl::AsciiStrToLower(arg);
+      if (!bool_before.empty() && hint.empty() &&
+          (lower == "true" || lower == "false" || lower == "0" || lower == "1")) {
+        hint = absl::StrCat(
+            " (a boolean takes no separate value: --", bool_before, "=", lower,
+            lower == "false" || lower == "0" ? absl::StrCat(" or --no", bool_before) : "", ")");
+      }
+      bool_before.clear();
       if (cl.command.empty()) {
         cl.command = arg;
       } else {
@@ -237,6 +257,7 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
       }
       continue;
     }
+    bool_before.clear();
     if (arg == "--") {
       flags_end = true;
       continue;
@@ -288,6 +309,7 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
         value = "false";
       } else if (!has_value) {
         value = "true";
+        bool_before = e->name;
       }
     } else if (!has_value) {
       if (i + 1 >= argc) return Usage(absl::StrCat(shown, " needs a value"));
@@ -328,9 +350,16 @@ absl::StatusOr<CommandLine> ParseCommandLine(int argc, char** argv) {
     return Usage(absl::StrCat("expected a command: ", absl::StrJoin(command_names, ", ")));
   }
   for (const FlagEntry& e : Registry()) {
-    if (cl.given.contains(e.name) && e.group != FlagGroup::kHidden && !Takes(*command, e)) {
+    // Hidden flags (old spellings) are segment's.
+    const bool applies = e.group == FlagGroup::kHidden ? command->name == std::string("segment")
+                                                       : Takes(*command, e);
+    if (cl.given.contains(e.name) && !applies) {
       return Usage(absl::StrCat("--", e.name, " does not apply to ddm ", command->name));
     }
+  }
+  if (cl.args.size() > command->max_args) {
+    return Usage(absl::StrCat("unexpected argument '", cl.args[command->max_args], "' for ddm ",
+                              command->name, hint));
   }
   return cl;
 }

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/flags/flag.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
@@ -37,6 +38,7 @@
 #include "ddm/volume/overlay.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
+#include "ddm/wire/grid.h"
 #include "flags.h"
 #include "label_files.h"
 #include "outputs.h"
@@ -814,10 +816,13 @@ int Segment() {
     }
     all_labels.push_back(l);
   };
+  // A description file may name hundreds of labels (FreeSurfer's table: 1300): the ones this
+  // run uses are kept (added at the end).
+  std::vector<LabelInfo> described_labels;
   if (const std::string d = absl::GetFlag(FLAGS_label_descriptions); !d.empty()) {
     auto described = ReadLabelDescriptions(d);
     if (!described.ok()) return Fail(described.status());
-    for (const LabelInfo& l : *described) add_names(l);
+    described_labels = *std::move(described);
   }
   // A Slicer segmentation's voxels renumbered as --label says (file value → label).
   auto slicer_relabel = [&](const std::string& path, const char* flag,
@@ -827,12 +832,18 @@ int Segment() {
       return absl::Status(segments.status().code(),
                           absl::StrCat(flag, " ", segments.status().message()));
     }
+    absl::flat_hash_map<int32_t, std::string> taken;  // Target label → its segment's name.
     for (const SlicerSegment& seg : *segments) {
       LabelInfo target = seg.info;
       for (const LabelInfo& l : *label_infos) {
         if (absl::AsciiStrToLower(l.name) == absl::AsciiStrToLower(seg.info.name)) {
           target.label = l.label;
         }
+      }
+      if (auto [it, fresh] = taken.emplace(target.label, seg.info.name); !fresh) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            flag, " ", path, ": segments '", it->second, "' and '", seg.info.name,
+            "' would both be label ", target.label, " (give each its own --label NAME:N)"));
       }
       (*map)[seg.info.label] = target.label;
       add_names(target);
@@ -1029,6 +1040,21 @@ int Segment() {
     }
   }
   *req.mutable_parameters() = *params;
+  {
+    // Names from the description file for the labels of this run: seeds' and an initial
+    // image's (all its values are labels, unknown here: all described ones then).
+    absl::flat_hash_set<int32_t> used;
+    for (const SeedSpec& seed : seeds) used.insert(seed.label);
+    for (const LabelInfo& l : all_labels) used.insert(l.label);
+    for (const LabelInfo& l : described_labels) {
+      if (!init.empty() || used.contains(l.label)) add_names(l);
+    }
+    if (all_labels.size() > 256) {
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat("--label_descriptions ", absl::GetFlag(FLAGS_label_descriptions), ": ",
+                       all_labels.size(), " labels named; a session keeps at most 256")));
+    }
+  }
   // The labels' names and colours go with the session: `ddm result` and `ddm watch` (and any
   // client) find them there.
   for (const LabelInfo& l : all_labels) {
@@ -1072,6 +1098,14 @@ int Segment() {
   if (!volume.ok()) {
     if (absl::Status local = volume::ReadVolume(path).status(); !local.ok()) return Fail(local);
     return Fail(Explain(volume.status()));
+  }
+  // The server's volume is the file read here (a copy it already had is checked too).
+  if (auto grid = wire::FrameFromGrid(volume->grid(), "grid"); grid.ok()) {
+    if (absl::Status same = grid->MatchesGrid(
+            *header, absl::StrCat("the server's volume for ", path, " is not the file's grid"));
+        !same.ok()) {
+      return Fail(same);
+    }
   }
   req.set_volume_id(volume->volume_id());
   try {

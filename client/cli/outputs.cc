@@ -241,11 +241,13 @@ absl::StatusOr<std::unique_ptr<OutputWriter>> OutputWriter::Create(OutputOptions
 
 void OutputWriter::Discard() {
   std::error_code ec;
-  if (volume_copy_.valid()) volume_copy_.wait();
-  std::filesystem::remove(Path("volume.vti"), ec);
+  if (volume_copy_.valid()) {  // Only what this run wrote (a reused --out keeps the rest).
+    volume_copy_.wait();
+    std::filesystem::remove(Path("volume.vti"), ec);
+  }
+  if (!series_.empty()) std::filesystem::remove(Path("evolution.pvd"), ec);
   for (const mesh_io::PvdEntry& e : series_) std::filesystem::remove(Path(e.file), ec);
   series_.clear();
-  std::filesystem::remove(Path("evolution.pvd"), ec);
   for (const std::string& d : created_dirs_) std::filesystem::remove(d, ec);  // If empty.
 }
 
@@ -269,7 +271,12 @@ std::array<uint8_t, 3> OutputWriter::ColourOf(int32_t label) const {
 
 absl::Status OutputWriter::AddSnapshot(const ddm::v1::Snapshot& s) {
   if (!options_.series || s.mesh().ids_size() == 0) return absl::OkStatus();
-  if (s.iteration() % std::max(1, options_.series_every) != 0) return absl::OkStatus();
+  // At least series_every iterations after the last one kept (not multiples of it: a stream
+  // with --every, or one that skipped snapshots for a slow client, would keep few or none).
+  if (!series_.empty() && s.iteration() < static_cast<int64_t>(series_.back().time) +
+                                              std::max(1, options_.series_every)) {
+    return absl::OkStatus();
+  }
   return AddToSeries(s.iteration(), MeshFromProto(s.mesh()));
 }
 
@@ -416,6 +423,7 @@ absl::Status OutputWriter::WriteParaView(const Result& result, const volume::Vol
       std::hypot(f.size[0] * f.spacing[0], f.size[1] * f.spacing[1], f.size[2] * f.spacing[2]);
   for (const auto& l : result.snapshot.labels()) max_label = std::max(max_label, l.label());
   scene.num_labels = std::max(1, max_label);
+  for (int32_t l = 1; l <= scene.num_labels && l <= 256; ++l) scene.colours.push_back(ColourOf(l));
   if (auto st = mesh_io::WriteParaViewState(Path("scene.pvsm"), scene); !st.ok()) return st;
   files->push_back("scene.pvsm");
   return absl::OkStatus();

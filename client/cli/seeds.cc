@@ -126,6 +126,10 @@ absl::StatusOr<SeedSpec> SeedFromJson(const JsonValue& v, const std::string& whe
 // name; Slicer's automatic "-N" suffix (its names are "LIST-1", "LIST-2", ...) is ignored.
 std::optional<int32_t> LabelFromName(std::string name, const MarkupsOptions& o) {
   name = std::string(absl::StripAsciiWhitespace(name));
+  // The whole name first ("Tumor-2" may be a --label name itself).
+  for (const LabelInfo& l : o.labels) {
+    if (absl::AsciiStrToLower(l.name) == absl::AsciiStrToLower(name)) return l.label;
+  }
   const size_t dash = name.rfind('-');
   if (dash != std::string::npos && dash + 1 < name.size() && dash > 0 &&
       std::all_of(name.begin() + dash + 1, name.end(),
@@ -343,8 +347,11 @@ absl::StatusOr<LabelInfo> ParseLabel(const std::string& text) {
       return absl::InvalidArgumentError(where + ": the name must not hold control characters");
     }
   }
-  if (!absl::SimpleAtoi(parts[1], &info.label) || info.label < 1) {
-    return absl::InvalidArgumentError(where + ": the label must be an integer >= 1");
+  if (info.name.size() > 256) {
+    return absl::InvalidArgumentError(where + ": the name is longer than 256 bytes");
+  }
+  if (!absl::SimpleAtoi(parts[1], &info.label) || info.label < 1 || info.label > 65535) {
+    return absl::InvalidArgumentError(where + ": the label must be an integer from 1 to 65535");
   }
   if (parts.size() == 3) {
     const std::string& c = parts[2];

@@ -3,11 +3,15 @@
 
 #include "digest_cache.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
 #include <algorithm>
 #include <array>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -206,10 +210,21 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(
     return UploadVolume(*image, name, route);
   }
   // Streamed as it is read, hashed as it goes: the SHA-256 follows the payload (no pass over
-  // the file before the first byte is sent: 0.1 s for 59 MB).
-  const auto size = std::filesystem::file_size(path, ec);
-  std::ifstream in(path, std::ios::binary);
-  if (!in || ec) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+  // the file before the first byte is sent: 0.1 s for 59 MB). One descriptor throughout: the
+  // digest cache's key is that of the bytes read (a rename of the path meanwhile changes
+  // nothing).
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": cannot read it (", std::strerror(errno), ")"));
+  }
+  struct Close {
+    int fd;
+    ~Close() { ::close(fd); }
+  } close_fd{fd};
+  const std::optional<internal::FileKey> key = internal::KeyOf(fd, path);
+  if (!key) return absl::InvalidArgumentError(absl::StrCat(path, ": not a regular file"));
+  const uint64_t size = key->size;
   ddm::v1::UploadHeader h;
   h.set_format(format);
   h.set_name(name);
@@ -223,22 +238,36 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(
     return absl::InvalidArgumentError(absl::StrCat(path, ": ", v.status().message()));
   };
   uint64_t sent = 0;
+  auto rewind = [&] {
+    sent = 0;
+    return ::lseek(fd, 0, SEEK_SET) == 0;
+  };
   auto read_chunk = [&](std::string* chunk) -> absl::StatusOr<bool> {
     if (sent >= size) return false;
     chunk->resize(std::min<uint64_t>(kChunk, size - sent));
-    if (!in.read(chunk->data(), static_cast<std::streamsize>(chunk->size()))) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
+    size_t got = 0;
+    while (got < chunk->size()) {
+      const ssize_t n = ::read(fd, chunk->data() + got, chunk->size() - got);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": cannot read it (changed while it was sent?)"));
+      }
+      got += static_cast<size_t>(n);
     }
     sent += chunk->size();
     if (progress) progress(sent, size);
     return true;
   };
+  // The file unchanged while it was read: its key after the read is the key before.
+  auto unchanged = [&] {
+    const std::optional<internal::FileKey> after = internal::KeyOf(fd, path);
+    return after && after->size == key->size && after->mtime_ns == key->mtime_ns &&
+           after->ctime_ns == key->ctime_ns;
+  };
   // An unchanged file uploaded before: its digest first (the server may answer at once).
   const internal::DigestCache cache = internal::DigestCache::Default();
-  const std::optional<internal::FileKey> key = internal::KeyOf(path);
-  std::optional<std::string> known = key ? cache.Find(*key) : std::nullopt;
-  if (known && key->size == size) {
+  if (std::optional<std::string> known = cache.Find(*key)) {
     ddm::v1::UploadHeader with = h;
     with.set_sha256(*known);
     absl::StatusOr<ddm::v1::Volume> v = StreamUpload(with, route, read_chunk);
@@ -248,22 +277,26 @@ absl::StatusOr<ddm::v1::Volume> Client::UploadFile(
     // The cache was wrong (or the server predates digests in the header): forget it, and send
     // the file again with its digest after it.
     cache.Erase(*key);
-    in.clear();
-    in.seekg(0);
-    sent = 0;
+    if (!rewind()) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
   }
   std::string digest;
   absl::StatusOr<ddm::v1::Volume> v = StreamUpload(h, route, read_chunk, &digest);
-  if (v.ok() && key) cache.Put(*key, digest);
+  const int64_t now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                             std::chrono::system_clock::now().time_since_epoch())
+                             .count();
+  if (v.ok() && unchanged() && internal::SettledAt(*key, now_ns)) cache.Put(*key, digest);
   if (!v.ok() && v.status().code() == absl::StatusCode::kInvalidArgument &&
       absl::StrContains(v.status().message(), "header.sha256 must be 32 bytes")) {
     // A server from before the digest could follow the payload: hashed first, sent again.
-    in.clear();
-    in.seekg(0);
-    std::string bytes(size, '\0');
-    if (!in.read(bytes.data(), static_cast<std::streamsize>(size))) {
-      return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+    if (!rewind()) return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
+    std::string bytes, chunk;
+    bytes.reserve(size);
+    for (absl::StatusOr<bool> more = read_chunk(&chunk); more.ok() && *more;
+         more = read_chunk(&chunk)) {
+      bytes += chunk;
     }
+    if (bytes.size() != size)
+      return absl::InvalidArgumentError(absl::StrCat(path, ": cannot read it"));
     return named(UploadBytes(std::move(h), bytes, route));
   }
   return named(std::move(v));

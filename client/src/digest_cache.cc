@@ -67,9 +67,13 @@ void Write(const std::string& dir, const std::string& file, const std::vector<En
 
 }  // namespace
 
-std::optional<FileKey> KeyOf(const std::string& path) {
+bool SettledAt(const FileKey& key, int64_t now_ns) {
+  return now_ns - key.mtime_ns > int64_t{2000000000} && now_ns - key.ctime_ns > int64_t{2000000000};
+}
+
+std::optional<FileKey> KeyOf(int fd, const std::string& path) {
   struct stat st;
-  if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return std::nullopt;
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) return std::nullopt;
   std::error_code ec;
   FileKey k;
   k.path = std::filesystem::absolute(path, ec).lexically_normal().string();

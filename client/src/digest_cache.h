@@ -19,8 +19,12 @@ struct FileKey {
   int64_t mtime_ns = 0, ctime_ns = 0;
 };
 
-// The key of `path`, or nullopt when it cannot be stat'ed.
-std::optional<FileKey> KeyOf(const std::string& path);
+// The key of the regular file open as `fd` (named `path`), or nullopt.
+std::optional<FileKey> KeyOf(int fd, const std::string& path);
+// Whether a file's key may be recorded now: its modification time is more than two seconds old
+// (a file written within the same clock tick as its key was taken could change again unseen —
+// git's "racy" rule).
+bool SettledAt(const FileKey& key, int64_t now_ns);
 
 class DigestCache {
  public:

@@ -978,6 +978,7 @@ bool Segmentation::WindowConverged(const std::vector<LabelStats>& now) {
     if (!seen) continue;
     const double h = sizing_->EdgeLength(mesh.positions[i]);
     const double moved = Norm(sum) / (CurrentStep() * h);  // Steps.
+    if (std::isnan(moved)) continue;  // As the early-out test had it: no comparison holds.
     largest = std::max(largest, moved);
     moved_scratch_.push_back(moved);
   }

@@ -66,6 +66,30 @@ inline bool IsUtf8(absl::string_view s) {
   return true;
 }
 
+// Whether `s` is UTF-8 that displays as written: no C0 or C1 control characters (U+0000..U+001F,
+// U+007F..U+009F: terminal escapes) and no bidirectional overrides or isolates (U+202A..U+202E,
+// U+2066..U+2069: text that reads other than it is).
+inline bool IsDisplaySafe(absl::string_view s) {
+  if (!IsUtf8(s)) return false;
+  for (size_t i = 0; i < s.size();) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x20 || c == 0x7f) return false;
+    if (c < 0x80) {
+      ++i;
+      continue;
+    }
+    const int n = (c & 0xE0) == 0xC0 ? 1 : (c & 0xF0) == 0xE0 ? 2 : 3;
+    uint32_t cp = c & (n == 1 ? 0x1F : n == 2 ? 0x0F : 0x07);
+    for (int k = 1; k <= n; ++k) cp = cp << 6 | (static_cast<unsigned char>(s[i + k]) & 0x3F);
+    if ((cp >= 0x80 && cp <= 0x9F) || (cp >= 0x202A && cp <= 0x202E) ||
+        (cp >= 0x2066 && cp <= 0x2069)) {
+      return false;
+    }
+    i += n + 1;
+  }
+  return true;
+}
+
 }  // namespace ddm::server
 
 #endif  // DDM_SERVER_CORE_ECHO_H_

@@ -205,8 +205,9 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
       return InvalidArgumentError(
           StrCat(at, ".name must be 1 to ", kMaxNameBytes, " bytes (got ", d.name().size(), ")"));
     }
-    if (HasControlCharacters(d.name()) || !IsUtf8(d.name())) {
-      return InvalidArgumentError(StrCat(at, ".name must be UTF-8 without control characters"));
+    if (!IsDisplaySafe(d.name())) {
+      return InvalidArgumentError(
+          StrCat(at, ".name must be UTF-8 without control characters or bidirectional overrides"));
     }
     if (d.has_rgb() && d.rgb() > 0xFFFFFFu) {
       return InvalidArgumentError(StrCat(at, ".rgb must be at most 0xFFFFFF (got ", d.rgb(), ")"));

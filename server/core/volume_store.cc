@@ -543,6 +543,11 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
   absl::MutexLock lock(&mu_);
   reserved_bytes_ -= need;
   if ((reserved_by_owner_[owner] -= need) <= 0) reserved_by_owner_.erase(owner);
+  // Two uploads of the same bytes at once: the first stored keeps its id and its copy.
+  if (std::optional<ddm::v1::Volume> same = SameLocked(owner, header, sha256)) {
+    RemoveAll(VolumeDir(id)).IgnoreError();
+    return *same;
+  }
   stored_bytes_ += need;
   volumes_[id] = stored;
   if (decoded) {
@@ -556,8 +561,14 @@ absl::StatusOr<ddm::v1::Volume> VolumeStore::Store(const std::string& owner,
 std::optional<ddm::v1::Volume> VolumeStore::FindSame(const std::string& owner,
                                                      const ddm::v1::UploadHeader& header,
                                                      absl::string_view sha256) const {
-  if (sha256.size() != 32) return std::nullopt;
   absl::MutexLock lock(&mu_);
+  return SameLocked(owner, header, sha256);
+}
+
+std::optional<ddm::v1::Volume> VolumeStore::SameLocked(const std::string& owner,
+                                                       const ddm::v1::UploadHeader& header,
+                                                       absl::string_view sha256) const {
+  if (sha256.size() != 32) return std::nullopt;
   for (const auto& [id, v] : volumes_) {
     const ddm::v1::UploadHeader& h = v.header();
     if (v.owner() != owner || v.volume().sha256() != sha256 ||

@@ -127,6 +127,10 @@ class VolumeStore {
                                         const std::string& sha256,
                                         const std::function<absl::Status()>& durable);
   std::string VolumeDir(const std::string& id) const;
+  std::optional<ddm::v1::Volume> SameLocked(const std::string& owner,
+                                            const ddm::v1::UploadHeader& header,
+                                            absl::string_view sha256) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::string data_dir_;
   const std::string replica_id_;

@@ -245,13 +245,21 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
        at = pvd.find("<DataSet", at + 1)) {
     ++listed;
   }
-  // Every 4th iteration's and the last one's.
+  // Snapshots at least 4 iterations apart (a busy client may miss some), and the last one.
   std::smatch m;
   const std::string summary = Slurp(out / "summary.json");
   ASSERT_TRUE(std::regex_search(summary, m, std::regex("\"iterations\": (\\d+)")));
   const int iterations = std::stoi(m[1]);
-  EXPECT_EQ(files, iterations / 4 + 1 + (iterations % 4 != 0)) << iterations;
-  EXPECT_TRUE(fs::exists(out / "mesh" / absl::StrFormat("iter_%05d.vtp", iterations)));
+  std::vector<int> kept;
+  for (const auto& e : fs::directory_iterator(out / "mesh")) {
+    kept.push_back(std::stoi(e.path().filename().string().substr(5, 5)));
+  }
+  std::sort(kept.begin(), kept.end());
+  ASSERT_GE(kept.size(), 3u);
+  EXPECT_EQ(kept.front(), 0);
+  EXPECT_EQ(kept.back(), iterations);
+  for (size_t i = 1; i + 1 < kept.size(); ++i) EXPECT_GE(kept[i] - kept[i - 1], 4) << kept[i];
+  EXPECT_GE(static_cast<int>(kept.size()), iterations / 8) << iterations;
   EXPECT_EQ(listed, files);
   // ParaView's files through VTK's readers: the volume and the labels on the input's frame,
   // their voxels exactly, in LPS; the state names the series, the volume and the labels, which
@@ -746,6 +754,11 @@ TEST_F(CliTest, HelpListsEachCommandsFlagsAndUsageErrorsExit2) {
   usage("segment --seed_space mni --volume x --seed 1,2,3,4 --out o",
         "--seed_space must be lps, ras or voxel");
   usage("segment --server", "--server needs a value");
+  usage("segment --grow_seeds false --volume x --seed 1,2,3,4 --out o",
+        "unexpected argument 'false' for ddm segment (a boolean takes no separate value: "
+        "--grow_seeds=false or --nogrow_seeds)");
+  usage("segment vol.nii --seed 1,2,3,4 --out o", "unexpected argument 'vol.nii' for ddm segment");
+  usage("health --seed_units voxel", "--seed_units does not apply to ddm health");
   usage("", "expected a command");
 }
 
@@ -1006,6 +1019,19 @@ TEST_F(CliTest, SlicerSegmentationsAndItkSnapDescriptionsNameTheLabels) {
                 .code,
             0);
   EXPECT_THAT(Slurp(kept / "labels.ctbl"), HasSubstr("1 ball 0 255 0 255"));
+  // Two segments renumbered onto one label: refused (they would merge), before the upload.
+  std::string two = Slurp(seg);
+  two.insert(two.find("\n\n"),
+             "\nSegment1_Color:=1 0 0\nSegment1_ID:=Segment_2\n"
+             "Segment1_LabelValue:=2\nSegment1_Layer:=0\nSegment1_Name:=rim");
+  std::ofstream(dir_ / "two.seg.nrrd", std::ios::binary) << two;
+  const Outcome merged =
+      Shell(Ddm(absl::StrCat("segment", srv, " --volume ", input.string(), " --init_labels ",
+                             (dir_ / "two.seg.nrrd").string(), " --label rim:1 --out ",
+                             (dir_ / "merged").string())),
+            dir_);
+  EXPECT_EQ(merged.code, 1);
+  EXPECT_THAT(merged.err, HasSubstr("segments 'ball' and 'rim' would both be label 1"));
   // An ITK-SNAP description file names label 1.
   std::ofstream(dir_ / "names.txt") << "# ITK-SnAP Label Description File\n"
                                        "    0     0    0    0        0  0  0    \"Clear Label\"\n"

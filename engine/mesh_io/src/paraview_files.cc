@@ -195,7 +195,9 @@ absl::Status WriteParaViewState(const std::string& path, const ParaViewScene& sc
     sources.emplace_back("100", mesh);
     std::vector<double> points;  // x, r, g, b: the default palette's order is ParaView's own.
     for (int l = 0; l <= scene.num_labels; ++l) {
-      const std::array<uint8_t, 3> c = volume::DefaultColour(l);
+      const std::array<uint8_t, 3> c = l >= 1 && l <= static_cast<int>(scene.colours.size())
+                                           ? scene.colours[l - 1]
+                                           : volume::DefaultColour(l);
       for (const double v : {static_cast<double>(l), c[0] / 255.0, c[1] / 255.0, c[2] / 255.0}) {
         points.push_back(v);
       }

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "ddm/mesh_io/mesh_writers.h"
@@ -33,6 +34,8 @@ struct ParaViewScene {
   double extent = 100;                        // The data's diagonal, mm (the camera's distance).
   MeshSpace space = MeshSpace::kLps;          // The files' (the camera looks from the front left).
   int num_labels = 1;                         // The meshes are coloured by back_label 0..this.
+  // Colours of labels 1, 2, ... (those given; the rest: volume::DefaultColour).
+  std::vector<std::array<uint8_t, 3>> colours;
 };
 
 // A ParaView state file (.pvsm, for ParaView 5.10 and later) at `path` opening `scene`'s files
