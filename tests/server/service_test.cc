@@ -553,6 +553,18 @@ TEST_F(ServiceTest, LabelDescriptionsAreStoredWithTheSession) {
        "label_descriptions[0].name must be UTF-8 without control characters"},
       {[](auto* r) {
          auto* d = r->add_label_descriptions();
+         d->set_label(1);
+         d->set_name("liver \u202e\u2066txt.exe");  // A right-to-left override.
+       },
+       "or bidirectional overrides"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
+         d->set_label(1);
+         d->set_name("csi \u009b31m");  // A C1 control (CSI).
+       },
+       "label_descriptions[0].name must be UTF-8 without control characters"},
+      {[](auto* r) {
+         auto* d = r->add_label_descriptions();
          d->set_label(70000);
          d->set_name("x");
        },
@@ -602,6 +614,23 @@ TEST_F(ServiceTest, LabelDescriptionsAreStoredWithTheSession) {
   ddm::v1::ListSessionsResponse list;
   ASSERT_TRUE(stub_->ListSessions(&ctx, {}, &list).ok());
   EXPECT_EQ(list.sessions_size(), 1);
+}
+
+// A volume of one slice uploads (an examples image may be one) but makes no session: the
+// refusal says why, not "options.domain: lo must be < hi".
+TEST_F(ServiceTest, AVolumeOfOneSliceIsRefusedSayingSo) {
+  StartServer();
+  volume::Volume flat;
+  flat.frame.size = {16, 16, 1};
+  flat.voxels.assign(16 * 16, 100.0f);
+  auto up = UploadRaw(*stub_, flat);
+  ASSERT_TRUE(up.status.ok()) << up.status.error_message();
+  auto r = SeedRequest(up.volume.volume_id(), 8, 8, 0, 3.0);
+  grpc::ClientContext ctx;
+  ddm::v1::Session out;
+  const grpc::Status st = stub_->CreateSession(&ctx, r, &out);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(st.error_message(), HasSubstr("16×16×1 voxels, one slice along axis k"));
 }
 
 // Files that name other files, NaN geometry, a zero dim, truncated or corrupt data: each is
