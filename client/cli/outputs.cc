@@ -507,6 +507,10 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::WriteSummary(
   absl::StrAppendFormat(&json, "  \"server\": %s,\n  \"session_id\": %s,\n  \"volume\": %s,\n",
                         JsonString(info.server), JsonString(info.session_id),
                         JsonString(info.volume));
+  // Where the numbers and files are: the label image on the input's grid, the meshes (and the
+  // ParaView copies) in LPS or RAS mm, volumes in mm³, areas in mm².
+  absl::StrAppendFormat(&json, "  \"mesh_space\": \"%s\",\n",
+                        mesh_io::MeshSpaceName(options_.space));
   absl::StrAppendFormat(&json,
                         "  \"state\": \"%s\",\n  \"stop_reason\": \"%s\",\n  \"iterations\": "
                         "%d,\n  \"wall_seconds\": %.3f,\n  \"evolution_seconds\": %.3f,\n  "

@@ -287,6 +287,7 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
   expect_image("volume", image->frame, volume_sum);
   expect_image("labels", labels_read->frame, labels_sum);
   EXPECT_THAT(pv.out, HasSubstr("final space LPS\n"));
+  EXPECT_THAT(summary, HasSubstr("\"mesh_space\": \"LPS\""));
   for (const char* f : {"evolution.pvd", "volume.vti", "labels.vti"}) {
     EXPECT_THAT(pv.out, HasSubstr(absl::StrCat("state ", f, " exists\n")));
   }
@@ -398,6 +399,7 @@ TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
       Shell(absl::StrCat("/usr/bin/python3 ", DDM_PARAVIEW_FILES, " ", out.string()), dir_);
   ASSERT_EQ(pv.code, 0) << pv.err;
   EXPECT_THAT(pv.out, HasSubstr("final space RAS\n"));
+  EXPECT_THAT(Slurp(out / "summary.json"), HasSubstr("\"mesh_space\": \"RAS\""));
   EXPECT_THAT(pv.out, HasSubstr("volume space RAS\n"));
   std::smatch g;
   ASSERT_TRUE(std::regex_search(pv.out, g, std::regex("volume origin (\\S+) (\\S+) (\\S+)")));
