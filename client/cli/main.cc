@@ -115,8 +115,8 @@ DDM_FLAG(kOutput, "DIR", std::string, out, "",
 DDM_FLAG(kOutput, "LIST", std::vector<std::string>, mesh_format, {},
          "Further formats of the final mesh: stl, ply, obj");
 DDM_FLAG(kOutput, "K", int, series_every, 10,
-         "Keep the mesh of every k-th iteration in the series (mesh/, evolution.pvd), and the "
-         "last one always (1: every streamed snapshot)");
+         "Keep meshes in the series (mesh/, evolution.pvd) at least k iterations apart, from "
+         "the first, and the last one always (1: every streamed snapshot)");
 DDM_FLAG(kOutput, "lps|ras", std::string, mesh_space, "lps",
          "Coordinates of the written meshes: lps (the images' physical space, which ParaView, "
          "ITK-SNAP and 3D Slicer's model reader assume) or ras; each file says which");

@@ -30,7 +30,7 @@ struct OutputOptions {
   std::vector<std::string> mesh_formats;  // Extra formats of the final mesh: stl, ply, obj.
   std::vector<LabelInfo> labels;          // Names and colours (labels without one get defaults).
   bool series = true;                     // Write the received snapshots' meshes (a series).
-  // The series keeps the snapshots of every k-th iteration, and the last one (>= 1).
+  // The series keeps snapshots at least this many iterations apart, and the last one (>= 1).
   int series_every = 10;
   mesh_io::MeshSpace space = mesh_io::MeshSpace::kLps;  // Of every mesh written.
   // Seed balls to draw on the overlays (LPS mm).
