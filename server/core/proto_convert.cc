@@ -173,8 +173,9 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
                                             const ServerLimits& limits) {
   SessionSpec spec;
   spec.request = request;
-  if (HasControlCharacters(request.name())) {
-    return InvalidArgumentError("name: control characters are not allowed");
+  if (!IsDisplaySafe(request.name())) {
+    return InvalidArgumentError(
+        "name: control characters or bidirectional overrides are not allowed (UTF-8 only)");
   }
   if (request.name().size() > kMaxNameBytes) {
     return InvalidArgumentError(

@@ -400,8 +400,10 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     return absl::InvalidArgumentError(
         absl::StrCat("header.sha256 must be 32 bytes or empty (got ", header.sha256().size(), ")"));
   }
-  if (HasControlCharacters(header.name())) {
-    return absl::InvalidArgumentError("header.name: control characters are not allowed");
+  if (!IsDisplaySafe(header.name())) {
+    return absl::InvalidArgumentError(
+        "header.name: control characters or bidirectional overrides are not allowed (UTF-8 "
+        "only)");
   }
   if (header.name().size() > kMaxNameBytes) {
     return absl::InvalidArgumentError(

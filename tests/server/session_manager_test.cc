@@ -327,6 +327,18 @@ TEST_F(SessionManagerTest, UploadErrorsNameTheFieldAndLeaveNothing) {
                 HasSubstr("control characters"));
     h.set_name("ok\r\nforged log line");
     EXPECT_THAT(begin(h).status().message(), HasSubstr("control characters"));
+    // C1 controls (CSI) and bidirectional overrides too; other UTF-8 is a name like any.
+    for (const char* bad : {"csi \u009b31m", "head\u202egpj.exe", "\xff\xfe"}) {
+      h.set_name(bad);
+      EXPECT_THAT(begin(h).status().message(), HasSubstr("bidirectional overrides")) << bad;
+      req.set_name(bad);
+      EXPECT_THAT(SpecFromRequest(req, options_.limits).status().message(),
+                  HasSubstr("bidirectional overrides"))
+          << bad;
+    }
+    h.set_name("Kopf Müller \u0645\u062e");  // Arabic letters are right-to-left, not overrides.
+    auto named = begin(h);
+    EXPECT_TRUE(named.ok()) << named.status();
   }
   // One volume fits; the second exceeds the storage limit.
   EXPECT_FALSE(Upload(*m, v).empty());
