@@ -12,7 +12,7 @@ namespace {
 
 std::string Ratio(double r) {
   if (r >= 1e8) return "∞";
-  return absl::StrFormat(r < 10 ? "%.2f" : "%.0f", r);
+  return r < 10 ? absl::StrFormat("%.2f", r) : absl::StrFormat("%.0f", r);
 }
 
 std::string Megabytes(uint64_t b) { return absl::StrFormat("%.1f MB", b / 1e6); }
