@@ -120,8 +120,7 @@ class Client {
   // rest is not sent.
   absl::StatusOr<ddm::v1::Volume> StreamUpload(
       const ddm::v1::UploadHeader& header, const std::string& route,
-      const std::function<absl::StatusOr<bool>(std::string*)>& next,
-      std::string* digest = nullptr);
+      const std::function<absl::StatusOr<bool>(std::string*)>& next, std::string* digest = nullptr);
 
   std::unique_ptr<ddm::v1::SegmentationService::StubInterface> stub_;
   std::shared_ptr<grpc::Channel> channel_;
