@@ -29,8 +29,9 @@ target_include_directories(ddm_proto PUBLIC ${DDM_PROTO_OUT})
 target_link_libraries(ddm_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 # What the server and the client share about the wire: the payload checksum (SHA-256 over
-# OpenSSL), grid ↔ frame conversion, label runs, and the status mapping.
-add_library(ddm_wire wire/src/grid.cc wire/src/label_runs.cc wire/src/sha256.cc wire/src/status.cc)
+# OpenSSL), grid ↔ frame conversion, label runs, the status mapping and the names' text check.
+add_library(ddm_wire wire/src/grid.cc wire/src/label_runs.cc wire/src/sha256.cc wire/src/status.cc
+                     wire/src/text.cc)
 add_library(ddm::wire ALIAS ddm_wire)
 target_include_directories(ddm_wire PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/wire/include)
 target_link_libraries(ddm_wire PUBLIC ddm_proto ddm::volume absl::status absl::statusor

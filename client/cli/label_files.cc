@@ -13,6 +13,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "ddm/wire/text.h"
 
 namespace ddm::client {
 namespace {
@@ -74,7 +75,8 @@ absl::StatusOr<std::vector<LabelInfo>> ReadLabelDescriptions(const std::string& 
     }
     if (info.label <= 0) continue;  // The background ("Clear Label", "background").
     if (info.name.empty()) return Bad(where, "a label without a name");
-    if (!IsUtf8(info.name)) return Bad(where, "a name that is not UTF-8 (save the file as UTF-8)");
+    if (!wire::IsUtf8(info.name))
+      return Bad(where, "a name that is not UTF-8 (save the file as UTF-8)");
     if (info.label > 65535) return Bad(where, "a label above 65535");
     for (const char c : info.name) {
       if (static_cast<unsigned char>(c) < 0x20) return Bad(where, "a control character in a name");
@@ -83,37 +85,6 @@ absl::StatusOr<std::vector<LabelInfo>> ReadLabelDescriptions(const std::string& 
     out.push_back(info);
   }
   return out;
-}
-
-bool IsUtf8(const std::string& s) {
-  size_t i = 0;
-  while (i < s.size()) {
-    const unsigned char c = static_cast<unsigned char>(s[i]);
-    int n = 0;
-    uint32_t cp = 0;
-    if (c < 0x80) {
-      ++i;
-      continue;
-    } else if ((c & 0xE0) == 0xC0) {
-      n = 1, cp = c & 0x1F;
-    } else if ((c & 0xF0) == 0xE0) {
-      n = 2, cp = c & 0x0F;
-    } else if ((c & 0xF8) == 0xF0) {
-      n = 3, cp = c & 0x07;
-    } else {
-      return false;
-    }
-    for (int k = 1; k <= n; ++k) {
-      if (i + k >= s.size()) return false;
-      const unsigned char d = static_cast<unsigned char>(s[i + k]);
-      if ((d & 0xC0) != 0x80) return false;
-      cp = cp << 6 | (d & 0x3F);
-    }
-    static constexpr uint32_t kMin[4] = {0, 0x80, 0x800, 0x10000};
-    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
-    i += n + 1;
-  }
-  return true;
 }
 
 bool IsSlicerSegmentation(const std::string& path) {

@@ -17,9 +17,6 @@ namespace ddm::client {
 // told apart by their lines.
 absl::StatusOr<std::vector<LabelInfo>> ReadLabelDescriptions(const std::string& path);
 
-// Whether `s` is well-formed UTF-8 (what the server takes as a label name).
-bool IsUtf8(const std::string& s);
-
 // Whether `path` names a Slicer segmentation (.seg.nrrd).
 bool IsSlicerSegmentation(const std::string& path);
 

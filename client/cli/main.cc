@@ -320,6 +320,25 @@ absl::StatusOr<int32_t> IndexOf(double v, const std::string& flag, const char* w
   return static_cast<int32_t>(v);
 }
 
+// The volume of `path` with its whole values that `map` lists renumbered, and the others
+// `unlisted` (nullopt: left as they are).
+absl::StatusOr<volume::Volume> ReadRelabelled(const std::string& path,
+                                              const absl::flat_hash_map<int64_t, int32_t>& map,
+                                              std::optional<float> unlisted = std::nullopt) {
+  auto read = volume::ReadVolume(path);
+  if (!read.ok()) return read.status();
+  for (float& v : read->voxels) {
+    const auto it =
+        v == std::floor(v) && std::fabs(v) < 9e18f ? map.find(static_cast<int64_t>(v)) : map.end();
+    if (it != map.end()) {
+      v = static_cast<float>(it->second);
+    } else if (unlisted) {
+      v = *unlisted;
+    }
+  }
+  return read;
+}
+
 // The evolution parameters given on the command line.
 absl::StatusOr<ddm::v1::SegmentationParameters> ParametersFromFlags() {
   ddm::v1::SegmentationParameters p;
@@ -824,9 +843,11 @@ int Segment() {
     if (!described.ok()) return Fail(described.status());
     described_labels = *std::move(described);
   }
-  // A Slicer segmentation's voxels renumbered as --label says (file value → label).
-  auto slicer_relabel = [&](const std::string& path, const char* flag,
-                            absl::flat_hash_map<int64_t, int32_t>* map) -> absl::Status {
+  // A Slicer segmentation's names, and its voxels renumbered as --label says when it renumbers
+  // a segment (nullopt: the file is sent as it is).
+  auto slicer_relabel = [&](const std::string& path,
+                            const char* flag) -> absl::StatusOr<std::optional<volume::Volume>> {
+    absl::flat_hash_map<int64_t, int32_t> map;  // File value → label.
     auto segments = ReadSlicerSegments(path);
     if (!segments.ok()) {
       return absl::Status(segments.status().code(),
@@ -845,26 +866,21 @@ int Segment() {
             flag, " ", path, ": segments '", it->second, "' and '", seg.info.name,
             "' would both be label ", target.label, " (give each its own --label NAME:N)"));
       }
-      (*map)[seg.info.label] = target.label;
+      map[seg.info.label] = target.label;
       add_names(target);
     }
-    return absl::OkStatus();
+    if (std::all_of(map.begin(), map.end(), [](const auto& m) { return m.first == m.second; })) {
+      return std::nullopt;
+    }
+    auto read = ReadRelabelled(path, map);
+    if (!read.ok()) return read.status();
+    return std::optional<volume::Volume>(*std::move(read));
   };
   std::optional<volume::Volume> init_volume;  // A renumbered --init_labels, sent as voxels.
   if (!init.empty() && IsSlicerSegmentation(init) && std::filesystem::exists(init)) {
-    absl::flat_hash_map<int64_t, int32_t> map;
-    if (auto st = slicer_relabel(init, "--init_labels", &map); !st.ok()) return Fail(st);
-    if (std::any_of(map.begin(), map.end(), [](const auto& m) { return m.first != m.second; })) {
-      auto read = volume::ReadVolume(init);
-      if (!read.ok()) return Fail(read.status());
-      for (float& v : read->voxels) {
-        const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
-                            ? map.find(static_cast<int64_t>(v))
-                            : map.end();
-        if (it != map.end()) v = static_cast<float>(it->second);
-      }
-      init_volume = *std::move(read);
-    }
+    auto renumbered = slicer_relabel(init, "--init_labels");
+    if (!renumbered.ok()) return Fail(renumbered.status());
+    init_volume = *std::move(renumbered);
   }
   std::string space = absl::GetFlag(FLAGS_seed_space);
   if (Given("seed_units")) {  // The deprecated spelling.
@@ -892,19 +908,9 @@ int Segment() {
           absl::NotFoundError(absl::StrCat("--examples ", examples_path, ": no such file")));
     }
     if (absl::GetFlag(FLAGS_examples_labels).empty() && IsSlicerSegmentation(examples_path)) {
-      absl::flat_hash_map<int64_t, int32_t> map;
-      if (auto st = slicer_relabel(examples_path, "--examples", &map); !st.ok()) return Fail(st);
-      if (std::any_of(map.begin(), map.end(), [](const auto& m) { return m.first != m.second; })) {
-        auto read = volume::ReadVolume(examples_path);
-        if (!read.ok()) return Fail(read.status());
-        for (float& v : read->voxels) {
-          const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
-                              ? map.find(static_cast<int64_t>(v))
-                              : map.end();
-          if (it != map.end()) v = static_cast<float>(it->second);
-        }
-        examples = *std::move(read);
-      }
+      auto renumbered = slicer_relabel(examples_path, "--examples");
+      if (!renumbered.ok()) return Fail(renumbered.status());
+      examples = *std::move(renumbered);
     }
     if (const std::string map = absl::GetFlag(FLAGS_examples_labels); !map.empty()) {
       absl::flat_hash_map<int64_t, int32_t> relabel;
@@ -921,14 +927,8 @@ int Segment() {
         }
         relabel[from] = to;
       }
-      auto read = volume::ReadVolume(examples_path);
+      auto read = ReadRelabelled(examples_path, relabel, /*unlisted=*/-1.0f);  // Unknown.
       if (!read.ok()) return Fail(read.status());
-      for (float& v : read->voxels) {
-        const auto it = v == std::floor(v) && std::fabs(v) < 9e18f
-                            ? relabel.find(static_cast<int64_t>(v))
-                            : relabel.end();
-        v = it == relabel.end() ? -1.0f : static_cast<float>(it->second);
-      }
       examples = *std::move(read);
     }
   } else if (!absl::GetFlag(FLAGS_examples_labels).empty()) {

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "ddm/engine/mesh_decimation.h"
 #include "ddm/engine/status_macros.h"
+#include "ddm/wire/text.h"
 #include "echo.h"
 
 namespace ddm::server {
@@ -173,7 +174,7 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
                                             const ServerLimits& limits) {
   SessionSpec spec;
   spec.request = request;
-  if (!IsDisplaySafe(request.name())) {
+  if (!wire::IsDisplaySafe(request.name())) {
     return InvalidArgumentError(
         "name: control characters or bidirectional overrides are not allowed (UTF-8 only)");
   }
@@ -206,7 +207,7 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
       return InvalidArgumentError(
           StrCat(at, ".name must be 1 to ", kMaxNameBytes, " bytes (got ", d.name().size(), ")"));
     }
-    if (!IsDisplaySafe(d.name())) {
+    if (!wire::IsDisplaySafe(d.name())) {
       return InvalidArgumentError(
           StrCat(at, ".name must be UTF-8 without control characters or bidirectional overrides"));
     }

@@ -18,6 +18,7 @@
 #include "ddm/engine/status_macros.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
+#include "ddm/wire/text.h"
 #include "decoder.h"
 #include "echo.h"
 #include "files.h"
@@ -400,7 +401,7 @@ absl::StatusOr<std::unique_ptr<Upload>> VolumeStore::BeginUpload(
     return absl::InvalidArgumentError(
         absl::StrCat("header.sha256 must be 32 bytes or empty (got ", header.sha256().size(), ")"));
   }
-  if (!IsDisplaySafe(header.name())) {
+  if (!wire::IsDisplaySafe(header.name())) {
     return absl::InvalidArgumentError(
         "header.name: control characters or bidirectional overrides are not allowed (UTF-8 "
         "only)");
