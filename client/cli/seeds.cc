@@ -1,6 +1,8 @@
 // Seed and label parsing: command-line texts, CSV, JSON and 3D Slicer markups files.
 #include "seeds.h"
 
+#include <google/protobuf/descriptor.h>
+#include <google/protobuf/message.h>
 #include <google/protobuf/struct.pb.h>
 #include <google/protobuf/util/json_util.h>
 
@@ -57,11 +59,27 @@ absl::StatusOr<JsonValue> ParseJson(const std::string& text, const std::string& 
   return v;
 }
 
+// The member `key` of a JSON object, or null. Read through reflection, not Struct::fields():
+// the map's inline accessors are compiled into this file, and under ThreadSanitizer
+// (map_field.h adds two counters to MapFieldBase) they disagree with the layout of the Struct
+// that libprotobuf, built without it, created. Reflection runs libprotobuf's own code.
 const JsonValue* Member(const JsonValue& v, const char* key) {
   if (v.kind_case() != JsonValue::kStructValue) return nullptr;
-  const auto& fields = v.struct_value().fields();
-  const auto it = fields.find(key);
-  return it == fields.end() ? nullptr : &it->second;
+  const google::protobuf::Struct& object = v.struct_value();
+  const google::protobuf::Reflection* reflection = object.GetReflection();
+  const google::protobuf::FieldDescriptor* fields =
+      object.GetDescriptor()->FindFieldByNumber(google::protobuf::Struct::kFieldsFieldNumber);
+  const int n = reflection->FieldSize(object, fields);
+  for (int i = 0; i < n; ++i) {
+    const google::protobuf::Message& entry = reflection->GetRepeatedMessage(object, fields, i);
+    const google::protobuf::Reflection* er = entry.GetReflection();
+    const google::protobuf::Descriptor* ed = entry.GetDescriptor();
+    if (er->GetString(entry, ed->map_key()) == key) {
+      return google::protobuf::DynamicCastToGenerated<JsonValue>(
+          &er->GetMessage(entry, ed->map_value()));
+    }
+  }
+  return nullptr;
 }
 
 std::string StringMember(const JsonValue& v, const char* key) {
