@@ -35,6 +35,8 @@ endif()
 find_package(ITK 5.2 REQUIRED COMPONENTS ITKCommon ITKIOImageBase ITKIONIFTI ITKIONRRD ITKIOMeta
                                          ITKIOGDCM ITKIOPNG ITKSmoothing ITKImageGradient
                                          ITKLevelSets)
+# DCMTK (libdcmtk-dev) for the client's DICOM SEG output and DICOM series (client/cli/dicom_*).
+find_package(DCMTK CONFIG REQUIRED)
 
 # gRPC and Protobuf for the wire (server/, client/); OpenSSL for SHA-256 of payloads.
 find_package(Protobuf REQUIRED)

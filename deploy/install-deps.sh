@@ -39,8 +39,9 @@ if [ "$build" -eq 1 ]; then
     build-essential cmake ninja-build pkg-config git ca-certificates
     # Geometry: CGAL is header-only on top of GMP/MPFR/Boost; TBB for its parallel Delaunay.
     libcgal-dev libgmp-dev libmpfr-dev libboost-dev libtbb-dev
-    # Images: ITK (its link needs FFTW named explicitly).
-    libinsighttoolkit5-dev libfftw3-dev
+    # Images: ITK (its link needs FFTW named explicitly); DCMTK for DICOM SEG and series
+    # written by the client.
+    libinsighttoolkit5-dev libfftw3-dev libdcmtk-dev
     # NIfTI voxels inflated in one pass (engine/volume/src/nifti_voxels.cc); VTK files'
     # arrays compressed as VTK reads them (engine/mesh_io: zlib by libdeflate, LZMA by liblzma).
     libdeflate-dev liblzma-dev pkg-config
@@ -57,6 +58,8 @@ if [ "$test" -eq 1 ]; then
     # Tests read .vtp files back with a real VTK reader; the Python client runs on Debian's gRPC.
     # The Python package is pip-installed into a venv over Debian's grpcio, protobuf and numpy.
     python3 python3-vtk9 python3-grpcio python3-protobuf python3-numpy python3-venv
+    # DICOM SEG written by the client is read back by pydicom and checked by dciodvfy.
+    python3-pydicom dicom3tools
     # Deployment tests: the gateway (nginx), script and manifest checks.
     nginx shellcheck python3-yaml
     # A real T1 head scan and its BET brain for the real-scan test (Colin27, mricron-data).
@@ -71,7 +74,7 @@ if [ "$runtime" -eq 1 ]; then
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
     libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
-    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 ca-certificates
+    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 libdcmtk17 ca-certificates
   )
 fi
 

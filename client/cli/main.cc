@@ -39,6 +39,8 @@
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
 #include "ddm/wire/grid.h"
+#include "dicom_seg.h"
+#include "dicom_series.h"
 #include "flags.h"
 #include "label_files.h"
 #include "outputs.h"
@@ -124,6 +126,10 @@ DDM_FLAG(kOutput, "", bool, paraview_volume, true,
          "Write the input volume as volume.vti (exact; ParaView reads no NIfTI) and the labels "
          "as labels.vti, for scene.pvsm to show them with the meshes: by default for volumes of "
          "up to 2^24 voxels (256³), beyond that when given");
+DDM_FLAG(kOutput, "", bool, dicom_seg, false,
+         "With a DICOM series directory as --volume: also labels.seg.dcm, a binary DICOM "
+         "Segmentation (one segment per label, its name and colour) referencing the series' "
+         "images, for PACS viewers, OHIF and 3D Slicer; the series is checked before the upload");
 DDM_FLAG(kOutput, "", bool, quiet, false, "No progress output");
 // Session and streaming.
 DDM_FLAG(kSession, "NAME", std::string, name, "", "Session name (default: the volume's file name)");
@@ -201,6 +207,9 @@ DDM_FLAG(kForces, "KIND", std::string, intensity_model, "",
          "reweighted per region), parzen (smoothed histograms) or gaussian");
 // Phantoms.
 DDM_FLAG(kPhantom, "N", int, size, 96, "Voxels per side (sphere, tori, multi)");
+DDM_FLAG(kPhantom, "", bool, dicom, false,
+         "Also write the image as a DICOM series (MR, 16-bit, one file per slice) in the "
+         "directory named like --out without its extension, plus _dicom");
 DDM_FLAG(kPhantom, "I", double, noise, 15, "Noise standard deviation, intensity units");
 DDM_FLAG(kPhantom, "SX,SY,SZ", std::vector<std::string>, spacing, {}, "Voxel spacing, mm");
 DDM_FLAG(kPhantom, "P", double, noise_percent, 3, "head: Rician noise, % of white matter's signal");
@@ -503,6 +512,25 @@ absl::StatusOr<OutputOptions> OutputOptionsFromFlags() {
   return oo;
 }
 
+// --dicom_seg's source series: none without the flag. InvalidArgument when `volume_path` is not
+// a DICOM series directory or its images are not `grid`'s slices.
+absl::StatusOr<std::optional<DicomSource>> DicomSourceFromFlags(const std::string& volume_path,
+                                                                const volume::ImageFrame& grid) {
+  if (!absl::GetFlag(FLAGS_dicom_seg)) return std::nullopt;
+  std::error_code ec;
+  if (!std::filesystem::is_directory(volume_path, ec)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--dicom_seg needs a DICOM series directory as --volume (", volume_path,
+                     " is none): a DICOM SEG references the images it segments"));
+  }
+  auto source = ReadDicomSource(volume_path, grid);
+  if (!source.ok()) {
+    return absl::Status(source.status().code(),
+                        absl::StrCat("--dicom_seg: ", source.status().message()));
+  }
+  return std::optional<DicomSource>(*std::move(source));
+}
+
 // OutputOptionsFromFlags(), checked as CheckOutputs() does (nothing is created).
 absl::Status CheckOutputFlags() {
   auto oo = OutputOptionsFromFlags();
@@ -618,7 +646,8 @@ struct FollowChecks {
   std::function<absl::StatusOr<bool>(Progress&, OutputWriter&, bool wait)> early;
   std::function<void()> discard;  // After such an error: removes the session's uploads.
   std::vector<int32_t> seeded;
-  std::vector<volume::SeedMark> seeds;  // Drawn on the overlays.
+  std::vector<volume::SeedMark> seeds;      // Drawn on the overlays.
+  std::optional<DicomSource> dicom_source;  // --dicom_seg's series (OutputOptions').
 };
 
 int Follow(Client& client, const std::string& session_id, bool start, int64_t from,
@@ -637,6 +666,7 @@ int Follow(Client& client, const std::string& session_id, bool start, int64_t fr
     }
   }
   output_options->seeds = checks.seeds;
+  output_options->dicom_source = std::move(checks.dicom_source);
   const OutputOptions& oo = *output_options;
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
@@ -801,6 +831,11 @@ int Segment() {
   }
   if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
   if (auto st = CheckOutputFlags(); !st.ok()) return Fail(st);
+  if (std::error_code ec;
+      absl::GetFlag(FLAGS_dicom_seg) && !std::filesystem::is_directory(path, ec)) {
+    return Usage(absl::StrCat("--dicom_seg needs a DICOM series directory as --volume (", path,
+                              " is none): a DICOM SEG references the images it segments"));
+  }
   std::vector<SeedSpec> seeds;
   for (const std::string& t : g_seed_texts) {
     auto s = ParseSeed(t);
@@ -947,6 +982,8 @@ int Segment() {
     header = input->ok() ? absl::StatusOr<volume::ImageFrame>((*input)->frame) : input->status();
   }
   if (!header.ok()) return Fail(header.status());
+  auto dicom_source = DicomSourceFromFlags(path, *header);  // Its headers, before the upload.
+  if (!dicom_source.ok()) return Fail(dicom_source.status());
   for (int a = 0; a < 3; ++a) {
     if (header->size[a] < 2) {
       return Fail(absl::InvalidArgumentError(
@@ -1255,6 +1292,7 @@ int Segment() {
   };
   checks.discard = discard;
   checks.seeds = seed_marks;
+  checks.dicom_source = *std::move(dicom_source);
   return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth,
                 std::move(checks));
 }
@@ -1271,12 +1309,19 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (!FirstVolume().empty()) {
     input = volume::ReadVolume(FirstVolume());
     if (!input.ok()) return Fail(input.status());
+  } else if (absl::GetFlag(FLAGS_dicom_seg)) {
+    return Usage(absl::StrCat("--dicom_seg needs --volume: the DICOM series the session segments"));
   }
+  absl::StatusOr<std::optional<DicomSource>> dicom_source = std::optional<DicomSource>();
+  if (input.ok()) dicom_source = DicomSourceFromFlags(FirstVolume(), input->frame);
+  if (!dicom_source.ok()) return Fail(dicom_source.status());
   if (watch) {
+    FollowChecks checks;
+    checks.dicom_source = *std::move(dicom_source);
     return Follow(
         **client, id, false, absl::GetFlag(FLAGS_from), FirstVolume(),
         [&]() -> const volume::Volume* { return input.ok() ? &*input : nullptr; },
-        std::chrono::steady_clock::now());
+        std::chrono::steady_clock::now(), {}, std::move(checks));
   }
   absl::StatusOr<volume::LabelImage> truth = absl::NotFoundError("");
   if (const std::string t = absl::GetFlag(FLAGS_truth); !t.empty()) {
@@ -1289,6 +1334,7 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   if (!output_options.ok()) return Fail(output_options.status());
   OutputOptions oo = *output_options;
   oo.series = false;  // A result has no series.
+  oo.dicom_source = *std::move(dicom_source);
   if (oo.labels.empty()) oo.labels = LabelsOfSession(**client, id);
   auto writer = OutputWriter::Create(oo);
   if (!writer.ok()) return Fail(writer.status());
@@ -1394,6 +1440,21 @@ std::string Sibling(const std::string& out, const std::string& suffix) {
   return "";
 }
 
+// With --dicom: `image` as a DICOM series beside `out` (OUT_dicom/), said on stdout. 0 or 1.
+int PhantomDicom(const std::string& out, const volume::Volume& image,
+                 const std::string& description) {
+  if (!absl::GetFlag(FLAGS_dicom)) return 0;
+  const std::string stem = Sibling(out, "@");
+  const std::string dir = stem.substr(0, stem.rfind('@')) + "_dicom";
+  DicomSeriesOptions o;
+  o.series_description = description;
+  auto files = WriteDicomSeries(image, dir, o);
+  if (!files.ok()) return Fail(files.status());
+  std::printf("%s/ (the image as a DICOM series: %zu MR slices; --volume %s --dicom_seg)\n",
+              dir.c_str(), files->size(), dir.c_str());
+  return 0;
+}
+
 int HeadPhantom(const std::string& out) {
   volume::HeadPhantomOptions o;
   const auto spacing = absl::GetFlag(FLAGS_spacing);
@@ -1452,7 +1513,7 @@ int HeadPhantom(const std::string& out) {
   seed("ventricle", p.ventricle);
   seed("CSF", p.csf);
   for (const volume::Point3& q : p.skull) seed("skull", q);  // Background clicks (label 0).
-  return 0;
+  return PhantomDicom(out, p.image, "ddm phantom head T1");
 }
 
 int Phantom(const std::vector<char*>& args) {
@@ -1483,7 +1544,7 @@ int Phantom(const std::vector<char*>& args) {
   if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
   if (auto st = volume::WriteLabelImage(truth, p.truth); !st.ok()) return Fail(st);
   std::printf("%s (%d³ voxels) and its ground truth %s\n", out.c_str(), n, truth.c_str());
-  return 0;
+  return PhantomDicom(out, p.image, "ddm phantom " + kind);
 }
 
 }  // namespace

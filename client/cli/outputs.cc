@@ -22,6 +22,10 @@
 #include "ddm/volume/overlay.h"
 #include "ddm/volume/volume_io.h"
 
+#ifndef DDM_VERSION
+#define DDM_VERSION "unknown"
+#endif
+
 namespace ddm::client {
 namespace {
 
@@ -334,6 +338,19 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   auto label_image = std::async(std::launch::async, [&] {
     return volume::WriteLabelImage(Path("labels.nii.gz"), result.labels);
   });
+  std::future<absl::StatusOr<DicomSegInfo>> dicom_seg;
+  if (options_.dicom_source) {
+    std::vector<DicomSegment> segments;
+    for (const auto& l : result.snapshot.labels()) {
+      if (l.label() > 0) segments.push_back({l.label(), NameOf(l.label()), ColourOf(l.label())});
+    }
+    dicom_seg = std::async(std::launch::async, [this, &result, segments] {
+      DicomSegOptions o;
+      o.software_version = DDM_VERSION;
+      return WriteDicomSeg(*options_.dicom_source, result.labels, segments, Path("labels.seg.dcm"),
+                           o);
+    });
+  }
   std::vector<std::string> paraview_files;
   auto paraview = std::async(std::launch::async, [&]() -> absl::Status {
     if (!options_.paraview) return absl::OkStatus();
@@ -356,6 +373,10 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   files.insert(files.end(), mesh_files.begin(), mesh_files.end());
   if (auto st = label_image.get(); !st.ok()) return st;
   files.push_back("labels.nii.gz");
+  if (dicom_seg.valid()) {
+    if (auto st = dicom_seg.get(); !st.ok()) return st.status();
+    files.push_back("labels.seg.dcm");
+  }
   if (!paraview_status.ok()) return paraview_status;
   files.insert(files.end(), paraview_files.begin(), paraview_files.end());
   if (!tables_and_overlays.ok()) return tables_and_overlays;

@@ -2,7 +2,8 @@
 // (mesh/iter_NNNNN.vtp every k-th iteration and the last, + evolution.pvd for ParaView),
 // final.vtp (+ STL/PLY/OBJ on request; meshes in LPS or RAS, saying which),
 // labels.nii.gz on the input's grid with ITK-SNAP and 3D Slicer label tables beside it, slice
-// overlays (PNG) and summary.json. Every file is written under a temp name and renamed.
+// overlays (PNG), labels.seg.dcm (DICOM SEG, for a DICOM series) and summary.json. Every file is
+// written under a temp name and renamed.
 #ifndef DDM_CLIENT_CLI_OUTPUTS_H_
 #define DDM_CLIENT_CLI_OUTPUTS_H_
 
@@ -21,6 +22,7 @@
 #include "ddm/v1/segmentation.pb.h"
 #include "ddm/volume/image.h"
 #include "ddm/volume/overlay.h"
+#include "dicom_seg.h"
 #include "seeds.h"
 
 namespace ddm::client {
@@ -40,6 +42,9 @@ struct OutputOptions {
   // With the input volume and paraview: volume.vti and labels.vti (ParaView reads no NIfTI)
   // when the volume has at most this many voxels (0: never).
   int64_t volume_copy_max_voxels = int64_t{1} << 24;
+  // With a value (--dicom_seg and a DICOM series as the volume): labels.seg.dcm, a DICOM SEG of
+  // the result referencing this series' images.
+  std::optional<DicomSource> dicom_source;
 };
 
 // What summary.json records beyond the final snapshot.

@@ -8,7 +8,8 @@ target_link_libraries(cli_test PRIVATE ddm::volume ddm::engine GTest::gmock GTes
 target_compile_definitions(cli_test PRIVATE
   DDM_SERVER_BINARY="$<TARGET_FILE:ddm-server>" DDM_CLI_BINARY="$<TARGET_FILE:ddm>"
   DDM_VTP_COUNTS="${CMAKE_CURRENT_SOURCE_DIR}/vtp_counts.py"
-  DDM_PARAVIEW_FILES="${CMAKE_CURRENT_SOURCE_DIR}/paraview_files_check.py")
+  DDM_PARAVIEW_FILES="${CMAKE_CURRENT_SOURCE_DIR}/paraview_files_check.py"
+  DDM_DICOM_SEG_CHECK="${CMAKE_CURRENT_SOURCE_DIR}/dicom_seg_check.py")
 add_dependencies(cli_test ddm-server ddm)
 gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
 
@@ -49,3 +50,12 @@ gtest_discover_tests(client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_T
 add_executable(label_files_test label_files_test.cc)
 target_link_libraries(label_files_test PRIVATE ddm_cli GTest::gmock GTest::gtest_main)
 gtest_discover_tests(label_files_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
+# DICOM series and SEG written by the client, read back by DCMTK and pydicom, checked by dciodvfy.
+add_executable(dicom_seg_test dicom_seg_test.cc)
+target_link_libraries(dicom_seg_test PRIVATE ddm_cli ddm::volume DCMTK::dcmseg DCMTK::dcmfg
+                                             DCMTK::dcmiod DCMTK::dcmdata DCMTK::oflog
+                                             DCMTK::ofstd GTest::gmock GTest::gtest_main)
+target_compile_definitions(dicom_seg_test PRIVATE
+  DDM_DICOM_SEG_CHECK="${CMAKE_CURRENT_SOURCE_DIR}/dicom_seg_check.py")
+gtest_discover_tests(dicom_seg_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})

@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -22,6 +23,7 @@
 #include "ddm/engine/metrics.h"
 #include "ddm/volume/phantoms.h"
 #include "ddm/volume/volume_io.h"
+#include "dicom_seg_check.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -1048,6 +1050,77 @@ TEST_F(CliTest, SlicerSegmentationsAndItkSnapDescriptionsNameTheLabels) {
             0);
   EXPECT_THAT(Slurp(named / "summary.json"), HasSubstr("\"name\": \"sphere\""));
   EXPECT_THAT(Slurp(named / "labels.ctbl"), HasSubstr("1 sphere 200 10 10 255"));
+}
+
+TEST_F(CliTest, ADicomSeriesGetsADicomSegReferencingItsImages) {
+  Server server(dir_);
+  const std::string srv = " --server " + server.address();
+  const fs::path input = dir_ / "ball.nii.gz";
+  const Outcome ph =
+      Shell(Ddm(absl::StrCat("phantom sphere --size 32 --dicom --out ", input.string())), dir_);
+  ASSERT_EQ(ph.code, 0) << ph.err;
+  const fs::path series = dir_ / "ball_dicom";
+  ASSERT_TRUE(fs::is_directory(series)) << ph.out;
+  const fs::path out = dir_ / "seg";
+  const Outcome run =
+      Shell(Ddm(absl::StrCat("segment --quiet", srv, " --volume ", series.string(),
+                             " --seed_space voxel --seed 16,16,16,4,1 --label ball:1:#00ff00 "
+                             "--truth ",
+                             (dir_ / "ball_truth.nii.gz").string(),
+                             " --dicom_seg --no_series --out ", out.string())),
+            dir_);
+  ASSERT_EQ(run.code, 0) << run.err;
+  auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
+  ASSERT_TRUE(labels.ok()) << labels.status();
+  EXPECT_THAT(Slurp(out / "summary.json"), HasSubstr("labels.seg.dcm"));
+  // pydicom: one segment named and coloured as --label says, a frame for each slice with label
+  // 1, its pixels those of labels.nii.gz's slice there, each referencing that slice's image.
+  const auto py = testing_dicom::ReadWithPydicom(
+      DDM_DICOM_SEG_CHECK, (out / "labels.seg.dcm").string(), series.string());
+  ASSERT_TRUE(py.ok) << py.output;
+  ASSERT_EQ(py.segments.size(), 1u) << py.output;
+  EXPECT_EQ(py.segments[0].label, "ball");
+  EXPECT_EQ(py.facts.at("sources_in_series"), "1");
+  EXPECT_EQ(py.facts.at("sources_share_study_and_frame"), "1");
+  EXPECT_EQ(py.facts.at("positions_match_sources"), "1");
+  EXPECT_EQ(py.facts.at("referenced_instances"), "32");
+  const volume::ImageFrame& f = labels->frame;
+  std::vector<long> per_slice(f.size[2], 0);
+  for (int k = 0; k < f.size[2]; ++k)
+    for (int j = 0; j < f.size[1]; ++j)
+      for (int i = 0; i < f.size[0]; ++i) per_slice[k] += labels->At(i, j, k) == 1;
+  const long slices_with_ball =
+      std::count_if(per_slice.begin(), per_slice.end(), [](long n) { return n > 0; });
+  EXPECT_GT(slices_with_ball, 10);
+  ASSERT_EQ(py.frames.size(), static_cast<size_t>(slices_with_ball));
+  for (const auto& fr : py.frames) {
+    const volume::Point3 c = f.PhysicalToIndex({fr.position[0], fr.position[1], fr.position[2]});
+    const int k = static_cast<int>(std::lround(c[2]));
+    ASSERT_TRUE(k >= 0 && k < f.size[2]);
+    EXPECT_EQ(fr.count, per_slice[k]) << "slice " << k;
+  }
+  std::string report;
+  EXPECT_THAT(testing_dicom::DciodvfyErrors((out / "labels.seg.dcm").string(), &report),
+              ::testing::IsEmpty())
+      << report;
+  // `ddm result` of the session writes one too; a volume that is no series is refused first.
+  std::smatch m;
+  const std::string summary = Slurp(out / "summary.json");
+  ASSERT_TRUE(std::regex_search(summary, m, std::regex("\"session_id\": \"([^\"]+)\"")));
+  const fs::path again = dir_ / "again";
+  const Outcome result =
+      Shell(Ddm(absl::StrCat("result ", m[1].str(), srv, " --volume ", series.string(),
+                             " --dicom_seg --out ", again.string())),
+            dir_);
+  ASSERT_EQ(result.code, 0) << result.err;
+  EXPECT_TRUE(fs::exists(again / "labels.seg.dcm"));
+  const Outcome nifti =
+      Shell(Ddm(absl::StrCat("segment", srv, " --volume ", input.string(),
+                             " --seed 0,0,0,4,1 --dicom_seg --out ", (dir_ / "nifti").string())),
+            dir_);
+  EXPECT_EQ(nifti.code, 2);
+  EXPECT_THAT(nifti.err, HasSubstr("--dicom_seg needs a DICOM series directory"));
+  EXPECT_FALSE(fs::exists(dir_ / "nifti"));
 }
 
 }  // namespace
