@@ -32,11 +32,14 @@ constexpr SnapshotParts kVolumesOnly{/*mesh=*/false, /*topology=*/false};
 // Passes the image forces through and adds each vertex's velocity displacement to `moved`'s
 // sum for its id: its normal component (tangential sliding does not change the shape), or all of
 // it on junctions where facets of several label pairs meet. In floats (plenty for a tolerance
-// of steps), rounded as they are recorded: a checkpoint stores them exactly.
+// of steps), rounded as they are recorded: a checkpoint stores them exactly. What is recorded is
+// the move the model makes, inside `domain`: a front pressed against the volume's box (an organ
+// cut by the field of view) stands still there, and must not look as if it were moving.
 class RecordingVelocity final : public VelocityModel {
  public:
-  RecordingVelocity(const ImageForces& forces, Segmentation::Displacements* moved)
-      : forces_(forces), moved_(moved) {}
+  RecordingVelocity(const ImageForces& forces, const Box3& domain,
+                    Segmentation::Displacements* moved)
+      : forces_(forces), domain_(domain), moved_(moved) {}
   absl::Status Displacements(const InterfaceMesh& mesh, double t, double dt,
                              std::vector<Vec3>* displacement) const override {
     DDM_RETURN_IF_ERROR(forces_.Displacements(mesh, t, dt, displacement));
@@ -60,7 +63,7 @@ class RecordingVelocity final : public VelocityModel {
     merged_.d.clear();
     size_t j = 0;
     for (size_t i = 0; i < n; ++i) {
-      const Vec3& d = (*displacement)[i];
+      const Vec3 d = domain_.Clamp(mesh.positions[i] + (*displacement)[i]) - mesh.positions[i];
       const double len = Norm(normals_[i]);
       Vec3 m = d;
       if (!junction_[i] && len > 0) {
@@ -91,6 +94,7 @@ class RecordingVelocity final : public VelocityModel {
 
  private:
   const ImageForces& forces_;
+  const Box3 domain_;
   Segmentation::Displacements* moved_;
   mutable Segmentation::Displacements merged_;
   mutable std::vector<Vec3> normals_;
@@ -1031,7 +1035,7 @@ absl::StatusOr<StopReason> Segmentation::Step() {
     forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
   }
   if (adaptive_) adaptive_->Update(model_->mesh());
-  RecordingVelocity velocity(*forces_, &window_.back().moved);
+  RecordingVelocity velocity(*forces_, model_->options().domain, &window_.back().moved);
   DDM_RETURN_IF_ERROR(model_->Step(velocity, CurrentStep()));
   const ConvergenceOptions& c = options_.convergence;
   bool rolled_back = false;

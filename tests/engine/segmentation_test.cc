@@ -193,6 +193,42 @@ TEST(SegmentationTest, ResultsLandInTheVolumesFrame) {
   EXPECT_LT(worst, 3.0);
 }
 
+// An organ cut by the field of view: a bright prism through every slice, so the front presses
+// against the volume's top and bottom faces, where the model holds it. It converges there (it
+// ran to max_iterations when the pushes the box stopped still counted as motion), and fills the
+// prism.
+TEST(SegmentationTest, ARegionCutByTheFieldOfViewConverges) {
+  volume::Volume image;
+  image.frame.size = {32, 32, 10};
+  image.frame.spacing = {1, 1, 2};
+  image.voxels.resize(image.frame.num_voxels());
+  volume::LabelImage truth;
+  truth.frame = image.frame;
+  truth.voxels.assign(image.frame.num_voxels(), 0);
+  std::mt19937 rng(7);
+  std::normal_distribution<float> noise(0, 5);
+  for (int k = 0; k < 10; ++k)
+    for (int j = 0; j < 32; ++j)
+      for (int i = 0; i < 32; ++i) {
+        const bool inside = i >= 8 && i < 24 && j >= 8 && j < 24;
+        image.At(i, j, k) = (inside ? 100.0f : 0.0f) + noise(rng);
+        truth.At(i, j, k) = inside ? 1 : 0;
+      }
+  auto seg = Segmentation::FromSeeds(image, {{{15.5, 15.5, 9}, 3, 1}}, SegmentationOptions{});
+  ASSERT_TRUE(seg.ok()) << seg.status();
+  absl::StatusOr<StopReason> r = (*seg)->Run();
+  ASSERT_TRUE(r.ok()) << r.status();
+  const int64_t iterations = (*seg)->model().iteration();
+  auto dice = DiceScores((*seg)->Labels(), truth);
+  ASSERT_TRUE(dice.ok() && dice->size() == 1);
+  std::printf("%s after %lld iterations, Dice %.4f\n", StopReasonName(*r),
+              static_cast<long long>(iterations), (*dice)[0].dice);
+  EXPECT_EQ(*r, StopReason::kConverged);
+  EXPECT_LT(iterations, 300);
+  EXPECT_GE((*dice)[0].dice, 0.95);
+  EXPECT_TRUE((*seg)->model().IsValid());
+}
+
 TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {
   const volume::Phantom ph = volume::SpherePhantom(Grid(64));
   SegmentationOptions options;
