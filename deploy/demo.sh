@@ -43,10 +43,11 @@ echo "demo: ddm-server is serving on ${server}"
 
 "${bin}/client/ddm" phantom tori --size 96 --out "${out}/phantom.nii.gz"
 # One seed at the centre grows into two linked tori (a split and a genus change), default flags:
-# a coarse level at 3 mm finds the shape, the final one at 1.5 mm (1.5 voxels) fits it.
+# a coarse level at 3 mm finds the shape, the final one at 1.5 mm (1.5 voxels) fits it. (The
+# volume's copy for ParaView, --paraview_volume, is not a default: here it shows the scene.)
 "${bin}/client/ddm" segment --server "${server}" --volume "${out}/phantom.nii.gz" \
   --seed 47.5,47.5,47.5,14,1 --label tori:1:#ff8c00 --truth "${out}/phantom_truth.nii.gz" \
-  --out "${out}"
+  --paraview_volume --out "${out}"
 
 echo "demo: outputs in ${out}/ — ParaView: File > Load State scene.pvsm (the evolution on the"
 echo "demo: volume's slices; or open evolution.pvd, final.vtp); 3D Slicer: load phantom.nii.gz and"

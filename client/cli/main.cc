@@ -122,10 +122,10 @@ DDM_FLAG(kOutput, "K", int, series_every, 10,
 DDM_FLAG(kOutput, "lps|ras", std::string, mesh_space, "lps",
          "Coordinates of the written meshes: lps (the images' physical space, which ParaView, "
          "ITK-SNAP and 3D Slicer's model reader assume) or ras; each file says which");
-DDM_FLAG(kOutput, "", bool, paraview_volume, true,
-         "Write the input volume as volume.vti (exact; ParaView reads no NIfTI) and the labels "
-         "as labels.vti, for scene.pvsm to show them with the meshes: by default for volumes of "
-         "up to 2^24 voxels (256³), beyond that when given");
+DDM_FLAG(kOutput, "", bool, paraview_volume, false,
+         "Also write the input volume as volume.vti (exact; ParaView reads no NIfTI), for "
+         "scene.pvsm to show its slices under the labels and meshes: as large as the input "
+         "(a noisy float volume does not compress), so not by default");
 DDM_FLAG(kOutput, "", bool, dicom_seg, false,
          "With a DICOM series directory as --volume: also labels.seg.dcm, a binary DICOM "
          "Segmentation (one segment per label, its name and colour) referencing the series' "
@@ -505,10 +505,8 @@ absl::StatusOr<OutputOptions> OutputOptionsFromFlags() {
         absl::StrCat("--mesh_space must be lps or ras (got \"", space, "\")"));
   }
   oo.space = space == "ras" ? mesh_io::MeshSpace::kRas : mesh_io::MeshSpace::kLps;
-  if (Given("paraview_volume")) {
-    oo.volume_copy_max_voxels =
-        absl::GetFlag(FLAGS_paraview_volume) ? std::numeric_limits<int64_t>::max() : 0;
-  }
+  oo.volume_copy_max_voxels =
+      absl::GetFlag(FLAGS_paraview_volume) ? std::numeric_limits<int64_t>::max() : 0;
   return oo;
 }
 

@@ -412,13 +412,15 @@ absl::Status OutputWriter::WriteParaView(const Result& result, const volume::Vol
     StartVolumeCopy(input);  // Usually long done: started when the voxels were read.
     if (auto st = volume_copy_.get(); !st.ok()) return st;
     files->push_back("volume.vti");
-    if (auto st = mesh_io::WriteVti(Path("labels.vti"), result.labels, "label", space); !st.ok()) {
-      return st;
-    }
-    files->push_back("labels.vti");
     scene.volume = "volume.vti";
-    scene.labels = "labels.vti";
   }
+  // The labels always (a few kB compressed): the scene's slices show them, on the volume when
+  // it was copied.
+  if (auto st = mesh_io::WriteVti(Path("labels.vti"), result.labels, "label", space); !st.ok()) {
+    return st;
+  }
+  files->push_back("labels.vti");
+  scene.labels = "labels.vti";
   // The grey window: the 0.5th to 99.5th percentile of about a million voxels.
   std::vector<float> sample;
   const size_t n = input != nullptr ? input->voxels.size() : 0;

@@ -39,9 +39,10 @@ struct OutputOptions {
   std::vector<volume::SeedMark> seeds;
   // scene.pvsm (ParaView opens the meshes, with the volume's slices when it is written).
   bool paraview = true;
-  // With the input volume and paraview: volume.vti and labels.vti (ParaView reads no NIfTI)
-  // when the volume has at most this many voxels (0: never).
-  int64_t volume_copy_max_voxels = int64_t{1} << 24;
+  // With the input volume and paraview: volume.vti (ParaView reads no NIfTI) when the volume
+  // has at most this many voxels (0: never; a noisy float volume does not compress, and its
+  // copy would be most of the output). labels.vti is written with paraview in any case.
+  int64_t volume_copy_max_voxels = 0;
   // With a value (--dicom_seg and a DICOM series as the volume): labels.seg.dcm, a DICOM SEG of
   // the result referencing this series' images.
   std::optional<DicomSource> dicom_source;

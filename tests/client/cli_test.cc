@@ -200,7 +200,7 @@ TEST_F(CliTest, PhantomThenSegmentWritesOutputsThatParseBack) {
       Shell(Ddm(absl::StrCat("segment --server ", server.address(), " --volume ", input.string(),
                              " --seeds ", (dir_ / "seeds.json").string(),
                              " --seed_space voxel --label ball:1:#00ff00 --series_every 4 "
-                             "--mesh_format stl,ply,obj --out ",
+                             "--mesh_format stl,ply,obj --paraview_volume --out ",
                              out.string())),
             dir_);
   ASSERT_EQ(seg.code, 0) << seg.err;
@@ -386,11 +386,11 @@ TEST_F(CliTest, ObliqueAnisotropicVolumeKeepsItsFrame) {
   ASSERT_TRUE(volume::WriteVolume(input.string(), ph.image).ok());
   const volume::Point3 centre = o.frame.IndexToPhysical(28, 24, 12);
   const fs::path out = dir_ / "run";
-  const Outcome seg =
-      Shell(Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ",
-                             input.string(), " --seed ", centre[0] + 1, ",", centre[1] - 1, ",",
-                             centre[2], ",5,1 --mesh_space ras --out ", out.string())),
-            dir_);
+  const Outcome seg = Shell(
+      Ddm(absl::StrCat("segment --quiet --server ", server.address(), " --volume ", input.string(),
+                       " --seed ", centre[0] + 1, ",", centre[1] - 1, ",", centre[2],
+                       ",5,1 --mesh_space ras --paraview_volume --out ", out.string())),
+      dir_);
   ASSERT_EQ(seg.code, 0) << seg.err;
   EXPECT_EQ(seg.err, "");  // --quiet.
   ExpectOutputs(out, ph, 0.97);
@@ -1073,6 +1073,9 @@ TEST_F(CliTest, ADicomSeriesGetsADicomSegReferencingItsImages) {
   auto labels = volume::ReadLabelImage((out / "labels.nii.gz").string());
   ASSERT_TRUE(labels.ok()) << labels.status();
   EXPECT_THAT(Slurp(out / "summary.json"), HasSubstr("labels.seg.dcm"));
+  // By default ParaView gets the labels, not a copy of the volume (--paraview_volume).
+  EXPECT_TRUE(fs::exists(out / "labels.vti"));
+  EXPECT_FALSE(fs::exists(out / "volume.vti"));
   // pydicom: one segment named and coloured as --label says, a frame for each slice with label
   // 1, its pixels those of labels.nii.gz's slice there, each referencing that slice's image.
   const auto py = testing_dicom::ReadWithPydicom(

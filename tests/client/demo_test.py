@@ -35,7 +35,7 @@ def main():
                                                              label["euler_characteristic"]))
     for name in ["evolution.pvd", "labels.nii.gz", "overlay_axial.png", "phantom.nii.gz",
                  "phantom_truth.nii.gz", "labels.ctbl", "labels_itksnap.txt", "scene.pvsm",
-                 "volume.vti", "montage.png"]:
+                 "labels.vti", "volume.vti", "montage.png"]:
         if not os.path.exists(os.path.join(work, name)):
             problems.append("missing " + name)
     reader = vtk.vtkXMLPolyDataReader()
