@@ -5,7 +5,9 @@
 #include <dcmtk/config/osconfig.h>  // DCMTK's own configuration first.
 #include <dcmtk/dcmdata/dcdeftag.h>
 #include <dcmtk/dcmdata/dcfilefo.h>
+#include <dcmtk/dcmdata/dcsequen.h>
 #include <dcmtk/dcmdata/dcuid.h>
+#include <dcmtk/dcmdata/dcvrui.h>
 #include <dcmtk/dcmfg/fgderimg.h>
 #include <dcmtk/dcmfg/fgfracon.h>
 #include <dcmtk/dcmfg/fgpixmsr.h>
@@ -37,7 +39,10 @@ namespace {
 // DCMTK logs its warnings to stderr; its errors come back as conditions, which we report.
 void QuietDcmtk() {
   static std::once_flag once;
-  std::call_once(once, [] { OFLog::configure(OFLogger::FATAL_LOG_LEVEL); });
+  std::call_once(once, [] {
+    OFLog::configure(getenv("DDM_DCMTK_LOG") ? OFLogger::DEBUG_LOG_LEVEL
+                                             : OFLogger::FATAL_LOG_LEVEL);
+  });
 }
 
 std::string Get(DcmItem* item, const DcmTagKey& tag) {
@@ -55,6 +60,38 @@ bool Numbers(const std::string& text, size_t n, double* out) {
   return true;
 }
 
+// `name` as a Segment Label (LO): a backslash (LO's value separator) becomes '/', control
+// characters spaces, at most 64 characters; characters outside ASCII are kept (whole UTF-8
+// sequences) when `utf8`, else each becomes '?', as does a byte that starts no UTF-8 sequence.
+std::string SegmentLabelText(const std::string& name, bool utf8) {
+  std::string out;
+  int chars = 0;
+  for (size_t i = 0; i < name.size() && chars < 64; ++chars) {
+    const auto c = static_cast<unsigned char>(name[i]);
+    const size_t len = c < 0x80           ? 1
+                       : (c >> 5) == 0x6  ? 2
+                       : (c >> 4) == 0xE  ? 3
+                       : (c >> 3) == 0x1E ? 4
+                                          : 0;
+    bool valid = len > 0 && i + len <= name.size();
+    for (size_t k = 1; valid && k < len; ++k) valid = (name[i + k] & 0xC0) == 0x80;
+    if (!valid) {
+      out += '?';
+      ++i;
+      continue;
+    }
+    if (len == 1) {
+      out += c == '\\' ? '/' : (c < 0x20 || c == 0x7F) ? ' ' : static_cast<char>(c);
+    } else if (utf8) {
+      out.append(name, i, len);
+    } else {
+      out += '?';
+    }
+    i += len;
+  }
+  return out;
+}
+
 absl::Status Dcmtk(const OFCondition& c, const std::string& what) {
   if (c.good()) return absl::OkStatus();
   return absl::InternalError(absl::StrCat("DICOM SEG: ", what, ": ", c.text()));
@@ -63,7 +100,7 @@ absl::Status Dcmtk(const OFCondition& c, const std::string& what) {
 // One header of the directory, as far as matching needs it.
 struct Header {
   std::string file, sop_class, sop_instance, series, study, patient_id;
-  std::string lossy, lossy_ratio, lossy_method;
+  std::string lossy, lossy_ratio, lossy_method, character_set, position_text;
   double position[3] = {0, 0, 0}, orientation[6] = {0, 0, 0, 0, 0, 0};
   Uint16 rows = 0, columns = 0;
 };
@@ -73,13 +110,17 @@ struct Header {
 absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
                                             const volume::ImageFrame& grid) {
   QuietDcmtk();
+  if (grid.size[2] < 1) return absl::InvalidArgumentError("DICOM SEG: a grid without slices");
   std::error_code ec;
   std::vector<std::string> files;
-  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
-    if (e.is_regular_file(ec)) files.push_back(e.path().string());
+  std::filesystem::directory_iterator it(dir, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    std::error_code entry_error;  // A dangling link is skipped, not an error of the listing.
+    if (it->is_regular_file(entry_error)) files.push_back(it->path().string());
   }
-  if (ec)
+  if (ec) {
     return absl::InvalidArgumentError(absl::StrCat(dir, ": cannot list (", ec.message(), ")"));
+  }
   std::sort(files.begin(), files.end());
   const auto& d = grid.direction;
   const double row_axis[3] = {d[0], d[3], d[6]}, column_axis[3] = {d[1], d[4], d[7]};
@@ -107,6 +148,8 @@ absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
     h.series = Get(ds, DCM_SeriesInstanceUID);
     h.study = Get(ds, DCM_StudyInstanceUID);
     h.patient_id = Get(ds, DCM_PatientID);
+    h.character_set = Get(ds, DCM_SpecificCharacterSet);
+    h.position_text = Get(ds, DCM_ImagePositionPatient);
     h.lossy = Get(ds, DCM_LossyImageCompression);
     h.lossy_ratio = Get(ds, DCM_LossyImageCompressionRatio);
     h.lossy_method = Get(ds, DCM_LossyImageCompressionMethod);
@@ -153,8 +196,16 @@ absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
       return absl::InvalidArgumentError(
           absl::StrCat(dir, ": ", at[0]->file, " and ", at[k]->file, " are of different series"));
     }
-    source.slices[k] = {at[k]->file, at[k]->sop_class, at[k]->sop_instance};
-    if (at[k]->lossy == "01" && source.lossy_method.empty()) {
+    for (const std::string* uid :
+         {&at[k]->sop_class, &at[k]->sop_instance, &at[k]->series, &at[k]->study}) {
+      if (DcmUniqueIdentifier::checkStringValue(uid->c_str(), "1").bad()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(at[k]->file, ": \"", *uid, "\" is no DICOM UID (a SEG references it)"));
+      }
+    }
+    source.slices[k] = {at[k]->file, at[k]->sop_class, at[k]->sop_instance, at[k]->position_text};
+    if (at[k]->lossy == "01" && !source.lossy) {
+      source.lossy = true;
       source.lossy_ratio = at[k]->lossy_ratio;
       source.lossy_method = at[k]->lossy_method;
     }
@@ -167,6 +218,7 @@ absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
     }
   }
   source.patient_id = at[0]->patient_id;
+  source.character_set = at[0]->character_set;
   source.study_instance_uid = at[0]->study;
   source.series_instance_uid = at[0]->series;
   return source;
@@ -179,6 +231,9 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
                                            const DicomSegOptions& options) {
   QuietDcmtk();
   const volume::ImageFrame& f = labels.frame;
+  if (labels.voxels.size() != f.num_voxels()) {
+    return absl::InvalidArgumentError("DICOM SEG: the label image's voxels do not fill its grid");
+  }
   if (auto st = f.MatchesGrid(source.grid, absl::StrCat("DICOM SEG: the labels are not on the "
                                                         "grid of the series in ",
                                                         source.dir));
@@ -235,21 +290,32 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       !st.ok()) {
     return st;
   }
-  seg->getSeries().setSeriesDescription(options.series_description.substr(0, 64));
+  // Names outside ASCII when the series' text is ASCII or UTF-8: the SEG's is then UTF-8 (a
+  // series in another character set keeps it, and the names their ASCII).
+  const bool utf8 = source.character_set.empty() || source.character_set == "ISO_IR 6" ||
+                    source.character_set == "ISO_IR 192";
+  seg->getSeries().setSeriesDescription(SegmentLabelText(options.series_description, utf8));
   seg->getSeries().setSeriesNumber("1001");
-  if (!source.lossy_method.empty()) {
-    seg->setLossyImageCompressionFlag(source.lossy_ratio, source.lossy_method);
+  if (source.lossy) {  // A derivative of a lossy image says so, with what is known of it.
+    OFCondition c = seg->setLossyImageCompressionFlag(source.lossy_ratio, source.lossy_method);
+    if (c.bad())
+      c = seg->setLossyImageCompressionFlag(source.lossy_ratio, source.lossy_method, OFFalse);
+    if (auto st = Dcmtk(c, "lossy image compression"); !st.ok()) return st;
   }
 
   const CodeSequenceMacro tissue("85756007", "SCT", "Tissue");
+  std::vector<std::pair<Uint16, std::string>> names;  // Segment number, Segment Label.
   std::vector<Uint16> number(segments.size(), 0);
   for (const size_t s : kept) {
     DcmSegment* segment = nullptr;
-    std::string name = segments[s].name.empty() ? absl::StrCat("label ", segments[s].label)
-                                                : segments[s].name.substr(0, 64);
-    if (auto st = Dcmtk(DcmSegment::create(segment, name.c_str(), tissue, tissue,
+    const std::string placeholder = absl::StrCat("label ", segments[s].label);
+    std::string name = SegmentLabelText(segments[s].name, utf8);
+    if (name.find_first_not_of(' ') == std::string::npos) name = placeholder;
+    // dcmseg checks a Segment Label as ASCII, on creation and on writing: the segment is made
+    // under an ASCII name, and its own goes into the written dataset (below).
+    if (auto st = Dcmtk(DcmSegment::create(segment, placeholder.c_str(), tissue, tissue,
                                            DcmSegTypes::SAT_AUTOMATIC, options.algorithm.c_str()),
-                        "segment " + name);
+                        "segment " + placeholder);
         !st.ok()) {
       return st;
     }
@@ -264,6 +330,7 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       delete segment;
       return st;
     }
+    names.emplace_back(number[s], name);
   }
 
   // Shared by every frame: the grid's pixel spacing and orientation.
@@ -307,9 +374,15 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       if (!present[s][k]) continue;
       const int32_t* slice = labels.voxels.data() + k * slice_voxels;
       for (size_t n = 0; n < slice_voxels; ++n) pixels[n] = slice[n] == segments[s].label;
+      // The source image's position as it wrote it (viewers match frames to images by it).
+      double xyz[3];
       const volume::Point3 p = f.IndexToPhysical(0, 0, k);
+      const std::vector<std::string> given = absl::StrSplit(source.slices[k].position, '\\');
+      const bool verbatim = given.size() == 3 && Numbers(source.slices[k].position, 3, xyz);
       std::unique_ptr<FGPlanePosPatient> position(FGPlanePosPatient::createMinimal(
-          DicomDecimal(p[0]).c_str(), DicomDecimal(p[1]).c_str(), DicomDecimal(p[2]).c_str()));
+          verbatim ? given[0].c_str() : DicomDecimal(p[0]).c_str(),
+          verbatim ? given[1].c_str() : DicomDecimal(p[1]).c_str(),
+          verbatim ? given[2].c_str() : DicomDecimal(p[2]).c_str()));
       FGFrameContent frame_content;
       frame_content.setDimensionIndexValues(number[s], 0);
       frame_content.setDimensionIndexValues(static_cast<Uint32>(k + 1), 1);
@@ -338,15 +411,60 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
   // The series the frames come from (Common Instance Reference module).
   IODReferences references;
   for (const DicomSourceImage& image : source.slices) {
-    references.add(
-        new IODImageReference(source.patient_id.c_str(), source.study_instance_uid.c_str(),
-                              source.series_instance_uid.c_str(), image.sop_instance_uid.c_str(),
-                              image.sop_class_uid.c_str()));
+    auto* ref = new IODImageReference(source.patient_id.c_str(), source.study_instance_uid.c_str(),
+                                      source.series_instance_uid.c_str(),
+                                      image.sop_instance_uid.c_str(), image.sop_class_uid.c_str());
+    if (!references.add(ref)) {  // Not taken: not valid.
+      delete ref;
+      return absl::InvalidArgumentError(absl::StrCat(
+          image.file, ": its UIDs cannot be referenced (patient ID \"", source.patient_id, "\")"));
+    }
   }
   seg->getCommonInstanceReference().addReferences(references, source.study_instance_uid.c_str());
 
+  DcmFileFormat file;
+  DcmDataset* ds = file.getDataset();
+  if (auto st = Dcmtk(seg->writeDataset(*ds), "writing " + path); !st.ok()) return st;
+  // The frames' bits, packed again here: DICOM packs them end to end, least significant bit
+  // first, but Debian's dcmseg (3.6.7) starts each frame on a new byte, which shifts every frame
+  // after one whose rows × columns is no multiple of 8 (pydicom and dcmseg itself then read
+  // other pixels).
+  {
+    const size_t bits = static_cast<size_t>(info.frames) * slice_voxels;
+    std::vector<Uint8> packed((bits + 7) / 8 + ((bits + 7) / 8) % 2, 0);  // Even length.
+    size_t bit = 0;
+    for (const size_t s : kept) {
+      for (int k = 0; k < f.size[2]; ++k) {
+        if (!present[s][k]) continue;
+        const int32_t* slice = labels.voxels.data() + k * slice_voxels;
+        for (size_t n = 0; n < slice_voxels; ++n, ++bit) {
+          if (slice[n] == segments[s].label)
+            packed[bit >> 3] |= static_cast<Uint8>(1u << (bit & 7));
+        }
+      }
+    }
+    if (auto st = Dcmtk(ds->putAndInsertUint8Array(DCM_PixelData, packed.data(),
+                                                   static_cast<unsigned long>(packed.size())),
+                        "pixel data");
+        !st.ok()) {
+      return st;
+    }
+  }
+  DcmSequenceOfItems* items = nullptr;
+  if (ds->findAndGetSequence(DCM_SegmentSequence, items).good() && items != nullptr) {
+    for (unsigned long i = 0; i < items->card(); ++i) {
+      DcmItem* item = items->getItem(i);
+      Uint16 n = 0;
+      if (item == nullptr || item->findAndGetUint16(DCM_SegmentNumber, n).bad()) continue;
+      for (const auto& [number_of, label] : names) {
+        if (number_of == n) item->putAndInsertString(DCM_SegmentLabel, label.c_str());
+      }
+    }
+  }
+  if (utf8) ds->putAndInsertString(DCM_SpecificCharacterSet, "ISO_IR 192");
   const std::string tmp = path + ".tmp";
-  if (auto st = Dcmtk(seg->saveFile(tmp.c_str()), "saving " + path); !st.ok()) {
+  if (auto st = Dcmtk(file.saveFile(tmp.c_str(), EXS_LittleEndianExplicit), "saving " + path);
+      !st.ok()) {
     std::remove(tmp.c_str());
     return st;
   }

@@ -18,6 +18,7 @@ namespace ddm::client {
 struct DicomSourceImage {
   std::string file;
   std::string sop_class_uid, sop_instance_uid;
+  std::string position;  // Its Image Position (Patient), as written (the frame's).
 };
 
 // The source series of a DICOM SEG, matched slice by slice to the grid it was read into.
@@ -26,19 +27,24 @@ struct DicomSource {
   volume::ImageFrame grid;  // What the slices were matched to.
   std::string patient_id, study_instance_uid, series_instance_uid;
   std::vector<DicomSourceImage> slices;   // slices[k]: the image at the grid's slice k.
-  std::string lossy_ratio, lossy_method;  // Set when an image was lossy compressed.
+  std::string character_set;              // The first image's Specific Character Set.
+  bool lossy = false;                     // An image was lossy compressed ("01"),
+  std::string lossy_ratio, lossy_method;  // with these ratio and method (when given).
 };
 
 // Reads the headers of the DICOM files in `dir` (pixel data is not loaded) and matches each of
 // `grid`'s slices to the one image of the series there: the same rows and columns, orientation
 // within 1e-3 and position within 0.05 voxel. InvalidArgument naming `dir` or the file when a
-// slice has no image, two images claim one slice, or an image of the series fits no slice. Run
-// before anything is uploaded, so a series that cannot take a SEG is refused first.
+// slice has no image, two images claim one slice, an image of the series fits no slice, or a
+// UID is not one. Files that are not DICOM images (a README, a DICOMDIR, a report) are skipped.
+// Run before anything is uploaded, so a series that cannot take a SEG is refused first.
 absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir, const volume::ImageFrame& grid);
 
 struct DicomSegment {
-  int32_t label = 1;                         // The voxels of this label form the segment.
-  std::string name;                          // Segment Label (≤ 64 characters are kept).
+  int32_t label = 1;  // The voxels of this label form the segment.
+  // Segment Label: the first 64 characters, a backslash as '/', control characters as spaces;
+  // outside ASCII only when the series is ASCII or UTF-8 (the SEG is then UTF-8), else '?'.
+  std::string name;
   std::array<uint8_t, 3> rgb = {255, 0, 0};  // Recommended display colour (sRGB).
 };
 

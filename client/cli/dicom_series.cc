@@ -63,6 +63,16 @@ absl::StatusOr<std::vector<std::string>> WriteDicomSeries(const volume::Volume& 
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return absl::InternalError(absl::StrCat(dir, ": cannot create (", ec.message(), ")"));
+  // An earlier series written here goes first (its slices would be a second series).
+  std::vector<std::filesystem::path> stale;
+  std::filesystem::directory_iterator it(dir, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() == 11 && name.rfind("IM", 0) == 0 && name.substr(7) == ".dcm") {
+      stale.push_back(it->path());
+    }
+  }
+  for (const auto& p : stale) std::filesystem::remove(p, ec);
 
   const bool ct = options.modality == "CT";
   const std::string study = NewUid(SITE_STUDY_UID_ROOT), series = NewUid(SITE_SERIES_UID_ROOT),

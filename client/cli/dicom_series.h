@@ -25,9 +25,9 @@ struct DicomSeriesOptions {
 
 // Writes `volume` into `dir` (created if missing; files IM00001.dcm... one per slice k, at
 // IndexToPhysical(0, 0, k), rows along j and columns along i, one new study, series and frame
-// of reference). Returns the files written, in slice order. InvalidArgument when the volume
-// does not fit (more than 65535 voxels along i or j, or 99999 slices), Internal on a write
-// error (naming the file).
+// of reference; the IM?????.dcm files of an earlier series there are removed first). Returns the
+// files written, in slice order. InvalidArgument when the volume does not fit (more than 65535
+// voxels along i or j, or 99999 slices), Internal on a write error (naming the file).
 absl::StatusOr<std::vector<std::string>> WriteDicomSeries(const volume::Volume& volume,
                                                           const std::string& dir,
                                                           const DicomSeriesOptions& options = {});

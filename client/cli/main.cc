@@ -510,6 +510,11 @@ absl::StatusOr<OutputOptions> OutputOptionsFromFlags() {
   return oo;
 }
 
+std::string DicomSegNeedsASeries(const std::string& volume_path) {
+  return absl::StrCat("--dicom_seg needs a DICOM series directory as --volume (", volume_path,
+                      " is none): a DICOM SEG references the images it segments");
+}
+
 // --dicom_seg's source series: none without the flag. InvalidArgument when `volume_path` is not
 // a DICOM series directory or its images are not `grid`'s slices.
 absl::StatusOr<std::optional<DicomSource>> DicomSourceFromFlags(const std::string& volume_path,
@@ -517,9 +522,7 @@ absl::StatusOr<std::optional<DicomSource>> DicomSourceFromFlags(const std::strin
   if (!absl::GetFlag(FLAGS_dicom_seg)) return std::nullopt;
   std::error_code ec;
   if (!std::filesystem::is_directory(volume_path, ec)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--dicom_seg needs a DICOM series directory as --volume (", volume_path,
-                     " is none): a DICOM SEG references the images it segments"));
+    return absl::InvalidArgumentError(DicomSegNeedsASeries(volume_path));
   }
   auto source = ReadDicomSource(volume_path, grid);
   if (!source.ok()) {
@@ -831,8 +834,7 @@ int Segment() {
   if (auto st = CheckOutputFlags(); !st.ok()) return Fail(st);
   if (std::error_code ec;
       absl::GetFlag(FLAGS_dicom_seg) && !std::filesystem::is_directory(path, ec)) {
-    return Usage(absl::StrCat("--dicom_seg needs a DICOM series directory as --volume (", path,
-                              " is none): a DICOM SEG references the images it segments"));
+    return Usage(DicomSegNeedsASeries(path));
   }
   std::vector<SeedSpec> seeds;
   for (const std::string& t : g_seed_texts) {
@@ -1305,6 +1307,10 @@ int WatchOrResult(const std::vector<char*>& args, bool watch) {
   // Overlays when the caller names the input volume.
   absl::StatusOr<volume::Volume> input = absl::NotFoundError("");
   if (!FirstVolume().empty()) {
+    if (std::error_code ec;
+        absl::GetFlag(FLAGS_dicom_seg) && !std::filesystem::is_directory(FirstVolume(), ec)) {
+      return Usage(DicomSegNeedsASeries(FirstVolume()));
+    }
     input = volume::ReadVolume(FirstVolume());
     if (!input.ok()) return Fail(input.status());
   } else if (absl::GetFlag(FLAGS_dicom_seg)) {

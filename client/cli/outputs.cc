@@ -373,16 +373,23 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::Finish(const Result& resu
   files.insert(files.end(), mesh_files.begin(), mesh_files.end());
   if (auto st = label_image.get(); !st.ok()) return st;
   files.push_back("labels.nii.gz");
+  // A SEG that cannot be written fails the command once the rest, summary.json too, is.
+  absl::Status dicom_seg_status;
   if (dicom_seg.valid()) {
-    if (auto st = dicom_seg.get(); !st.ok()) return st.status();
-    files.push_back("labels.seg.dcm");
+    if (auto st = dicom_seg.get(); st.ok()) {
+      files.push_back("labels.seg.dcm");
+    } else {
+      dicom_seg_status = st.status();
+    }
   }
   if (!paraview_status.ok()) return paraview_status;
   files.insert(files.end(), paraview_files.begin(), paraview_files.end());
   if (!tables_and_overlays.ok()) return tables_and_overlays;
   files.insert(files.end(), overlay_files_.begin(), overlay_files_.end());
   if (dice.valid()) dice_ = dice.get();
-  return WriteSummary(result, info, std::move(files));
+  auto written = WriteSummary(result, info, std::move(files));
+  if (written.ok() && !dicom_seg_status.ok()) return dicom_seg_status;
+  return written;
 }
 
 void OutputWriter::StartVolumeCopy(const volume::Volume* input) {
@@ -414,8 +421,7 @@ absl::Status OutputWriter::WriteParaView(const Result& result, const volume::Vol
     files->push_back("volume.vti");
     scene.volume = "volume.vti";
   }
-  // The labels always (a few kB compressed): the scene's slices show them, on the volume when
-  // it was copied.
+  // The labels always (a few kB compressed): the scene loads them for the user (not shown).
   if (auto st = mesh_io::WriteVti(Path("labels.vti"), result.labels, "label", space); !st.ok()) {
     return st;
   }

@@ -750,7 +750,7 @@ struct DeformableModel::Impl {
       const bool beside = BesideEachOther(
           [&] {
             const auto a = Clock::now();
-            omega.Build(tr, &omega_counters);
+            omega.Build(tr, options.domain, &omega_counters);
             omega_seconds = Seconds(a, Clock::now());
           },
           [&] { Triangulate(sample, &next); });
@@ -928,18 +928,10 @@ volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) c
   const Delaunay& tr = impl_->tr;
   // The labelled cells in chunks, on the model's threads: every voxel centre lies in exactly one
   // cell (on a shared facet: the one the perturbation says), so the chunks write disjoint voxels.
-  // A facet in a face of the domain is closed: the voxel centres on it are the domain's (the cell
-  // beyond it is a frame cell, background), so a region the volume's box cuts (an organ through
-  // the first or last slice) keeps its voxels on that slice, on every side of the box alike.
+  // A voxel centre on the domain's boundary (the first or last slice) is perturbed into the
+  // domain (InwardPerturbation): a region the volume's box cuts (an organ through the first or
+  // last slice) keeps its voxels there, on every side of the box alike.
   const Box3& domain = impl_->options.domain;
-  auto in_domain_face = [&domain](const Point& a, const Point& b, const Point& c) {
-    return (a.x() == domain.lo.x && b.x() == domain.lo.x && c.x() == domain.lo.x) ||
-           (a.x() == domain.hi.x && b.x() == domain.hi.x && c.x() == domain.hi.x) ||
-           (a.y() == domain.lo.y && b.y() == domain.lo.y && c.y() == domain.lo.y) ||
-           (a.y() == domain.hi.y && b.y() == domain.hi.y && c.y() == domain.hi.y) ||
-           (a.z() == domain.lo.z && b.z() == domain.lo.z && c.z() == domain.lo.z) ||
-           (a.z() == domain.hi.z && b.z() == domain.hi.z && c.z() == domain.hi.z);
-  };
   std::vector<CellHandle> labelled;
   for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
     if (c->info().label != 0) labelled.push_back(c);
@@ -955,22 +947,16 @@ volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) c
             p[i] = &c->vertex(i)->point();
             q[i] = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
           }
-          const Point* facet[4][3];
-          bool closed[4];
-          for (int f = 0; f < 4; ++f) {
-            for (int v = 0; v < 3; ++v) {
-              facet[f][v] = p[CGAL::Triangulation_utils_3::vertex_triple_index(f, v)];
-            }
-            closed[f] = in_domain_face(*facet[f][0], *facet[f][1], *facet[f][2]);
-          }
           internal::ForEachTetCandidate(q, frame.size, [&](int i, int j, int k) {
             const volume::Point3 x = frame.IndexToPhysical(i, j, k);
             const Point xp(x[0], x[1], x[2]);
+            const internal::Perturbation inward = internal::InwardPerturbation(xp, domain);
             for (int f = 0; f < 4; ++f) {
-              if (closed[f] ? CGAL::orientation(*facet[f][0], *facet[f][1], *facet[f][2], xp) ==
-                                  CGAL::NEGATIVE
-                            : internal::OrientPerturbed(*facet[f][0], *facet[f][1], *facet[f][2],
-                                                        xp) <= 0) {
+              if (internal::OrientPerturbed(
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 0)],
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 1)],
+                      *p[CGAL::Triangulation_utils_3::vertex_triple_index(f, 2)], xp,
+                      inward) <= 0) {
                 return;
               }
             }

@@ -28,8 +28,9 @@ Box3 CellBox(const Point& a, const Point& b, const Point& c, const Point& d) {
 
 }  // namespace
 
-void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
+void MovedDomain::Build(const Delaunay& tr, const Box3& domain, StepCounters* counters) {
   tr_ = &tr;
+  domain_ = domain;
   inverted_.clear();
   inverted_boxes_.clear();
   overlap_.clear();
@@ -59,26 +60,27 @@ void MovedDomain::Build(const Delaunay& tr, StepCounters* counters) {
   overlap_tree_.Build(overlap_boxes_);
 }
 
-int MovedDomain::Separating(CellHandle c, const Point& x, unsigned first) const {
+int MovedDomain::Separating(CellHandle c, const Point& x, const Perturbation& p,
+                            unsigned first) const {
   for (unsigned k = 0; k < 4; ++k) {
     const int i = static_cast<int>((first + k) & 3);
     // The facet opposite i, ordered so that its normal points into the cell.
     const Point& a = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 0));
     const Point& b = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 1));
     const Point& d = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 2));
-    if (OrientPerturbed(a, b, d, x) < 0) return i;
+    if (OrientPerturbed(a, b, d, x, p) < 0) return i;
   }
   return -1;
 }
 
-bool MovedDomain::Contains(CellHandle c, const Point& x) const {
+bool MovedDomain::Contains(CellHandle c, const Point& x, const Perturbation& p) const {
   // For a positive cell: x on the inner side of all four facets; for an inverted one, of none.
   int inside = 0;
   for (int i = 0; i < 4; ++i) {
     const Point& a = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 0));
     const Point& b = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 1));
     const Point& d = P(c, CGAL::Triangulation_utils_3::vertex_triple_index(i, 2));
-    inside += OrientPerturbed(a, b, d, x);
+    inside += OrientPerturbed(a, b, d, x, p);
   }
   return c->info().moved > 0 ? inside == 4 : inside == -4;
 }
@@ -115,7 +117,8 @@ double Depth(CellHandle c, const Point& x) {
 
 }  // namespace
 
-int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
+int32_t MovedDomain::LabelFromOverlaps(const Point& x, const Perturbation& p,
+                                       const std::vector<CellHandle>& candidates,
                                        StepCounters* counters) const {
   // Count the positive labelled cells containing x, per label; the label covering x most often
   // wins. A tie goes to the label whose cell holds x deepest: a rule of geometry that favours no
@@ -125,7 +128,7 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
   double depths[8];
   int n = 0;
   for (const CellHandle c : candidates) {
-    if (c->info().label == 0 || c->info().moved <= 0 || !Contains(c, x)) continue;
+    if (c->info().label == 0 || c->info().moved <= 0 || !Contains(c, x, p)) continue;
     const int32_t l = c->info().label;
     int k = 0;
     while (k < n && labels[k] != l) ++k;
@@ -159,11 +162,12 @@ int32_t MovedDomain::LabelFromOverlaps(const Point& x, const std::vector<CellHan
 
 int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, Walker* walker,
                              StepCounters* counters) const {
+  const Perturbation p = InwardPerturbation(x, domain_);
   // Inside an inverted cell: several positive cells overlap here.
   if (!inverted_tree_.empty()) {
     bool ambiguous = false;
     inverted_tree_.ForEachContaining(ToVec(x), [&](uint32_t i) {
-      ambiguous = Contains(inverted_[i], x);
+      ambiguous = Contains(inverted_[i], x, p);
       return !ambiguous;
     });
     if (ambiguous) {
@@ -173,7 +177,7 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, Walker* walker,
         walker->scratch.push_back(overlap_[i]);
         return true;
       });
-      return LabelFromOverlaps(x, walker->scratch, counters);
+      return LabelFromOverlaps(x, p, walker->scratch, counters);
     }
   }
   // Elsewhere exactly one positive moved cell contains x: walk to it. The facet tried first is
@@ -182,7 +186,7 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, Walker* walker,
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     if (tr_->is_infinite(c)) break;
     walker->rng = walker->rng * 6364136223846793005ull + 1442695040888963407ull;
-    const int i = Separating(c, x, static_cast<unsigned>(walker->rng >> 62));
+    const int i = Separating(c, x, p, static_cast<unsigned>(walker->rng >> 62));
     if (i < 0) {
       if (c->info().moved <= 0) break;  // Not for non-positive cells: their signs disagree.
       *hint = c;
@@ -202,7 +206,7 @@ int32_t MovedDomain::LabelAt(const Point& x, CellHandle* hint, Walker* walker,
       labelled_ready_ = true;
     }
   }
-  return LabelFromOverlaps(x, labelled_, counters);
+  return LabelFromOverlaps(x, p, labelled_, counters);
 }
 
 }  // namespace ddm::engine::internal

@@ -10,6 +10,7 @@
 #include "box_tree.h"
 #include "cgal_types.h"
 #include "ddm/engine/snapshot.h"
+#include "predicates.h"
 
 namespace ddm::engine::internal {
 
@@ -20,13 +21,15 @@ namespace ddm::engine::internal {
 // from a box tree of the positive labelled cells near inverted ones, with the rule: the label
 // covering x most often; ties to the label whose cell holds x deepest (geometry: no label and
 // no side is preferred). Points on facets are decided by a symbolic
-// perturbation (predicates.h), so every answer is exact and deterministic.
+// perturbation (predicates.h), inward on the domain's faces, so every answer is exact and
+// deterministic.
 class MovedDomain {
  public:
   // Computes the orientation of every finite cell of `tr`, whose vertices already carry their
   // moved positions (so it is no longer a valid Delaunay triangulation), stores it in the
-  // cells' info and indexes the inverted cells.
-  void Build(const Delaunay& tr, StepCounters* counters);
+  // cells' info and indexes the inverted cells. `domain`: the model's (queries on its faces
+  // are perturbed into it).
+  void Build(const Delaunay& tr, const Box3& domain, StepCounters* counters);
 
   // One thread's walk state: the walks' pseudo-random facet order and scratch space. Answers do
   // not depend on it (every point is in exactly one place), only the walks' paths do.
@@ -42,13 +45,15 @@ class MovedDomain {
 
  private:
   // +1 when x lies in the moved cell c (perturbed), else the index of a facet that separates.
-  int Separating(CellHandle c, const Point& x, unsigned first) const;
-  bool Contains(CellHandle c, const Point& x) const;
-  int32_t LabelFromOverlaps(const Point& x, const std::vector<CellHandle>& candidates,
+  int Separating(CellHandle c, const Point& x, const Perturbation& p, unsigned first) const;
+  bool Contains(CellHandle c, const Point& x, const Perturbation& p) const;
+  int32_t LabelFromOverlaps(const Point& x, const Perturbation& p,
+                            const std::vector<CellHandle>& candidates,
                             StepCounters* counters) const;
   static const Point& P(CellHandle c, int i) { return c->vertex(i)->point(); }
 
   const Delaunay* tr_ = nullptr;
+  Box3 domain_;
   std::vector<CellHandle> inverted_;  // Inverted moved cells.
   std::vector<Box3> inverted_boxes_;  // Their bounding boxes (a cheap reject before Contains).
   BoxTree inverted_tree_;             // Over inverted_boxes_.

@@ -3,6 +3,8 @@
 #ifndef DDM_TESTS_CLIENT_DICOM_SEG_CHECK_H_
 #define DDM_TESTS_CLIENT_DICOM_SEG_CHECK_H_
 
+#include <sys/wait.h>
+
 #include <array>
 #include <cstdio>
 #include <map>
@@ -17,6 +19,7 @@ struct SegFrame {
   long count = 0;  // Set pixels.
   std::array<double, 3> position = {0, 0, 0};
   std::string source;  // Referenced SOP Instance UID.
+  std::string bits;    // Its pixels (rows of columns), packed least significant bit first, hex.
 };
 
 struct SegSegment {
@@ -69,7 +72,8 @@ inline PydicomSeg ReadWithPydicom(const std::string& script, const std::string& 
       r.segments.push_back(s);
     } else if (key == "frame") {
       SegFrame f;
-      in >> f.segment >> f.count >> f.position[0] >> f.position[1] >> f.position[2] >> f.source;
+      in >> f.segment >> f.count >> f.position[0] >> f.position[1] >> f.position[2] >> f.source >>
+          f.bits;
       r.frames.push_back(f);
     } else if (key == "referenced_series") {
       std::string uid;
@@ -85,11 +89,16 @@ inline PydicomSeg ReadWithPydicom(const std::string& script, const std::string& 
   return r;
 }
 
-// The lines of dciodvfy's report on `path` that are errors ("Error - ...").
+// The lines of dciodvfy's report on `path` that are errors ("Error - ..."); one more when it did
+// not run or checked nothing (no IOD named on its first line), so a missing tool fails.
 inline std::vector<std::string> DciodvfyErrors(const std::string& path, std::string* report) {
   int status = 0;
   *report = RunCommand("dciodvfy '" + path + "' 2>&1", &status);
   std::vector<std::string> errors;
+  if (!WIFEXITED(status) || WEXITSTATUS(status) == 127 || report->empty() ||
+      report->find("not found") != std::string::npos) {
+    errors.push_back("Error - dciodvfy (dicom3tools) did not run: " + *report);
+  }
   std::istringstream lines(*report);
   std::string line;
   while (std::getline(lines, line)) {

@@ -2,7 +2,7 @@
 """Reads a DICOM SEG with pydicom (Debian's python3-pydicom), an implementation independent of
 the DCMTK that wrote it, and prints what the tests compare, one fact per line ("key values...",
 tests/client/dicom_seg_check.h parses them): the segments, and per frame its segment, number of
-set pixels, position and source image; with a series directory, also whether every referenced
+set pixels, position, source image and pixels; with a series directory, also whether every referenced
 image is one of its files (and of its study and frame of reference).
 
 usage: dicom_seg_check.py SEG.dcm [SERIES_DIR]
@@ -10,7 +10,9 @@ usage: dicom_seg_check.py SEG.dcm [SERIES_DIR]
 import os
 import sys
 
+import numpy
 import pydicom
+import pydicom.errors
 
 
 def main():
@@ -54,12 +56,18 @@ def main():
             "position": [float(v) for v in frame.PlanePositionSequence[0].ImagePositionPatient],
             "source": str(source.ReferencedSOPInstanceUID),
             "count": int(pixels[n].sum()),
+            # Every pixel: the frame (rows of columns) packed little-endian, in hex.
+            "bits": numpy.packbits(pixels[n].astype(numpy.uint8).ravel(),
+                                   bitorder="little").tobytes().hex(),
             "index": [int(v) for v in frame.FrameContentSequence[0].DimensionIndexValues],
         })
     if len(sys.argv) > 2:
         by_uid = {}
         for name in sorted(os.listdir(sys.argv[2])):
-            ds = pydicom.dcmread(os.path.join(sys.argv[2], name), stop_before_pixels=True)
+            try:
+                ds = pydicom.dcmread(os.path.join(sys.argv[2], name), stop_before_pixels=True)
+            except (pydicom.errors.InvalidDicomError, OSError):
+                continue  # Not DICOM (a note, a dangling link).
             by_uid[str(ds.SOPInstanceUID)] = ds
         sources = [by_uid.get(f["source"]) for f in out["frames"]]
         out["sources_in_series"] = all(s is not None for s in sources)
@@ -86,7 +94,7 @@ def main():
     for s in out["segments"]:  # The name last: it may hold spaces.
         print("segment", s["number"], *s["lab"], s["algorithm_type"], s["label"])
     for f in out["frames"]:
-        print("frame", f["segment"], f["count"], *f["position"], f["source"])
+        print("frame", f["segment"], f["count"], *f["position"], f["source"], f["bits"])
 
 
 if __name__ == "__main__":

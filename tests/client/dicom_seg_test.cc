@@ -8,12 +8,16 @@
 #include <dcmtk/dcmiod/cielabutil.h>
 #include <dcmtk/dcmseg/segdoc.h>
 #include <dcmtk/dcmseg/segment.h>
-#include <dcmtk/dcmseg/segutils.h>
+
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <set>
+#include <sstream>
 
+#include "absl/strings/str_format.h"
 #include "ddm/volume/volume_io.h"
 #include "dicom_seg_check.h"
 #include "dicom_series.h"
@@ -27,16 +31,20 @@ using ::testing::HasSubstr;
 using volume::LabelImage;
 using volume::Volume;
 
+// A fresh path of this process (builds run their tests at once in one TempDir).
 std::string Temp(const std::string& name) {
-  const std::string path = (std::filesystem::path(::testing::TempDir()) / name).string();
+  const std::string path =
+      (std::filesystem::path(::testing::TempDir()) / (std::to_string(getpid()) + "_" + name))
+          .string();
   std::filesystem::remove_all(path);
   return path;
 }
 
-// 20×16×9 voxels of 0.8×1.1×2.5 mm, rotated 20° about (1, 2, 2)/3: every axis oblique.
+// 21×15×9 voxels of 0.8×1.1×2.5 mm, rotated 20° about (1, 2, 2)/3: every axis oblique (and a
+// slice of 315 voxels, whose bits do not end on a byte: binary frames are packed across them).
 Volume ObliqueVolume() {
   Volume v;
-  v.frame.size = {20, 16, 9};
+  v.frame.size = {21, 15, 9};
   v.frame.spacing = {0.8, 1.1, 2.5};
   v.frame.origin = {-30.25, 12.5, 40};
   const double t = 20 * M_PI / 180, c = std::cos(t), s = std::sin(t);
@@ -46,8 +54,8 @@ Volume ObliqueVolume() {
                        z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)};
   v.voxels.resize(v.frame.num_voxels());
   for (int k = 0; k < 9; ++k)
-    for (int j = 0; j < 16; ++j)
-      for (int i = 0; i < 20; ++i) v.At(i, j, k) = -200.0f + 17.0f * i + 5.5f * j - 31.0f * k;
+    for (int j = 0; j < 15; ++j)
+      for (int i = 0; i < 21; ++i) v.At(i, j, k) = -200.0f + 17.0f * i + 5.5f * j - 31.0f * k;
   return v;
 }
 
@@ -84,6 +92,14 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   auto files = WriteDicomSeries(original, dir, so);
   ASSERT_TRUE(files.ok()) << files.status();
   ASSERT_EQ(files->size(), 9u);
+  // What else lies in series directories: a note, a dangling link (both skipped).
+  std::ofstream(dir + "/README.txt") << "not DICOM\n";
+  // A link to nothing made ITK's DICOM reader (GDCM's listing) miss the slices after it: refused.
+  std::filesystem::create_symlink(dir + "/gone.dcm", dir + "/link.dcm");
+  auto with_link = volume::ReadVolume(dir);
+  EXPECT_TRUE(absl::IsInvalidArgument(with_link.status()));
+  EXPECT_THAT(with_link.status().message(), HasSubstr("link.dcm"));
+  std::filesystem::remove(dir + "/link.dcm");
   std::string report;
   EXPECT_THAT(testing_dicom::DciodvfyErrors(files->front(), &report), ::testing::IsEmpty())
       << report;
@@ -109,8 +125,10 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   EXPECT_EQ(uids.size(), 9u);
 
   const LabelImage labels = Labels(read->frame);
-  const std::vector<DicomSegment> segments = {
-      {1, "Left slab", {255, 0, 0}}, {2, "Ball", {0, 128, 255}}, {5, "Absent", {0, 255, 0}}};
+  // A name outside ASCII with a backslash (LO's separator) and a tab in it.
+  const std::vector<DicomSegment> segments = {{1, "Läsion\\links\tvorn", {255, 0, 0}},
+                                              {2, "Ball", {0, 128, 255}},
+                                              {5, "Absent", {0, 255, 0}}};
   const std::string path = Temp("labels.seg.dcm");
   auto info = WriteDicomSeg(*source, labels, segments, path);
   ASSERT_TRUE(info.ok()) << info.status();
@@ -131,7 +149,7 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   ASSERT_EQ(seg->getNumberOfFrames(), static_cast<size_t>(expected_frames));
   OFString name;
   seg->getSegment(1)->getSegmentLabel(name);
-  EXPECT_EQ(std::string(name.c_str()), "Left slab");
+  EXPECT_EQ(std::string(name.c_str()), "Läsion/links vorn");
   seg->getSegment(2)->getSegmentLabel(name);
   EXPECT_EQ(std::string(name.c_str()), "Ball");
   Uint16 L = 0, a = 0, b = 0;
@@ -141,22 +159,9 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   EXPECT_NEAR(r * 255, 0, 1.5);
   EXPECT_NEAR(g * 255, 128, 1.5);
   EXPECT_NEAR(bl * 255, 255, 1.5);
-  size_t frame = 0;
-  for (const int32_t label : {1, 2}) {
-    for (int k = 0; k < 9; ++k) {
-      if (Count(labels, label, k) == 0) continue;
-      std::unique_ptr<DcmIODTypes::Frame> unpacked(
-          DcmSegUtils::unpackBinaryFrame(seg->getFrame(frame++), 16, 20));
-      ASSERT_NE(unpacked, nullptr);
-      long mismatches = 0;
-      for (int j = 0; j < 16; ++j)
-        for (int i = 0; i < 20; ++i) {
-          mismatches += (unpacked->pixData[j * 20 + i] != 0) != (labels.At(i, j, k) == label);
-        }
-      EXPECT_EQ(mismatches, 0) << "label " << label << " slice " << k;
-    }
-  }
-
+  // (Its frames' pixels are not compared here: Debian's dcmseg 3.6.7 reads frames of a size that
+  // is no multiple of 8 bits from byte boundaries, not end to end as DICOM packs them. pydicom,
+  // below, reads every pixel of every frame.)
   // pydicom reads it too: the references, positions and pixel counts, independently.
   const auto py = testing_dicom::ReadWithPydicom(DDM_DICOM_SEG_CHECK, path, dir);
   ASSERT_TRUE(py.ok) << py.output;
@@ -164,12 +169,28 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   EXPECT_EQ(py.facts.at("modality"), "SEG");
   EXPECT_EQ(py.facts.at("segmentation_type"), "BINARY");
   EXPECT_EQ(py.facts.at("number_of_frames"), std::to_string(expected_frames));
+  // Rows are j, columns i; Pixel Spacing is (between rows, between columns); the orientation
+  // the direction's first two columns.
+  EXPECT_EQ(py.facts.at("rows"), "15");
+  EXPECT_EQ(py.facts.at("columns"), "21");
+  EXPECT_EQ(py.facts.at("pixel_spacing"), "1.1 0.8");
+  {
+    std::istringstream in(py.facts.at("orientation"));
+    const auto& d = read->frame.direction;
+    const double want[6] = {d[0], d[3], d[6], d[1], d[4], d[7]};
+    for (int a = 0; a < 6; ++a) {
+      double got = 0;
+      in >> got;
+      EXPECT_NEAR(got, want[a], 1e-6) << a;
+    }
+  }
   EXPECT_EQ(py.facts.at("sources_in_series"), "1");
   EXPECT_EQ(py.facts.at("sources_share_study_and_frame"), "1");
   EXPECT_EQ(py.facts.at("positions_match_sources"), "1");
   EXPECT_EQ(py.facts.at("referenced_instances"), "9");
   EXPECT_EQ(py.referenced_series, std::vector<std::string>{source->series_instance_uid});
   ASSERT_EQ(py.segments.size(), 2u);
+  EXPECT_EQ(py.segments[0].label, "Läsion/links vorn");  // UTF-8, as the SEG declares.
   EXPECT_EQ(py.segments[1].label, "Ball");
   EXPECT_EQ(py.segments[1].algorithm_type, "AUTOMATIC");
   ASSERT_EQ(py.frames.size(), static_cast<size_t>(expected_frames));
@@ -180,7 +201,18 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
     const int k = static_cast<int>(std::lround(c[2]));
     ASSERT_NEAR(c[2], k, 1e-3);
     EXPECT_EQ(f.source, source->slices[k].sop_instance_uid);
-    EXPECT_EQ(f.count, Count(labels, f.segment == 1 ? 1 : 2, k)) << "frame at slice " << k;
+    const int32_t label = f.segment == 1 ? 1 : 2;
+    EXPECT_EQ(f.count, Count(labels, label, k)) << "frame at slice " << k;
+    // Every pixel: row j, column i is voxel (i, j, k).
+    std::string bytes((15 * 21 + 7) / 8, '\0');
+    for (int j = 0; j < 15; ++j)
+      for (int i = 0; i < 21; ++i) {
+        const int n = j * 21 + i;
+        if (labels.At(i, j, k) == label) bytes[n >> 3] |= static_cast<char>(1 << (n & 7));
+      }
+    std::string hex;
+    for (const char c : bytes) hex += absl::StrFormat("%02x", static_cast<unsigned char>(c));
+    EXPECT_EQ(f.bits, hex) << "frame at slice " << k;
   }
   EXPECT_THAT(testing_dicom::DciodvfyErrors(path, &report), ::testing::IsEmpty()) << report;
 }
@@ -219,9 +251,11 @@ TEST(DicomSegTest, ASeriesThatIsNotTheVolumesIsRefusedNamingTheFile) {
   LabelImage empty;
   empty.frame = v.frame;
   empty.voxels.assign(v.frame.num_voxels(), 0);
-  auto info = WriteDicomSeg(*source, empty, {{1, "x", {1, 2, 3}}}, Temp("empty.seg.dcm"));
+  const std::string empty_path = Temp("empty.seg.dcm");
+  auto info = WriteDicomSeg(*source, empty, {{1, "x", {1, 2, 3}}}, empty_path);
   EXPECT_TRUE(absl::IsInvalidArgument(info.status()));
-  EXPECT_FALSE(std::filesystem::exists(Temp("empty.seg.dcm")));
+  EXPECT_FALSE(std::filesystem::exists(empty_path));
+  EXPECT_FALSE(std::filesystem::exists(empty_path + ".tmp"));
 }
 
 }  // namespace

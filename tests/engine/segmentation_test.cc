@@ -193,10 +193,12 @@ TEST(SegmentationTest, ResultsLandInTheVolumesFrame) {
   EXPECT_LT(worst, 3.0);
 }
 
-// An organ cut by the field of view: a bright prism through every slice, so the front presses
-// against the volume's top and bottom faces, where the model holds it. It converges there (it
-// ran to max_iterations when the pushes the box stopped still counted as motion), and fills the
-// prism.
+// An organ cut by the field of view: a bright slab through every slice and every column, so
+// the front presses against four faces of the volume's box (x and z, lower and upper), where the
+// model holds it. It converges there (it ran to max_iterations when the pushes the box stopped
+// still counted as motion), fills the slab, and keeps its voxels on the first and last slices
+// and columns alike (the upper ones were empty when points on the box's faces were perturbed
+// outwards); the label image is the same with one thread and with two.
 TEST(SegmentationTest, ARegionCutByTheFieldOfViewConverges) {
   volume::Volume image;
   image.frame.size = {32, 32, 10};
@@ -210,7 +212,7 @@ TEST(SegmentationTest, ARegionCutByTheFieldOfViewConverges) {
   for (int k = 0; k < 10; ++k)
     for (int j = 0; j < 32; ++j)
       for (int i = 0; i < 32; ++i) {
-        const bool inside = i >= 8 && i < 24 && j >= 8 && j < 24;
+        const bool inside = j >= 8 && j < 24;
         image.At(i, j, k) = (inside ? 100.0f : 0.0f) + noise(rng);
         truth.At(i, j, k) = inside ? 1 : 0;
       }
@@ -219,14 +221,40 @@ TEST(SegmentationTest, ARegionCutByTheFieldOfViewConverges) {
   absl::StatusOr<StopReason> r = (*seg)->Run();
   ASSERT_TRUE(r.ok()) << r.status();
   const int64_t iterations = (*seg)->model().iteration();
-  auto dice = DiceScores((*seg)->Labels(), truth);
+  const volume::LabelImage labels = (*seg)->Labels();
+  auto dice = DiceScores(labels, truth);
   ASSERT_TRUE(dice.ok() && dice->size() == 1);
-  std::printf("%s after %lld iterations, Dice %.4f\n", StopReasonName(*r),
-              static_cast<long long>(iterations), (*dice)[0].dice);
+  // Voxels of the label on the first and last slice (k) and column plane (i).
+  auto on_slice = [&](int k) {
+    int n = 0;
+    for (int j = 0; j < 32; ++j)
+      for (int i = 0; i < 32; ++i) n += labels.At(i, j, k) == 1;
+    return n;
+  };
+  auto on_column = [&](int i) {
+    int n = 0;
+    for (int k = 0; k < 10; ++k)
+      for (int j = 0; j < 32; ++j) n += labels.At(i, j, k) == 1;
+    return n;
+  };
+  std::printf("%s after %lld iterations, Dice %.4f; slices 0, 9: %d, %d of 512; columns 0, 31: "
+              "%d, %d of 160\n",
+              StopReasonName(*r), static_cast<long long>(iterations), (*dice)[0].dice,
+              on_slice(0), on_slice(9), on_column(0), on_column(31));
   EXPECT_EQ(*r, StopReason::kConverged);
   EXPECT_LT(iterations, 300);
   EXPECT_GE((*dice)[0].dice, 0.95);
+  EXPECT_GE(on_slice(0), 0.8 * 512);
+  EXPECT_GE(on_slice(9), 0.8 * 512);
+  EXPECT_GE(on_column(0), 0.8 * 160);
+  EXPECT_GE(on_column(31), 0.8 * 160);
   EXPECT_TRUE((*seg)->model().IsValid());
+  (*seg)->SetThreads(1);
+  const volume::LabelImage one = (*seg)->model().Rasterize(image.frame);
+  (*seg)->SetThreads(2);
+  const volume::LabelImage two = (*seg)->model().Rasterize(image.frame);
+  EXPECT_EQ(one.voxels, two.voxels);
+  EXPECT_EQ(one.voxels, labels.voxels);
 }
 
 TEST(SegmentationTest, CoarseToFineReachesTheFinalLevel) {

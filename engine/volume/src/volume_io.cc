@@ -219,6 +219,18 @@ absl::StatusOr<Image<T>> ReadAs(const std::string& path, const Given* given = nu
       return absl::UnimplementedError(
           absl::StrCat(path, ": a directory (DICOM series are not read by this program)"));
 #else
+      // GDCM's listing stops at a link to nothing, and the series silently loses the slices
+      // listed after it: refused, naming it.
+      std::filesystem::directory_iterator it(path, ec), end;
+      for (; !ec && it != end; it.increment(ec)) {
+        std::error_code link_error;
+        if (it->is_symlink(link_error) && !std::filesystem::exists(it->path(), link_error)) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              it->path().string(),
+              ": a link to nothing in a DICOM directory (the reader would stop listing there and "
+              "miss slices); remove it"));
+        }
+      }
       auto names = itk::GDCMSeriesFileNames::New();
       names->SetUseSeriesDetails(true);
       names->SetDirectory(path);
