@@ -7,6 +7,7 @@
 #include <dcmtk/dcmdata/dcfilefo.h>
 #include <dcmtk/dcmdata/dcsequen.h>
 #include <dcmtk/dcmdata/dcuid.h>
+#include <dcmtk/dcmdata/dcvrds.h>
 #include <dcmtk/dcmdata/dcvrui.h>
 #include <dcmtk/dcmfg/fgderimg.h>
 #include <dcmtk/dcmfg/fgfracon.h>
@@ -73,8 +74,17 @@ std::string SegmentLabelText(const std::string& name, bool utf8) {
                        : (c >> 4) == 0xE  ? 3
                        : (c >> 3) == 0x1E ? 4
                                           : 0;
+    // A well-formed sequence: continuation bytes, the shortest form, no surrogate, ≤ U+10FFFF.
     bool valid = len > 0 && i + len <= name.size();
-    for (size_t k = 1; valid && k < len; ++k) valid = (name[i + k] & 0xC0) == 0x80;
+    uint32_t cp = len == 1 ? c : len == 2 ? c & 0x1F : len == 3 ? c & 0x0F : c & 0x07;
+    for (size_t k = 1; valid && k < len; ++k) {
+      const auto b = static_cast<unsigned char>(name[i + k]);
+      valid = (b & 0xC0) == 0x80;
+      cp = (cp << 6) | (b & 0x3F);
+    }
+    valid = valid && (len != 2 || cp >= 0x80) &&
+            (len != 3 || (cp >= 0x800 && (cp < 0xD800 || cp > 0xDFFF))) &&
+            (len != 4 || (cp >= 0x10000 && cp <= 0x10FFFF));
     if (!valid) {
       out += '?';
       ++i;
@@ -82,6 +92,8 @@ std::string SegmentLabelText(const std::string& name, bool utf8) {
     }
     if (len == 1) {
       out += c == '\\' ? '/' : (c < 0x20 || c == 0x7F) ? ' ' : static_cast<char>(c);
+    } else if (cp <= 0x9F) {
+      out += ' ';  // A C1 control character.
     } else if (utf8) {
       out.append(name, i, len);
     } else {
@@ -294,7 +306,8 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
   // series in another character set keeps it, and the names their ASCII).
   const bool utf8 = source.character_set.empty() || source.character_set == "ISO_IR 6" ||
                     source.character_set == "ISO_IR 192";
-  seg->getSeries().setSeriesDescription(SegmentLabelText(options.series_description, utf8));
+  // The Series Description goes into the written dataset (below): dcmseg checks it as ASCII.
+  const std::string series_description = SegmentLabelText(options.series_description, utf8);
   seg->getSeries().setSeriesNumber("1001");
   if (source.lossy) {  // A derivative of a lossy image says so, with what is known of it.
     OFCondition c = seg->setLossyImageCompressionFlag(source.lossy_ratio, source.lossy_method);
@@ -378,7 +391,9 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       double xyz[3];
       const volume::Point3 p = f.IndexToPhysical(0, 0, k);
       const std::vector<std::string> given = absl::StrSplit(source.slices[k].position, '\\');
-      const bool verbatim = given.size() == 3 && Numbers(source.slices[k].position, 3, xyz);
+      const bool verbatim =
+          given.size() == 3 && Numbers(source.slices[k].position, 3, xyz) &&
+          DcmDecimalString::checkStringValue(source.slices[k].position.c_str(), "3").good();
       std::unique_ptr<FGPlanePosPatient> position(FGPlanePosPatient::createMinimal(
           verbatim ? given[0].c_str() : DicomDecimal(p[0]).c_str(),
           verbatim ? given[1].c_str() : DicomDecimal(p[1]).c_str(),
@@ -457,11 +472,23 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       Uint16 n = 0;
       if (item == nullptr || item->findAndGetUint16(DCM_SegmentNumber, n).bad()) continue;
       for (const auto& [number_of, label] : names) {
-        if (number_of == n) item->putAndInsertString(DCM_SegmentLabel, label.c_str());
+        if (number_of != n) continue;
+        if (auto st = Dcmtk(item->putAndInsertString(DCM_SegmentLabel, label.c_str()),
+                            "segment label " + label);
+            !st.ok()) {
+          return st;
+        }
       }
     }
   }
-  if (utf8) ds->putAndInsertString(DCM_SpecificCharacterSet, "ISO_IR 192");
+  for (const auto& [tag, value] :
+       {std::pair<DcmTagKey, std::string>{DCM_SeriesDescription, series_description},
+        {DCM_SpecificCharacterSet, utf8 ? "ISO_IR 192" : source.character_set}}) {
+    if (value.empty()) continue;
+    if (auto st = Dcmtk(ds->putAndInsertString(tag, value.c_str()), "writing " + path); !st.ok()) {
+      return st;
+    }
+  }
   const std::string tmp = path + ".tmp";
   if (auto st = Dcmtk(file.saveFile(tmp.c_str(), EXS_LittleEndianExplicit), "saving " + path);
       !st.ok()) {

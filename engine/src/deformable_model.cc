@@ -948,8 +948,10 @@ volume::LabelImage DeformableModel::Rasterize(const volume::ImageFrame& frame) c
             q[i] = frame.PhysicalToIndex({p[i]->x(), p[i]->y(), p[i]->z()});
           }
           internal::ForEachTetCandidate(q, frame.size, [&](int i, int j, int k) {
-            const volume::Point3 x = frame.IndexToPhysical(i, j, k);
-            const Point xp(x[0], x[1], x[2]);
+            // A grid point a rounding beyond the domain (a coarser grid's last centre) is on it.
+            const volume::Point3 g = frame.IndexToPhysical(i, j, k);
+            const Vec3 x = domain.Clamp(Vec3{g[0], g[1], g[2]});
+            const Point xp(x.x, x.y, x.z);
             const internal::Perturbation inward = internal::InwardPerturbation(xp, domain);
             for (int f = 0; f < 4; ++f) {
               if (internal::OrientPerturbed(

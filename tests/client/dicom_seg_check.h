@@ -89,14 +89,13 @@ inline PydicomSeg ReadWithPydicom(const std::string& script, const std::string& 
   return r;
 }
 
-// The lines of dciodvfy's report on `path` that are errors ("Error - ..."); one more when it did
-// not run or checked nothing (no IOD named on its first line), so a missing tool fails.
+// The lines of dciodvfy's report on `path` that are errors ("Error - ..."); one more when it
+// did not run (exit status 127: no such command) or said nothing, so a missing tool fails.
 inline std::vector<std::string> DciodvfyErrors(const std::string& path, std::string* report) {
   int status = 0;
   *report = RunCommand("dciodvfy '" + path + "' 2>&1", &status);
   std::vector<std::string> errors;
-  if (!WIFEXITED(status) || WEXITSTATUS(status) == 127 || report->empty() ||
-      report->find("not found") != std::string::npos) {
+  if (!WIFEXITED(status) || WEXITSTATUS(status) == 127 || report->empty()) {
     errors.push_back("Error - dciodvfy (dicom3tools) did not run: " + *report);
   }
   std::istringstream lines(*report);

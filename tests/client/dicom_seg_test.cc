@@ -5,6 +5,9 @@
 #include "dicom_seg.h"
 
 #include <dcmtk/config/osconfig.h>
+#include <dcmtk/dcmdata/dcdeftag.h>
+#include <dcmtk/dcmdata/dcfilefo.h>
+#include <dcmtk/dcmdata/dcsequen.h>
 #include <dcmtk/dcmiod/cielabutil.h>
 #include <dcmtk/dcmseg/segdoc.h>
 #include <dcmtk/dcmseg/segment.h>
@@ -104,6 +107,23 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   EXPECT_THAT(testing_dicom::DciodvfyErrors(files->front(), &report), ::testing::IsEmpty())
       << report;
 
+  // Positions as scanners write them: slice 3's with trailing zeros (the SEG's frames there must
+  // say it as written), slice 4's longer than a DS may be (they fall back to the grid's).
+  std::string position3;
+  for (const int k : {3, 4}) {
+    DcmFileFormat f;
+    ASSERT_TRUE(f.loadFile((*files)[k].c_str()).good());
+    OFString ipp;
+    ASSERT_TRUE(f.getDataset()->findAndGetOFStringArray(DCM_ImagePositionPatient, ipp).good());
+    double xyz[3];
+    ASSERT_EQ(std::sscanf(ipp.c_str(), "%lf\\%lf\\%lf", &xyz[0], &xyz[1], &xyz[2]), 3);
+    const std::string text = k == 3
+                                 ? absl::StrFormat("%.6f\\%.6f\\%.6f", xyz[0], xyz[1], xyz[2])
+                                 : absl::StrFormat("%.15f\\%.15f\\%.15f", xyz[0], xyz[1], xyz[2]);
+    if (k == 3) position3 = text;
+    ASSERT_TRUE(f.getDataset()->putAndInsertString(DCM_ImagePositionPatient, text.c_str()).good());
+    ASSERT_TRUE(f.saveFile((*files)[k].c_str(), EXS_LittleEndianExplicit).good());
+  }
   auto read = volume::ReadVolume(dir);
   ASSERT_TRUE(read.ok()) << read.status();
   ASSERT_TRUE(read->frame.MatchesGrid(original.frame, "read").ok())
@@ -162,6 +182,25 @@ TEST(DicomSegTest, SeriesRoundTripsAndTheSegReadsBackInDcmtkAndPydicom) {
   // (Its frames' pixels are not compared here: Debian's dcmseg 3.6.7 reads frames of a size that
   // is no multiple of 8 bits from byte boundaries, not end to end as DICOM packs them. pydicom,
   // below, reads every pixel of every frame.)
+  // Slice 3's frames carry its position as its image wrote it.
+  {
+    DcmFileFormat f;
+    ASSERT_TRUE(f.loadFile(path.c_str()).good());
+    DcmSequenceOfItems* frames = nullptr;
+    ASSERT_TRUE(
+        f.getDataset()->findAndGetSequence(DCM_PerFrameFunctionalGroupsSequence, frames).good());
+    int verbatim = 0;
+    for (unsigned long n = 0; n < frames->card(); ++n) {
+      DcmSequenceOfItems* plane = nullptr;
+      OFString ipp;
+      if (frames->getItem(n)->findAndGetSequence(DCM_PlanePositionSequence, plane).good() &&
+          plane->card() == 1 &&
+          plane->getItem(0)->findAndGetOFStringArray(DCM_ImagePositionPatient, ipp).good()) {
+        verbatim += std::string(ipp.c_str()) == position3;
+      }
+    }
+    EXPECT_EQ(verbatim, 2);  // Labels 1 and 2 both have slice 3.
+  }
   // pydicom reads it too: the references, positions and pixel counts, independently.
   const auto py = testing_dicom::ReadWithPydicom(DDM_DICOM_SEG_CHECK, path, dir);
   ASSERT_TRUE(py.ok) << py.output;
