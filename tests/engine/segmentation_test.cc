@@ -237,10 +237,11 @@ TEST(SegmentationTest, ARegionCutByTheFieldOfViewConverges) {
       for (int j = 0; j < 32; ++j) n += labels.At(i, j, k) == 1;
     return n;
   };
-  std::printf("%s after %lld iterations, Dice %.4f; slices 0, 9: %d, %d of 512; columns 0, 31: "
-              "%d, %d of 160\n",
-              StopReasonName(*r), static_cast<long long>(iterations), (*dice)[0].dice,
-              on_slice(0), on_slice(9), on_column(0), on_column(31));
+  std::printf(
+      "%s after %lld iterations, Dice %.4f; slices 0, 9: %d, %d of 512; columns 0, 31: "
+      "%d, %d of 160\n",
+      StopReasonName(*r), static_cast<long long>(iterations), (*dice)[0].dice, on_slice(0),
+      on_slice(9), on_column(0), on_column(31));
   EXPECT_EQ(*r, StopReason::kConverged);
   EXPECT_LT(iterations, 300);
   EXPECT_GE((*dice)[0].dice, 0.95);
