@@ -32,6 +32,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
+#include "ddm/wire/text.h"
 #include "dicom_series.h"
 
 namespace ddm::client {
@@ -68,33 +69,18 @@ std::string SegmentLabelText(const std::string& name, bool utf8) {
   std::string out;
   int chars = 0;
   for (size_t i = 0; i < name.size() && chars < 64; ++chars) {
-    const auto c = static_cast<unsigned char>(name[i]);
-    const size_t len = c < 0x80           ? 1
-                       : (c >> 5) == 0x6  ? 2
-                       : (c >> 4) == 0xE  ? 3
-                       : (c >> 3) == 0x1E ? 4
-                                          : 0;
-    // A well-formed sequence: continuation bytes, the shortest form, no surrogate, ≤ U+10FFFF.
-    bool valid = len > 0 && i + len <= name.size();
-    uint32_t cp = len == 1 ? c : len == 2 ? c & 0x1F : len == 3 ? c & 0x0F : c & 0x07;
-    for (size_t k = 1; valid && k < len; ++k) {
-      const auto b = static_cast<unsigned char>(name[i + k]);
-      valid = (b & 0xC0) == 0x80;
-      cp = (cp << 6) | (b & 0x3F);
-    }
-    valid = valid && (len != 2 || cp >= 0x80) &&
-            (len != 3 || (cp >= 0x800 && (cp < 0xD800 || cp > 0xDFFF))) &&
-            (len != 4 || (cp >= 0x10000 && cp <= 0x10FFFF));
-    if (!valid) {
+    uint32_t cp = 0;
+    const int len = wire::Utf8SequenceAt(name, i, &cp);
+    if (len == 0) {
       out += '?';
       ++i;
       continue;
     }
-    if (len == 1) {
-      out += c == '\\' ? '/' : (c < 0x20 || c == 0x7F) ? ' ' : static_cast<char>(c);
-    } else if (cp <= 0x9F) {
-      out += ' ';  // A C1 control character.
-    } else if (utf8) {
+    if (cp == '\\') {
+      out += '/';
+    } else if (cp < 0x20 || (cp >= 0x7F && cp <= 0x9F)) {
+      out += ' ';  // A C0 or C1 control character.
+    } else if (cp < 0x80 || utf8) {
       out.append(name, i, len);
     } else {
       out += '?';
@@ -165,8 +151,7 @@ absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
     h.lossy = Get(ds, DCM_LossyImageCompression);
     h.lossy_ratio = Get(ds, DCM_LossyImageCompressionRatio);
     h.lossy_method = Get(ds, DCM_LossyImageCompressionMethod);
-    if (h.sop_instance.empty() || h.sop_class.empty() ||
-        !Numbers(Get(ds, DCM_ImagePositionPatient), 3, h.position) ||
+    if (h.sop_instance.empty() || h.sop_class.empty() || !Numbers(h.position_text, 3, h.position) ||
         !Numbers(Get(ds, DCM_ImageOrientationPatient), 6, h.orientation) ||
         ds->findAndGetUint16(DCM_Rows, h.rows).bad() ||
         ds->findAndGetUint16(DCM_Columns, h.columns).bad()) {
@@ -215,7 +200,15 @@ absl::StatusOr<DicomSource> ReadDicomSource(const std::string& dir,
             absl::StrCat(at[k]->file, ": \"", *uid, "\" is no DICOM UID (a SEG references it)"));
       }
     }
-    source.slices[k] = {at[k]->file, at[k]->sop_class, at[k]->sop_instance, at[k]->position_text};
+    // The frame's position: the image's as it wrote it (viewers match frames to images by it)
+    // when that is a valid DS, else the grid's.
+    DicomSourceImage& image = source.slices[k];
+    image = {at[k]->file, at[k]->sop_class, at[k]->sop_instance, {}};
+    const std::vector<std::string> given = absl::StrSplit(at[k]->position_text, '\\');
+    const volume::Point3 p = grid.IndexToPhysical(0, 0, k);
+    const bool verbatim =
+        DcmDecimalString::checkStringValue(at[k]->position_text.c_str(), "3").good();
+    for (int a = 0; a < 3; ++a) image.position[a] = verbatim ? given[a] : DicomDecimal(p[a]);
     if (at[k]->lossy == "01" && !source.lossy) {
       source.lossy = true;
       source.lossy_ratio = at[k]->lossy_ratio;
@@ -387,17 +380,9 @@ absl::StatusOr<DicomSegInfo> WriteDicomSeg(const DicomSource& source,
       if (!present[s][k]) continue;
       const int32_t* slice = labels.voxels.data() + k * slice_voxels;
       for (size_t n = 0; n < slice_voxels; ++n) pixels[n] = slice[n] == segments[s].label;
-      // The source image's position as it wrote it (viewers match frames to images by it).
-      double xyz[3];
-      const volume::Point3 p = f.IndexToPhysical(0, 0, k);
-      const std::vector<std::string> given = absl::StrSplit(source.slices[k].position, '\\');
-      const bool verbatim =
-          given.size() == 3 && Numbers(source.slices[k].position, 3, xyz) &&
-          DcmDecimalString::checkStringValue(source.slices[k].position.c_str(), "3").good();
-      std::unique_ptr<FGPlanePosPatient> position(FGPlanePosPatient::createMinimal(
-          verbatim ? given[0].c_str() : DicomDecimal(p[0]).c_str(),
-          verbatim ? given[1].c_str() : DicomDecimal(p[1]).c_str(),
-          verbatim ? given[2].c_str() : DicomDecimal(p[2]).c_str()));
+      const std::array<std::string, 3>& at_k = source.slices[k].position;
+      std::unique_ptr<FGPlanePosPatient> position(
+          FGPlanePosPatient::createMinimal(at_k[0].c_str(), at_k[1].c_str(), at_k[2].c_str()));
       FGFrameContent frame_content;
       frame_content.setDimensionIndexValues(number[s], 0);
       frame_content.setDimensionIndexValues(static_cast<Uint32>(k + 1), 1);

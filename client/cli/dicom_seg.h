@@ -18,7 +18,9 @@ namespace ddm::client {
 struct DicomSourceImage {
   std::string file;
   std::string sop_class_uid, sop_instance_uid;
-  std::string position;  // Its Image Position (Patient), as written (the frame's).
+  // The frames' Image Position (Patient): the image's as it wrote it when that is a valid DS
+  // (viewers match frames to images by it), else the grid's slice position.
+  std::array<std::string, 3> position;
 };
 
 // The source series of a DICOM SEG, matched slice by slice to the grid it was read into.

@@ -3,9 +3,17 @@
 #ifndef DDM_WIRE_TEXT_H_
 #define DDM_WIRE_TEXT_H_
 
+#include <cstddef>
+#include <cstdint>
+
 #include "absl/strings/string_view.h"
 
 namespace ddm::wire {
+
+// The length (1 to 4 bytes) of the well-formed UTF-8 sequence that starts at s[i], its code
+// point in `*cp`; 0 when none does (a stray, truncated or overlong sequence, a surrogate, a code
+// point past U+10FFFF).
+int Utf8SequenceAt(absl::string_view s, size_t i, uint32_t* cp);
 
 // Whether `s` is well-formed UTF-8 (no overlong forms, surrogates or code points past U+10FFFF).
 bool IsUtf8(absl::string_view s);
