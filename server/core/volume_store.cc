@@ -648,7 +648,7 @@ VolumePin::~VolumePin() {
 absl::StatusOr<std::shared_ptr<const VolumePin>> VolumeStore::Pin(const std::string& owner,
                                                                   const std::string& id) {
   absl::MutexLock lock(&mu_);
-  DDM_ASSIGN_OR_RETURN(auto it, FindLocked(owner, id));
+  if (auto found = FindLocked(owner, id); !found.ok()) return found.status();
   absl::MutexLock pins(&pins_->mu);
   ++pins_->by_id[id];
   return std::shared_ptr<const VolumePin>(new VolumePin(pins_, id));
