@@ -601,13 +601,23 @@ int NrrdBytesPerVoxel(std::string type) {
   return it == kTypes.end() ? 0 : it->second;
 }
 
-// A carriage return that does not end a line ("\r\n") is refused: readers that end lines at a
-// lone '\r' would see a second line where we see one (a comment hiding a `data file` field).
-absl::Status CheckCarriageReturns(FileFormat f, absl::string_view header) {
-  for (size_t i = header.find('\r'); i != absl::string_view::npos; i = header.find('\r', i + 1)) {
-    if (i + 1 >= header.size() || header[i + 1] != '\n') {
-      return Invalid(f, absl::StrCat("header: a carriage return at byte ", i,
-                                     " does not end a line (only \"\\r\\n\" is allowed)"));
+// A header is text: a control character other than a tab or a line end is refused, and so is a
+// carriage return that does not end a line ("\r\n"). Readers that end lines at a lone '\r' would
+// see a second line where we see one (a comment hiding a `data file` field), and MetaIO keeps a
+// leading '\v' or '\f' in a value we would strip ("ElementDataFile = \vLOCAL" names a file to
+// MetaIO; found by fuzz_upload_metaimage, 2026-12-18).
+absl::Status CheckHeaderBytes(FileFormat f, absl::string_view header) {
+  for (size_t i = 0; i < header.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(header[i]);
+    if (c == '\r') {
+      if (i + 1 >= header.size() || header[i + 1] != '\n') {
+        return Invalid(f, absl::StrCat("header: a carriage return at byte ", i,
+                                       " does not end a line (only \"\\r\\n\" is allowed)"));
+      }
+    } else if ((c < 0x20 && c != '\t' && c != '\n') || c == 0x7f) {
+      return Invalid(f,
+                     absl::StrCat("header: control character 0x", absl::Hex(c, absl::kZeroPad2),
+                                  " at byte ", i, " (a header is text: tabs and line ends only)"));
     }
   }
   return absl::OkStatus();
@@ -654,7 +664,7 @@ absl::StatusOr<FormatInfo> CheckNrrd(File* file, const FormatLimits& limits) {
       return Invalid(f, absl::StrCat("header: field '", Echo(key), "' appears twice"));
     }
   }
-  if (auto s = CheckCarriageReturns(
+  if (auto s = CheckHeaderBytes(
           f, absl::string_view(text).substr(0, data_offset < 0 ? text.size() : data_offset));
       !s.ok()) {
     return s;
@@ -824,7 +834,7 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
       break;
     }
   }
-  if (auto s = CheckCarriageReturns(
+  if (auto s = CheckHeaderBytes(
           f, absl::string_view(text).substr(0, data_offset < 0 ? text.size() : data_offset));
       !s.ok()) {
     return s;

@@ -176,6 +176,23 @@ TEST(FormatCheckTest, LineEndingsAndSeparatorsCannotHideADataFile) {
     ExpectInvalid(Check(mha_path, FileFormat::kMetaImage), "is not a 'Key = Value' line");
     ExpectInvalid(ReadVolume(mha_path).status(), "is not a 'Key = Value' line");
   }
+  // MetaIO keeps a leading vertical tab or form feed in a value that a whitespace strip would
+  // drop: "\vLOCAL" named a file next to the upload (found by fuzz_upload_metaimage).
+  for (const char* control : {"\v", "\f", "\x01", "\x7f"}) {
+    Write(std::string(control) + "LOCAL", std::string(64, '\x09'));
+    const std::string mha_path =
+        Write("vt.mha", base + "ElementDataFile = " + control + "LOCAL\n" + std::string(64, '\0'));
+    ExpectInvalid(Check(mha_path, FileFormat::kMetaImage), "control character");
+    ExpectInvalid(ReadVolume(mha_path).status(), "control character");
+  }
+  const std::string ff_nrrd =
+      Write("ff.nrrd", "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 1 1 1\nencoding: raw\f\n\n" +
+                           std::string(1, '\0'));
+  ExpectInvalid(Check(ff_nrrd, FileFormat::kNrrd), "control character 0x0c");
+  // Tabs stay fine.
+  const std::string tab_mha =
+      Write("tab.mha", base + "ElementDataFile =\tLOCAL\t\n" + std::string(1, '\0'));
+  EXPECT_TRUE(Check(tab_mha, FileFormat::kMetaImage).ok());
   // CR LF line ends stay fine.
   std::string crlf = Slurp(Written("crlf.nrrd"));
   const size_t end = crlf.find("\n\n");
