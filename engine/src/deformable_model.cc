@@ -699,6 +699,84 @@ struct DeformableModel::Impl {
     return absl::OkStatus();
   }
 
+  // DeformableModel::PaintBall (arguments checked there). The Delaunay triangulation of the
+  // vertices kept and the ball's samples is labelled as the painted domain: the ball's label at
+  // circumcentres inside the ball, elsewhere the label a cell of the old triangulation had when
+  // it is one (the cells away from the ball, which keep their labels), or the old domain's label
+  // at its circumcentre. Useless vertices then go, as after an iteration.
+  absl::Status Paint(const SphereSeed& ball) {
+    const auto t0 = Clock::now();
+    const int dim = options.attribute_dim;
+    const double h = sizing->EdgeLength(ball.center);
+    // Old vertices this close to the ball's sphere (or inside it) give way to its samples (which
+    // lie within seed_jitter·h of the sphere).
+    const double reach = ball.radius + std::max(0.25, 2 * options.seed_jitter) * h;
+    SphereSeed sampled = ball;
+    sampled.label = 1;  // SampleSpheres samples materials' balls; the label is not read here.
+    DDM_ASSIGN_OR_RETURN(
+        const std::vector<Vec3> sphere,
+        internal::SampleSpheres({sampled}, *sizing, options.domain, options.seed_jitter));
+    const uint64_t next_id_before = next_id;
+    sample.Clear();
+    for (size_t i = 0; i < mesh.num_vertices(); ++i) {
+      const Vec3& p = mesh.positions[i];
+      if (Norm(p - ball.center) < reach) continue;
+      sample.positions.push_back(p);
+      sample.ids.push_back(mesh.ids[i]);
+      sample.origins.push_back(static_cast<uint32_t>(i));
+      for (int k = 0; k < dim; ++k) sample.attributes.push_back(attributes[i * dim + k]);
+    }
+    Delaunay next;
+    bool swapped = false;
+    try {
+      // The ball's samples where they bound the new region (not inside its label already).
+      CellHandle hint;
+      for (const Vec3& p : sphere) {
+        hint = tr.locate(ToPoint(p), hint);
+        if (!tr.is_infinite(hint) && hint->info().label == ball.label) continue;
+        sample.positions.push_back(p);
+        sample.ids.push_back(next_id++);
+        sample.origins.push_back(kNoSlot);
+        for (int k = 0; k < dim; ++k) sample.attributes.push_back(0.0f);
+      }
+      Triangulate(sample, &next);
+      hint = CellHandle();
+      LabelCells(&next, [&](const Point& cc, CellHandle c) -> int32_t {
+        if (Norm(ToVec(cc) - ball.center) < ball.radius) return ball.label;
+        VertexHandle old[4];
+        bool all_old = true;
+        for (int i = 0; i < 4 && all_old; ++i) {
+          const uint32_t origin = c->vertex(i)->info().origin;
+          all_old = origin != kNoSlot;
+          if (all_old) old[i] = verts[origin];
+        }
+        CellHandle same;
+        int a, b, d, e;
+        if (all_old && tr.is_cell(old[0], old[1], old[2], old[3], same, a, b, d, e)) {
+          return same->info().label;
+        }
+        if (hint == CellHandle()) hint = old[0] != VertexHandle() ? old[0]->cell() : CellHandle();
+        hint = tr.locate(cc, hint);
+        return tr.is_infinite(hint) ? 0 : hint->info().label;
+      });
+      MaybeFail(internal::StepStage::kAfterLabelling);
+      tr.swap(next);
+      swapped = true;
+      RemoveUselessVertices();
+      Reindex(sample.attributes);  // Commits mesh, attributes and verts at its very end.
+      next.clear();
+    } catch (const std::exception& e) {
+      if (swapped) tr.swap(next);
+      next.clear();
+      next_id = next_id_before;
+      return absl::InternalError(absl::StrCat("painting the ball failed: ", e.what()));
+    }
+    timings = StepTimings{};
+    counters = StepCounters{};
+    timings.total = Seconds(t0, Clock::now());
+    return absl::OkStatus();
+  }
+
   absl::Status Step(const VelocityModel& velocity, double dt) {
     if (!std::isfinite(dt) || dt < 0) {
       return absl::InvalidArgumentError(absl::StrCat("dt must be finite and >= 0 (got ", dt, ")"));
@@ -986,6 +1064,24 @@ const SizingField& DeformableModel::sizing() const { return *impl_->sizing; }
 
 void DeformableModel::SetThreads(int threads) {
   impl_->options.threads = std::clamp(threads, 1, 256);
+}
+
+absl::Status DeformableModel::PaintBall(const SphereSeed& ball) {
+  if (!IsFinite(ball.center)) return absl::InvalidArgumentError("ball.center must be finite");
+  if (!std::isfinite(ball.radius) || !(ball.radius > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("ball.radius must be > 0 mm (got ", ball.radius, ")"));
+  }
+  if (ball.label < 0 || ball.label > kMaxLabel) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("ball.label must be in 0..", kMaxLabel, " (got ", ball.label, ")"));
+  }
+  if (!impl_->options.domain.Contains(ball.center)) {
+    return absl::InvalidArgumentError("ball.center is outside the domain");
+  }
+  SphereSeed clamped = ball;  // A larger ball paints the same cells (its centre is inside).
+  clamped.radius = std::min(ball.radius, impl_->options.domain.Diagonal());
+  return impl_->Paint(clamped);
 }
 
 int32_t DeformableModel::LabelAt(const Vec3& p) const {

@@ -1094,6 +1094,63 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   return stop_;
 }
 
+absl::Status Segmentation::Paint(const SphereSeed& ball) {
+  if (!IsFinite(ball.center) || !BoundsOf(image_.frame).Contains(ball.center)) {
+    return absl::InvalidArgumentError("ball.center is outside the volume");
+  }
+  if (!std::isfinite(ball.radius) || !(ball.radius > 0)) {
+    return absl::InvalidArgumentError("ball.radius must be > 0 mm");
+  }
+  DDM_RETURN_IF_ERROR(CheckInitialVertices(
+      "ball", 4 * M_PI * std::pow(std::min(ball.radius, BoundsOf(image_.frame).Diagonal()), 2),
+      level_edge_length(),
+      options_.convergence.max_vertices - static_cast<int64_t>(model_->mesh().num_vertices())));
+  DDM_RETURN_IF_ERROR(model_->PaintBall(ball));
+  if (ball.label > 0) {
+    options_.examples.seeds.push_back(ball);
+    for (int c = 0; c < forces_->num_channels(); ++c) {
+      forces_->SetSeedSamples(
+          c, ExampleSamples(forces_->channel(c),
+                            ExampleOptions{nullptr, options_.examples.seeds, {}}, 1 << 20, 4096));
+    }
+  }
+  forces_->EstimateModels(model_->Rasterize(estimation_grid_), PresentMaterials(model_->mesh()));
+  Resume();
+  return absl::OkStatus();
+}
+
+int32_t Segmentation::LabelAround(const Vec3& center, double radius) const {
+  // A Fibonacci lattice of 200 points on the sphere.
+  std::map<int32_t, int> votes;
+  constexpr int kPoints = 200;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < kPoints; ++i) {
+    const double z = 1.0 - (2.0 * i + 1.0) / kPoints;
+    const double rho = std::sqrt(std::max(0.0, 1.0 - z * z));
+    const Vec3 p =
+        center + Vec3{rho * std::cos(golden * i), rho * std::sin(golden * i), z} * radius;
+    ++votes[model_->LabelAt(BoundsOf(image_.frame).Clamp(p))];
+  }
+  int32_t best = 0;
+  int most = -1;
+  for (const auto& [label, n] : votes) {  // Ascending labels: ties go to the smaller.
+    if (n > most) {
+      best = label;
+      most = n;
+    }
+  }
+  return best;
+}
+
+void Segmentation::Resume() {
+  stop_ = StopReason::kRunning;
+  RestartWindow();
+  SaveLevelStart();
+  convergence_ = {};
+  convergence_.window =
+      WindowAt(options_.convergence, level_ + 1 < static_cast<int>(levels_.size()));
+}
+
 absl::StatusOr<StopReason> Segmentation::Run(
     const std::function<void(const Snapshot&)>& on_iteration) {
   while (true) {

@@ -78,6 +78,15 @@ class DeformableModel {
   // Everything FromState() needs to rebuild this model.
   ModelState ExportState() const;
 
+  // An edit between iterations (interactive sessions): the ball painted with ball.label over
+  // the current regions (0: the background, which erases). In place: vertices farther than a
+  // quarter edge length from its sphere keep their ids and positions, and cells away from it
+  // their labels; the sphere is sampled at the local edge length where it bounds the new region.
+  // The iteration count and time are unchanged. InvalidArgument names a bad field (a centre not
+  // finite or outside the domain, a radius <= 0, a label outside 0..kMaxLabel); on any error
+  // the model is unchanged.
+  absl::Status PaintBall(const SphereSeed& ball);
+
   // Label of the cell containing `p` (0 for background or outside the domain).
   int32_t LabelAt(const Vec3& p) const;
   // The triangulation's own validity check plus label consistency (infinite cells background,

@@ -173,6 +173,23 @@ class Segmentation {
   // Iterates until a stop; `on_iteration` (optional) sees every iteration's snapshot.
   absl::StatusOr<StopReason> Run(const std::function<void(const Snapshot&)>& on_iteration = {});
 
+  // Edits between iterations (interactive sessions).
+  //
+  // Paints `ball` with ball.label over the regions, in place (DeformableModel::PaintBall; label
+  // 0 is the background: an erase). A material's ball then also trains its intensity model as
+  // a seed does (options().examples.seeds); the models are re-estimated at once and the
+  // evolution resumes (Resume()). InvalidArgument names the bad field (ball.center outside the
+  // volume, ball.radius, ball.label); the segmentation is unchanged on any error.
+  absl::Status Paint(const SphereSeed& ball);
+  // The label most of the sphere of `radius` about `center` lies in, mm (a ball erased "to the
+  // label that surrounds it"); ties go to the smaller label.
+  int32_t LabelAround(const Vec3& center, double radius) const;
+  // Evolves again after an edit: the stop reason back to kRunning, a new convergence window
+  // (and, at a coarse level, the level's start here).
+  void Resume();
+  // The options in use (FromState with these and ExportState() rebuilds this segmentation).
+  const SegmentationOptions& options() const { return options_; }
+
   // Summed velocity displacements by vertex id (ids ascending), mm.
   struct Displacements {
     std::vector<uint64_t> ids;
