@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -795,6 +796,19 @@ int MetaBytesPerVoxel(const std::string& type) {
   return it == kTypes.end() ? 0 : it->second;
 }
 
+// The MetaImage keys CheckMetaImage reads, spelled as MetaIO spells them.
+constexpr const char* kMetaKeys[] = {"ObjectType",      "NDims",
+                                     "BinaryData",      "BinaryDataByteOrderMSB",
+                                     "CompressedData",  "CompressedDataSize",
+                                     "DimSize",         "ElementByteOrderMSB",
+                                     "ElementDataFile", "ElementNumberOfChannels",
+                                     "ElementType",     "HeaderSize",
+                                     "ElementSpacing",  "ElementSize",
+                                     "Offset",          "Origin",
+                                     "Position",        "CenterOfRotation",
+                                     "TransformMatrix", "Rotation",
+                                     "Orientation",     "AnatomicalOrientation"};
+
 bool MetaTrue(const std::string& v) {
   return !v.empty() && (v[0] == 'T' || v[0] == 't' || v[0] == '1');
 }
@@ -829,7 +843,16 @@ absl::StatusOr<FormatInfo> CheckMetaImage(File* file, const FormatLimits& limits
         !lower.emplace(absl::AsciiStrToLower(key), value).second) {
       return Invalid(f, absl::StrCat("header: key '", Echo(key), "' appears twice"));
     }
-    if (absl::AsciiStrToLower(key) == "elementdatafile") {
+    // MetaIO matches keys with their case: "ElementDaTaFile" is not its data file key, and it
+    // reads on into the data for one (found by fuzz_upload_metaimage). A key that is one of the
+    // keys read here in another case is refused.
+    for (const char* known : kMetaKeys) {
+      if (key != known && absl::EqualsIgnoreCase(key, known)) {
+        return Invalid(f, absl::StrCat("header: key '", Echo(key), "' is spelled '", known,
+                                       "' (MetaImage keys are case-sensitive)"));
+      }
+    }
+    if (key == "ElementDataFile") {
       data_offset = static_cast<int64_t>(std::min(at, text.size()));
       break;
     }

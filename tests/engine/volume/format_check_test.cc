@@ -136,11 +136,18 @@ TEST(FormatCheckTest, MetaImageNamingAnotherFileIsRefusedInUploads) {
   const std::string base =
       "ObjectType = Image\nNDims = 3\nBinaryData = True\nDimSize = 4 4 4\n"
       "ElementType = MET_UCHAR\n";
-  for (const char* line :
-       {"ElementDataFile = /etc/passwd\n", "ElementDataFile = LIST\n",
-        "elementdatafile = /dev/zero\n", "ElementDataFile = img%03d.raw 1 4 1\n"}) {
+  for (const char* line : {"ElementDataFile = /etc/passwd\n", "ElementDataFile = LIST\n",
+                           "ElementDataFile = img%03d.raw 1 4 1\n"}) {
     const std::string path = Write("ext.mha", base + line + std::string(64, '\0'));
     ExpectInvalid(Check(path, FileFormat::kMetaImage), "names another file");
+  }
+  // MetaIO's keys are case-sensitive: it reads past "ElementDaTaFile = LOCAL" into the data for
+  // its data file key (found by fuzz_upload_metaimage), so a known key in another case is
+  // refused.
+  for (const char* line : {"elementdatafile = /dev/zero\n",
+                           "ElementDaTaFile = LOCAL\nElementDataFile = /etc/passwd\n"}) {
+    const std::string path = Write("case.mha", base + line + std::string(64, '\0'));
+    ExpectInvalid(Check(path, FileFormat::kMetaImage), "case-sensitive");
   }
   {  // The client reads a .mha naming its data file (its user's own files).
     Write("local_mha.raw", std::string(64, '\x05'));
