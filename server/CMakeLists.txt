@@ -20,6 +20,7 @@ add_library(ddm_server_core
   core/proto_convert.cc
   core/session.cc
   core/session_manager.cc
+  core/edits.cc
   core/snapshot_buffer.cc
   core/volume_store.cc
 )

@@ -272,6 +272,25 @@ absl::StatusOr<SessionSpec> SpecFromRequest(const ddm::v1::CreateSessionRequest&
     }
     spec.seeds.push_back({FromProto(s.center()), s.radius(), s.label()});
   }
+  if (request.example_balls_size() > kMaxSeeds) {
+    return InvalidArgumentError(
+        StrCat("example_balls: ", request.example_balls_size(), " balls, at most ", kMaxSeeds));
+  }
+  for (int i = 0; i < request.example_balls_size(); ++i) {
+    const auto& s = request.example_balls(i);
+    if (!s.has_center() || !Finite(s.center())) {
+      return InvalidArgumentError(StrCat("example_balls[", i, "].center must be set and finite"));
+    }
+    if (!std::isfinite(s.radius()) || s.radius() <= 0) {
+      return InvalidArgumentError(
+          StrCat("example_balls[", i, "].radius must be > 0 mm (got ", s.radius(), ")"));
+    }
+    if (s.label() < 0 || s.label() > engine::kMaxLabel) {
+      return InvalidArgumentError(StrCat("example_balls[", i, "].label must be in 0..",
+                                         engine::kMaxLabel, " (got ", s.label(), ")"));
+    }
+    spec.example_balls.push_back({FromProto(s.center()), s.radius(), s.label()});
+  }
   const bool material = std::any_of(spec.seeds.begin(), spec.seeds.end(),
                                     [](const engine::SphereSeed& s) { return s.label > 0; });
   if (!material && spec.labels_volume_id.empty()) {
@@ -478,6 +497,7 @@ void SnapshotEntryToProto(const SnapshotEntry& e, const std::string& session_id,
   out->set_level_edge_length(e.level_edge_length);
   out->set_elapsed_seconds(e.elapsed_seconds);
   out->set_skipped(skipped);
+  out->set_revision(e.revision);
   ddm::v1::ConvergenceProgress* c = out->mutable_convergence();
   c->set_levels(e.levels);
   c->set_window_iterations(e.convergence.window_iterations);

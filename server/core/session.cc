@@ -13,7 +13,61 @@ Session::Session(std::string id, std::string owner, SessionSpec spec, int64_t cr
       created_unix_ms_(created_unix_ms),
       replica_id_(std::move(replica_id)),
       volume_(std::move(volume)),
+      request_(spec_.request),
       last_used_(absl::Now()) {}
+
+int64_t Session::revision() const {
+  absl::MutexLock lock(&mu_);
+  return revision_;
+}
+
+ddm::v1::CreateSessionRequest Session::request() const {
+  absl::MutexLock lock(&mu_);
+  return request_;
+}
+
+namespace {
+
+// About the bytes a segmentation state takes in memory.
+size_t StateBytes(const engine::SegmentationState& s) {
+  auto model = [](const engine::ModelState& m) {
+    return m.ids.size() * (sizeof(uint64_t) + sizeof(engine::Vec3)) +
+           m.attributes.size() * sizeof(float) +
+           m.cells.size() * (sizeof(std::array<uint32_t, 4>) + sizeof(int32_t));
+  };
+  size_t n = sizeof(s) + model(s.model);
+  for (const auto& w : s.window) n += w.moved.size() * sizeof(w.moved[0]);
+  if (s.level_start) n += model(s.level_start->model);
+  return n;
+}
+
+}  // namespace
+
+void Session::RememberLocked(int depth, size_t max_bytes) {
+  if (segmentation_ == nullptr || depth <= 0) return;
+  const int64_t iteration = segmentation_->model().iteration();
+  RewindEntry e{iteration, segmentation_->ExportState(), 0};
+  e.bytes = StateBytes(e.state);
+  // An edit at an iteration replaces that iteration's state: a rewind to it finds the edits.
+  if (!ring_.empty() && ring_.back().iteration == iteration) {
+    ring_bytes_ -= ring_.back().bytes;
+    ring_.pop_back();
+  }
+  ring_bytes_ += e.bytes;
+  ring_.push_back(std::move(e));
+  while (ring_.size() > 1 && (static_cast<int>(ring_.size()) > depth || ring_bytes_ > max_bytes)) {
+    ring_bytes_ -= ring_.front().bytes;
+    ring_.pop_front();
+  }
+  rewind_from_ = ring_.front().iteration;
+}
+
+const RewindEntry* Session::RewindEntryLocked(int64_t iteration) const {
+  for (const RewindEntry& e : ring_) {
+    if (e.iteration == iteration) return &e;
+  }
+  return nullptr;
+}
 
 ddm::v1::SessionState Session::state() const {
   absl::MutexLock lock(&mu_);
@@ -48,8 +102,8 @@ ddm::v1::Session Session::Info() const {
   out.set_name(spec_.name);
   out.set_volume_id(spec_.volume_id);
   out.set_created_unix_ms(created_unix_ms_);
-  *out.mutable_request() = spec_.request;
   out.set_replica_id(replica_id_);
+  out.set_rewind_from_iteration(rewind_from_.load());
   std::shared_ptr<const SnapshotEntry> latest;
   {
     // The state and the latest snapshot together: EndWith changes both under mu_.
@@ -59,6 +113,9 @@ ddm::v1::Session Session::Info() const {
     out.set_checkpoint_iteration(checkpoint_iteration_);
     out.set_checkpoint_failures(checkpoint_failures_);
     out.set_checkpoint_error(checkpoint_error_);
+    out.set_revision(revision_);
+    out.set_steps_left(steps_left_);
+    *out.mutable_request() = request_;
     latest = buffer_.Latest();
   }
   if (latest) {
@@ -95,6 +152,10 @@ std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndSta
     absl::MutexLock lock(&mu_);
     e->state = state_;
     e->error = error_;
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    e->revision = revision_;
   }
   e->stop_reason = StopReasonToProto(segmentation_->stop_reason());
   e->final = final;

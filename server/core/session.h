@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <deque>
 #include <memory>
 #include <string>
 
@@ -19,6 +20,13 @@
 #include "volume_store.h"
 
 namespace ddm::server {
+
+// A state of the session's model after one of its iterations, kept for EditSession's rewind.
+struct RewindEntry {
+  int64_t iteration = 0;            // The iteration it is the state after.
+  engine::SegmentationState state;  // Exact (FromState rebuilds it).
+  size_t bytes = 0;                 // About what it takes in memory.
+};
 
 // The state a session ends in, before it is made visible.
 struct EndState {
@@ -41,6 +49,10 @@ class Session {
   ddm::v1::Session Info() const;
   ddm::v1::SessionState state() const;
   bool ended() const;
+  // EditSession's revision: edits applied so far.
+  int64_t revision() const;
+  // The request as the edits made it (the creation request before any).
+  ddm::v1::CreateSessionRequest request() const;
   // Deleted (by DeleteSession or idle eviction): its buffer is closed for good.
   bool deleted() const { return deleted_; }
   // Marks the session as used now (idle eviction counts from the last use).
@@ -62,8 +74,16 @@ class Session {
   void EndWith(std::shared_ptr<SnapshotEntry> final_entry, const EndState& ending);
   void SetState(ddm::v1::SessionState state, std::string error = "");
 
+  // Keeps the model's state after the current iteration in the rewind ring (engine_mu_ held):
+  // at most `depth` entries and about `max_bytes`, the oldest dropped first (the newest is
+  // always kept).
+  void RememberLocked(int depth, size_t max_bytes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
+  // The ring's entry for `iteration`, or null.
+  const RewindEntry* RewindEntryLocked(int64_t iteration) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(engine_mu_);
+
   const std::string id_, owner_;
-  const SessionSpec spec_;
+  const SessionSpec spec_;  // As created (the volumes it uses never change).
   const int64_t created_unix_ms_;
   const std::string replica_id_;
   const std::shared_ptr<const volume::Volume> volume_;  // The segmentation refers to it.
@@ -73,8 +93,20 @@ class Session {
   std::atomic<bool> cancel_{false};
   std::atomic<bool> deleted_{false};
 
+  // Held by the worker for each of its iterations (with what follows it: the snapshot, the
+  // checkpoint, the end) and by EditSession for all of a call's edits, so that edits apply
+  // between two iterations. Taken before engine_mu_, mu_ and the manager's lock.
+  absl::Mutex control_mu_ ABSL_ACQUIRED_BEFORE(engine_mu_);
+  // In the manager's queue or on a worker (a session is never in both, nor on two workers).
+  bool scheduled_ ABSL_GUARDED_BY(control_mu_) = false;
+  // EditSession paused it: its worker lets it go at its next iteration.
+  bool pause_requested_ ABSL_GUARDED_BY(control_mu_) = false;
+
   mutable absl::Mutex mu_;
   ddm::v1::SessionState state_ ABSL_GUARDED_BY(mu_) = ddm::v1::SESSION_STATE_CREATED;
+  int64_t revision_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t steps_left_ ABSL_GUARDED_BY(mu_) = 0;                 // Of an EditSession step (0: none).
+  ddm::v1::CreateSessionRequest request_ ABSL_GUARDED_BY(mu_);  // As the edits made it.
   std::string error_ ABSL_GUARDED_BY(mu_);
   int64_t checkpoint_iteration_ ABSL_GUARDED_BY(mu_) = -1;
   int64_t checkpoint_failures_ ABSL_GUARDED_BY(mu_) = 0;
@@ -85,6 +117,10 @@ class Session {
   // Held by the worker during an iteration, and by readers of the model (results).
   mutable absl::Mutex engine_mu_ ABSL_ACQUIRED_AFTER(mu_);
   std::unique_ptr<engine::Segmentation> segmentation_ ABSL_GUARDED_BY(engine_mu_);
+  // The rewind ring: the model's states after its last iterations, oldest first.
+  std::deque<RewindEntry> ring_ ABSL_GUARDED_BY(engine_mu_);
+  size_t ring_bytes_ ABSL_GUARDED_BY(engine_mu_) = 0;
+  std::atomic<int64_t> rewind_from_{-1};  // ring_.front().iteration (-1: empty), for Info().
 };
 
 }  // namespace ddm::server

@@ -14,6 +14,7 @@
 #include "ddm/engine/status_macros.h"
 #include "ddm/storage/v1/storage.pb.h"
 #include "echo.h"
+#include "edits.h"
 #include "files.h"
 #include "proto_convert.h"
 
@@ -173,6 +174,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Build(const std::string
   engine::SegmentationOptions options = spec.options;
   DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, spec, &options));
   DDM_RETURN_IF_ERROR(LoadChannels(volumes_, owner, spec, **image, &options));
+  // First: FromSeeds adds the label-0 seeds after them, and FullOptions keeps that order.
+  options.examples.balls = spec.example_balls;
   std::unique_ptr<engine::Segmentation> seg;
   if (!spec.labels_volume_id.empty()) {
     auto lv = volumes_.Load(owner, spec.labels_volume_id);
@@ -210,15 +213,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
     const ddm::storage::v1::StoredSession& stored, const SessionSpec& given,
     const ddm::storage::v1::Checkpoint& cp) {
   const SessionSpec& spec = given;
-  // As Build and FromSeeds gave them to the model they resume.
-  engine::SegmentationOptions options = spec.options;
-  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, stored.owner(), spec, &options));
-  AddSeedExamples(spec.seeds, &options);
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const VolumePin> pin,
                        volumes_.Pin(stored.owner(), spec.volume_id));
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<const volume::Volume> image,
                        volumes_.Load(stored.owner(), spec.volume_id));
-  DDM_RETURN_IF_ERROR(LoadChannels(volumes_, stored.owner(), spec, *image, &options));
+  // As Build and FromSeeds gave them to the model they resume.
+  DDM_ASSIGN_OR_RETURN(engine::SegmentationOptions options,
+                       FullOptions(stored.owner(), spec, *image));
   DDM_ASSIGN_OR_RETURN(engine::SegmentationState state,
                        SegmentationStateFromProto(cp.segmentation()));
   DDM_ASSIGN_OR_RETURN(std::unique_ptr<engine::Segmentation> seg,
@@ -238,8 +239,18 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Restore(
   {
     absl::MutexLock lock(&s->mu_);
     s->checkpoint_iteration_ = state.model.iteration;
+    s->revision_ = cp.revision();
+    s->steps_left_ = cp.steps_left();
+    s->request_ = spec.request;
   }
-  Adopt(*s, std::move(seg), !active && cp.state() != ddm::v1::SESSION_STATE_CREATED);
+  if (cp.state() == ddm::v1::SESSION_STATE_PAUSED) {
+    absl::MutexLock control(&s->control_mu_);
+    s->pause_requested_ = true;
+  }
+  const bool ended = cp.state() == ddm::v1::SESSION_STATE_FINISHED ||
+                     cp.state() == ddm::v1::SESSION_STATE_CANCELLED ||
+                     cp.state() == ddm::v1::SESSION_STATE_FAILED;
+  Adopt(*s, std::move(seg), ended);
   return s;
 }
 
@@ -247,6 +258,17 @@ void SessionManager::Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg
   absl::MutexLock lock(&s.engine_mu_);
   s.segmentation_ = std::move(seg);
   s.PublishLocked(ended);
+  s.RememberLocked(options_.rewind_depth, static_cast<size_t>(options_.rewind_mib * (1 << 20)));
+}
+
+absl::StatusOr<engine::SegmentationOptions> SessionManager::FullOptions(
+    const std::string& owner, const SessionSpec& spec, const volume::Volume& image) {
+  engine::SegmentationOptions options = spec.options;
+  DDM_RETURN_IF_ERROR(LoadExamples(volumes_, owner, spec, &options));
+  options.examples.balls = spec.example_balls;
+  AddSeedExamples(spec.seeds, &options);
+  DDM_RETURN_IF_ERROR(LoadChannels(volumes_, owner, spec, image, &options));
+  return options;
 }
 
 absl::StatusOr<ddm::v1::Session> SessionManager::Create(const std::string& owner, SessionSpec spec,
@@ -341,6 +363,12 @@ absl::Status SessionManager::Checkpoint(Session& s, const EndState* ending) {
     cp.set_state(s.state_);
     cp.set_error(s.error_);
   }
+  {
+    absl::MutexLock lock(&s.mu_);
+    cp.set_revision(s.revision_);
+    cp.set_steps_left(s.steps_left_);
+    if (s.revision_ > 0) *cp.mutable_request() = s.request_;
+  }
   if (s.deleted_) return absl::OkStatus();
   const absl::Status st =
       AtomicWriteFile(SessionDir(s.id()) + "/checkpoint.pb", cp.SerializeAsString());
@@ -372,6 +400,7 @@ absl::Status SessionManager::Checkpoint(Session& s, const EndState* ending) {
 }
 
 void SessionManager::Enqueue(std::shared_ptr<Session> s) {
+  s->scheduled_ = true;
   absl::MutexLock lock(&mu_);
   queue_.push_back(std::move(s));
 }
@@ -380,6 +409,7 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Start(const std::string& owner,
                                                        const std::string& id) {
   auto s = Find(owner, id);
   if (!s.ok()) return s.status();
+  absl::MutexLock control(&(*s)->control_mu_);
   bool created;
   {
     absl::MutexLock lock(&(*s)->mu_);
@@ -402,23 +432,25 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
   auto s = Find(owner, id);
   if (!s.ok()) return s.status();
   if ((*s)->ended()) return (*s)->Info();
-  (*s)->cancel_ = true;
-  bool was_waiting = false;
   {
-    absl::MutexLock lock(&mu_);
-    for (auto it = queue_.begin(); it != queue_.end(); ++it) {
-      if (it->get() == s->get()) {
-        queue_.erase(it);
-        was_waiting = true;
-        break;
+    absl::MutexLock control(&(*s)->control_mu_);
+    if ((*s)->ended()) return (*s)->Info();
+    (*s)->cancel_ = true;
+    {
+      absl::MutexLock lock(&mu_);
+      for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+        if (it->get() == s->get()) {
+          queue_.erase(it);
+          (*s)->scheduled_ = false;
+          break;
+        }
       }
     }
-  }
-  const auto state = (*s)->state();
-  if (was_waiting || state == ddm::v1::SESSION_STATE_CREATED) {
-    // Not on a worker: end it here.
-    End(**s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
-    return (*s)->Info();
+    if (!(*s)->scheduled_) {
+      // Not on a worker (created, queued or paused): end it here.
+      End(**s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
+      return (*s)->Info();
+    }
   }
   // On a worker: it stops after the current iteration.
   {
@@ -545,14 +577,24 @@ void SessionManager::WorkerLoop() {
 }
 
 void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
-  {
-    absl::MutexLock lock(&s->engine_mu_);
-    if (s->segmentation_ == nullptr) return;
-  }
-  s->SetState(ddm::v1::SESSION_STATE_RUNNING);
   const absl::Time start = absl::Now();
+  const size_t ring_bytes = static_cast<size_t>(options_.rewind_mib * (1 << 20));
+  bool first = true;
   while (true) {
-    if (s->deleted_) return;
+    // One iteration and what follows it, under the session's control lock: EditSession's edits
+    // apply between two of these.
+    absl::MutexLock control(&s->control_mu_);
+    auto leave = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(s->control_mu_) { s->scheduled_ = false; };
+    if (s->deleted_) return leave();
+    {
+      absl::MutexLock lock(&s->engine_mu_);
+      if (s->segmentation_ == nullptr) return leave();
+    }
+    if (s->pause_requested_) return leave();  // Parked by EditSession (state PAUSED already).
+    if (first) {
+      s->SetState(ddm::v1::SESSION_STATE_RUNNING);
+      first = false;
+    }
     bool stopping, others_wait;
     int threads;
     {
@@ -565,13 +607,16 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
     }
     if (stopping) {
       Checkpoint(*s).IgnoreError();  // Still RUNNING on disk: resumed after the restart.
-      return;
+      return leave();
     }
-    if (s->cancel_) return End(*s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
+    if (s->cancel_) {
+      End(*s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
+      return leave();
+    }
     if (others_wait && absl::Now() - start > absl::Seconds(options_.slice_seconds)) {
       s->SetState(ddm::v1::SESSION_STATE_QUEUED);
       Checkpoint(*s).IgnoreError();
-      Enqueue(s);
+      Enqueue(s);  // Still scheduled.
       return;
     }
     std::optional<EndState> ending;
@@ -587,16 +632,311 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
       } else {
         s->PublishLocked(false);
       }
+      // The state after this iteration, for a rewind to it (also the last one: a finished
+      // session that is edited may be rewound).
+      if (r.ok()) s->RememberLocked(options_.rewind_depth, ring_bytes);
       iteration = s->segmentation_->model().iteration();
     }
-    if (ending) return End(*s, *ending);
-    bool retry;
+    if (ending) {
+      {
+        absl::MutexLock lock(&s->mu_);
+        s->steps_left_ = 0;
+      }
+      End(*s, *ending);
+      return leave();
+    }
+    bool park = false, retry;
     {
       absl::MutexLock lock(&s->mu_);
+      if (s->steps_left_ > 0 && --s->steps_left_ == 0) park = true;  // The step edit is done.
       retry = !s->checkpoint_error_.empty();  // A failed checkpoint is retried every iteration.
+    }
+    if (park) {
+      Park(*s);  // Checkpointed there.
+      return leave();
     }
     if (retry || iteration % options_.checkpoint_every == 0) Checkpoint(*s).IgnoreError();
   }
+}
+
+void SessionManager::Park(Session& s) {
+  s.pause_requested_ = true;
+  {
+    absl::MutexLock lock(&mu_);
+    for (auto it = queue_.begin(); it != queue_.end(); ++it) {
+      if (it->get() == &s) {
+        queue_.erase(it);
+        s.scheduled_ = false;
+        break;
+      }
+    }
+  }
+  {
+    absl::MutexLock lock(&s.mu_);
+    s.state_ = ddm::v1::SESSION_STATE_PAUSED;
+    s.steps_left_ = 0;
+  }
+  Checkpoint(s).IgnoreError();
+  absl::MutexLock lock(&s.engine_mu_);
+  if (s.segmentation_) s.PublishLocked(false);
+}
+
+void SessionManager::Revive(const std::shared_ptr<Session>& s) {
+  s->pause_requested_ = false;
+  s->cancel_ = false;
+  {
+    absl::MutexLock lock(&s->engine_mu_);
+    if (s->segmentation_ && s->segmentation_->stop_reason() != engine::StopReason::kRunning) {
+      s->segmentation_->Resume();
+    }
+  }
+  // On its worker still (paused just now): it goes on there.
+  s->SetState(s->scheduled_ ? ddm::v1::SESSION_STATE_RUNNING : ddm::v1::SESSION_STATE_QUEUED);
+  if (!s->scheduled_) Enqueue(s);
+}
+
+absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
+    const std::string& owner, const ddm::v1::EditSessionRequest& request) {
+  using ddm::v1::Edit;
+  if (request.edits_size() == 0) return absl::InvalidArgumentError("edits: no edit given");
+  if (request.edits_size() > kMaxEditsPerCall) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("edits: ", request.edits_size(), " edits, at most ", kMaxEditsPerCall));
+  }
+  DDM_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(owner, request.session_id()));
+  absl::MutexLock control(&s->control_mu_);
+  if (s->deleted_) {
+    return absl::NotFoundError(absl::StrCat("session ", Echo(request.session_id()), " not found"));
+  }
+  const ddm::v1::SessionState state = s->state();
+  if (state == ddm::v1::SESSION_STATE_FAILED) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("session ", s->id(), " has failed; it cannot be edited: ", s->Info().error()));
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    if (stopping_) return absl::UnavailableError("the server is shutting down");
+  }
+  if (request.has_expected_revision() && request.expected_revision() != s->revision()) {
+    return absl::AbortedError(absl::StrCat("expected_revision is ", request.expected_revision(),
+                                           " but the session is at revision ", s->revision()));
+  }
+  absl::ReleasableMutexLock engine(&s->engine_mu_);
+  if (s->segmentation_ == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat("session ", s->id(), " has no model"));
+  }
+  // 1. Every edit checked, and the request as the edits make it, before anything changes.
+  const engine::Box3 bounds = engine::BoundsOf(s->volume_->frame);
+  ddm::v1::CreateSessionRequest changed = s->request();
+  bool respec = false;      // The request changed: the options too.
+  bool model_edit = false;  // Anything that changes the model or its evolution.
+  for (int i = 0; i < request.edits_size(); ++i) {
+    const Edit& e = request.edits(i);
+    const std::string at = absl::StrCat("edits[", i, "]");
+    switch (e.edit_case()) {
+      case Edit::kAddSeed: {
+        const auto& b = e.add_seed();
+        DDM_RETURN_IF_ERROR(CheckBall(at + ".add_seed", b.has_center() ? &b.center() : nullptr,
+                                      b.radius(), b.label(), 1, bounds));
+        *changed.add_seeds() = b;
+        respec = model_edit = true;
+        break;
+      }
+      case Edit::kErase: {
+        const auto& b = e.erase();
+        DDM_RETURN_IF_ERROR(CheckBall(at + ".erase", b.has_center() ? &b.center() : nullptr,
+                                      b.radius(), b.has_to_label() ? b.to_label() : 0, 0, bounds));
+        model_edit = true;
+        break;
+      }
+      case Edit::kAddExample: {
+        const auto& b = e.add_example();
+        DDM_RETURN_IF_ERROR(CheckBall(at + ".add_example", b.has_center() ? &b.center() : nullptr,
+                                      b.radius(), b.label(), 0, bounds));
+        *changed.add_example_balls() = b;
+        respec = model_edit = true;
+        break;
+      }
+      case Edit::kSetParameters:
+        DDM_RETURN_IF_ERROR(OverlayParameters(at + ".set_parameters", e.set_parameters(),
+                                              changed.mutable_parameters()));
+        respec = model_edit = true;
+        break;
+      case Edit::kPause:
+      case Edit::kResume:
+        break;
+      case Edit::kStep:
+        if (e.step().iterations() < 1 || e.step().iterations() > kMaxStepIterations) {
+          return absl::InvalidArgumentError(absl::StrCat(at, ".step.iterations must be in 1..",
+                                                         kMaxStepIterations, " (got ",
+                                                         e.step().iterations(), ")"));
+        }
+        break;
+      case Edit::kRewind:
+        if (s->RewindEntryLocked(e.rewind().iteration()) == nullptr) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(at, ".rewind.iteration ", e.rewind().iteration(),
+                           " is not kept: the session can rewind to iterations ",
+                           s->ring_.front().iteration, "..", s->ring_.back().iteration));
+        }
+        model_edit = true;
+        break;
+      case Edit::EDIT_NOT_SET:
+        return absl::InvalidArgumentError(absl::StrCat(at, ": no edit set"));
+    }
+    if (respec) {
+      auto checked = SpecFromRequest(changed, options_.limits);
+      if (!checked.ok()) {
+        return absl::Status(checked.status().code(),
+                            absl::StrCat(at, ": ", checked.status().message()));
+      }
+    }
+  }
+  DDM_ASSIGN_OR_RETURN(SessionSpec spec, SpecFromRequest(changed, options_.limits));
+  // The options a rebuilt model needs (rewinds and new parameters).
+  std::optional<engine::SegmentationOptions> options;
+  auto full_options = [&]() -> absl::Status {
+    if (!options) {
+      auto o = FullOptions(owner, spec, *s->volume_);
+      if (!o.ok()) return o.status();
+      options = *std::move(o);
+    }
+    return absl::OkStatus();
+  };
+  // 2. Applied in order; on a failure the model goes back to where it was.
+  std::unique_ptr<engine::Segmentation>& seg = s->segmentation_;
+  const engine::SegmentationState before = seg->ExportState();
+  bool pause = false, resume = false, rebuilt_last = false, region_sigma_changed = false;
+  int64_t steps = 0;
+  absl::Status failed;
+  for (int i = 0; i < request.edits_size() && failed.ok(); ++i) {
+    const Edit& e = request.edits(i);
+    const std::string at = absl::StrCat("edits[", i, "]");
+    auto ball = [](const ddm::v1::Vec3& c, double r, int32_t label) {
+      return engine::SphereSeed{{c.x(), c.y(), c.z()}, r, label};
+    };
+    switch (e.edit_case()) {
+      case Edit::kAddSeed: {
+        const double sigma = seg->options().forces.region_sigma;
+        failed =
+            seg->Paint(ball(e.add_seed().center(), e.add_seed().radius(), e.add_seed().label()));
+        // A smaller seed caps the region term's smoothing (as at creation and on a restart).
+        region_sigma_changed |=
+            spec.options.region_sigma_per_seed_radius * e.add_seed().radius() < sigma;
+        rebuilt_last = false;
+        break;
+      }
+      case Edit::kErase: {
+        const auto& b = e.erase();
+        const engine::Vec3 c{b.center().x(), b.center().y(), b.center().z()};
+        const int32_t to = b.has_to_label() ? b.to_label() : seg->LabelAround(c, 1.1 * b.radius());
+        failed = seg->Paint(ball(b.center(), b.radius(), to));
+        rebuilt_last = false;
+        break;
+      }
+      case Edit::kRewind: {
+        failed = full_options();
+        if (!failed.ok()) break;
+        engine::SegmentationState state = s->RewindEntryLocked(e.rewind().iteration())->state;
+        // Iterations, time and ids go on (snapshots' iterations only increase).
+        const engine::ModelState now = seg->model().ExportState();
+        state.model.iteration = now.iteration;
+        state.model.time = now.time;
+        state.model.next_id = std::max(state.model.next_id, now.next_id);
+        auto r = engine::Segmentation::FromState(*s->volume_, *options, state);
+        if (!r.ok()) {
+          failed = r.status();
+          break;
+        }
+        seg = *std::move(r);
+        rebuilt_last = true;
+        break;
+      }
+      case Edit::kPause:
+        pause = true;
+        resume = false;
+        steps = 0;
+        break;
+      case Edit::kResume:
+        pause = false;
+        resume = true;
+        steps = 0;
+        break;
+      case Edit::kStep:
+        pause = false;
+        resume = true;
+        steps = e.step().iterations();
+        break;
+      case Edit::kAddExample:
+      case Edit::kSetParameters:
+      case Edit::EDIT_NOT_SET:
+        break;  // In the options rebuilt below.
+    }
+    if (!failed.ok()) {
+      failed = absl::Status(failed.code(), absl::StrCat(at, ": ", failed.message()));
+    }
+  }
+  // New parameters or examples (or a seed that changes the smoothing): the model rebuilt from
+  // its state with the options a restart would give it.
+  bool params_or_examples = false;
+  for (const Edit& e : request.edits()) {
+    params_or_examples |= e.has_set_parameters() || e.has_add_example();
+  }
+  if (failed.ok() && (params_or_examples || region_sigma_changed) && !rebuilt_last) {
+    failed = full_options();
+    if (failed.ok()) {
+      auto r = engine::Segmentation::FromState(*s->volume_, *options, seg->ExportState());
+      if (r.ok()) {
+        seg = *std::move(r);
+        if (params_or_examples) seg->Resume();
+      } else {
+        failed = r.status();
+      }
+    }
+  }
+  if (!failed.ok()) {
+    // Back to the state before the call, with the options it had.
+    auto old_spec = SpecFromRequest(s->request(), options_.limits);
+    if (old_spec.ok()) {
+      auto old_options = FullOptions(owner, *old_spec, *s->volume_);
+      if (old_options.ok()) {
+        auto r = engine::Segmentation::FromState(*s->volume_, *old_options, before);
+        if (r.ok()) seg = *std::move(r);
+      }
+    }
+    return failed;
+  }
+  engine.Release();
+  // 3. The schedule, the revision, the checkpoint and the snapshot.
+  {
+    absl::MutexLock lock(&s->mu_);
+    ++s->revision_;
+    s->request_ = std::move(changed);
+    if (resume) s->steps_left_ = steps;
+  }
+  const bool ended =
+      state == ddm::v1::SESSION_STATE_FINISHED || state == ddm::v1::SESSION_STATE_CANCELLED;
+  const bool paused = state == ddm::v1::SESSION_STATE_PAUSED;
+  if (pause && !(ended && !model_edit)) {
+    Park(*s);
+  } else if (resume && state == ddm::v1::SESSION_STATE_CREATED) {
+    s->SetState(ddm::v1::SESSION_STATE_QUEUED);
+    Enqueue(s);
+  } else if ((resume && (paused || ended)) || (model_edit && ended)) {
+    Revive(s);
+  }
+  if (!pause) {
+    Checkpoint(*s).IgnoreError();  // Park checkpoints its own.
+  }
+  {
+    absl::MutexLock lock(&s->engine_mu_);
+    s->RememberLocked(options_.rewind_depth, static_cast<size_t>(options_.rewind_mib * (1 << 20)));
+    s->PublishLocked(false);
+  }
+  ddm::v1::EditSessionResponse response;
+  response.set_revision(s->revision());
+  *response.mutable_session() = s->Info();
+  return response;
 }
 
 void SessionManager::End(Session& s, const EndState& ending) {
@@ -677,7 +1017,9 @@ absl::Status SessionManager::Recover() {
     ddm::storage::v1::Checkpoint cp;
     bool have_cp = false;
     if (auto c = ReadFile(dir + "/checkpoint.pb"); c.ok()) have_cp = cp.ParseFromString(*c);
-    auto spec = SpecFromRequest(stored.request(), options_.limits);
+    // After edits the checkpoint has the request as they made it.
+    auto spec = SpecFromRequest(have_cp && cp.has_request() ? cp.request() : stored.request(),
+                                options_.limits);
     absl::StatusOr<std::shared_ptr<Session>> session =
         !spec.ok() ? absl::StatusOr<std::shared_ptr<Session>>(spec.status())
         : have_cp  ? Restore(stored, *spec, cp)
@@ -699,9 +1041,14 @@ absl::Status SessionManager::Recover() {
       s->buffer().Publish(std::move(final));
       session = s;
     }
+    const bool queued = (*session)->state() == ddm::v1::SESSION_STATE_QUEUED;
+    if (queued) {
+      absl::MutexLock control(&(*session)->control_mu_);
+      (*session)->scheduled_ = true;
+    }
     absl::MutexLock lock(&mu_);
     sessions_[id] = *session;
-    if ((*session)->state() == ddm::v1::SESSION_STATE_QUEUED) queue_.push_back(*session);
+    if (queued) queue_.push_back(*session);
   }
   return absl::OkStatus();
 }

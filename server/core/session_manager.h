@@ -45,6 +45,10 @@ struct ManagerOptions {
   double slice_seconds = 1.0;
   // Sessions that are not running and were not used for this long are deleted, s.
   double idle_ttl_seconds = 7 * 24 * 3600;
+  // Iterations whose model states a session keeps in memory for EditSession's rewind (0: none).
+  int rewind_depth = 32;
+  // Memory one session's rewind states may take, MiB (its latest state is always kept).
+  double rewind_mib = 256;
 };
 
 // A session's result: its latest (final, after it ended) snapshot and label image.
@@ -81,6 +85,10 @@ class SessionManager {
   // The latest snapshot and (if `labels`) the label image rasterised on the volume's grid.
   absl::StatusOr<SessionResult> Result(const std::string& owner, const std::string& id,
                                        bool labels);
+  // EditSession (see the proto): the edits applied between two iterations, all or none, as one
+  // revision; durable (checkpointed) and visible (published) before it returns.
+  absl::StatusOr<ddm::v1::EditSessionResponse> Edit(const std::string& owner,
+                                                    const ddm::v1::EditSessionRequest& request);
   // FAILED_PRECONDITION while a session uses the volume.
   absl::Status DeleteVolume(const std::string& owner, const std::string& id);
 
@@ -104,12 +112,24 @@ class SessionManager {
   absl::StatusOr<std::shared_ptr<Session>> Restore(const ddm::storage::v1::StoredSession& stored,
                                                    const SessionSpec& spec,
                                                    const ddm::storage::v1::Checkpoint& cp);
+  // The options a session's model is rebuilt with from a state (Segmentation::FromState): the
+  // spec's, with its examples volume, example balls, seeds as examples and channels, as Build
+  // gave them to the model.
+  absl::StatusOr<engine::SegmentationOptions> FullOptions(const std::string& owner,
+                                                          const SessionSpec& spec,
+                                                          const volume::Volume& image);
+  // Pauses `s` (state PAUSED, published and checkpointed): out of the queue, and its worker, if
+  // it has one, lets it go before its next iteration.
+  void Park(Session& s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(s.control_mu_);
+  // Queues a paused, finished or cancelled `s` again (on its worker still: goes on there).
+  void Revive(const std::shared_ptr<Session>& s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(s->control_mu_);
   // Gives `s` its engine and publishes the first snapshot (final when `ended`).
   void Adopt(Session& s, std::unique_ptr<engine::Segmentation> seg, bool ended);
   // Writes the session's checkpoint; with `ending`, it records that end state instead of the
   // current one.
   absl::Status Checkpoint(Session& s, const EndState* ending = nullptr);
-  void Enqueue(std::shared_ptr<Session> s);
+  // Puts `s` in the queue (its control_mu_ held: it is then scheduled).
+  void Enqueue(std::shared_ptr<Session> s) ABSL_EXCLUSIVE_LOCKS_REQUIRED(s->control_mu_);
   // Ends a session in `ending`: the final checkpoint, then the final snapshot, then the state.
   void End(Session& s, const EndState& ending);
   void WorkerLoop();

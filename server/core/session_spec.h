@@ -13,12 +13,13 @@
 namespace ddm::server {
 
 struct SessionSpec {
-  std::string volume_id;                        // The intensity volume.
-  std::string labels_volume_id;                 // Initial label image (empty: seeds only).
-  std::string examples_volume_id;               // Training examples (empty: none).
-  std::vector<std::string> channel_volume_ids;  // Further channels on volume_id's grid.
-  std::vector<engine::SphereSeed> seeds;        // Label 0: background seeds (not painted).
-  engine::SegmentationOptions options;          // Server limits applied to the caps.
+  std::string volume_id;                          // The intensity volume.
+  std::string labels_volume_id;                   // Initial label image (empty: seeds only).
+  std::string examples_volume_id;                 // Training examples (empty: none).
+  std::vector<std::string> channel_volume_ids;    // Further channels on volume_id's grid.
+  std::vector<engine::SphereSeed> seeds;          // Label 0: background seeds (not painted).
+  std::vector<engine::SphereSeed> example_balls;  // Balls of examples of any label (not painted).
+  engine::SegmentationOptions options;            // Server limits applied to the caps.
   std::string name;
   ddm::v1::CreateSessionRequest request;  // The request as given (persisted).
 };

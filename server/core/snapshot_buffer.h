@@ -32,6 +32,7 @@ struct SnapshotEntry {
   double elapsed_seconds = 0.0;                           // Evolution wall time so far, s.
   int levels = 1;                                         // Coarse-to-fine levels in all.
   engine::Segmentation::ConvergenceProgress convergence;  // Of the current level.
+  int64_t revision = 0;                                   // The session's edits it reflects.
   int64_t iteration() const { return snapshot ? snapshot->iteration : 0; }
 };
 

@@ -241,8 +241,14 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
     }
     if (!e || e->final) return {};
     const int64_t it = e->iteration();
-    if (it <= last_sent_ || it < from_) return {};
-    if (options_.every() > 1 && it % options_.every() != 0) return {};
+    // An edit (a new revision), a pause and the end of one show at once, between two
+    // iterations.
+    const bool paused_or_not =
+        e->state != last_state_ &&
+        (e->state == ddm::v1::SESSION_STATE_PAUSED || last_state_ == ddm::v1::SESSION_STATE_PAUSED);
+    const bool news = last_sent_ >= 0 && (e->revision != last_revision_ || paused_or_not);
+    if (!news && (it <= last_sent_ || it < from_)) return {};
+    if (!news && options_.every() > 1 && it % options_.every() != 0) return {};
     return WriteLocked(*e);
   }
 
@@ -251,6 +257,8 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
         last_sent_ < 0 ? 0 : std::max<int64_t>(0, e.iteration() - last_sent_ - 1);
     SnapshotEntryToProto(e, session_->id(), session_->replica_id(), options_, skipped, &message_);
     last_sent_ = e.iteration();
+    last_revision_ = e.revision;
+    last_state_ = e.state;
     sent_final_ = e.final;
     writing_ = true;
     return {Action::kWrite, {}};
@@ -274,6 +282,8 @@ class SnapshotStream final : public grpc::ServerWriteReactor<Snapshot> {
   std::shared_ptr<const SnapshotEntry> pending_ ABSL_GUARDED_BY(mu_);
   Snapshot message_;  // The message in flight (written only when no write is).
   int64_t last_sent_ ABSL_GUARDED_BY(mu_) = -1;
+  int64_t last_revision_ ABSL_GUARDED_BY(mu_) = 0;  // Of the snapshot last sent.
+  ddm::v1::SessionState last_state_ ABSL_GUARDED_BY(mu_) = ddm::v1::SESSION_STATE_UNSPECIFIED;
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool sent_final_ ABSL_GUARDED_BY(mu_) = false;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
@@ -529,6 +539,17 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::DeleteSession(
                [id = request->session_id()](SessionManager& m, const std::string& owner) {
                  return m.Delete(owner, id);
                });
+}
+
+grpc::ServerUnaryReactor* SegmentationServiceImpl::EditSession(
+    grpc::CallbackServerContext* context, const ddm::v1::EditSessionRequest* request,
+    ddm::v1::EditSessionResponse* response) {
+  // Waits for the session's current iteration to end, and may rebuild its model.
+  return Unary(context, true, [request, response](SessionManager& m, const std::string& owner) {
+    auto r = m.Edit(owner, *request);
+    if (r.ok()) *response = *std::move(r);
+    return r.status();
+  });
 }
 
 grpc::ServerWriteReactor<ddm::v1::ResultChunk>* SegmentationServiceImpl::GetResult(

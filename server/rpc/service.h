@@ -59,6 +59,9 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
                                           ddm::v1::DeleteSessionResponse* response) override;
   grpc::ServerWriteReactor<ddm::v1::ResultChunk>* GetResult(
       grpc::CallbackServerContext* context, const ddm::v1::GetResultRequest* request) override;
+  grpc::ServerUnaryReactor* EditSession(grpc::CallbackServerContext* context,
+                                        const ddm::v1::EditSessionRequest* request,
+                                        ddm::v1::EditSessionResponse* response) override;
 
  private:
   // The manager and the caller's owner name, or the status to answer.

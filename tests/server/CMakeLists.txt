@@ -9,6 +9,8 @@ endfunction()
 
 ddm_server_test(session_manager_test ddm::server_core)
 ddm_server_test(service_test ddm::server_rpc ddm::volume)
+# EditSession: in-place seeds, parameters, pause/step, rewinds, restarts, concurrent editors.
+ddm_server_test(edit_session_test ddm::server_rpc ddm::volume)
 # The decoder's Landlock confinement, in a forked child.
 ddm_server_test(sandbox_test ddm::server_core)
 # One ctest case per hostile request (code, field named, server alive, nothing left on disk).
@@ -16,7 +18,7 @@ ddm_server_test(hostile_battery_test ddm::server_rpc ddm::volume)
 # The in-process servers decode uploads with the real ddm-decode; one test swaps in a decoder
 # that aborts, segfaults and exhausts its limits on purpose.
 add_executable(misbehaving_decoder misbehaving_decoder.cc)
-foreach(t session_manager_test service_test hostile_battery_test)
+foreach(t session_manager_test service_test hostile_battery_test edit_session_test)
   target_compile_definitions(${t} PRIVATE DDM_DECODE_BINARY="$<TARGET_FILE:ddm-decode>"
                              DDM_MISBEHAVING_DECODER="$<TARGET_FILE:misbehaving_decoder>")
   add_dependencies(${t} ddm-decode misbehaving_decoder)

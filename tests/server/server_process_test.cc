@@ -190,6 +190,60 @@ TEST_F(ServerProcessTest, SigtermDrainsAndTheSessionResumes) {
   EXPECT_EQ(r.snapshots.back().state(), ddm::v1::SESSION_STATE_FINISHED);
 }
 
+// Edits are in the checkpoint before EditSession answers: after kill -9 the session comes back
+// paused, at its revision, with the seed it was given and the surface it had.
+TEST_F(ServerProcessTest, EditsSurviveSigkill) {
+  std::string id;
+  ddm::v1::Snapshot before;
+  {
+    auto server = Launch();
+    auto stub = InsecureStub(server->port());
+    id = NewSession(*stub, 200);
+    auto edit = [&](const std::function<void(ddm::v1::Edit*)>& make) {
+      grpc::ClientContext ctx;
+      ddm::v1::EditSessionRequest req;
+      req.set_session_id(id);
+      make(req.add_edits());
+      ddm::v1::EditSessionResponse r;
+      const grpc::Status st = stub->EditSession(&ctx, req, &r);
+      EXPECT_TRUE(st.ok()) << st.error_message();
+      return r;
+    };
+    edit([](ddm::v1::Edit* e) { e->mutable_step()->set_iterations(4); });
+    for (int i = 0; i < 1200 && Get(*stub, id).state() != ddm::v1::SESSION_STATE_PAUSED; ++i) {
+      absl::SleepFor(absl::Milliseconds(25));
+    }
+    ASSERT_EQ(Get(*stub, id).state(), ddm::v1::SESSION_STATE_PAUSED);
+    const auto r = edit([](ddm::v1::Edit* e) {
+      auto* s = e->mutable_add_seed();
+      s->mutable_center()->set_x(8);
+      s->mutable_center()->set_y(8);
+      s->mutable_center()->set_z(8);
+      s->set_radius(3);
+      s->set_label(2);
+    });
+    EXPECT_EQ(r.revision(), 2);
+    before = FetchResult(*stub, id).snapshot;
+    EXPECT_EQ(server->Stop(SIGKILL), -SIGKILL);
+  }
+  auto server = Launch();
+  auto stub = InsecureStub(server->port());
+  const ddm::v1::Session s = Get(*stub, id);
+  EXPECT_EQ(s.state(), ddm::v1::SESSION_STATE_PAUSED);
+  EXPECT_EQ(s.revision(), 2);
+  EXPECT_EQ(s.iteration(), 4);
+  ASSERT_EQ(s.request().seeds_size(), 2);
+  EXPECT_EQ(s.request().seeds(1).label(), 2);
+  const ddm::v1::Snapshot after = FetchResult(*stub, id).snapshot;
+  EXPECT_EQ(after.mesh().ids_size(), before.mesh().ids_size());
+  EXPECT_TRUE(std::equal(after.mesh().ids().begin(), after.mesh().ids().end(),
+                         before.mesh().ids().begin()));
+  EXPECT_TRUE(std::equal(after.mesh().positions().begin(), after.mesh().positions().end(),
+                         before.mesh().positions().begin()));
+  ASSERT_EQ(after.labels_size(), 2);
+  EXPECT_EQ(after.labels(1).label(), 2);
+}
+
 // SIGHUP reloads the tokens file: the revoked token is refused, the new one accepted, the
 // process keeps serving; a broken file keeps the tokens that were in force.
 TEST_F(ServerProcessTest, SighupReloadsTheTokensFile) {
