@@ -947,6 +947,33 @@ std::vector<Case> TenantCases() {
          [](Env& e) { return e.CancelSession(e.session, 1); });
   tenant("BDeletesAsSession", Code::NOT_FOUND, "session",
          [](Env& e) { return e.DeleteSession(e.session, 1); });
+  tenant("BEditsAsSession", Code::NOT_FOUND, "session", [](Env& e) {
+    auto ctx = e.Ctx(1);
+    ddm::v1::EditSessionRequest req;
+    req.set_session_id(e.session);
+    req.add_edits()->mutable_pause();
+    ddm::v1::EditSessionResponse r;
+    return e.stub().EditSession(ctx.get(), req, &r);
+  });
+  tenant("TooManyEdits", Code::INVALID_ARGUMENT, "at most 256", [](Env& e) {
+    auto ctx = e.Ctx(0);
+    ddm::v1::EditSessionRequest req;
+    req.set_session_id(e.session);
+    for (int i = 0; i < 257; ++i) req.add_edits()->mutable_pause();
+    ddm::v1::EditSessionResponse r;
+    return e.stub().EditSession(ctx.get(), req, &r);
+  });
+  tenant("EditSeedNotFinite", Code::INVALID_ARGUMENT, "edits[0].add_seed.center", [](Env& e) {
+    auto ctx = e.Ctx(0);
+    ddm::v1::EditSessionRequest req;
+    req.set_session_id(e.session);
+    auto* seed = req.add_edits()->mutable_add_seed();
+    seed->mutable_center()->set_x(std::nan(""));
+    seed->set_radius(2);
+    seed->set_label(1);
+    ddm::v1::EditSessionResponse r;
+    return e.stub().EditSession(ctx.get(), req, &r);
+  });
   tenant("BReadsAsResult", Code::NOT_FOUND, "session",
          [](Env& e) { return e.Result(e.session, 1); });
   tenant("BDeletesAsVolume", Code::NOT_FOUND, "volume",
