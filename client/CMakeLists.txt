@@ -10,7 +10,7 @@ target_compile_options(ddm_client PRIVATE -Wall -Wextra -Wno-unused-parameter)
 # The `ddm` command-line client: its parts (seeds, outputs, progress) and the binary.
 # (flags: the command line's registry, parser and help; seeds: seed and markups files;
 # dicom_series, dicom_seg: DICOM written with DCMTK.)
-add_library(ddm_cli cli/dicom_seg.cc cli/dicom_series.cc cli/flags.cc cli/label_files.cc
+add_library(ddm_cli cli/dicom_seg.cc cli/dicom_series.cc cli/edit_commands.cc cli/flags.cc cli/label_files.cc
                     cli/outputs.cc cli/progress.cc cli/seeds.cc)
 target_include_directories(ddm_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cli)
 target_link_libraries(ddm_cli PUBLIC ddm::client ddm::mesh_io absl::str_format absl::flags

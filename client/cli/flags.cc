@@ -85,6 +85,47 @@ const std::vector<Command>& Commands() {
        {G::kConnection},
        {},
        2},
+      {"edit",
+       "ddm edit SESSION [--add_seed x,y,z,r,label] [--erase x,y,z,r[,label]] [--set name=value]",
+       "Steers a running (or finished, or paused) session between two of its iterations: paints "
+       "seeds and erases balls in place, adds examples, changes parameters; all the edits of one "
+       "call or none, as one new revision. A finished session that is edited evolves again.",
+       {G::kEdit, G::kConnection},
+       {"seed_space"},
+       1},
+      {"pause",
+       "ddm pause SESSION",
+       "Pauses a session after its current iteration (state PAUSED; edits still apply).",
+       {G::kConnection},
+       {},
+       1},
+      {"resume",
+       "ddm resume SESSION",
+       "Resumes a paused session, or evolves a finished or cancelled one again.",
+       {G::kConnection},
+       {},
+       1},
+      {"step",
+       "ddm step SESSION [N]",
+       "Runs N iterations (default 1) of a paused (or finished) session, then pauses it.",
+       {G::kConnection},
+       {},
+       2},
+      {"rewind",
+       "ddm rewind SESSION ITERATION",
+       "Returns the session's model to the state it had after ITERATION (one of its last 32: "
+       "`ddm sessions show` says from which); the parameters stay, the iterations count on.",
+       {G::kConnection},
+       {},
+       2},
+      {"view",
+       "ddm view SESSION [--volume FILE] [--listen 127.0.0.1:8080]",
+       "Serves a live view of a session on a local web page: the evolving mesh in 3D, the "
+       "volume's three patient planes with the labels' contours, the labels' volumes over the "
+       "iterations; a click on a slice adds a seed, buttons pause, resume, step and rewind.",
+       {G::kView, G::kConnection},
+       {"volume", "label"},
+       1},
       {"volumes",
        "ddm volumes list|delete [VOLUME]",
        "Lists the volumes your token uploaded, or deletes one.",
@@ -140,6 +181,10 @@ const char* GroupTitle(FlagGroup g) {
       return "Session and streaming";
     case FlagGroup::kWatch:
       return "Watching";
+    case FlagGroup::kEdit:
+      return "Edits";
+    case FlagGroup::kView:
+      return "Viewer";
     case FlagGroup::kConnection:
       return "Connection";
     case FlagGroup::kPhantom:

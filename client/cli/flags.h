@@ -23,6 +23,8 @@ enum class FlagGroup {
   kOutput,
   kSession,
   kWatch,
+  kEdit,
+  kView,
   kConnection,
   kPhantom,
   kHidden,  // Accepted, not listed (deprecated spellings).

@@ -41,6 +41,7 @@
 #include "ddm/wire/grid.h"
 #include "dicom_seg.h"
 #include "dicom_series.h"
+#include "edit_commands.h"
 #include "flags.h"
 #include "label_files.h"
 #include "outputs.h"
@@ -1367,6 +1368,17 @@ void PrintSession(const ddm::v1::Session& s) {
               ddm::v1::StopReason_Name(s.stop_reason()).substr(12).c_str(),
               static_cast<long>(s.iteration()), static_cast<long>(s.num_vertices()),
               s.elapsed_seconds(), labels.c_str(), s.name().empty() ? "" : "  ", s.name().c_str());
+  if (s.revision() > 0 || s.steps_left() > 0) {
+    std::printf("  revision %ld%s", static_cast<long>(s.revision()),
+                s.steps_left() > 0
+                    ? absl::StrCat(", ", s.steps_left(), " iterations left of a step").c_str()
+                    : "");
+    std::printf("\n");
+  }
+  if (s.rewind_from_iteration() >= 0) {
+    std::printf("  rewind from iteration %ld to %ld\n",
+                static_cast<long>(s.rewind_from_iteration()), static_cast<long>(s.iteration()));
+  }
   if (!s.error().empty()) std::printf("  error: %s\n", s.error().c_str());
 }
 
@@ -1401,6 +1413,63 @@ int Sessions(const std::vector<char*>& args) {
     return 0;
   }
   return Usage(absl::StrCat("sessions ", verb, ": expected list, show, cancel or delete"));
+}
+
+// The session's volume's frame (for seeds in voxel or RAS coordinates and the bounds check).
+absl::StatusOr<volume::ImageFrame> SessionFrame(Client& client, const ddm::v1::Session& s) {
+  auto volumes = client.ListVolumes();
+  if (!volumes.ok()) return volumes.status();
+  for (const auto& v : *volumes) {
+    if (v.volume_id() == s.volume_id()) return wire::FrameFromGrid(v.grid(), "volume grid");
+  }
+  return absl::NotFoundError(
+      absl::StrCat("the volume ", s.volume_id(), " of session ", s.session_id(), " is gone"));
+}
+
+// Sends `edits` to the session and prints the answer.
+int SendEdits(Client& client, const std::string& id, const std::vector<ddm::v1::Edit>& edits) {
+  ddm::v1::EditSessionRequest req;
+  req.set_session_id(id);
+  for (const auto& e : edits) *req.add_edits() = e;
+  auto r = client.EditSession(req);
+  if (!r.ok()) return Fail(Explain(r.status()));
+  std::printf("revision %ld\n", static_cast<long>(r->revision()));
+  PrintSession(r->session());
+  return 0;
+}
+
+// ddm edit SESSION --add_seed ... --erase ... --add_example ... --set ... --clear ...
+int EditCommand(const std::vector<char*>& args) {
+  if (args.size() < 3) return Usage("edit needs a SESSION id");
+  const std::string id = args[2];
+  const std::string space = absl::GetFlag(FLAGS_seed_space);
+  if (space != "lps" && space != "ras" && space != "voxel") {
+    return Usage(absl::StrCat("--seed_space must be lps, ras or voxel (got \"", space, "\")"));
+  }
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  auto session = (*client)->GetSession(id);
+  if (!session.ok()) return Fail(Explain(session.status()));
+  auto frame = SessionFrame(**client, *session);
+  if (!frame.ok()) return Fail(frame.status());
+  auto edits = EditsFromFlags(*frame, space);
+  if (!edits.ok()) return Usage(std::string(edits.status().message()));
+  if (edits->empty()) {
+    return Usage("edit: give at least one of --add_seed, --erase, --add_example, --set, --clear");
+  }
+  return SendEdits(**client, id, *edits);
+}
+
+// ddm pause|resume|step|rewind SESSION [N]
+int ControlCommand(const std::vector<char*>& args) {
+  const std::string verb = args[1];
+  if (args.size() < 3) return Usage(absl::StrCat(verb, " needs a SESSION id"));
+  std::vector<std::string> rest(args.begin() + 3, args.end());
+  auto edit = ControlEdit(verb, rest);
+  if (!edit.ok()) return Usage(std::string(edit.status().message()));
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  return SendEdits(**client, args[2], {*edit});
 }
 
 int Volumes(const std::vector<char*>& args) {
@@ -1578,6 +1647,10 @@ int main(int argc, char** argv) {
   if (command == "watch") return ddm::client::WatchOrResult(args, true);
   if (command == "result") return ddm::client::WatchOrResult(args, false);
   if (command == "sessions") return ddm::client::Sessions(args);
+  if (command == "edit") return ddm::client::EditCommand(args);
+  if (command == "pause" || command == "resume" || command == "step" || command == "rewind") {
+    return ddm::client::ControlCommand(args);
+  }
   if (command == "volumes") return ddm::client::Volumes(args);
   if (command == "health") return ddm::client::Health();
   if (command == "phantom") return ddm::client::Phantom(args);

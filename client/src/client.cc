@@ -329,6 +329,15 @@ absl::StatusOr<std::vector<ddm::v1::Session>> Client::ListSessions() {
   return std::vector<ddm::v1::Session>(resp.sessions().begin(), resp.sessions().end());
 }
 
+absl::StatusOr<ddm::v1::EditSessionResponse> Client::EditSession(
+    const ddm::v1::EditSessionRequest& request) {
+  grpc::ClientContext ctx;
+  Prepare(&ctx, true, RouteOf(request.session_id()));
+  ddm::v1::EditSessionResponse r;
+  if (auto st = wire::FromGrpcStatus(stub_->EditSession(&ctx, request, &r)); !st.ok()) return st;
+  return r;
+}
+
 absl::StatusOr<ddm::v1::Session> Client::CancelSession(const std::string& session_id) {
   grpc::ClientContext ctx;
   Prepare(&ctx, true, RouteOf(session_id));

@@ -838,11 +838,12 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
         failed = full_options();
         if (!failed.ok()) break;
         engine::SegmentationState state = s->RewindEntryLocked(e.rewind().iteration())->state;
-        // Iterations, time and ids go on (snapshots' iterations only increase).
+        // Iterations, model time and ids go on (snapshots' iterations only increase).
         const engine::ModelState now = seg->model().ExportState();
         state.model.iteration = now.iteration;
         state.model.time = now.time;
         state.model.next_id = std::max(state.model.next_id, now.next_id);
+        state.seconds = seg->elapsed_seconds();  // Wall time spent evolving counts on too.
         auto r = engine::Segmentation::FromState(*s->volume_, *options, state);
         if (!r.ok()) {
           failed = r.status();

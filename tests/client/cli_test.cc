@@ -487,6 +487,75 @@ TEST_F(CliTest, WatchAfterAKilledClientContinues) {
               HasSubstr(absl::StrFormat("\"dice\": {\"1\": %.4f}", (*dice)[0].dice)));
 }
 
+// `ddm pause|step|rewind|edit|resume` steer a running session: each prints the new revision and
+// the session; bad edits exit 1 (refused by the server, naming the field) or 2 (a usage error).
+TEST_F(CliTest, PauseStepEditRewindAndResumeFromTheCommandLine) {
+  Server server(dir_);
+  const fs::path input = dir_ / "sphere.nii.gz";
+  ASSERT_EQ(Shell(Ddm(absl::StrCat("phantom sphere --size 40 --out ", input.string())), dir_).code,
+            0);
+  const fs::path out = dir_ / "run";
+  const pid_t client = Background(LongSegment(server.address(), input, 400, out), "/dev/null",
+                                  out / "mesh" / "iter_00003.vtp");
+  kill(client, SIGKILL);  // The session goes on without its client.
+  waitpid(client, nullptr, 0);
+  const std::string at = " --server " + server.address();
+  const Outcome list = Shell(Ddm("sessions list" + at), dir_);
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(list.out, m, std::regex("(r0-s-[0-9a-f]+)"))) << list.out;
+  const std::string id = m[1];
+  Outcome o = Shell(Ddm("pause " + id + at), dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  EXPECT_THAT(o.out, HasSubstr("revision 1"));
+  EXPECT_THAT(o.out, HasSubstr("PAUSED"));
+  ASSERT_TRUE(std::regex_search(o.out, m, std::regex("iteration (\\d+)"))) << o.out;
+  const int paused_at = std::stoi(m[1]);
+  o = Shell(Ddm("step " + id + " 3" + at), dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  EXPECT_THAT(o.out, HasSubstr("revision 2"));
+  for (int i = 0; i < 400; ++i) {
+    o = Shell(Ddm("sessions show " + id + at), dir_);
+    if (o.out.find("PAUSED") != std::string::npos) break;
+    absl::SleepFor(absl::Milliseconds(50));
+  }
+  EXPECT_THAT(o.out, HasSubstr(absl::StrCat("PAUSED    RUNNING        iteration ", paused_at + 3)));
+  // A seed of a new material, in voxel coordinates, painted at once: the result has label 2.
+  o = Shell(
+      Ddm("edit " + id + at + " --seed_space voxel --add_seed 4,4,4,3,2 --set region_weight=1.5"),
+      dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  EXPECT_THAT(o.out, HasSubstr("revision 3"));
+  const fs::path result = dir_ / "result";
+  ASSERT_EQ(Shell(Ddm("result " + id + at + " --out " + result.string()), dir_).code, 0);
+  EXPECT_THAT(Slurp(result / "summary.json"), HasSubstr("\"label\": 2"));
+  // Refused by the server (exit 1, the field named) or by the command line (exit 2).
+  o = Shell(Ddm("edit " + id + at + " --set window=0"), dir_);
+  EXPECT_EQ(o.code, 1);
+  EXPECT_THAT(o.err, HasSubstr("parameters.convergence.window"));
+  o = Shell(Ddm("edit " + id + at + " --set regin_weight=1"), dir_);
+  EXPECT_EQ(o.code, 2);
+  EXPECT_THAT(o.err, HasSubstr("did you mean region_weight?"));
+  o = Shell(Ddm("edit " + id + at + " --add_seed 1000,0,0,3"), dir_);
+  EXPECT_EQ(o.code, 2);
+  EXPECT_THAT(o.err, HasSubstr("outside the session's volume"));
+  o = Shell(Ddm("rewind " + id + " 100000" + at), dir_);
+  EXPECT_EQ(o.code, 1);
+  EXPECT_THAT(o.err, HasSubstr("edits[0].rewind.iteration 100000 is not kept"));
+  // Back to the paused iteration's surface (before the seed), then on to the end.
+  o = Shell(Ddm(absl::StrCat("rewind ", id, " ", paused_at, at)), dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  EXPECT_THAT(o.out, HasSubstr("revision 4"));
+  const fs::path rewound = dir_ / "rewound";
+  ASSERT_EQ(Shell(Ddm("result " + id + at + " --out " + rewound.string()), dir_).code, 0);
+  EXPECT_THAT(Slurp(rewound / "summary.json"), Not(HasSubstr("\"label\": 2")));
+  o = Shell(Ddm("resume " + id + at), dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  const fs::path watched = dir_ / "watched";
+  o = Shell(Ddm("watch " + id + at + " --out " + watched.string()), dir_);
+  ASSERT_EQ(o.code, 0) << o.err;
+  EXPECT_THAT(Slurp(watched / "summary.json"), HasSubstr("\"iterations\": 400"));
+}
+
 // The server is killed mid-run and comes back on the same port: `ddm segment` says so,
 // re-attaches by itself and finishes the run (the session resumes from its checkpoint).
 TEST_F(CliTest, SegmentReattachesWhenTheServerComesBack) {

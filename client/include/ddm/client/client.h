@@ -82,6 +82,9 @@ class Client {
   absl::StatusOr<std::vector<ddm::v1::Session>> ListSessions();
   absl::StatusOr<ddm::v1::Session> CancelSession(const std::string& session_id);
   absl::Status DeleteSession(const std::string& session_id);
+  // EditSession: `request.session_id` names the session; the answer carries the new revision.
+  absl::StatusOr<ddm::v1::EditSessionResponse> EditSession(
+      const ddm::v1::EditSessionRequest& request);
   absl::StatusOr<std::vector<ddm::v1::Volume>> ListVolumes();
   absl::Status DeleteVolume(const std::string& volume_id);
 
