@@ -17,6 +17,7 @@ ARG NODE_EXTRA_CA_CERTS
 WORKDIR /src
 COPY deploy/install-deps.sh deploy/install-deps.sh
 COPY tests/deploy/k8s-schema tests/deploy/k8s-schema
+COPY client/view/web/package.json client/view/web/package-lock.json client/view/web/
 RUN if [ "$DDM_RUN_TESTS" = 1 ]; then ./deploy/install-deps.sh --build --test; \
     else ./deploy/install-deps.sh --build; fi \
     && rm -rf /var/lib/apt/lists/*
@@ -52,6 +53,8 @@ RUN /tmp/install-deps.sh --runtime \
     && mkdir -p /data && chown ddm:ddm /data
 COPY --from=builder /src/build/release/server/ddm-server /src/build/release/server/ddm-decode \
      /src/build/release/client/ddm /usr/local/bin/
+# The live viewer's page (`ddm view` finds it in ../share/ddm/viewer beside its binary).
+COPY --from=builder /src/build/release/client/viewer /usr/local/share/ddm/viewer
 USER 10001:10001
 VOLUME /data
 # 50051: the service (bearer tokens; TLS when configured); 50052: health only, plaintext (probes).

@@ -49,6 +49,8 @@ if [ "$build" -eq 1 ]; then
     libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libssl-dev
     # Base library, tests and benchmarks (built with the rest).
     libabsl-dev libgtest-dev libgmock-dev libbenchmark-dev
+    # The live viewer's local web server (ddm view); its page's three.js comes from npm (below).
+    libcpp-httplib-dev
   )
 fi
 if [ "$test" -eq 1 ]; then
@@ -67,6 +69,9 @@ if [ "$test" -eq 1 ]; then
     # CI's fuzz preset: clang with libFuzzer and its sanitizer runtimes (GCC's ASan, UBSan and
     # TSan runtimes come with build-essential).
     clang-14 libclang-rt-14-dev
+    # The live viewer's browser test: headless Chromium (WebGL by its SwiftShader), driven by
+    # puppeteer-core (npm, below).
+    chromium
   )
 fi
 if [ "$runtime" -eq 1 ]; then
@@ -74,7 +79,8 @@ if [ "$runtime" -eq 1 ]; then
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
     libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
-    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 libdcmtk17 libicu72 libxml2 ca-certificates
+    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 libdcmtk17 libicu72 libxml2 libcpp-httplib0.11
+    ca-certificates
   )
 fi
 
@@ -82,8 +88,11 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-# Node.js runs the Kubernetes schema check; keep a Node.js that is already there.
-if [ "$test" -eq 1 ] && ! command -v npm >/dev/null 2>&1; then missing+=(nodejs npm); fi
+# Node.js runs the Kubernetes schema check and installs the viewer's three.js; keep a Node.js that
+# is already there.
+if [ "$((build + test))" -gt 0 ] && ! command -v npm >/dev/null 2>&1; then
+  missing+=(nodejs npm)
+fi
 
 sudo=()
 if [ "$(id -u)" -ne 0 ]; then sudo=(sudo); fi
@@ -96,18 +105,29 @@ else
   run "${sudo[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
 fi
 
+# Pinned npm packages (package.json and package-lock.json in PINS) installed into DIR when they
+# differ from what is there.
+npm_pinned() {
+  local pins="$1" dir="$2" probe="$3"
+  if ! cmp -s "$pins/package-lock.json" "$dir/package-lock.json" ||
+     [ ! -f "$dir/node_modules/$probe" ]; then
+    say "installing the npm packages pinned by ${pins#"$here/../"} into ${dir} (node $(node --version))"
+    run "${sudo[@]}" mkdir -p "$dir"
+    run "${sudo[@]}" cp "$pins/package.json" "$pins/package-lock.json" "$dir/"
+    run "${sudo[@]}" npm ci --prefix "$dir" --no-audit --no-fund --loglevel=error
+  fi
+}
+here="$(cd "$(dirname "$0")" && pwd)"
+# The live viewer's page (three.js; the build copies it beside `ddm`) and its browser test
+# (puppeteer-core), pinned by client/view/web/package-lock.json.
+if [ "$((build + test))" -gt 0 ]; then
+  npm_pinned "$here/../client/view/web" /opt/ddm-tools/viewer three/build/three.module.js
+fi
+
 # The Kubernetes manifests are validated against the API's OpenAPI schemas (tests/deploy), with
 # the npm packages pinned by tests/deploy/k8s-schema/package-lock.json, in a directory of their own.
 if [ "$test" -eq 1 ]; then
-  here="$(cd "$(dirname "$0")" && pwd)"
-  pins="$here/../tests/deploy/k8s-schema"
-  k8s_tools=/opt/ddm-tools/k8s-schema
-  if ! cmp -s "$pins/package-lock.json" "$k8s_tools/package-lock.json" ||
-     [ ! -f "$k8s_tools/node_modules/kubernetes-models/package.json" ]; then
-    say "installing the pinned kubernetes-models into ${k8s_tools} (node $(node --version))"
-    run "${sudo[@]}" mkdir -p "$k8s_tools"
-    run "${sudo[@]}" cp "$pins/package.json" "$pins/package-lock.json" "$k8s_tools/"
-    run "${sudo[@]}" npm ci --prefix "$k8s_tools" --no-audit --no-fund --loglevel=error
-  fi
+  npm_pinned "$here/../tests/deploy/k8s-schema" /opt/ddm-tools/k8s-schema \
+    kubernetes-models/package.json
 fi
 say "done"

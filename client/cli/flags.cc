@@ -61,7 +61,7 @@ const std::vector<Command>& Commands() {
        "series evolution.pvd), the label image (labels.nii.gz with its colour tables), overlays "
        "and summary.json.",
        {G::kInput, G::kSeeds, G::kForces, G::kSizing, G::kConvergence, G::kOutput, G::kSession,
-        G::kConnection},
+        G::kView, G::kConnection},
        {},
        0},
       {"watch",
@@ -139,10 +139,11 @@ const std::vector<Command>& Commands() {
        {},
        0},
       {"phantom",
-       "ddm phantom sphere|tori|multi|head --out FILE.nii.gz",
+       "ddm phantom sphere|balls|tori|multi|head --out FILE.nii.gz",
        "Writes a synthetic volume to try ddm on, with its ground truth beside it (FILE_truth): a "
-       "sphere, two linked tori, three materials, or a T1/T2 head with its tissues, brain mask, "
-       "slices and the seed points to click.",
+       "sphere, two balls (seed one, add the other live with ddm edit or ddm view), two linked "
+       "tori, three materials, or a T1/T2 head with its tissues, brain mask, slices and the seed "
+       "points to click.",
        {G::kPhantom},
        {"out"},
        1},

@@ -47,6 +47,7 @@
 #include "outputs.h"
 #include "progress.h"
 #include "seeds.h"
+#include "view_server.h"
 
 // The flags, by group (flags.h: the help lists them from here, and each command takes its
 // groups only). Units in every help text; defaults are the engine's.
@@ -134,6 +135,16 @@ DDM_FLAG(kOutput, "", bool, dicom_seg, false,
 DDM_FLAG(kOutput, "", bool, quiet, false, "No progress output");
 // Session and streaming.
 DDM_FLAG(kSession, "NAME", std::string, name, "", "Session name (default: the volume's file name)");
+// The live viewer.
+DDM_FLAG(kView, "", bool, view, false,
+         "Also serve a live view of the session on a local web page (see ddm view --help); it "
+         "stays up after the run, for edits, until Ctrl-C");
+DDM_FLAG(kView, "HOST:PORT", std::string, listen, "127.0.0.1:8080",
+         "Where the viewer's page is served (port 0: a free one); the address printed carries "
+         "the page's key");
+DDM_FLAG(kView, "MM", double, view_decimation, 0,
+         "Decimate the page's mesh on a grid of this cell, mm (0: only meshes of more than 100000 "
+         "vertices, on a cell of two edge lengths)");
 DDM_FLAG(kSession, "", bool, detach, false,
          "Ctrl-C leaves the session running on the server (else it cancels the session)");
 DDM_FLAG(kSession, "S", double, reconnect_seconds, 300,
@@ -833,6 +844,11 @@ int Segment() {
   }
   if (absl::GetFlag(FLAGS_out).empty()) return Usage("segment needs --out DIR");
   if (auto st = CheckOutputFlags(); !st.ok()) return Fail(st);
+  absl::StatusOr<std::string> viewer_dir = std::string();
+  if (absl::GetFlag(FLAGS_view)) {
+    viewer_dir = ViewerDir();  // Before anything is uploaded.
+    if (!viewer_dir.ok()) return Fail(viewer_dir.status());
+  }
   if (std::error_code ec;
       absl::GetFlag(FLAGS_dicom_seg) && !std::filesystem::is_directory(path, ec)) {
     return Usage(DicomSegNeedsASeries(path));
@@ -1294,8 +1310,75 @@ int Segment() {
   checks.discard = discard;
   checks.seeds = seed_marks;
   checks.dicom_source = *std::move(dicom_source);
-  return Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth,
-                std::move(checks));
+  // --view: the page follows the session on a client of its own (this one streams).
+  std::unique_ptr<Client> view_client;
+  std::unique_ptr<ViewServer> viewer;
+  if (absl::GetFlag(FLAGS_view)) {
+    auto c = ConnectFromFlags(/*wait=*/false);
+    if (!c.ok()) return Fail(c.status());
+    view_client = *std::move(c);
+    ViewOptions vo;
+    vo.listen = absl::GetFlag(FLAGS_listen);
+    vo.session_id = session->session_id();
+    vo.web_dir = *viewer_dir;
+    vo.decimation_cell = absl::GetFlag(FLAGS_view_decimation);
+    if (const volume::Volume* v = join_input(); v != nullptr) {
+      vo.volume = std::shared_ptr<const volume::Volume>(v, [](const volume::Volume*) {});
+    }
+    auto started = ViewServer::Start(view_client.get(), vo);
+    if (!started.ok()) return Fail(started.status());
+    viewer = *std::move(started);
+    // Said even with --quiet: it is the way in.
+    std::fprintf(stderr, "ddm: live view at %s\n", viewer->url().c_str());
+  }
+  const int rc = Follow(**client, session->session_id(), true, 0, path, join_input, t0, truth,
+                        std::move(checks));
+  if (viewer) {
+    std::fprintf(stderr,
+                 "ddm: the run is over; the live view stays at %s (edits there evolve the session "
+                 "again; `ddm result %s --out DIR` writes the new result). Ctrl-C stops it.\n",
+                 viewer->url().c_str(), session->session_id().c_str());
+    while (true) absl::SleepFor(absl::Hours(1));  // Until Ctrl-C.
+  }
+  return rc;
+}
+
+absl::StatusOr<volume::ImageFrame> SessionFrame(Client& client, const ddm::v1::Session& s);
+
+// ddm view SESSION [--volume FILE] [--listen HOST:PORT]
+int View(const std::vector<char*>& args) {
+  if (args.size() < 3) return Usage("view needs a SESSION id");
+  const std::string id = args[2];
+  auto dir = ViewerDir();
+  if (!dir.ok()) return Fail(dir.status());
+  auto client = ConnectFromFlags();
+  if (!client.ok()) return Fail(client.status());
+  auto session = (*client)->GetSession(id);
+  if (!session.ok()) return Fail(Explain(session.status()));
+  ViewOptions vo;
+  vo.listen = absl::GetFlag(FLAGS_listen);
+  vo.session_id = id;
+  vo.web_dir = *dir;
+  vo.decimation_cell = absl::GetFlag(FLAGS_view_decimation);
+  if (!FirstVolume().empty()) {
+    auto image = volume::ReadVolume(FirstVolume());
+    if (!image.ok()) return Fail(image.status());
+    auto frame = SessionFrame(**client, *session);
+    if (!frame.ok()) return Fail(frame.status());
+    if (auto st = image->frame.MatchesGrid(
+            *frame, absl::StrCat("--volume ", FirstVolume(), " is not the session's volume"));
+        !st.ok()) {
+      return Fail(st);
+    }
+    vo.volume = std::make_shared<const volume::Volume>(*std::move(image));
+  }
+  auto viewer = ViewServer::Start(client->get(), vo);
+  if (!viewer.ok()) return Fail(viewer.status());
+  std::fprintf(stderr, "ddm: live view of session %s%s; Ctrl-C stops it\n", id.c_str(),
+               vo.volume ? "" : " (no slices: give --volume FILE, the session's volume)");
+  std::printf("%s\n", (*viewer)->url().c_str());
+  std::fflush(stdout);
+  while (true) absl::SleepFor(absl::Hours(1));  // Until Ctrl-C.
 }
 
 int WatchOrResult(const std::vector<char*>& args, bool watch) {
@@ -1592,8 +1675,8 @@ int HeadPhantom(const std::string& out) {
 int Phantom(const std::vector<char*>& args) {
   const std::string kind = args.size() > 2 ? args[2] : "";
   const std::string out = absl::GetFlag(FLAGS_out);
-  if (kind != "sphere" && kind != "tori" && kind != "multi" && kind != "head") {
-    return Usage("phantom: expected sphere, tori, multi or head");
+  if (kind != "sphere" && kind != "balls" && kind != "tori" && kind != "multi" && kind != "head") {
+    return Usage("phantom: expected sphere, balls, tori, multi or head");
   }
   if (out.empty()) return Usage("phantom needs --out FILE.nii.gz");
   if (kind == "head") return HeadPhantom(out);
@@ -1609,14 +1692,26 @@ int Phantom(const std::vector<char*>& args) {
     if (v->size() != 3) return Usage("--spacing: expected sx,sy,sz");
     o.frame.spacing = {(*v)[0], (*v)[1], (*v)[2]};
   }
-  const volume::Phantom p = kind == "sphere" ? volume::SpherePhantom(o)
-                            : kind == "tori" ? volume::LinkedToriPhantom(o)
-                                             : volume::MultiMaterialPhantom(o);
+  const volume::Phantom p = kind == "sphere"  ? volume::SpherePhantom(o)
+                            : kind == "balls" ? volume::TwoBallsPhantom(o)
+                            : kind == "tori"  ? volume::LinkedToriPhantom(o)
+                                              : volume::MultiMaterialPhantom(o);
   const std::string truth = Sibling(out, "_truth");
   if (truth.empty()) return Usage("phantom --out must end in .nii.gz, .nii, .nrrd or .mha");
   if (auto st = volume::WriteVolume(out, p.image); !st.ok()) return Fail(st);
   if (auto st = volume::WriteLabelImage(truth, p.truth); !st.ok()) return Fail(st);
   std::printf("%s (%d³ voxels) and its ground truth %s\n", out.c_str(), n, truth.c_str());
+  if (kind == "balls") {
+    // Where the balls are (LPS mm): one to seed, the other to add while it runs.
+    const auto box = p.image.frame.PhysicalBounds();
+    const double r =
+        0.15 * std::min({box[1][0] - box[0][0], box[1][1] - box[0][1], box[1][2] - box[0][2]});
+    for (const double f : {0.3, 0.7}) {
+      std::printf("  ball at --seed %.1f,%.1f,%.1f,%.1f (LPS mm, radius %.1f)\n",
+                  box[0][0] + f * (box[1][0] - box[0][0]), 0.5 * (box[0][1] + box[1][1]),
+                  0.5 * (box[0][2] + box[1][2]), 0.4 * r, r);
+    }
+  }
   return PhantomDicom(out, p.image, "ddm phantom " + kind);
 }
 
@@ -1648,6 +1743,7 @@ int main(int argc, char** argv) {
   if (command == "result") return ddm::client::WatchOrResult(args, false);
   if (command == "sessions") return ddm::client::Sessions(args);
   if (command == "edit") return ddm::client::EditCommand(args);
+  if (command == "view") return ddm::client::View(args);
   if (command == "pause" || command == "resume" || command == "step" || command == "rewind") {
     return ddm::client::ControlCommand(args);
   }

@@ -429,6 +429,11 @@ void Client::StopStream() {
   if (cancel_ != nullptr) cancel_->TryCancel();
 }
 
+void Client::EndStream() {
+  absl::MutexLock lock(&mu_);
+  if (stream_ != nullptr) stream_->TryCancel();
+}
+
 absl::StatusOr<Result> Client::GetResult(const std::string& session_id) {
   grpc::ClientContext ctx;
   Prepare(&ctx, true, RouteOf(session_id));

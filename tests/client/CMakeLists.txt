@@ -41,6 +41,14 @@ if(NOT DDM_SANITIZER)
                      ${CMAKE_CURRENT_BINARY_DIR}/default_flags_${case})
     set_tests_properties(default_flags_${case} PROPERTIES TIMEOUT 900)
   endforeach()
+  # The live viewer in Debian's headless chromium (WebGL by SwiftShader), driven by puppeteer-core
+  # (npm, installed by deploy/install-deps.sh): snapshots arrive, the mesh is drawn, a click on a
+  # slice adds a seed. The screenshot stays in the build tree (viewer_screenshot.png).
+  add_test(NAME viewer_page_click_adds_a_seed
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/viewer_test.py $<TARGET_FILE:ddm>
+                   $<TARGET_FILE:ddm-server> ${CMAKE_CURRENT_BINARY_DIR}/viewer_screenshot.png
+                   ${DDM_VIEWER_NODE_MODULES})
+  set_tests_properties(viewer_page_click_adds_a_seed PROPERTIES TIMEOUT 600)
 endif()
 
 add_executable(client_test client_test.cc)

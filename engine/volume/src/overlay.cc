@@ -96,19 +96,16 @@ SliceGrid SliceGridOf(const ImageFrame& f, PatientView view, const Point3& throu
   return g;
 }
 
-absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& labels,
-                                       PatientView view, const Point3& through,
-                                       const OverlayOptions& options) {
-  if (!image.frame.SameGrid(labels.frame)) {
-    return absl::InvalidArgumentError("overlay: the label image is not on the volume's grid");
-  }
+namespace {
+
+// The samples of `image` on `g` (trilinear, the nearest voxel in the half voxel beyond the
+// centres' box), and for each the index of its nearest voxel (-1: outside the volume).
+void Reslice(const Volume& image, const SliceGrid& g, std::vector<float>* values,
+             std::vector<int64_t>* nearest) {
   const ImageFrame& f = image.frame;
-  const SliceGrid g = SliceGridOf(f, view, through);
   const size_t n = static_cast<size_t>(g.width) * g.height;
-  std::vector<float> values(n, 0.0f);
-  std::vector<int32_t> label(n, -1);  // -1: outside the volume.
-  std::vector<float> inside;
-  inside.reserve(n);
+  values->assign(n, 0.0f);
+  nearest->assign(n, -1);
   for (int r = 0; r < g.height; ++r) {
     for (int c = 0; c < g.width; ++c) {
       const Point3 p = g.Sample(c, r);
@@ -117,7 +114,7 @@ absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& la
       for (int a = 0; a < 3; ++a) in &= idx[a] >= -0.5 && idx[a] < f.size[a] - 0.5;
       if (!in) continue;
       const size_t i = static_cast<size_t>(r) * g.width + c;
-      values[i] = SampleTrilinear(image, p, 0.0f);
+      (*values)[i] = SampleTrilinear(image, p, 0.0f);
       // Trilinear is defined between voxel centres; the half voxel beyond takes the nearest.
       int k[3];
       for (int a = 0; a < 3; ++a) {
@@ -125,10 +122,65 @@ absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& la
       }
       bool centre_box = true;
       for (int a = 0; a < 3; ++a) centre_box &= idx[a] >= 0 && idx[a] <= f.size[a] - 1;
-      if (!centre_box) values[i] = image.At(k[0], k[1], k[2]);
-      label[i] = labels.At(k[0], k[1], k[2]);
-      inside.push_back(values[i]);
+      if (!centre_box) (*values)[i] = image.At(k[0], k[1], k[2]);
+      (*nearest)[i] = static_cast<int64_t>(f.Offset(k[0], k[1], k[2]));
     }
+  }
+}
+
+}  // namespace
+
+std::array<float, 2> DisplayWindow(const Volume& image) {
+  // Every k-th voxel: about 2^20 of them.
+  const size_t n = image.voxels.size();
+  const size_t step = std::max<size_t>(1, n >> 20);
+  std::vector<float> v;
+  v.reserve(n / step + 1);
+  for (size_t i = 0; i < n; i += step) v.push_back(image.voxels[i]);
+  if (v.empty()) return {0, 1};
+  auto quantile = [&](double q) {
+    auto it = v.begin() + static_cast<ptrdiff_t>(q * (v.size() - 1));
+    std::nth_element(v.begin(), it, v.end());
+    return *it;
+  };
+  const float lo = quantile(0.01);
+  return {lo, std::max(quantile(0.99), lo + 1e-6f)};
+}
+
+GreySlice RenderGreySlice(const Volume& image, PatientView view, const Point3& through,
+                          const std::array<float, 2>& window) {
+  GreySlice out;
+  out.grid = SliceGridOf(image.frame, view, through);
+  std::vector<float> values;
+  std::vector<int64_t> nearest;
+  Reslice(image, out.grid, &values, &nearest);
+  out.grey.resize(values.size());
+  const float lo = window[0], span = std::max(window[1] - window[0], 1e-6f);
+  for (size_t i = 0; i < values.size(); ++i) {
+    const float t = nearest[i] < 0 ? 0.0f : std::clamp((values[i] - lo) / span, 0.0f, 1.0f);
+    out.grey[i] = static_cast<uint8_t>(std::lround(255 * t));
+  }
+  return out;
+}
+
+absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& labels,
+                                       PatientView view, const Point3& through,
+                                       const OverlayOptions& options) {
+  if (!image.frame.SameGrid(labels.frame)) {
+    return absl::InvalidArgumentError("overlay: the label image is not on the volume's grid");
+  }
+  const SliceGrid g = SliceGridOf(image.frame, view, through);
+  const size_t n = static_cast<size_t>(g.width) * g.height;
+  std::vector<float> values;
+  std::vector<int64_t> nearest;
+  Reslice(image, g, &values, &nearest);
+  std::vector<int32_t> label(n, -1);  // -1: outside the volume.
+  std::vector<float> inside;
+  inside.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    if (nearest[i] < 0) continue;
+    label[i] = labels.voxels[nearest[i]];
+    inside.push_back(values[i]);
   }
   float lo = 0, hi = 1;
   if (!inside.empty()) {

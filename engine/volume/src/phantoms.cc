@@ -90,6 +90,18 @@ Phantom LinkedToriPhantom(const PhantomOptions& o, const ToriShape& shape) {
   return Paint(o, static_cast<float>(shape.outside), {{torus_a, 1, inside}, {torus_b, 1, inside}});
 }
 
+Phantom TwoBallsPhantom(const PhantomOptions& o) {
+  const Point3 c = Center(o.frame);
+  const double side = Smallest(o.frame);
+  const double r = 0.15 * side;
+  const auto box = o.frame.PhysicalBounds();
+  auto at = [&](double f) { return Point3{box[0][0] + f * (box[1][0] - box[0][0]), c[1], c[2]}; };
+  const Point3 a = at(0.3), b = at(0.7);
+  return Paint(o, 40,
+               {{[a, r](const Point3& p) { return Ball(p, a, r); }, 1, 180},
+                {[b, r](const Point3& p) { return Ball(p, b, r); }, 1, 180}});
+}
+
 Phantom MultiMaterialPhantom(const PhantomOptions& o) {
   const Point3 c = Center(o.frame);
   const double side = Smallest(o.frame);

@@ -98,6 +98,8 @@ class Client {
   // Ends the current stream from another thread (e.g. a signal watcher): it returns CANCELLED.
   // Also ends a CancelSession in flight (the one that waits for the session's iteration).
   void StopStream();
+  // Ends the current stream only (it returns CANCELLED); later streams run as usual.
+  void EndStream();
 
   // The session's mesh and label image (checked against the header's SHA-256).
   absl::StatusOr<Result> GetResult(const std::string& session_id);

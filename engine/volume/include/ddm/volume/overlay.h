@@ -80,6 +80,19 @@ absl::StatusOr<RgbImage> RenderOverlay(const Volume& image, const LabelImage& la
                                        PatientView view, const Point3& through,
                                        const OverlayOptions& options = {});
 
+// The intensities a display maps to black and white: the 1st and 99th percentiles of (about
+// 2^20 of) the voxels.
+std::array<float, 2> DisplayWindow(const Volume& image);
+
+// A grey reslice on SliceGridOf(...): one byte per sample (rows top to bottom), `window` mapped
+// to 0..255, black outside the volume.
+struct GreySlice {
+  SliceGrid grid;
+  std::vector<uint8_t> grey;  // grid.width × grid.height.
+};
+GreySlice RenderGreySlice(const Volume& image, PatientView view, const Point3& through,
+                          const std::array<float, 2>& window);
+
 // RenderOverlay() written as a PNG (temp name, then rename).
 absl::Status WriteOverlayPng(const std::string& path, const Volume& image, const LabelImage& labels,
                              PatientView view, const Point3& through,

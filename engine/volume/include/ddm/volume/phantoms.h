@@ -1,6 +1,6 @@
 // Synthetic volumes with known answers (intensity image + ground-truth labels) for tests,
-// benchmarks and demos: a sphere, two linked tori (paper Fig. 5), a multi-material phantom, a
-// scene that needs two channels.
+// benchmarks and demos: a sphere, two balls, two linked tori (paper Fig. 5), a multi-material
+// phantom, a scene that needs two channels.
 #ifndef DDM_VOLUME_PHANTOMS_H_
 #define DDM_VOLUME_PHANTOMS_H_
 
@@ -38,6 +38,11 @@ struct ToriShape {
 // radius 0.06 of the box's smallest side); one in the plane z = c, the other in the plane y = c,
 // their centres half a ring radius either side of the box centre along x.
 Phantom LinkedToriPhantom(const PhantomOptions& options, const ToriShape& shape = {});
+
+// Two separate balls of label 1 (intensity 180, background 40), radius 0.15 of the box's smallest
+// side, centred at 0.3 and 0.7 of the box along x (on its mid-planes otherwise): seed one, and
+// add the other while the model evolves (EditSession).
+Phantom TwoBallsPhantom(const PhantomOptions& options);
 
 // Background 0 (intensity 20) and three materials: 1 (80) a ball; 2 (150) a ball nested in 1
 // whose cap pokes out of 1's boundary; 3 (220) a ball overlapping 1's boundary from outside.
