@@ -79,7 +79,7 @@ if [ "$runtime" -eq 1 ]; then
     # What ddm-server and ddm link (ldd, then dpkg -S, on a build), and the system's CAs.
     libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libinsighttoolkit5.2 libgdcm3.0
     libgmp10 libtbb12 libtbbmalloc2 libssl3 libc-ares2 libre2-9 libpng16-16 libopenjp2-7 libcharls2 libjson-c5
-    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 libdcmtk17 libicu72 libxml2 libcpp-httplib0.11
+    libexpat1 libuuid1 zlib1g libdeflate0 liblzma5 libdcmtk17 libicu72 libxml2 libcpp-httplib0.11 libbrotli1
     ca-certificates
   )
 fi
