@@ -97,6 +97,25 @@ class Session {
   // checkpoint, the end) and by EditSession for all of a call's edits, so that edits apply
   // between two iterations. Taken before engine_mu_, mu_ and the manager's lock.
   absl::Mutex control_mu_ ABSL_ACQUIRED_BEFORE(engine_mu_);
+  // Callers waiting for control_mu_ other than the worker, which lets them in first (it takes
+  // the lock again right after each iteration: absl::Mutex is not fair, and an edit waited
+  // minutes behind a running session).
+  std::atomic<int> controllers_waiting_{0};
+  // control_mu_ for a scope, taken ahead of the worker.
+  class ABSL_SCOPED_LOCKABLE ControlLock {
+   public:
+    explicit ControlLock(Session* s) ABSL_EXCLUSIVE_LOCK_FUNCTION(s->control_mu_) : s_(s) {
+      ++s->controllers_waiting_;
+      s->control_mu_.Lock();
+      --s->controllers_waiting_;
+    }
+    ~ControlLock() ABSL_UNLOCK_FUNCTION() { s_->control_mu_.Unlock(); }
+
+   private:
+    Session* const s_;
+  };
+  // The worker's condition for taking control_mu_.
+  static bool NoControllerWaits(Session* s) { return s->controllers_waiting_.load() == 0; }
   // In the manager's queue or on a worker (a session is never in both, nor on two workers).
   bool scheduled_ ABSL_GUARDED_BY(control_mu_) = false;
   // EditSession paused it: its worker lets it go at its next iteration.

@@ -409,7 +409,7 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Start(const std::string& owner,
                                                        const std::string& id) {
   auto s = Find(owner, id);
   if (!s.ok()) return s.status();
-  absl::MutexLock control(&(*s)->control_mu_);
+  Session::ControlLock control(s->get());
   bool created;
   {
     absl::MutexLock lock(&(*s)->mu_);
@@ -433,7 +433,7 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
   if (!s.ok()) return s.status();
   if ((*s)->ended()) return (*s)->Info();
   {
-    absl::MutexLock control(&(*s)->control_mu_);
+    Session::ControlLock control(s->get());
     if ((*s)->ended()) return (*s)->Info();
     (*s)->cancel_ = true;
     {
@@ -582,8 +582,8 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
   bool first = true;
   while (true) {
     // One iteration and what follows it, under the session's control lock: EditSession's edits
-    // apply between two of these.
-    absl::MutexLock control(&s->control_mu_);
+    // apply between two of these (waiting edits and cancels go first).
+    absl::MutexLock control(&s->control_mu_, absl::Condition(&Session::NoControllerWaits, s.get()));
     auto leave = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(s->control_mu_) { s->scheduled_ = false; };
     if (s->deleted_) return leave();
     {
@@ -704,7 +704,7 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
         absl::StrCat("edits: ", request.edits_size(), " edits, at most ", kMaxEditsPerCall));
   }
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(owner, request.session_id()));
-  absl::MutexLock control(&s->control_mu_);
+  Session::ControlLock control(s.get());
   if (s->deleted_) {
     return absl::NotFoundError(absl::StrCat("session ", Echo(request.session_id()), " not found"));
   }

@@ -5,13 +5,17 @@
 //   stream      a ~20k-vertex session: snapshots delivered per iteration produced while it
 //               evolves, and the transport's capacity (full 20k-vertex snapshots per second)
 //   concurrent  N identical sessions on the server's 2 workers: total throughput vs N = 1
+//   edits       a running ~20k-vertex session steered with EditSession: the call's time, and from
+//               its answer to the first snapshot that shows it, against one iteration
 #include <grpcpp/grpcpp.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -36,6 +40,11 @@ ABSL_FLAG(int, repeats, 3, "upload, first: runs (median reported)");
 ABSL_FLAG(std::string, sessions, "1,2,4,8", "concurrent: numbers of concurrent sessions");
 ABSL_FLAG(int, workers, 2, "server worker threads");
 ABSL_FLAG(std::string, data_dir, "/tmp/ddm_service_bench", "server data directory (wiped)");
+ABSL_FLAG(int, rewind_depth, 32, "server: iterations each session keeps for rewinds (0: none)");
+ABSL_FLAG(int, edits, 8, "edits: edits of each kind");
+ABSL_FLAG(std::string, only, "",
+          "run only these sections (comma-separated: upload, first, "
+          "stream, concurrent, edits); empty: all");
 
 namespace {
 
@@ -157,6 +166,7 @@ int main(int argc, char** argv) {
   options.manager.data_dir = dir;
   options.manager.workers = absl::GetFlag(FLAGS_workers);
   options.manager.limits.max_sessions = 1000;
+  options.manager.rewind_depth = absl::GetFlag(FLAGS_rewind_depth);
   auto server = ddm::server::DdmServer::Start(options);
   if (!server.ok()) {
     std::fprintf(stderr, "%s\n", std::string(server.status().message()).c_str());
@@ -168,9 +178,23 @@ int main(int argc, char** argv) {
   auto stub = ddm::v1::SegmentationService::NewStub(grpc::CreateCustomChannel(
       absl::StrCat("127.0.0.1:", (*server)->port()), grpc::InsecureChannelCredentials(), args));
   std::string json = "{";
+  const std::string only = absl::GetFlag(FLAGS_only);
+  auto run = [&](const char* section) {
+    if (only.empty()) return true;
+    for (absl::string_view w : absl::StrSplit(only, ',')) {
+      if (w == section) return true;
+    }
+    return false;
+  };
+  bool first_json = true;
+  auto key = [&](const char* name) {
+    const std::string k = absl::StrCat(first_json ? "" : ", ", "\"", name, "\": ");
+    first_json = false;
+    return k;
+  };
 
   // Upload.
-  {
+  if (run("upload")) {
     const int n = absl::GetFlag(FLAGS_upload_size);
     const ddm::volume::Volume v = Sphere(n);
     const double mb = 2.0 * v.voxels.size() / 1e6;
@@ -194,13 +218,13 @@ int main(int argc, char** argv) {
     std::printf("|---|---:|---:|---:|---:|---:|\n");
     std::printf("| %d³ int16 | %.1f | %.3f | %.3f | %.3f | %.0f |\n\n", n, mb, Median(streams),
                 t - Median(streams), t, mb / t);
-    absl::StrAppendFormat(&json, "\"upload\": {\"n\": %d, \"mb\": %.2f, \"seconds\": %.4f}", n, mb,
-                          t);
+    absl::StrAppendFormat(&json, "%s{\"n\": %d, \"mb\": %.2f, \"seconds\": %.4f}", key("upload"), n,
+                          mb, t);
   }
   std::fflush(stdout);
 
   // Time to first snapshot.
-  {
+  if (run("first")) {
     const ddm::volume::Volume v = Sphere(128);
     const std::string vid = Upload(*stub, v);
     std::vector<double> create, first, first_iterated;
@@ -222,13 +246,13 @@ int main(int argc, char** argv) {
     std::printf("| %.3f | %.3f | %.3f | %.3f | %ld |\n\n", Median(create), Median(first),
                 Median(first_iterated), Median(create) + Median(first_iterated),
                 static_cast<long>(vertices));
-    absl::StrAppendFormat(&json, ", \"first\": {\"create\": %.4f, \"first\": %.4f}", Median(create),
-                          Median(first));
+    absl::StrAppendFormat(&json, "%s{\"create\": %.4f, \"first\": %.4f}", key("first"),
+                          Median(create), Median(first));
   }
   std::fflush(stdout);
 
   // Streaming at ~20k vertices.
-  {
+  if (run("stream")) {
     const ddm::volume::Volume v = Sphere(96);
     const std::string vid = Upload(*stub, v);
     // The ball of radius 28.8 mm sampled at 0.78 mm: about 20k vertices.
@@ -287,18 +311,18 @@ int main(int argc, char** argv) {
         full_rate / quiet_rate, engine_rate, full_rate / engine_rate, e.bytes / e.received / 1e6,
         fetches / fetch, bytes / fetch / 1e6);
     absl::StrAppendFormat(&json,
-                          ", \"stream\": {\"vertices\": %ld, \"iterations\": %ld, \"received\": "
+                          "%s{\"vertices\": %ld, \"iterations\": %ld, \"received\": "
                           "%d, \"seconds\": %.4f, \"stats_only_seconds\": %.4f, "
                           "\"engine_iterations_per_s\": %.3f, \"fetches_per_s\": %.3f, "
                           "\"mb_per_s\": %.2f}",
-                          static_cast<long>(e.vertices), static_cast<long>(e.iterations),
-                          e.received, e.total, quiet.total, engine_rate, fetches / fetch,
-                          bytes / fetch / 1e6);
+                          key("stream"), static_cast<long>(e.vertices),
+                          static_cast<long>(e.iterations), e.received, e.total, quiet.total,
+                          engine_rate, fetches / fetch, bytes / fetch / 1e6);
   }
   std::fflush(stdout);
 
   // Concurrent sessions.
-  {
+  if (run("concurrent")) {
     const ddm::volume::Volume v = Sphere(64);
     const std::string vid = Upload(*stub, v);
     std::printf("## Concurrent sessions (64³ sphere, 60 iterations each, %d workers)\n\n",
@@ -306,7 +330,7 @@ int main(int argc, char** argv) {
     std::printf(
         "| sessions | wall (s) | iterations/s (all) | vs 1 session | "
         "slowest session (s) |\n|---:|---:|---:|---:|---:|\n");
-    absl::StrAppend(&json, ", \"concurrent\": [");
+    absl::StrAppend(&json, key("concurrent"), "[");
     double base = 0;
     bool firstrow = true;
     for (absl::string_view ns : absl::StrSplit(absl::GetFlag(FLAGS_sessions), ',')) {
@@ -344,6 +368,140 @@ int main(int argc, char** argv) {
     }
     std::printf("\n");
     absl::StrAppend(&json, "]");
+  }
+  // Edits of a running session: the call (it waits for the current iteration to end, then
+  // applies the edit, publishes the snapshot that shows it and checkpoints) and the time from its
+  // answer to that snapshot's arrival on a stream open all along, against one iteration.
+  if (run("edits")) {
+    const ddm::volume::Volume v = Sphere(96);
+    const std::string vid = Upload(*stub, v);
+    const std::string id = Create(*stub, vid, 47.5, 27, 0.78, 20000);  // Until cancelled.
+    struct Arrival {
+      double t;
+      int64_t iteration, revision;
+    };
+    std::mutex mu;
+    std::vector<Arrival> arrivals;
+    const auto t0 = Clock::now();
+    grpc::ClientContext wctx;
+    std::thread watcher([&] {
+      ddm::v1::EvolveRequest req;
+      req.set_session_id(id);
+      auto reader = stub->Evolve(&wctx, req);
+      ddm::v1::Snapshot s;
+      while (reader->Read(&s)) {
+        std::lock_guard<std::mutex> lock(mu);
+        arrivals.push_back({Since(t0), s.iteration(), s.revision()});
+      }
+      reader->Finish();
+    });
+    std::this_thread::sleep_for(std::chrono::seconds(2));  // Running at full size.
+    struct Kind {
+      const char* name;
+      std::vector<double> call, shown;
+    };
+    std::vector<Kind> kinds = {{"add_seed (a 2 mm ball by the surface, in place)", {}, {}},
+                               {"set_parameters (curvature_weight: the model rebuilt)", {}, {}},
+                               {"pause, then resume", {}, {}}};
+    const int per_kind = absl::GetFlag(FLAGS_edits);
+    for (int k = 0; k < per_kind; ++k) {
+      for (size_t kind = 0; kind < kinds.size(); ++kind) {
+        ddm::v1::EditSessionRequest req;
+        req.set_session_id(id);
+        if (kind == 0) {
+          // Just outside the ball (radius 28.8 mm about 47.5), all round it: more of label 1.
+          const double a = 0.7 * k;
+          auto* seed = req.add_edits()->mutable_add_seed();
+          seed->mutable_center()->set_x(47.5 + 30.5 * std::cos(a));
+          seed->mutable_center()->set_y(47.5 + 30.5 * std::sin(a));
+          seed->mutable_center()->set_z(47.5);
+          seed->set_radius(2);
+          seed->set_label(1);
+        } else if (kind == 1) {
+          req.add_edits()
+              ->mutable_set_parameters()
+              ->mutable_parameters()
+              ->mutable_forces()
+              ->set_curvature_weight(k % 2 ? 0.2 : 0.25);
+        } else {
+          req.add_edits()->mutable_pause();
+        }
+        for (int twice = 0; twice < (kind == 2 ? 2 : 1); ++twice) {
+          if (twice == 1) {
+            req.clear_edits();
+            req.add_edits()->mutable_resume();
+          }
+          grpc::ClientContext ctx;
+          ddm::v1::EditSessionResponse r;
+          const double sent = Since(t0);
+          const grpc::Status st = stub->EditSession(&ctx, req, &r);
+          const double acked = Since(t0);
+          if (!st.ok()) {
+            std::fprintf(stderr, "edit: %s\n", st.error_message().c_str());
+            continue;
+          }
+          double shown = -1;
+          for (int wait = 0; wait < 20000 && shown < 0; ++wait) {
+            {
+              std::lock_guard<std::mutex> lock(mu);
+              for (const Arrival& a : arrivals) {
+                if (a.revision >= r.revision()) {
+                  shown = a.t;
+                  break;
+                }
+              }
+            }
+            if (shown < 0) std::this_thread::sleep_for(std::chrono::microseconds(500));
+          }
+          kinds[kind].call.push_back(acked - sent);
+          kinds[kind].shown.push_back(std::max(0.0, shown - acked));
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      }
+    }
+    {
+      grpc::ClientContext ctx;
+      ddm::v1::CancelSessionRequest c;
+      c.set_session_id(id);
+      ddm::v1::Session out;
+      stub->CancelSession(&ctx, c, &out);
+    }
+    watcher.join();
+    // One iteration: the median gap between consecutive iterations' snapshots.
+    std::vector<double> gaps;
+    for (size_t i = 1; i < arrivals.size(); ++i) {
+      if (arrivals[i].iteration == arrivals[i - 1].iteration + 1) {
+        gaps.push_back(arrivals[i].t - arrivals[i - 1].t);
+      }
+    }
+    const double iteration = Median(gaps);
+    std::printf(
+        "## Edits of a running session (96³ sphere, h = 0.78 mm, ~17k vertices, %d of "
+        "each)\n\n",
+        per_kind);
+    std::printf("One iteration: %.0f ms (median gap between consecutive snapshots).\n\n",
+                1e3 * iteration);
+    std::printf(
+        "| edit | call, median (ms) | call, max (ms) | answer → snapshot that shows it, "
+        "median (ms) | max (ms) | max ≤ 1 iteration + 50 ms |\n|---|---:|---:|---:|---:|"
+        "---|\n");
+    absl::StrAppend(&json, key("edits"), "[");
+    for (size_t kind = 0; kind < kinds.size(); ++kind) {
+      const Kind& k = kinds[kind];
+      const double call_max = k.call.empty() ? 0 : *std::max_element(k.call.begin(), k.call.end());
+      const double shown_max =
+          k.shown.empty() ? 0 : *std::max_element(k.shown.begin(), k.shown.end());
+      std::printf("| %s | %.1f | %.1f | %.1f | %.1f | %s |\n", k.name, 1e3 * Median(k.call),
+                  1e3 * call_max, 1e3 * Median(k.shown), 1e3 * shown_max,
+                  shown_max <= iteration + 0.05 ? "yes" : "**no**");
+      absl::StrAppendFormat(&json,
+                            "%s{\"edit\": \"%s\", \"call\": %.4f, \"shown\": %.4f, "
+                            "\"shown_max\": %.4f, \"iteration\": %.4f}",
+                            kind ? ", " : "", k.name, Median(k.call), Median(k.shown), shown_max,
+                            iteration);
+    }
+    absl::StrAppend(&json, "]");
+    std::printf("\n");
   }
   json += "}\n";
   if (const std::string path = absl::GetFlag(FLAGS_json); !path.empty()) {

@@ -356,9 +356,16 @@ TEST_F(EditSessionTest, BadEditsNameTheFieldAndChangeNothing) {
   EXPECT_EQ(ById(Current(id).mesh()), ById(before.mesh()));
 }
 
-// Two clients editing at once get distinct revisions, each client's in increasing order.
+// Two clients editing at once get distinct revisions, each client's in increasing order, while
+// the session evolves: the worker, which takes the session's lock again right after each
+// iteration, lets waiting edits in first (they once waited until the session ended).
 TEST_F(EditSessionTest, ConcurrentEditorsGetDistinctOrderedRevisions) {
-  const std::string id = NewSession();
+  const std::string id = NewSession([](ddm::v1::CreateSessionRequest* req) {
+    auto* c = req->mutable_parameters()->mutable_convergence();
+    c->set_displacement_tolerance(0);  // Never converges: it runs until the cap.
+    c->set_volume_tolerance(0);
+    c->set_max_iterations(2000);
+  });
   ASSERT_TRUE(Edit(id, {Resume()}).status.ok());  // Evolving while they edit.
   constexpr int kEach = 8;
   std::vector<int64_t> seen[2];
@@ -372,6 +379,7 @@ TEST_F(EditSessionTest, ConcurrentEditorsGetDistinctOrderedRevisions) {
             0.2 + 0.01 * (c * kEach + i));
         auto r = Edit(id, {e}, stub.get());
         ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+        EXPECT_NE(r.response.session().state(), ddm::v1::SESSION_STATE_FINISHED);
         seen[c].push_back(r.response.revision());
       }
     });
@@ -386,7 +394,9 @@ TEST_F(EditSessionTest, ConcurrentEditorsGetDistinctOrderedRevisions) {
   EXPECT_EQ(all.size(), 2u * kEach);
   EXPECT_EQ(*all.begin(), 2);  // After the resume's revision 1.
   EXPECT_EQ(*all.rbegin(), 1 + 2 * kEach);
-  EXPECT_EQ(Get(id).revision(), 1 + 2 * kEach);
+  const ddm::v1::Session s = Get(id);
+  EXPECT_EQ(s.revision(), 1 + 2 * kEach);
+  EXPECT_LT(s.iteration(), 2000);  // All of them while it ran.
 }
 
 // A finished session that is edited evolves again; a restart keeps the edits and the pause.
