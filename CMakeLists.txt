@@ -50,6 +50,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 # liblzma: VTK files' arrays compressed as VTK's vtkLZMADataCompressor reads them (liblzma-dev).
 pkg_check_modules(LIBLZMA REQUIRED IMPORTED_TARGET liblzma)
+# The live viewer's local web server (client/view), and its test's HTTP client.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 if(DDM_SANITIZER STREQUAL "tsan")
   # Makes Debian's (uninstrumented) absl::Mutex visible to ThreadSanitizer in every executable.

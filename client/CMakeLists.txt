@@ -20,7 +20,6 @@ target_link_libraries(ddm_cli PUBLIC ddm::client ddm::mesh_io absl::str_format a
 target_compile_definitions(ddm_cli PRIVATE DDM_VERSION="${PROJECT_VERSION}")
 target_compile_options(ddm_cli PRIVATE -Wall -Wextra -Wno-unused-parameter)
 # view/: the live viewer's local web server (Debian's cpp-httplib) and its page (view/web).
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 add_library(ddm_view view/view_server.cc)
 target_include_directories(ddm_view PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/view)
 target_link_libraries(ddm_view PUBLIC ddm::client PRIVATE PkgConfig::HTTPLIB absl::str_format)

@@ -51,6 +51,14 @@ if(NOT DDM_SANITIZER)
   set_tests_properties(viewer_page_click_adds_a_seed PROPERTIES TIMEOUT 600)
 endif()
 
+# The viewer's web server through a real HTTP client (cpp-httplib) against a real ddm-server.
+add_executable(view_server_test view_server_test.cc)
+target_link_libraries(view_server_test PRIVATE ddm_view ddm::volume PkgConfig::HTTPLIB
+                                               GTest::gmock GTest::gtest_main)
+target_compile_definitions(view_server_test PRIVATE DDM_SERVER_BINARY="$<TARGET_FILE:ddm-server>")
+add_dependencies(view_server_test ddm-server)
+gtest_discover_tests(view_server_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
+
 add_executable(client_test client_test.cc)
 target_link_libraries(client_test PRIVATE ddm::client GTest::gmock GTest::gtest_main)
 gtest_discover_tests(client_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DDM_TEST_TIMEOUT})
