@@ -11,6 +11,9 @@ const require = createRequire(path.join(modules, '..', 'package.json'));
 const puppeteer = require('puppeteer-core');
 
 const [url, screenshot, click] = process.argv.slice(2);
+// Snapshots the page must have received before the click (a session that converges at once
+// sends fewer: DDM_MIN_SNAPSHOTS=1 for a picture of one).
+const minSnapshots = Number(process.env.DDM_MIN_SNAPSHOTS || 10);
 const target = click.split(',').map(Number);
 const failures = [];
 const check = (ok, what) => {
@@ -32,10 +35,10 @@ try {
   page.on('pageerror', (e) => errors.push(String(e)));
   page.on('console', (m) => { if (m.type() === 'error') errors.push(m.text()); });
   await page.goto(url, { waitUntil: 'load', timeout: 60000 });
-  await page.waitForFunction(() => window.ddmViewer && window.ddmViewer.snapshots >= 10 &&
-    window.ddmViewer.meshes >= 1, { timeout: 120000, polling: 200 });
+  await page.waitForFunction((n) => window.ddmViewer && window.ddmViewer.snapshots >= n &&
+    window.ddmViewer.meshes >= 1, { timeout: 120000, polling: 200 }, minSnapshots);
   const snapshots = await page.evaluate(() => window.ddmViewer.snapshots);
-  check(snapshots >= 10, `received ${snapshots} snapshots (>= 10)`);
+  check(snapshots >= minSnapshots, `received ${snapshots} snapshots (>= ${minSnapshots})`);
   const stats = await page.evaluate(() => window.ddmViewer.canvasStats());
   console.log(`     3D canvas ${stats.width}×${stats.height}: mean ${stats.mean.toFixed(1)}, ` +
     `std ${stats.std.toFixed(1)}, ${(100 * stats.litFraction).toFixed(1)} % lit`);
