@@ -1,8 +1,9 @@
 """The Python package against a real ddm-server process: installed with pip into a venv (made
 with --system-site-packages: Debian's grpcio, protobuf and numpy; nothing downloaded), its
 example segments a phantom, and its API gives numpy results on the volume's grid, keeps label
-names with the session, answers a second upload of the same array from the store, and raises
-DdmError naming the field for a bad parameter.
+names with the session, answers a second upload of the same array from the store, steers the
+session (EditSession: pause, parameters, a refused rewind), and raises DdmError naming the field
+for a bad parameter.
 
     python_example_test.py DDM_SERVER PACKAGE_DIR PROTO_DIR WORKDIR
 """
@@ -43,6 +44,18 @@ API_CHECK = textwrap.dedent("""
         names = [d.name for s in ddm.sessions() if s.session_id == result.session_id
                  for d in s.request.label_descriptions]
         assert names == ["ball"], names
+        # Steering it: each edit is one revision; a bad one names its field.
+        sid = result.session_id
+        assert ddm.pause(sid).revision == 1
+        r = ddm.set_parameters(sid, {"forces": {"curvatureWeight": 0.3}})
+        assert r.revision == 2, r
+        assert abs(r.session.request.parameters.forces.curvature_weight - 0.3) < 1e-12, r
+        try:
+            ddm.rewind(sid, 100000)
+            raise AssertionError("a rewind past the ring was accepted")
+        except DdmError as e:
+            assert e.code == grpc.StatusCode.INVALID_ARGUMENT, e
+            assert "edits[0].rewind.iteration" in e.message, e
         try:
             ddm.create_session(first, [Seed(tuple(centre), 3.0)], parameters={"step": 5})
             raise AssertionError("a step of 5 was accepted")

@@ -300,3 +300,51 @@ class Client:
 
     def delete_session(self, session_id: str) -> None:
         self._call(self._stub.DeleteSession, pb.DeleteSessionRequest(session_id=session_id))
+
+    # Steering a session between two of its iterations (EditSession): each call is one revision,
+    # all its edits or none; the answer's session says where it stands.
+
+    def edit(self, session_id: str, edits: Iterable[pb.Edit],
+             expected_revision: Optional[int] = None) -> pb.EditSessionResponse:
+        """Applies ddm.v1.Edit messages in order (see the add_seed ... rewind helpers)."""
+        request = pb.EditSessionRequest(session_id=session_id, edits=list(edits))
+        if expected_revision is not None:
+            request.expected_revision = expected_revision
+        return self._call(self._stub.EditSession, request)
+
+    def add_seed(self, session_id: str, seed: Seed) -> pb.EditSessionResponse:
+        """Paints a seed ball of a material (label >= 1) over the running model, in place."""
+        return self.edit(session_id, [pb.Edit(add_seed=pb.Seed(
+            center=pb.Vec3(x=seed.center[0], y=seed.center[1], z=seed.center[2]),
+            radius=seed.radius, label=seed.label))])
+
+    def erase(self, session_id: str, center: Sequence[float], radius: float,
+              to_label: Optional[int] = None) -> pb.EditSessionResponse:
+        """Erases a ball: it becomes to_label, or the label that surrounds it."""
+        erase = pb.Erase(center=pb.Vec3(x=center[0], y=center[1], z=center[2]), radius=radius)
+        if to_label is not None:
+            erase.to_label = to_label
+        return self.edit(session_id, [pb.Edit(erase=erase)])
+
+    def set_parameters(self, session_id: str, parameters: dict,
+                       clear: Iterable[str] = ()) -> pb.EditSessionResponse:
+        """Changes parameters (a dict in SegmentationParameters' JSON form, e.g.
+        {"forces": {"regionWeight": 2}}) from the next iteration on; `clear` resets fields."""
+        set_parameters = pb.SetParameters(clear=list(clear))
+        json_format.ParseDict(parameters, set_parameters.parameters)
+        return self.edit(session_id, [pb.Edit(set_parameters=set_parameters)])
+
+    def pause(self, session_id: str) -> pb.EditSessionResponse:
+        return self.edit(session_id, [pb.Edit(pause=pb.Pause())])
+
+    def resume(self, session_id: str) -> pb.EditSessionResponse:
+        return self.edit(session_id, [pb.Edit(resume=pb.Resume())])
+
+    def step(self, session_id: str, iterations: int = 1) -> pb.EditSessionResponse:
+        """Runs `iterations` iterations, then pauses."""
+        return self.edit(session_id, [pb.Edit(step=pb.StepIterations(iterations=iterations))])
+
+    def rewind(self, session_id: str, iteration: int) -> pb.EditSessionResponse:
+        """Back to the exact model after `iteration` (one of the last 32: Session's
+        rewind_from_iteration says from which)."""
+        return self.edit(session_id, [pb.Edit(rewind=pb.Rewind(iteration=iteration))])
