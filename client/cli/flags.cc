@@ -124,7 +124,7 @@ const std::vector<Command>& Commands() {
        "volume's three patient planes with the labels' contours, the labels' volumes over the "
        "iterations; a click on a slice adds a seed, buttons pause, resume, step and rewind.",
        {G::kView, G::kConnection},
-       {"volume", "label"},
+       {"volume"},
        1},
       {"volumes",
        "ddm volumes list|delete [VOLUME]",

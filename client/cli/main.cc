@@ -136,7 +136,7 @@ DDM_FLAG(kOutput, "", bool, quiet, false, "No progress output");
 // Session and streaming.
 DDM_FLAG(kSession, "NAME", std::string, name, "", "Session name (default: the volume's file name)");
 // The live viewer.
-DDM_FLAG(kView, "", bool, view, false,
+DDM_FLAG(kSession, "", bool, view, false,
          "Also serve a live view of the session on a local web page (see ddm view --help); it "
          "stays up after the run, for edits, until Ctrl-C");
 DDM_FLAG(kView, "HOST:PORT", std::string, listen, "127.0.0.1:8080",
