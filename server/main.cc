@@ -31,6 +31,12 @@ ABSL_FLAG(int, max_sessions_per_owner, 16, "Sessions held per token entry");
 ABSL_FLAG(int64_t, max_storage_bytes_per_owner, int64_t{4} << 30,
           "Stored and uploading volume bytes per token entry");
 ABSL_FLAG(int, checkpoint_every, 10, "Iterations between checkpoints of a running session");
+ABSL_FLAG(int, rewind_depth, 32,
+          "Iterations whose exact model states each session keeps in memory for EditSession's "
+          "rewind (0: no rewinds)");
+ABSL_FLAG(double, rewind_mib, 128,
+          "Memory one session's rewind states may take, MiB (the latest is always kept; a "
+          "17k-vertex state is about 3 MiB)");
 ABSL_FLAG(double, idle_ttl, 7 * 24 * 3600, "Unused sessions are deleted after this long, s");
 ABSL_FLAG(int64_t, max_volume_bytes, int64_t{2} << 30, "Largest upload payload, bytes");
 ABSL_FLAG(int, max_volume_dim, 2048, "Largest volume size along one axis, voxels");
@@ -74,6 +80,12 @@ int main(int argc, char** argv) {
   o.manager.replica_id = absl::GetFlag(FLAGS_replica_id);
   o.manager.workers = absl::GetFlag(FLAGS_workers);
   o.manager.checkpoint_every = absl::GetFlag(FLAGS_checkpoint_every);
+  o.manager.rewind_depth = absl::GetFlag(FLAGS_rewind_depth);
+  o.manager.rewind_mib = absl::GetFlag(FLAGS_rewind_mib);
+  if (o.manager.rewind_depth < 0 || o.manager.rewind_depth > 4096 || !(o.manager.rewind_mib >= 0)) {
+    std::fprintf(stderr, "ddm-server: --rewind_depth must be in 0..4096 and --rewind_mib >= 0\n");
+    return 2;
+  }
   o.manager.idle_ttl_seconds = absl::GetFlag(FLAGS_idle_ttl);
   ddm::server::ServerLimits& l = o.manager.limits;
   l.max_volume_bytes = absl::GetFlag(FLAGS_max_volume_bytes);

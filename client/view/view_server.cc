@@ -32,7 +32,8 @@ namespace {
 
 constexpr size_t kMaxEditBody = 1 << 20;  // Bytes of one edit request from the page.
 constexpr size_t kMaxHistory = 20000;     // Iterations of per-label volumes kept for the plot.
-constexpr int kHttpThreads = 16;          // Page connections served at once (events included).
+constexpr int kHttpThreads = 32;          // Page connections served at once (events included).
+constexpr int kMaxEventStreams = 8;       // Open event streams (browser tabs) at most.
 
 std::string RandomKey() {
   std::random_device rd;
@@ -87,6 +88,26 @@ const char* StateWord(ddm::v1::SessionState s) {
 bool Ended(ddm::v1::SessionState s) {
   return s == ddm::v1::SESSION_STATE_FINISHED || s == ddm::v1::SESSION_STATE_CANCELLED ||
          s == ddm::v1::SESSION_STATE_FAILED;
+}
+
+// A number for JSON: null when not finite (JSON has no NaN or infinity).
+std::string Num(double v) { return std::isfinite(v) ? absl::StrFormat("%.6g", v) : "null"; }
+
+// The stop reason's name without its prefix ("CONVERGED"), also for a value this build does not
+// know (a newer server's).
+std::string StopWord(ddm::v1::StopReason r) {
+  const std::string& name = ddm::v1::StopReason_Name(r);
+  constexpr absl::string_view kPrefix = "STOP_REASON_";
+  if (name.rfind(kPrefix.data(), 0) == 0) return name.substr(kPrefix.size());
+  return absl::StrCat("UNKNOWN_", static_cast<int>(r));
+}
+
+// Compares without stopping at the first difference.
+bool SameKey(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < a.size(); ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
 }
 
 // `text` as a JSON string (quotes, backslashes and control characters escaped).
@@ -166,9 +187,10 @@ struct ViewServer::Impl {
   std::atomic<int64_t> snapshots{0};
 
   bool Authorized(const httplib::Request& req) const {
-    return req.get_header_value("X-DDM-Key") == options.key ||
-           req.get_param_value("key") == options.key;
+    return SameKey(req.get_header_value("X-DDM-Key"), options.key) ||
+           SameKey(req.get_param_value("key"), options.key);
   }
+  std::atomic<int> event_streams{0};
 
   void OnSnapshot(const ddm::v1::Snapshot& s) {
     ++snapshots;
@@ -178,15 +200,15 @@ struct ViewServer::Impl {
     std::string volumes;
     for (const auto& l : s.labels()) {
       if (!labels.empty()) labels += ", ";
-      absl::StrAppendFormat(&labels, "{\"label\": %d, \"volume\": %.6g, \"area\": %.6g", l.label(),
-                            l.volume(), l.area());
+      absl::StrAppendFormat(&labels, "{\"label\": %d, \"volume\": %s, \"area\": %s", l.label(),
+                            Num(l.volume()), Num(l.area()));
       if (l.has_components()) {
         absl::StrAppendFormat(&labels, ", \"components\": %d, \"euler\": %d", l.components(),
                               l.euler_characteristic());
       }
       labels += "}";
       if (!volumes.empty()) volumes += ", ";
-      absl::StrAppendFormat(&volumes, "\"%d\": %.6g", l.label(), l.volume());
+      absl::StrAppendFormat(&volumes, "\"%d\": %s", l.label(), Num(l.volume()));
     }
     std::string bin = MeshBinary(s);
     bool restart = false;
@@ -203,14 +225,14 @@ struct ViewServer::Impl {
     meta = absl::StrFormat(
         "{\"seq\": %d, \"iteration\": %d, \"revision\": %d, \"state\": \"%s\", "
         "\"stop_reason\": \"%s\", \"final\": %s, \"vertices\": %d, \"mesh_vertices\": %d, "
-        "\"decimated\": %s, \"level\": %d, \"levels\": %d, \"edge_length\": %.4g, "
-        "\"elapsed\": %.3f, \"per_second\": %.3f, \"displacement_ratio\": %.4g, "
-        "\"volume_ratio\": %.4g, \"labels\": [%s], \"error\": %s}",
-        seq, s.iteration(), s.revision(), StateWord(s.state()),
-        ddm::v1::StopReason_Name(s.stop_reason()).substr(12), s.final() ? "true" : "false",
-        s.num_vertices(), s.mesh().ids_size(), s.decimated() ? "true" : "false", s.level(),
-        s.convergence().levels(), s.level_edge_length(), s.elapsed_seconds(), per_second,
-        s.convergence().displacement_ratio(), s.convergence().volume_ratio(), labels,
+        "\"decimated\": %s, \"level\": %d, \"levels\": %d, \"edge_length\": %s, "
+        "\"elapsed\": %s, \"per_second\": %s, \"displacement_ratio\": %s, "
+        "\"volume_ratio\": %s, \"labels\": [%s], \"error\": %s}",
+        seq, s.iteration(), s.revision(), StateWord(s.state()), StopWord(s.stop_reason()),
+        s.final() ? "true" : "false", s.num_vertices(), s.mesh().ids_size(),
+        s.decimated() ? "true" : "false", s.level(), s.convergence().levels(),
+        Num(s.level_edge_length()), Num(s.elapsed_seconds()), Num(per_second),
+        Num(s.convergence().displacement_ratio()), Num(s.convergence().volume_ratio()), labels,
         Quote(bridge_error));
     mesh = std::move(bin);
     last_revision = s.revision();
@@ -279,10 +301,20 @@ struct ViewServer::Impl {
   // Server-sent events: the latest snapshot's JSON whenever there is a newer one (a client
   // that reads slowly gets the latest, never a queue), a comment every 15 s to keep it open.
   void Events(const httplib::Request&, httplib::Response& res) {
+    // Each open stream holds one of the server's threads.
+    if (++event_streams > kMaxEventStreams) {
+      --event_streams;
+      res.status = 503;
+      res.set_content(ErrorJson(absl::ResourceExhaustedError(absl::StrCat(
+                          "at most ", kMaxEventStreams, " pages may follow the session at once"))),
+                      "application/json");
+      return;
+    }
     auto last = std::make_shared<int64_t>(-1);
     res.set_header("Cache-Control", "no-store");
     res.set_chunked_content_provider(
-        "text/event-stream", [this, last](size_t, httplib::DataSink& sink) {
+        "text/event-stream",
+        [this, last](size_t, httplib::DataSink& sink) {
           std::string message;
           {
             absl::MutexLock lock(&mu);
@@ -297,7 +329,8 @@ struct ViewServer::Impl {
             }
           }
           return sink.write(message.data(), message.size());
-        });
+        },
+        [this](bool) { --event_streams; });
   }
 
   void Slice(const httplib::Request& req, httplib::Response& res) {
@@ -390,6 +423,13 @@ struct ViewServer::Impl {
 
   void Routes() {
     http.new_task_queue = [] { return new httplib::ThreadPool(kHttpThreads); };
+    // Not SO_REUSEPORT (httplib's default): a second viewer on the same port must fail to
+    // listen, not share the port and answer half of the page's calls with its own key.
+    http.set_socket_options([](socket_t sock) {
+      int yes = 1;
+      setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+    });
+    http.set_keep_alive_timeout(2);
     http.set_payload_max_length(kMaxEditBody);
     http.set_read_timeout(10, 0);
     http.set_write_timeout(10, 0);

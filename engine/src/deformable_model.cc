@@ -740,22 +740,31 @@ struct DeformableModel::Impl {
         for (int k = 0; k < dim; ++k) sample.attributes.push_back(0.0f);
       }
       Triangulate(sample, &next);
+      // The old cells by their sorted vertex slots (one table, not a walk around a vertex per
+      // new cell), with their labels.
+      absl::flat_hash_map<std::array<uint32_t, 4>, int32_t> old_cells;
+      old_cells.reserve(tr.number_of_finite_cells());
+      for (auto c = tr.finite_cells_begin(); c != tr.finite_cells_end(); ++c) {
+        std::array<uint32_t, 4> key;
+        for (int i = 0; i < 4; ++i) key[i] = c->vertex(i)->info().slot;
+        std::sort(key.begin(), key.end());
+        old_cells.emplace(key, c->info().label);
+      }
       hint = CellHandle();
       LabelCells(&next, [&](const Point& cc, CellHandle c) -> int32_t {
         if (Norm(ToVec(cc) - ball.center) < ball.radius) return ball.label;
-        VertexHandle old[4];
+        std::array<uint32_t, 4> key;
         bool all_old = true;
         for (int i = 0; i < 4 && all_old; ++i) {
-          const uint32_t origin = c->vertex(i)->info().origin;
-          all_old = origin != kNoSlot;
-          if (all_old) old[i] = verts[origin];
+          key[i] = c->vertex(i)->info().origin;
+          all_old = key[i] != kNoSlot;
         }
-        CellHandle same;
-        int a, b, d, e;
-        if (all_old && tr.is_cell(old[0], old[1], old[2], old[3], same, a, b, d, e)) {
-          return same->info().label;
+        if (all_old) {
+          std::sort(key.begin(), key.end());
+          if (auto it = old_cells.find(key); it != old_cells.end()) return it->second;
         }
-        if (hint == CellHandle()) hint = old[0] != VertexHandle() ? old[0]->cell() : CellHandle();
+        const uint32_t near = c->vertex(0)->info().origin;
+        if (hint == CellHandle() && near != kNoSlot) hint = verts[near]->cell();
         hint = tr.locate(cc, hint);
         return tr.is_infinite(hint) ? 0 : hint->info().label;
       });

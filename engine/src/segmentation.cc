@@ -1094,19 +1094,21 @@ absl::StatusOr<StopReason> Segmentation::Step() {
   return stop_;
 }
 
-absl::Status Segmentation::Paint(const SphereSeed& ball) {
+absl::Status Segmentation::Paint(const SphereSeed& ball, bool as_seed) {
   if (!IsFinite(ball.center) || !BoundsOf(image_.frame).Contains(ball.center)) {
     return absl::InvalidArgumentError("ball.center is outside the volume");
   }
   if (!std::isfinite(ball.radius) || !(ball.radius > 0)) {
     return absl::InvalidArgumentError("ball.radius must be > 0 mm");
   }
+  // Sampled at the local edge length, which is no less than the sizing's smallest (sizing
+  // regions, adaptive sizing's min_edge).
   DDM_RETURN_IF_ERROR(CheckInitialVertices(
       "ball", 4 * M_PI * std::pow(std::min(ball.radius, BoundsOf(image_.frame).Diagonal()), 2),
-      level_edge_length(),
+      std::min(level_edge_length(), sizing_->MinEdgeLength()),
       options_.convergence.max_vertices - static_cast<int64_t>(model_->mesh().num_vertices())));
   DDM_RETURN_IF_ERROR(model_->PaintBall(ball));
-  if (ball.label > 0) {
+  if (ball.label > 0 && as_seed) {
     options_.examples.seeds.push_back(ball);
     for (int c = 0; c < forces_->num_channels(); ++c) {
       forces_->SetSeedSamples(

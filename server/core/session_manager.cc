@@ -409,6 +409,9 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Start(const std::string& owner,
                                                        const std::string& id) {
   auto s = Find(owner, id);
   if (!s.ok()) return s.status();
+  // Evolve on a session that runs: nothing to start, and no wait for its iteration (this runs
+  // on a gRPC thread).
+  if ((*s)->state() != ddm::v1::SESSION_STATE_CREATED) return (*s)->Info();
   Session::ControlLock control(s->get());
   bool created;
   {
@@ -455,7 +458,12 @@ absl::StatusOr<ddm::v1::Session> SessionManager::Cancel(const std::string& owner
   // On a worker: it stops after the current iteration.
   {
     absl::MutexLock lock(&(*s)->mu_);
-    auto done = [&]() ABSL_SHARED_LOCKS_REQUIRED((*s)->mu_) { return !IsActive((*s)->state_); };
+    // Ended (a pause on the way does not count: the worker ends a cancelled session first).
+    auto done = [&]() ABSL_SHARED_LOCKS_REQUIRED((*s)->mu_) {
+      return (*s)->state_ == ddm::v1::SESSION_STATE_FINISHED ||
+             (*s)->state_ == ddm::v1::SESSION_STATE_CANCELLED ||
+             (*s)->state_ == ddm::v1::SESSION_STATE_FAILED;
+    };
     (*s)->mu_.AwaitWithTimeout(absl::Condition(&done), absl::Seconds(60));
   }
   (*s)->buffer().WaitFor(std::numeric_limits<int64_t>::max(), absl::Seconds(10));  // Final one.
@@ -590,6 +598,10 @@ void SessionManager::RunSlice(const std::shared_ptr<Session>& s) {
       absl::MutexLock lock(&s->engine_mu_);
       if (s->segmentation_ == nullptr) return leave();
     }
+    if (s->cancel_) {  // Before a pause: a cancel is never lost behind one.
+      End(*s, {ddm::v1::SESSION_STATE_CANCELLED, ""});
+      return leave();
+    }
     if (s->pause_requested_) return leave();  // Parked by EditSession (state PAUSED already).
     if (first) {
       s->SetState(ddm::v1::SESSION_STATE_RUNNING);
@@ -696,7 +708,8 @@ void SessionManager::Revive(const std::shared_ptr<Session>& s) {
 }
 
 absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
-    const std::string& owner, const ddm::v1::EditSessionRequest& request) {
+    const std::string& owner, const ddm::v1::EditSessionRequest& request,
+    const std::function<bool()>& abandoned) {
   using ddm::v1::Edit;
   if (request.edits_size() == 0) return absl::InvalidArgumentError("edits: no edit given");
   if (request.edits_size() > kMaxEditsPerCall) {
@@ -705,6 +718,9 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
   }
   DDM_ASSIGN_OR_RETURN(std::shared_ptr<Session> s, Find(owner, request.session_id()));
   Session::ControlLock control(s.get());
+  if (abandoned && abandoned()) {
+    return absl::CancelledError("the call ended (cancelled or past its deadline): nothing applied");
+  }
   if (s->deleted_) {
     return absl::NotFoundError(absl::StrCat("session ", Echo(request.session_id()), " not found"));
   }
@@ -773,6 +789,10 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
         }
         break;
       case Edit::kRewind:
+        if (s->ring_.empty()) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              at, ".rewind.iteration: this server keeps no states for rewinds (--rewind_depth 0)"));
+        }
         if (s->RewindEntryLocked(e.rewind().iteration()) == nullptr) {
           return absl::InvalidArgumentError(
               absl::StrCat(at, ".rewind.iteration ", e.rewind().iteration(),
@@ -803,9 +823,26 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
     }
     return absl::OkStatus();
   };
-  // 2. Applied in order; on a failure the model goes back to where it was.
+  // 2. Applied in order; on a failure the model goes back to where it was. One change alone
+  // leaves the model as it was when it fails (a paint's strong guarantee; a rebuild replaces the
+  // model only once it succeeded); with several, the state before them and the options it needs
+  // are taken first, so that going back cannot fail halfway.
+  bool params_or_examples = false;
+  int changes = 0;
+  for (const Edit& e : request.edits()) {
+    params_or_examples |= e.has_set_parameters() || e.has_add_example();
+    // A seed counts twice: it may also make the model rebuilt (a smaller smoothing).
+    changes += e.has_add_seed() ? 2 : (e.has_erase() || e.has_rewind()) ? 1 : 0;
+  }
+  changes += params_or_examples ? 1 : 0;
   std::unique_ptr<engine::Segmentation>& seg = s->segmentation_;
-  const engine::SegmentationState before = seg->ExportState();
+  std::optional<engine::SegmentationState> before;
+  std::optional<engine::SegmentationOptions> before_options;
+  if (changes >= 2) {
+    DDM_ASSIGN_OR_RETURN(SessionSpec old_spec, SpecFromRequest(s->request(), options_.limits));
+    DDM_ASSIGN_OR_RETURN(before_options, FullOptions(owner, old_spec, *s->volume_));
+    before = seg->ExportState();
+  }
   bool pause = false, resume = false, rebuilt_last = false, region_sigma_changed = false;
   int64_t steps = 0;
   absl::Status failed;
@@ -830,7 +867,8 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
         const auto& b = e.erase();
         const engine::Vec3 c{b.center().x(), b.center().y(), b.center().z()};
         const int32_t to = b.has_to_label() ? b.to_label() : seg->LabelAround(c, 1.1 * b.radius());
-        failed = seg->Paint(ball(b.center(), b.radius(), to));
+        // Not a seed: its ball trains nothing (as after a restart, which knows no erasers).
+        failed = seg->Paint(ball(b.center(), b.radius(), to), /*as_seed=*/false);
         rebuilt_last = false;
         break;
       }
@@ -879,10 +917,6 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
   }
   // New parameters or examples (or a seed that changes the smoothing): the model rebuilt from
   // its state with the options a restart would give it.
-  bool params_or_examples = false;
-  for (const Edit& e : request.edits()) {
-    params_or_examples |= e.has_set_parameters() || e.has_add_example();
-  }
   if (failed.ok() && (params_or_examples || region_sigma_changed) && !rebuilt_last) {
     failed = full_options();
     if (failed.ok()) {
@@ -897,13 +931,20 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
   }
   if (!failed.ok()) {
     // Back to the state before the call, with the options it had.
-    auto old_spec = SpecFromRequest(s->request(), options_.limits);
-    if (old_spec.ok()) {
-      auto old_options = FullOptions(owner, *old_spec, *s->volume_);
-      if (old_options.ok()) {
-        auto r = engine::Segmentation::FromState(*s->volume_, *old_options, before);
-        if (r.ok()) seg = *std::move(r);
+    if (before) {
+      auto r = engine::Segmentation::FromState(*s->volume_, *before_options, *before);
+      if (!r.ok()) {
+        // The state exported a moment ago does not rebuild: the model is not what it was.
+        std::fprintf(stderr,
+                     "ddm-server: session %s: an edit failed and the model could not be "
+                     "restored: %s\n",
+                     s->id().c_str(), r.status().ToString().c_str());
+        return absl::InternalError(absl::StrCat(failed.message(),
+                                                "; and the model could not be "
+                                                "restored: ",
+                                                r.status().message()));
       }
+      seg = *std::move(r);
     }
     return failed;
   }
@@ -919,20 +960,27 @@ absl::StatusOr<ddm::v1::EditSessionResponse> SessionManager::Edit(
       state == ddm::v1::SESSION_STATE_FINISHED || state == ddm::v1::SESSION_STATE_CANCELLED;
   const bool paused = state == ddm::v1::SESSION_STATE_PAUSED;
   if (pause && !(ended && !model_edit)) {
-    Park(*s);
+    Park(*s);  // Not `parked` below: decided the same way.
   } else if (resume && state == ddm::v1::SESSION_STATE_CREATED) {
     s->SetState(ddm::v1::SESSION_STATE_QUEUED);
     Enqueue(s);
   } else if ((resume && (paused || ended)) || (model_edit && ended)) {
     Revive(s);
   }
-  if (!pause) {
-    Checkpoint(*s).IgnoreError();  // Park checkpoints its own.
-  }
+  const bool parked = pause && !(ended && !model_edit);
+  // A failed checkpoint shows in the answer (session.checkpoint_error); the janitor retries it.
+  if (!parked) Checkpoint(*s).IgnoreError();  // Park checkpoints its own.
   {
     absl::MutexLock lock(&s->engine_mu_);
     s->RememberLocked(options_.rewind_depth, static_cast<size_t>(options_.rewind_mib * (1 << 20)));
-    s->PublishLocked(false);
+    if (s->ended()) {
+      // Still ended (a pause alone): its snapshot stays a final one, the new revision on it.
+      const ddm::v1::Session info = s->Info();
+      const EndState end{info.state(), info.error()};
+      s->buffer_.Publish(s->MakeEntryLocked(/*final=*/true, &end));
+    } else {
+      s->PublishLocked(false);
+    }
   }
   ddm::v1::EditSessionResponse response;
   response.set_revision(s->revision());
@@ -963,6 +1011,24 @@ void SessionManager::JanitorLoop() {
       if (mu_.AwaitWithTimeout(absl::Condition(&stop), period)) return;
     }
     EvictIdle();
+    RetryCheckpoints();
+  }
+}
+
+void SessionManager::RetryCheckpoints() {
+  // Sessions no worker runs (paused, finished, edited) whose last checkpoint failed: a worker
+  // retries its own every iteration.
+  std::vector<std::shared_ptr<Session>> failing;
+  {
+    absl::MutexLock lock(&mu_);
+    for (const auto& [id, s] : sessions_) {
+      absl::MutexLock session(&s->mu_);
+      if (!s->checkpoint_error_.empty()) failing.push_back(s);
+    }
+  }
+  for (const auto& s : failing) {
+    Session::ControlLock control(s.get());
+    if (!s->scheduled_ && !s->deleted_) Checkpoint(*s).IgnoreError();
   }
 }
 

@@ -48,7 +48,7 @@ struct ManagerOptions {
   // Iterations whose model states a session keeps in memory for EditSession's rewind (0: none).
   int rewind_depth = 32;
   // Memory one session's rewind states may take, MiB (its latest state is always kept).
-  double rewind_mib = 256;
+  double rewind_mib = 128;
 };
 
 // A session's result: its latest (final, after it ended) snapshot and label image.
@@ -87,13 +87,18 @@ class SessionManager {
                                        bool labels);
   // EditSession (see the proto): the edits applied between two iterations, all or none, as one
   // revision; durable (checkpointed) and visible (published) before it returns.
+  // `abandoned` (optional): the caller went away; checked once the session's lock is held,
+  // before anything changes (CANCELLED).
   absl::StatusOr<ddm::v1::EditSessionResponse> Edit(const std::string& owner,
-                                                    const ddm::v1::EditSessionRequest& request);
+                                                    const ddm::v1::EditSessionRequest& request,
+                                                    const std::function<bool()>& abandoned = {});
   // FAILED_PRECONDITION while a session uses the volume.
   absl::Status DeleteVolume(const std::string& owner, const std::string& id);
 
   // Deletes sessions idle for longer than the TTL (the janitor calls it periodically).
   int EvictIdle();
+  // Writes again the failed checkpoints of sessions that no worker runs (the janitor calls it).
+  void RetryCheckpoints();
   // Stops the workers after their current iteration, checkpoints every session (running ones
   // resume on the next start) and closes the snapshot buffers. Idempotent.
   void Shutdown();

@@ -416,7 +416,7 @@ grpc::ServerReadReactor<ddm::v1::UploadVolumeRequest>* SegmentationServiceImpl::
 
 grpc::ServerUnaryReactor* SegmentationServiceImpl::Unary(
     grpc::CallbackServerContext* context, bool slow,
-    std::function<absl::Status(SessionManager&, const std::string&)> work) {
+    std::function<absl::Status(SessionManager&, const std::string&)> work, Executor* executor) {
   auto* reactor = context->DefaultReactor();
   auto owner = Owner(context);
   if (!owner.ok()) {
@@ -427,9 +427,10 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::Unary(
   if (!slow) {
     reactor->Finish(wire::ToGrpcStatus(work(*m, *owner)));
   } else {
-    executor_.Submit([reactor, m, owner = *owner, work = std::move(work)] {
-      reactor->Finish(wire::ToGrpcStatus(work(*m, owner)));
-    });
+    (executor != nullptr ? executor : &executor_)
+        ->Submit([reactor, m, owner = *owner, work = std::move(work)] {
+          reactor->Finish(wire::ToGrpcStatus(work(*m, owner)));
+        });
   }
   return reactor;
 }
@@ -544,12 +545,16 @@ grpc::ServerUnaryReactor* SegmentationServiceImpl::DeleteSession(
 grpc::ServerUnaryReactor* SegmentationServiceImpl::EditSession(
     grpc::CallbackServerContext* context, const ddm::v1::EditSessionRequest* request,
     ddm::v1::EditSessionResponse* response) {
-  // Waits for the session's current iteration to end, and may rebuild its model.
-  return Unary(context, true, [request, response](SessionManager& m, const std::string& owner) {
-    auto r = m.Edit(owner, *request);
-    if (r.ok()) *response = *std::move(r);
-    return r.status();
-  });
+  // Waits for the session's current iteration to end, and may rebuild its model; nothing is
+  // applied once the call has ended (cancelled, past its deadline).
+  return Unary(
+      context, true,
+      [context, request, response](SessionManager& m, const std::string& owner) {
+        auto r = m.Edit(owner, *request, [context] { return context->IsCancelled(); });
+        if (r.ok()) *response = *std::move(r);
+        return r.status();
+      },
+      &edit_executor_);
 }
 
 grpc::ServerWriteReactor<ddm::v1::ResultChunk>* SegmentationServiceImpl::GetResult(

@@ -70,7 +70,8 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
   // executor (`slow`), and finishes with its status.
   grpc::ServerUnaryReactor* Unary(
       grpc::CallbackServerContext* context, bool slow,
-      std::function<absl::Status(SessionManager&, const std::string&)> work);
+      std::function<absl::Status(SessionManager&, const std::string&)> work,
+      Executor* executor = nullptr);
   grpc::ServerWriteReactor<ddm::v1::Snapshot>* Stream(grpc::CallbackServerContext* context,
                                                       const std::string& session_id, bool start,
                                                       int64_t from_iteration,
@@ -80,6 +81,9 @@ class SegmentationServiceImpl final : public ddm::v1::SegmentationService::Callb
   std::shared_ptr<const TokenTable> tokens_ ABSL_GUARDED_BY(tokens_mu_);
   std::atomic<SessionManager*> manager_{nullptr};
   Executor executor_;
+  // EditSession's calls, which wait for their session's iteration: on threads of their own, so
+  // that they cannot hold up uploads, creations and cancels.
+  Executor edit_executor_{2};
   CallLimits call_limits_;
 };
 

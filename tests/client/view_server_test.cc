@@ -130,6 +130,14 @@ TEST_F(ViewServerTest, ThePageKeyGuardsEveryApiCallAndThePageIsServed) {
     ASSERT_TRUE(keyed);
     EXPECT_EQ(keyed->status, 200) << path;
   }
+  // A second viewer on the same port is refused (it would otherwise share it and answer half
+  // of the page's calls with its own key).
+  ViewOptions again;
+  again.listen = absl::StrCat("127.0.0.1:", viewer_->port());
+  again.session_id = session_;
+  again.web_dir = (dir_ / "web").string();
+  auto second = ViewServer::Start(client_.get(), again);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kUnavailable) << second.status();
   auto post = http_->Post("/api/edit", R"({"edits": [{"pause": {}}]})", "application/json");
   ASSERT_TRUE(post);
   EXPECT_EQ(post->status, 403);

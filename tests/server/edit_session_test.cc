@@ -399,6 +399,56 @@ TEST_F(EditSessionTest, ConcurrentEditorsGetDistinctOrderedRevisions) {
   EXPECT_LT(s.iteration(), 2000);  // All of them while it ran.
 }
 
+// A cancel right after a pause ends the session (the worker, still on it, ends a cancelled
+// session before it parks a paused one); a pause of a finished session keeps its snapshot final,
+// so a new stream gets it and ends.
+TEST_F(EditSessionTest, ACancelAfterAPauseEndsTheSessionAndAPausedEndStaysFinal) {
+  const std::string id = NewSession([](ddm::v1::CreateSessionRequest* req) {
+    auto* c = req->mutable_parameters()->mutable_convergence();
+    c->set_displacement_tolerance(0);
+    c->set_volume_tolerance(0);
+    c->set_max_iterations(2000);
+  });
+  ASSERT_TRUE(Edit(id, {Resume()}).status.ok());
+  absl::SleepFor(absl::Milliseconds(200));  // Running.
+  ASSERT_TRUE(Edit(id, {Pause()}).status.ok());
+  {
+    grpc::ClientContext ctx;
+    ddm::v1::CancelSessionRequest c;
+    c.set_session_id(id);
+    ddm::v1::Session out;
+    ASSERT_TRUE(stub_->CancelSession(&ctx, c, &out).ok());
+    EXPECT_EQ(out.state(), ddm::v1::SESSION_STATE_CANCELLED);
+  }
+  EXPECT_EQ(Get(id).state(), ddm::v1::SESSION_STATE_CANCELLED);
+  auto r = Edit(id, {Pause()});  // Ended, paused: it stays ended, at a new revision.
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  EXPECT_EQ(r.response.session().state(), ddm::v1::SESSION_STATE_CANCELLED);
+  grpc::ClientContext wctx;
+  wctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  ddm::v1::WatchSessionRequest w;
+  w.set_session_id(id);
+  auto reader = stub_->WatchSession(&wctx, w);
+  const StreamResult watched = Drain(reader);
+  ASSERT_TRUE(watched.status.ok()) << watched.status.error_message();
+  ASSERT_FALSE(watched.snapshots.empty());
+  EXPECT_TRUE(watched.snapshots.back().final());
+  EXPECT_EQ(watched.snapshots.back().revision(), r.response.revision());
+}
+
+// A server that keeps no states refuses rewinds, naming the flag.
+TEST_F(EditSessionTest, NoRewindsWithoutTheRing) {
+  server_.reset();
+  options_.manager.rewind_depth = 0;
+  StartServer();
+  volume_id_.clear();
+  const std::string id = NewSession();
+  auto r = Edit(id, {RewindTo(0)});
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(r.status.error_message(), HasSubstr("--rewind_depth 0"));
+  EXPECT_EQ(Get(id).rewind_from_iteration(), -1);
+}
+
 // A finished session that is edited evolves again; a restart keeps the edits and the pause.
 TEST_F(EditSessionTest, AFinishedSessionEditedEvolvesAgainAndARestartKeepsTheEdits) {
   const std::string id = NewSession();

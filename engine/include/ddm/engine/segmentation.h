@@ -176,11 +176,12 @@ class Segmentation {
   // Edits between iterations (interactive sessions).
   //
   // Paints `ball` with ball.label over the regions, in place (DeformableModel::PaintBall; label
-  // 0 is the background: an erase). A material's ball then also trains its intensity model as
-  // a seed does (options().examples.seeds); the models are re-estimated at once and the
-  // evolution resumes (Resume()). InvalidArgument names the bad field (ball.center outside the
-  // volume, ball.radius, ball.label); the segmentation is unchanged on any error.
-  absl::Status Paint(const SphereSeed& ball);
+  // 0 is the background: an erase). With `as_seed`, a material's ball then also trains its
+  // intensity model as a seed does (options().examples.seeds); the models are re-estimated at
+  // once and the evolution resumes (Resume()). InvalidArgument names the bad field (ball.center
+  // outside the volume, ball.radius, ball.label); ResourceExhausted when its sampling could
+  // exceed convergence.max_vertices; the segmentation is unchanged on any error.
+  absl::Status Paint(const SphereSeed& ball, bool as_seed = true);
   // The label most of the sphere of `radius` about `center` lies in, mm (a ball erased "to the
   // label that surrounds it"); ties go to the smaller label.
   int32_t LabelAround(const Vec3& center, double radius) const;
