@@ -50,6 +50,9 @@ struct Annotated {
   const absl::Condition* cond;
   absl::Mutex* mu;
   static bool Eval(void* self) {
+    // The annotation itself lives on the waiter's stack and is read here by the thread that
+    // unlocks (absl evaluates a waiter's condition then): its construction happens before.
+    __tsan_acquire(self);
     auto* a = static_cast<Annotated*>(self);
     Acquire(a->mu);
     const bool met = a->cond->Eval();
@@ -101,6 +104,7 @@ void Mutex::ReaderUnlock() {
 void Mutex::LockWhen(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex8LockWhenERKNS0_9ConditionE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   next(this, annotated_cond);
   Acquire(this);
@@ -108,6 +112,7 @@ void Mutex::LockWhen(const Condition& cond) {
 void Mutex::ReaderLockWhen(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex14ReaderLockWhenERKNS0_9ConditionE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   next(this, annotated_cond);
   Acquire(this);
@@ -116,6 +121,7 @@ bool Mutex::LockWhenWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex19LockWhenWithTimeoutERKNS0_9ConditionENS0_8DurationE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   const bool met = next(this, annotated_cond, timeout);
   Acquire(this);  // held on return either way
@@ -125,6 +131,7 @@ bool Mutex::ReaderLockWhenWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex25ReaderLockWhenWithTimeoutERKNS0_9ConditionENS0_8DurationE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   const bool met = next(this, annotated_cond, timeout);
   Acquire(this);
@@ -134,6 +141,7 @@ bool Mutex::LockWhenWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex20LockWhenWithDeadlineERKNS0_9ConditionENS0_4TimeE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   const bool met = next(this, annotated_cond, deadline);
   Acquire(this);
@@ -143,6 +151,7 @@ bool Mutex::ReaderLockWhenWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex26ReaderLockWhenWithDeadlineERKNS0_9ConditionENS0_4TimeE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   const bool met = next(this, annotated_cond, deadline);
   Acquire(this);
@@ -151,6 +160,7 @@ bool Mutex::ReaderLockWhenWithDeadline(const Condition& cond, Time deadline) {
 void Mutex::Await(const Condition& cond) {
   DDM_NEXT(void (*)(Mutex*, const Condition&), "5Mutex5AwaitERKNS0_9ConditionE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
   next(this, annotated_cond);
@@ -160,6 +170,7 @@ bool Mutex::AwaitWithTimeout(const Condition& cond, Duration timeout) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Duration),
            "5Mutex16AwaitWithTimeoutERKNS0_9ConditionENS0_8DurationE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
   const bool met = next(this, annotated_cond, timeout);
@@ -170,6 +181,7 @@ bool Mutex::AwaitWithDeadline(const Condition& cond, Time deadline) {
   DDM_NEXT(bool (*)(Mutex*, const Condition&, Time),
            "5Mutex17AwaitWithDeadlineERKNS0_9ConditionENS0_4TimeE");
   Annotated a{&cond, this};
+  __tsan_release(&a);
   const Condition annotated_cond(&Annotated::Eval, static_cast<void*>(&a));
   Release(this);
   const bool met = next(this, annotated_cond, deadline);
