@@ -1,6 +1,6 @@
 # ddm::client: the stub wrapper library; cli/: the `ddm` command-line client. No CGAL: the client
 # needs the wire (ddm::proto), images (ddm::volume) and mesh writers (ddm::mesh_io) only.
-add_library(ddm_client src/client.cc src/digest_cache.cc)
+add_library(ddm_client src/client.cc src/digest_cache.cc src/names.cc)
 add_library(ddm::client ALIAS ddm_client)
 target_include_directories(ddm_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ddm_client PUBLIC ddm::proto ddm::wire ddm::volume gRPC::grpc++

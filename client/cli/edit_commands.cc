@@ -13,6 +13,7 @@
 #include "flags.h"
 #include "google/protobuf/descriptor.h"
 #include "google/protobuf/message.h"
+#include "seeds.h"
 
 namespace {
 
@@ -100,19 +101,9 @@ absl::StatusOr<ddm::v1::Seed> Ball(const std::string& flag, const std::string& t
   }
   volume::Point3 c = {v[0], v[1], v[2]};
   double r = v[3];
-  if (space == "voxel") {
-    c = frame.IndexToPhysical(c[0], c[1], c[2]);
-    r *= std::min({frame.spacing[0], frame.spacing[1], frame.spacing[2]});
-  } else if (space == "ras") {
-    c[0] = -c[0];
-    c[1] = -c[1];
-  }
-  const volume::Point3 index = frame.PhysicalToIndex(c);
-  for (int a = 0; a < 3; ++a) {
-    if (!(index[a] >= -0.5 && index[a] <= frame.size[a] - 0.5)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(where, ": the centre is outside the session's volume (see --seed_space)"));
-    }
+  if (!SeedToLps(frame, space, &c, &r)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, ": the centre is outside the session's volume (see --seed_space)"));
   }
   ddm::v1::Seed s;
   s.mutable_center()->set_x(c[0]);

@@ -1055,32 +1055,19 @@ int Segment() {
   FollowChecks checks;
   std::vector<volume::SeedMark> seed_marks;  // The overlays draw them.
   const volume::ImageFrame& f = *header;
-  const double min_spacing = std::min({f.spacing[0], f.spacing[1], f.spacing[2]});
   for (const SeedSpec& s : seeds) {
     auto* x = req.add_seeds();
     volume::Point3 c = {s.center[0], s.center[1], s.center[2]};
     double r = s.radius;
     const std::string seed_space = s.lps ? "lps" : space;
-    if (seed_space == "voxel") {
-      c = f.IndexToPhysical(c[0], c[1], c[2]);
-      r *= min_spacing;
-    } else if (seed_space == "ras") {
-      c[0] = -c[0];
-      c[1] = -c[1];
-    }
-    // Inside the volume: its voxel index within the grid (half a voxel beyond the outer
-    // centres), whatever the direction matrix.
-    const volume::Point3 index = f.PhysicalToIndex(c);
-    for (int a = 0; a < 3; ++a) {
-      if (!(index[a] >= -0.5 && index[a] <= f.size[a] - 0.5)) {
-        const auto box = f.PhysicalBounds();
-        return Fail(absl::InvalidArgumentError(absl::StrCat(
-            "seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ",
-            seed_space == "voxel" ? "voxel" : absl::AsciiStrToUpper(seed_space) + " mm",
-            " is outside the volume ", path, " (its box spans (", box[0][0], ", ", box[0][1], ", ",
-            box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ", box[1][2],
-            ") LPS mm; see --seed_space)")));
-      }
+    if (!SeedToLps(f, seed_space, &c, &r)) {
+      const auto box = f.PhysicalBounds();
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat("seed (", s.center[0], ", ", s.center[1], ", ", s.center[2], ") ",
+                       seed_space == "voxel" ? "voxel" : absl::AsciiStrToUpper(seed_space) + " mm",
+                       " is outside the volume ", path, " (its box spans (", box[0][0], ", ",
+                       box[0][1], ", ", box[0][2], ") to (", box[1][0], ", ", box[1][1], ", ",
+                       box[1][2], ") LPS mm; see --seed_space)")));
     }
     x->mutable_center()->set_x(c[0]);
     x->mutable_center()->set_y(c[1]);

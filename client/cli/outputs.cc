@@ -13,11 +13,9 @@
 #include <limits>
 #include <map>
 
-#include <google/protobuf/struct.pb.h>
-#include <google/protobuf/util/json_util.h>
-
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "ddm/client/names.h"
 #include "ddm/mesh_io/paraview_files.h"
 #include "ddm/volume/overlay.h"
 #include "ddm/volume/volume_io.h"
@@ -41,65 +39,6 @@ absl::Status WriteText(const std::string& path, const std::string& text) {
     return absl::InternalError(absl::StrCat("cannot rename ", tmp, " to ", path));
   }
   return absl::OkStatus();
-}
-
-// `s` as a JSON string literal, by protobuf's JSON printer (every escape JSON needs: quotes,
-// backslashes, control characters such as a tab in a label name); bytes that are not UTF-8
-// (which it refuses) are escaped as code points U+0080..U+00FF.
-std::string JsonString(const std::string& s) {
-  google::protobuf::Value v;
-  v.set_string_value(s);
-  std::string out;
-  if (google::protobuf::util::MessageToJsonString(v, &out).ok()) return out;
-  out = "\"";
-  for (const char c : s) {
-    const auto u = static_cast<unsigned char>(c);
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += c;
-    } else if (u < 0x20 || u >= 0x80) {
-      out += absl::StrFormat("\\u%04x", u);
-    } else {
-      out += c;
-    }
-  }
-  return out + "\"";
-}
-
-const char* StateName(ddm::v1::SessionState s) {
-  switch (s) {
-    case ddm::v1::SESSION_STATE_CREATED:
-      return "created";
-    case ddm::v1::SESSION_STATE_QUEUED:
-      return "queued";
-    case ddm::v1::SESSION_STATE_RUNNING:
-      return "running";
-    case ddm::v1::SESSION_STATE_FINISHED:
-      return "finished";
-    case ddm::v1::SESSION_STATE_CANCELLED:
-      return "cancelled";
-    case ddm::v1::SESSION_STATE_FAILED:
-      return "failed";
-    default:
-      return "unknown";
-  }
-}
-
-const char* StopName(ddm::v1::StopReason r) {
-  switch (r) {
-    case ddm::v1::STOP_REASON_RUNNING:
-      return "running";
-    case ddm::v1::STOP_REASON_CONVERGED:
-      return "converged";
-    case ddm::v1::STOP_REASON_MAX_ITERATIONS:
-      return "max_iterations";
-    case ddm::v1::STOP_REASON_MAX_VERTICES:
-      return "max_vertices";
-    case ddm::v1::STOP_REASON_MAX_TIME:
-      return "max_time";
-    default:
-      return "unknown";
-  }
 }
 
 }  // namespace
@@ -544,7 +483,7 @@ absl::StatusOr<std::vector<std::string>> OutputWriter::WriteSummary(
                         "  \"state\": \"%s\",\n  \"stop_reason\": \"%s\",\n  \"iterations\": "
                         "%d,\n  \"wall_seconds\": %.3f,\n  \"evolution_seconds\": %.3f,\n  "
                         "\"vertices\": %d,\n  \"triangles\": %d,\n  \"labels\": [",
-                        StateName(s.state()), StopName(s.stop_reason()), s.iteration(),
+                        SessionStateWord(s.state()), StopReasonWord(s.stop_reason()), s.iteration(),
                         wall_seconds, s.elapsed_seconds(), s.mesh().ids_size(),
                         s.mesh().triangles_size() / 3);
   for (int i = 0; i < s.labels_size(); ++i) {

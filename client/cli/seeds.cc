@@ -248,6 +248,22 @@ absl::StatusOr<std::vector<SeedSpec>> SeedsFromMarkups(const JsonValue& root,
 
 }  // namespace
 
+bool SeedToLps(const volume::ImageFrame& frame, const std::string& space, volume::Point3* center,
+               double* radius) {
+  if (space == "voxel") {
+    *center = frame.IndexToPhysical((*center)[0], (*center)[1], (*center)[2]);
+    *radius *= std::min({frame.spacing[0], frame.spacing[1], frame.spacing[2]});
+  } else if (space == "ras") {
+    (*center)[0] = -(*center)[0];
+    (*center)[1] = -(*center)[1];
+  }
+  const volume::Point3 index = frame.PhysicalToIndex(*center);
+  for (int a = 0; a < 3; ++a) {
+    if (!(index[a] >= -0.5 && index[a] <= frame.size[a] - 0.5)) return false;
+  }
+  return true;
+}
+
 absl::StatusOr<SeedSpec> ParseSeed(const std::string& text) {
   const std::vector<std::string> parts = absl::StrSplit(text, ',');
   const std::string where = absl::StrCat("--seed ", text);

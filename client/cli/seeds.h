@@ -48,6 +48,13 @@ absl::StatusOr<std::vector<SeedSpec>> ReadSeedsFile(const std::string& path,
 // percentile: air in an MRI or CT. 0 for a ball that holds no voxel centre.
 double EmptyShare(const volume::Volume& v, const std::array<double, 3>& center, double radius);
 
+// A seed's centre and radius given in `space` (lps; ras: x and y negated; voxel: indices of
+// `frame` from 0 and a radius in voxels of its smallest spacing) as LPS mm. False when the centre
+// is outside the volume: beyond half a voxel past the outer voxel centres, whatever the direction
+// matrix.
+bool SeedToLps(const volume::ImageFrame& frame, const std::string& space, volume::Point3* center,
+               double* radius);
+
 // "NAME:label:#rrggbb" (the colour is optional).
 absl::StatusOr<LabelInfo> ParseLabel(const std::string& text);
 

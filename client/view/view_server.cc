@@ -23,6 +23,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
+#include "ddm/client/names.h"
 #include "ddm/volume/overlay.h"
 #include "ddm/wire/grid.h"
 #include "google/protobuf/util/json_util.h"
@@ -64,27 +65,6 @@ std::string MeshBinary(const ddm::v1::Snapshot& s) {
   return out;
 }
 
-const char* StateWord(ddm::v1::SessionState s) {
-  switch (s) {
-    case ddm::v1::SESSION_STATE_CREATED:
-      return "created";
-    case ddm::v1::SESSION_STATE_QUEUED:
-      return "queued";
-    case ddm::v1::SESSION_STATE_RUNNING:
-      return "running";
-    case ddm::v1::SESSION_STATE_FINISHED:
-      return "finished";
-    case ddm::v1::SESSION_STATE_CANCELLED:
-      return "cancelled";
-    case ddm::v1::SESSION_STATE_FAILED:
-      return "failed";
-    case ddm::v1::SESSION_STATE_PAUSED:
-      return "paused";
-    default:
-      return "unknown";
-  }
-}
-
 bool Ended(ddm::v1::SessionState s) {
   return s == ddm::v1::SESSION_STATE_FINISHED || s == ddm::v1::SESSION_STATE_CANCELLED ||
          s == ddm::v1::SESSION_STATE_FAILED;
@@ -92,15 +72,6 @@ bool Ended(ddm::v1::SessionState s) {
 
 // A number for JSON: null when not finite (JSON has no NaN or infinity).
 std::string Num(double v) { return std::isfinite(v) ? absl::StrFormat("%.6g", v) : "null"; }
-
-// The stop reason's name without its prefix ("CONVERGED"), also for a value this build does not
-// know (a newer server's).
-std::string StopWord(ddm::v1::StopReason r) {
-  const std::string& name = ddm::v1::StopReason_Name(r);
-  constexpr absl::string_view kPrefix = "STOP_REASON_";
-  if (name.rfind(kPrefix.data(), 0) == 0) return name.substr(kPrefix.size());
-  return absl::StrCat("UNKNOWN_", static_cast<int>(r));
-}
 
 // Compares without stopping at the first difference.
 bool SameKey(const std::string& a, const std::string& b) {
@@ -110,26 +81,9 @@ bool SameKey(const std::string& a, const std::string& b) {
   return diff == 0;
 }
 
-// `text` as a JSON string (quotes, backslashes and control characters escaped).
-std::string Quote(const std::string& text) {
-  std::string out = "\"";
-  for (const char ch : text) {
-    const unsigned char c = static_cast<unsigned char>(ch);
-    if (c == '"' || c == '\\') {
-      out += '\\';
-      out += ch;
-    } else if (c < 0x20) {
-      absl::StrAppendFormat(&out, "\\u%04x", c);
-    } else {
-      out += ch;
-    }
-  }
-  return out + "\"";
-}
-
 std::string ErrorJson(const absl::Status& s) {
   return absl::StrCat("{\"code\": \"", absl::StatusCodeToString(s.code()),
-                      "\", \"message\": ", Quote(std::string(s.message())), "}");
+                      "\", \"message\": ", JsonString(std::string(s.message())), "}");
 }
 
 int HttpStatusOf(absl::StatusCode c) {
@@ -228,12 +182,12 @@ struct ViewServer::Impl {
         "\"decimated\": %s, \"level\": %d, \"levels\": %d, \"edge_length\": %s, "
         "\"elapsed\": %s, \"per_second\": %s, \"displacement_ratio\": %s, "
         "\"volume_ratio\": %s, \"labels\": [%s], \"error\": %s}",
-        seq, s.iteration(), s.revision(), StateWord(s.state()), StopWord(s.stop_reason()),
-        s.final() ? "true" : "false", s.num_vertices(), s.mesh().ids_size(),
-        s.decimated() ? "true" : "false", s.level(), s.convergence().levels(),
+        seq, s.iteration(), s.revision(), SessionStateWord(s.state()),
+        StopReasonWord(s.stop_reason()), s.final() ? "true" : "false", s.num_vertices(),
+        s.mesh().ids_size(), s.decimated() ? "true" : "false", s.level(), s.convergence().levels(),
         Num(s.level_edge_length()), Num(s.elapsed_seconds()), Num(per_second),
         Num(s.convergence().displacement_ratio()), Num(s.convergence().volume_ratio()), labels,
-        Quote(bridge_error));
+        JsonString(bridge_error));
     mesh = std::move(bin);
     last_revision = s.revision();
     last_state = s.state();
@@ -377,7 +331,8 @@ struct ViewServer::Impl {
     std::string labels;
     for (const auto& d : s->request().label_descriptions()) {
       if (!labels.empty()) labels += ", ";
-      absl::StrAppendFormat(&labels, "{\"label\": %d, \"name\": %s%s}", d.label(), Quote(d.name()),
+      absl::StrAppendFormat(&labels, "{\"label\": %d, \"name\": %s%s}", d.label(),
+                            JsonString(d.name()),
                             d.has_rgb() ? absl::StrFormat(", \"rgb\": %d", d.rgb()) : "");
     }
     std::string box = "null", spacing = "1";
@@ -391,7 +346,7 @@ struct ViewServer::Impl {
     res.set_content(
         absl::StrFormat("{\"session_id\": %s, \"name\": %s, \"box\": %s, \"spacing\": %s, "
                         "\"labels\": [%s], \"seeds\": %d}",
-                        Quote(s->session_id()), Quote(s->name()), box, spacing, labels,
+                        JsonString(s->session_id()), JsonString(s->name()), box, spacing, labels,
                         s->request().seeds_size()),
         "application/json");
   }

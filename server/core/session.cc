@@ -145,16 +145,10 @@ std::shared_ptr<SnapshotEntry> Session::MakeEntryLocked(bool final, const EndSta
   parts.topology = topology || final || buffer_.WantsTopology();
   e->snapshot =
       std::make_shared<const engine::Snapshot>(segmentation_->model().TakeSnapshot(parts));
-  if (ending != nullptr) {
-    e->state = ending->state;
-    e->error = ending->error;
-  } else {
-    absl::MutexLock lock(&mu_);
-    e->state = state_;
-    e->error = error_;
-  }
   {
     absl::MutexLock lock(&mu_);
+    e->state = ending != nullptr ? ending->state : state_;
+    e->error = ending != nullptr ? ending->error : error_;
     e->revision = revision_;
   }
   e->stop_reason = StopReasonToProto(segmentation_->stop_reason());

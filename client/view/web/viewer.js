@@ -341,7 +341,7 @@ function drawPlot() {
 }
 
 function showStatus(m) {
-  document.getElementById('state').textContent = m.state + (m.stop_reason !== 'RUNNING' && m.state === 'finished' ? ` (${m.stop_reason.toLowerCase()})` : '');
+  document.getElementById('state').textContent = m.state + (m.stop_reason !== 'running' && m.state === 'finished' ? ` (${m.stop_reason})` : '');
   document.getElementById('progress').textContent =
     `iteration ${m.iteration} · revision ${m.revision} · ${m.vertices} vertices` +
     (m.decimated ? ` (${m.mesh_vertices} shown)` : '') +
